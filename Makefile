@@ -1,0 +1,31 @@
+# comanwalk — every target installs what it needs into .venv inside the checkout.
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+
+.PHONY: install test learn bench lint clean
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install --quiet --upgrade pip
+	$(BIN)/pip install --quiet -e '.[dev,cluster]'
+	touch $(STAMP)
+
+install: $(STAMP)
+
+test: $(STAMP)
+	$(BIN)/python -m pytest -q
+
+learn: $(STAMP)
+	$(BIN)/comanwalk learn --speed 0.05
+
+bench: $(STAMP)
+	$(BIN)/python -m comanwalk.bench
+
+lint: $(STAMP)
+	$(BIN)/ruff check comanwalk tests
+	$(BIN)/ruff format --check comanwalk tests
+
+clean:
+	rm -rf $(VENV) build *.egg-info

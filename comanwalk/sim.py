@@ -1,0 +1,531 @@
+"""The PyBullet world: COMAN on the paper's compliant ground, tracking timed joint references
+(paper §2.2).
+
+One :class:`World` holds one PyBullet DIRECT client, created in the process that uses it
+(never shared or pickled); :func:`get_world` keeps one per process and it is reused across
+trials. Before every trial the world is rebuilt (``resetSimulation`` + reload), so a
+trial's result never depends on what the client simulated before.
+
+Per simulation step the loop
+1. reads the joint states and the two feet (one batched call each),
+2. computes the corner contact forces of eqs. (2)–(3) (:mod:`comanwalk.ground`) and applies
+   them as one force and one torque per foot at the foot's CoM,
+3. advances the motor states of eq. (1) (:mod:`comanwalk.actuators`) and applies the spring
+   torques to the joints,
+4. steps PyBullet.
+PyBullet's own contact is disabled for every link (no ground body is loaded and collision
+filtering is off), its default link damping and joint damping are zeroed and its velocity
+motors are switched off, so they add nothing to eq. (1).
+
+Falls (checked every ``fall_check_every`` steps, and a fall ends the trial at once):
+pelvis below ``min_pelvis_height_m``; pelvis tilted more than ``max_trunk_tilt_rad`` from
+vertical; a non-foot link frame below ``min_link_height_m``; a non-finite state
+("numerical blow-up"). The trial length is bounded by ``max_steps``.
+
+Achieved speed: V = (x_CoM at the end of the plan − x_CoM at the walk start) /
+``travel_time_s``, where the travel time is the planned CoM travel divided by the desired
+speed — a perfect tracker achieves exactly V_d (:mod:`comanwalk.pattern`). If the robot
+falls, V is the CoM advance up to the fall divided by the time walked until then.
+
+Energy: ``energy_j`` = positive mechanical motor work + copper losses of the windings
+(:mod:`comanwalk.actuators`); cost of transport = E / (m g d) with d the CoM advance.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from dataclasses import asdict, dataclass, field, replace
+
+import numpy as np
+import pybullet as pb
+
+from comanwalk import model
+from comanwalk.actuators import ActuatorConfig, SeriesElasticActuators
+from comanwalk.ground import GroundConfig, corner_force
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Simulator settings.
+
+    Attributes:
+        timestep_s: physics step [s]. 0.25 ms: the explicit Table-1 contact on this model
+            chattered at 0.5 ms and was steady at 0.25 ms (see README, "Timestep").
+        settle_s: time holding the first reference before the plan's clock starts [s].
+        camera_staff: mount the Xtion staff (32.05 kg model instead of 31.46 kg).
+        min_pelvis_height_m: fall if the Waist frame goes lower [m] (stance ≈ 0.47 m).
+        max_trunk_tilt_rad: fall if the Waist z axis tilts more from vertical [rad].
+        min_link_height_m: fall if a non-foot link frame goes lower [m].
+        fall_check_every: fall checks every this many steps.
+        max_steps: simulation-step budget of one trial.
+        trace_every: with traces on, record every this many steps.
+    """
+
+    timestep_s: float = 0.00025
+    settle_s: float = 0.3
+    camera_staff: bool = False
+    min_pelvis_height_m: float = 0.30
+    max_trunk_tilt_rad: float = 0.6
+    min_link_height_m: float = 0.03
+    fall_check_every: int = 16
+    max_steps: int = 160_000
+    trace_every: int = 4
+    ground: GroundConfig = field(default_factory=GroundConfig)
+    actuators: ActuatorConfig = field(default_factory=ActuatorConfig)
+
+    def __post_init__(self):
+        if not (math.isfinite(self.timestep_s) and 0 < self.timestep_s <= 0.01):
+            raise ValueError(f"sim.timestep_s must be in (0, 0.01] s, got {self.timestep_s!r}")
+        if not (math.isfinite(self.settle_s) and self.settle_s >= 0):
+            raise ValueError(f"sim.settle_s must be ≥ 0, got {self.settle_s!r}")
+        for name in ("fall_check_every", "max_steps", "trace_every"):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"sim.{name} must be ≥ 1")
+
+
+@dataclass(frozen=True)
+class JointTrajectory:
+    """What the simulator tracks: timed joint references and what to measure against.
+
+    All arrays are sampled every ``dt_s`` on the plan's clock (t = 0 at the first sample).
+
+    Attributes:
+        dt_s: sample period [s].
+        q_ref: (N, 15) joint references [rad].
+        tau_ff: (N, 15) quasi-static joint torques for the gravity feed-forward [N·m].
+        base_pos: (N, 3) planned Waist position, world frame [m] (row 0 is the start pose).
+        base_rot0: (3, 3) initial Waist orientation (Waist → world).
+        desired_speed_mps: V_d (0 for standing).
+        travel_time_s: planned CoM travel / V_d [s] (0 for standing: no speed measured).
+        t_walk_start_s: plan time at which the walk starts [s].
+        swing_intervals: (side, t_start, t_end) of every swing, plan time [s].
+        foothold_checks: (side, t_check, x, y): planned ankle position of a landed foot,
+            checked at t_check [s] in the world frame [m].
+        label: free text for logs.
+    """
+
+    dt_s: float
+    q_ref: np.ndarray
+    tau_ff: np.ndarray
+    base_pos: np.ndarray
+    base_rot0: np.ndarray
+    desired_speed_mps: float = 0.0
+    travel_time_s: float = 0.0
+    t_walk_start_s: float = 0.0
+    swing_intervals: tuple = ()
+    foothold_checks: tuple = ()
+    label: str = ""
+
+    @property
+    def duration_s(self) -> float:
+        return (self.q_ref.shape[0] - 1) * self.dt_s
+
+
+@dataclass
+class TrialResult:
+    """Outcome of one simulated trial (SI units; world frame).
+
+    ``status`` is ``ok`` for a simulated trial; the planner and the farm use ``infeasible``,
+    ``failed`` and ``timeout`` (those rows count as fallen with V = 0).
+    """
+
+    status: str = "ok"
+    fell: bool = False
+    fall_reason: str = ""
+    fall_time_s: float = float("nan")
+    speed_mps: float = 0.0
+    distance_m: float = 0.0
+    energy_j: float = 0.0
+    cost_of_transport: float = float("nan")
+    foothold_error_m: float = float("nan")
+    max_swing_load_n: float = float("nan")
+    max_lateral_drift_m: float = 0.0
+    max_yaw_rad: float = 0.0
+    max_trunk_tilt_rad: float = 0.0
+    saturation_fraction: float = 0.0
+    sim_time_s: float = 0.0
+    sim_steps: int = 0
+    wall_time_s: float = 0.0
+    error: str = ""
+    traces: dict | None = None
+
+    def to_dict(self, traces: bool = False) -> dict:
+        """Plain-data record; non-finite floats become None (JSON ``null``)."""
+        d = asdict(self)
+        if not traces:
+            d.pop("traces")
+        for k, v in d.items():
+            if isinstance(v, float) and not math.isfinite(v):
+                d[k] = None
+        return d
+
+
+def _inv_tf(pos, orn):
+    return pb.invertTransform(pos, orn)
+
+
+class World:
+    """One PyBullet DIRECT client with COMAN loaded (one per process)."""
+
+    def __init__(self, camera_staff: bool = False):
+        self.camera_staff = camera_staff
+        self.cid = pb.connect(pb.DIRECT)
+        self.pid = os.getpid()
+        self.body = -1
+        self.mass_kg = model.total_mass_kg(camera_staff)
+        self.masses = np.array([lk.mass_kg for lk in model.links(camera_staff)])
+
+    def close(self) -> None:
+        if self.cid >= 0 and pb.isConnected(self.cid):
+            pb.disconnect(self.cid)
+        self.cid = -1
+
+    # -- world construction -------------------------------------------------------------
+    def rebuild(self, timestep_s: float) -> None:
+        """Fresh world: reset, reload the robot, zero PyBullet's own damping and motors."""
+        c = self.cid
+        pb.resetSimulation(physicsClientId=c)
+        pb.setPhysicsEngineParameter(
+            fixedTimeStep=timestep_s, deterministicOverlappingPairs=1, physicsClientId=c
+        )
+        pb.setGravity(0, 0, -model.GRAVITY_MPS2, physicsClientId=c)
+        self.body = pb.loadURDF(
+            str(model.urdf_path(self.camera_staff)),
+            flags=pb.URDF_USE_INERTIA_FROM_FILE,
+            physicsClientId=c,
+        )
+        b = self.body
+        for link in range(-1, model.N_JOINTS):
+            pb.changeDynamics(
+                b,
+                link,
+                linearDamping=0.0,
+                angularDamping=0.0,
+                jointDamping=0.0,
+                physicsClientId=c,
+            )
+            pb.setCollisionFilterGroupMask(b, link, 0, 0, physicsClientId=c)
+        self.joint_ids = list(range(model.N_JOINTS))
+        pb.setJointMotorControlArray(
+            b,
+            self.joint_ids,
+            pb.VELOCITY_CONTROL,
+            forces=[0.0] * model.N_JOINTS,
+            physicsClientId=c,
+        )
+        info = pb.getDynamicsInfo(b, -1, physicsClientId=c)
+        self.base_inertial = (info[3], info[4])  # CoM frame in the Waist link frame
+
+    def set_state(self, base_pos, base_rot, q) -> None:
+        """Place the Waist link frame and the joints; all velocities zero."""
+        from scipy.spatial.transform import Rotation
+
+        orn = Rotation.from_matrix(np.asarray(base_rot)).as_quat()
+        com_pos, com_orn = pb.multiplyTransforms(list(base_pos), list(orn), *self.base_inertial)
+        pb.resetBasePositionAndOrientation(self.body, com_pos, com_orn, physicsClientId=self.cid)
+        pb.resetBaseVelocity(self.body, [0, 0, 0], [0, 0, 0], physicsClientId=self.cid)
+        for j in self.joint_ids:
+            pb.resetJointState(self.body, j, float(q[j]), 0.0, physicsClientId=self.cid)
+
+    def base_link_pose(self):
+        """Waist link-frame pose (position, quaternion) in the world frame."""
+        pos, orn = pb.getBasePositionAndOrientation(self.body, physicsClientId=self.cid)
+        return pb.multiplyTransforms(pos, orn, *_inv_tf(*self.base_inertial))
+
+    def com(self) -> np.ndarray:
+        """Whole-body CoM, world frame [m]."""
+        c = self.cid
+        pos, _ = pb.getBasePositionAndOrientation(self.body, physicsClientId=c)
+        ls = pb.getLinkStates(self.body, self.joint_ids, physicsClientId=c)
+        pts = np.array([pos] + [s[0] for s in ls])
+        return self.masses @ pts / self.masses.sum()
+
+    # -- one trial ----------------------------------------------------------------------
+    def run(
+        self, traj: JointTrajectory, cfg: SimConfig = SimConfig(), traces: bool = False
+    ) -> TrialResult:
+        """Simulate one trial; never raises for physical failures (they become falls)."""
+        t_wall = time.perf_counter()
+        dt = cfg.timestep_s
+        self.rebuild(dt)
+        c, b = self.cid, self.body
+        gcfg = cfg.ground
+
+        # Reference trajectories resampled at the physics rate (settle phase first).
+        n_settle = int(round(cfg.settle_s / dt))
+        n_plan = int(math.floor(traj.duration_s / dt + 1e-9)) + 1
+        n_total = n_settle + n_plan
+        result = TrialResult()
+        if n_total > cfg.max_steps:
+            result.status = "infeasible"
+            result.fell = True
+            result.fall_reason = "trial longer than the simulation-step budget"
+            result.error = f"needs {n_total} steps, budget is sim.max_steps = {cfg.max_steps}"
+            return result
+        t_plan = np.clip((np.arange(n_total) - n_settle) * dt, 0.0, traj.duration_s)
+        grid = np.arange(traj.q_ref.shape[0]) * traj.dt_s
+        q_ref = _interp_rows(t_plan, grid, traj.q_ref)
+        tau_ff = _interp_rows(t_plan, grid, traj.tau_ff)
+        dq_plan = np.gradient(traj.q_ref, traj.dt_s, axis=0)
+        dq_ref = _interp_rows(t_plan, grid, dq_plan)
+        dq_ref[:n_settle] = 0.0
+
+        # Initial state: the first reference, soles at their standing penetration.
+        sink = self.mass_kg * model.GRAVITY_MPS2 / (8 * gcfg.normal_stiffness_n_per_m)
+        base0 = np.array(traj.base_pos[0], dtype=float) - [0.0, 0.0, sink]
+        self.set_state(base0, traj.base_rot0, q_ref[0])
+        act = SeriesElasticActuators(cfg.actuators, dt)
+        act.reset(q_ref[0], tau_ff[0], log_steps=n_total)
+        servo_u = act.servo_input(q_ref, dq_ref, tau_ff)
+        qm_ref = act.motor_reference(q_ref, tau_ff) if cfg.actuators.ki_nm_per_rad_s else None
+
+        # Bookkeeping for measurements, indexed by physics step.
+        step_of = lambda t_s: n_settle + int(round(t_s / dt))  # noqa: E731
+        k_walk = min(step_of(traj.t_walk_start_s), n_total - 1)
+        swing_code = np.zeros(n_total, dtype=np.int8)
+        for side, t0, t1 in traj.swing_intervals:
+            span = t1 - t0  # central 60 % of the swing: the foot must be fully unloaded
+            a, e = step_of(t0 + 0.2 * span), step_of(t1 - 0.2 * span)
+            swing_code[max(a, 0) : min(e, n_total)] = 1 if side == "L" else 2
+        checks = sorted((step_of(t), side, x, y) for side, t, x, y in traj.foothold_checks)
+        check_i = 0
+        foot_err = 0.0 if checks else float("nan")
+        max_swing = 0.0 if traj.swing_intervals else float("nan")
+        plan_base_y = _interp_rows(t_plan, grid, traj.base_pos[:, 1:2])[:, 0]
+
+        feet = [model.FOOT_LINK_INDEX["L"], model.FOOT_LINK_INDEX["R"]]
+        corners = [tuple(map(float, cn)) for cn in model.SOLE_CORNERS_M]
+        anchors: list = [None] * 8
+        non_foot = [j for j in self.joint_ids if j not in feet]
+        torques = pb.TORQUE_CONTROL
+        get_js = pb.getJointStates
+        get_ls = pb.getLinkStates
+        apply_f = pb.applyExternalForce
+        apply_t = pb.applyExternalTorque
+        set_motors = pb.setJointMotorControlArray
+        step_sim = pb.stepSimulation
+        quat_mat = pb.getMatrixFromQuaternion
+        world = pb.WORLD_FRAME
+        joint_ids = self.joint_ids
+        inv_inertial = _inv_tf(*self.base_inertial)
+
+        rec: dict[str, list] = {} if traces else None
+        if traces:
+            for key in (
+                "t",
+                "base_pos",
+                "base_rpy",
+                "base_quat",
+                "com",
+                "cop",
+                "q",
+                "qm",
+                "q_ref",
+                "foot_fz",
+                "corner_fz",
+                "foot_pos",
+                "tau_m",
+            ):
+                rec[key] = []
+
+        com_start = None
+        fell, reason, k_fall = False, "", -1
+        max_drift = max_yaw = max_tilt = 0.0
+        fz_feet = [0.0, 0.0]
+        corner_fz = [0.0] * 8
+        cop_acc = [0.0, 0.0, 0.0]
+        k = 0
+        for k in range(n_total):
+            if k == k_walk:
+                com_start = self.com()
+            js = get_js(b, joint_ids, physicsClientId=c)
+            yl = [s[0] for s in js]
+            yl += [s[1] for s in js]
+            y = np.array(yl)
+            ls = get_ls(
+                b, feet, computeLinkVelocity=1, computeForwardKinematics=1, physicsClientId=c
+            )
+            cop_acc[0] = cop_acc[1] = cop_acc[2] = 0.0
+            for fi in (0, 1):
+                st = ls[fi]
+                pcx, pcy, pcz = st[0]
+                lpx, lpy, lpz = st[4]
+                r = quat_mat(st[5])
+                vx, vy, vz = st[6]
+                wx, wy, wz = st[7]
+                fx_t = fy_t = fz_t = tx = ty = tz = 0.0
+                for ci in range(4):
+                    cx, cy, cz = corners[ci]
+                    px = lpx + r[0] * cx + r[1] * cy + r[2] * cz
+                    py = lpy + r[3] * cx + r[4] * cy + r[5] * cz
+                    pz = lpz + r[6] * cx + r[7] * cy + r[8] * cz
+                    ai = 4 * fi + ci
+                    if pz >= 0.0:
+                        anchors[ai] = None
+                        corner_fz[ai] = 0.0
+                        continue
+                    rx, ry, rz = px - pcx, py - pcy, pz - pcz
+                    cvx = vx + wy * rz - wz * ry
+                    cvy = vy + wz * rx - wx * rz
+                    cvz = vz + wx * ry - wy * rx
+                    fx, fy, fz, anchors[ai] = corner_force(
+                        px, py, pz, cvx, cvy, cvz, anchors[ai], gcfg
+                    )
+                    corner_fz[ai] = fz
+                    fx_t += fx
+                    fy_t += fy
+                    fz_t += fz
+                    tx += ry * fz - rz * fy
+                    ty += rz * fx - rx * fz
+                    tz += rx * fy - ry * fx
+                    cop_acc[0] += px * fz
+                    cop_acc[1] += py * fz
+                    cop_acc[2] += fz
+                fz_feet[fi] = fz_t
+                if fz_t > 0.0 or fx_t != 0.0 or fy_t != 0.0:
+                    apply_f(
+                        b, feet[fi], (fx_t, fy_t, fz_t), (pcx, pcy, pcz), world, physicsClientId=c
+                    )
+                    apply_t(b, feet[fi], (tx, ty, tz), world, physicsClientId=c)
+            tau = act.step_link(y, servo_u[k], None if qm_ref is None else qm_ref[k])
+            set_motors(b, joint_ids, torques, forces=tau.tolist(), physicsClientId=c)
+            code = swing_code[k]
+            if code:
+                f = fz_feet[0] if code == 1 else fz_feet[1]
+                if f > max_swing:
+                    max_swing = f
+            while check_i < len(checks) and checks[check_i][0] <= k:
+                _, side, x, y = checks[check_i]
+                lp = ls[0 if side == "L" else 1][4]
+                foot_err = max(foot_err, math.hypot(lp[0] - x, lp[1] - y))
+                check_i += 1
+            if traces and k % cfg.trace_every == 0:
+                bp, bo = pb.getBasePositionAndOrientation(b, physicsClientId=c)
+                lpos, lorn = pb.multiplyTransforms(bp, bo, *inv_inertial)
+                rec["t"].append(k * dt)
+                rec["base_pos"].append(lpos)
+                rec["base_rpy"].append(pb.getEulerFromQuaternion(lorn))
+                rec["base_quat"].append(lorn)
+                rec["com"].append(self.com())
+                fzs = cop_acc[2]
+                rec["cop"].append(
+                    (cop_acc[0] / fzs, cop_acc[1] / fzs) if fzs > 0 else (math.nan, math.nan)
+                )
+                rec["q"].append(y[:15])
+                rec["qm"].append(act.qm.copy())
+                rec["q_ref"].append(q_ref[k])
+                rec["foot_fz"].append(tuple(fz_feet))
+                rec["corner_fz"].append(tuple(corner_fz))
+                rec["foot_pos"].append((ls[0][4], ls[1][4]))
+                rec["tau_m"].append(act.tau_m.copy())
+            if k % cfg.fall_check_every == 0:
+                reason, lpos, rpy, tilt = self._check(y, non_foot, inv_inertial, cfg)
+                if reason:
+                    fell, k_fall = True, k
+                    break
+                max_yaw = max(max_yaw, abs(rpy[2]))
+                max_drift = max(max_drift, abs(lpos[1] - plan_base_y[k]))
+                max_tilt = max(max_tilt, tilt)
+            step_sim(physicsClientId=c)
+
+        steps_done = k + 1
+        result.sim_steps = steps_done
+        result.sim_time_s = steps_done * dt
+        result.max_lateral_drift_m = max_drift
+        result.max_yaw_rad = max_yaw
+        result.max_trunk_tilt_rad = max_tilt
+        en = act.energy()
+        result.saturation_fraction = en["saturation_fraction"]
+        result.energy_j = en["positive_work_j"] + en["copper_loss_j"]
+        result.max_swing_load_n = max_swing
+        result.foothold_error_m = foot_err if check_i == len(checks) or not fell else foot_err
+        com_end = self.com() if np.isfinite(y).all() else None
+        if com_start is None:
+            com_start = com_end if com_end is not None else np.zeros(3)
+        if fell:
+            result.fell = True
+            result.fall_reason = reason
+            result.fall_time_s = k_fall * dt
+            if check_i < len(checks):
+                result.foothold_error_m = float("nan")
+        if com_end is not None:
+            result.distance_m = float(com_end[0] - com_start[0])
+        if traj.travel_time_s > 0:
+            if fell:
+                walked = (k_fall - k_walk) * dt
+                result.speed_mps = result.distance_m / walked if walked > 0 else 0.0
+            else:
+                result.speed_mps = result.distance_m / traj.travel_time_s
+        if result.distance_m > 1e-3:
+            result.cost_of_transport = result.energy_j / (
+                self.mass_kg * model.GRAVITY_MPS2 * result.distance_m
+            )
+        if not math.isfinite(result.speed_mps):
+            result.speed_mps = 0.0
+        if traces:
+            result.traces = {key: np.asarray(v) for key, v in rec.items()}
+        result.wall_time_s = time.perf_counter() - t_wall
+        return result
+
+    def _check(self, y, non_foot, inv_inertial, cfg: SimConfig):
+        """Fall test: (reason or "", Waist position, Waist roll-pitch-yaw, Waist tilt)."""
+        c, b = self.cid, self.body
+        nan3 = (math.nan,) * 3
+        if not np.isfinite(y).all() or np.abs(y).max() > 1e3:
+            return "numerical blow-up", nan3, nan3, math.nan
+        bp, bo = pb.getBasePositionAndOrientation(b, physicsClientId=c)
+        if not all(math.isfinite(x) for x in bp + bo):
+            return "numerical blow-up", nan3, nan3, math.nan
+        lpos, lorn = pb.multiplyTransforms(bp, bo, *inv_inertial)
+        rpy = pb.getEulerFromQuaternion(lorn)
+        rz = pb.getMatrixFromQuaternion(lorn)[8]
+        tilt = math.acos(max(-1.0, min(1.0, rz)))
+        if lpos[2] < cfg.min_pelvis_height_m:
+            return f"pelvis too low ({lpos[2]:.3f} m)", lpos, rpy, tilt
+        if tilt > cfg.max_trunk_tilt_rad:
+            return f"trunk tilted {tilt:.2f} rad", lpos, rpy, tilt
+        for j, st in zip(
+            non_foot,
+            pb.getLinkStates(b, non_foot, computeForwardKinematics=1, physicsClientId=c),
+            strict=True,
+        ):
+            if st[4][2] < cfg.min_link_height_m:
+                return f"{model.LINK_NAMES[j + 1]} below ground", lpos, rpy, tilt
+        return "", lpos, rpy, tilt
+
+
+def _interp_rows(t: np.ndarray, grid: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """Linear interpolation of each column of ``values`` (sampled on ``grid``) at times ``t``."""
+    idx = np.clip(np.searchsorted(grid, t, side="right") - 1, 0, len(grid) - 2)
+    w = ((t - grid[idx]) / (grid[idx + 1] - grid[idx]))[:, None]
+    return values[idx] * (1.0 - w) + values[idx + 1] * w
+
+
+_WORLDS: dict[bool, World] = {}
+
+
+def get_world(camera_staff: bool = False) -> World:
+    """This process's :class:`World` (created on first use, in this process)."""
+    w = _WORLDS.get(camera_staff)
+    if w is None or w.pid != os.getpid():
+        w = World(camera_staff)
+        _WORLDS[camera_staff] = w
+    return w
+
+
+def simulate(traj: JointTrajectory, cfg: SimConfig = SimConfig(), traces: bool = False):
+    """Run one trial in this process's world."""
+    return get_world(cfg.camera_staff).run(traj, cfg, traces=traces)
+
+
+__all__ = [
+    "JointTrajectory",
+    "SimConfig",
+    "TrialResult",
+    "World",
+    "get_world",
+    "replace",
+    "simulate",
+]
