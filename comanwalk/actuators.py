@@ -57,6 +57,9 @@ class ActuatorConfig:
         kp_nm_per_rad: motor-position proportional gain.
         kd_nms_per_rad: motor-velocity gain.
         ki_nm_per_rad_s: integral gain (0: a prototype's standing went unstable with it).
+        link_damping_nms_per_rad: K_l, a velocity gain on the link side,
+            τ_m += K_l (q̇_ref − q̇): damps the link's oscillation on its spring, which a
+            motor-position servo alone leaves almost undamped (B_s is tiny).
         torque_limit_nm: motor torque saturation |τ_m| ≤ limit.
         gravity_feedforward: add τ_ff and pre-deflect the motor reference.
     """
@@ -70,6 +73,7 @@ class ActuatorConfig:
     kp_nm_per_rad: float = 1000.0
     kd_nms_per_rad: float = 150.0
     ki_nm_per_rad_s: float = 0.0
+    link_damping_nms_per_rad: float = 0.0
     torque_limit_nm: float = model.MOTOR_TORQUE_LIMIT_NM
     gravity_feedforward: bool = True
 
@@ -90,6 +94,7 @@ class ActuatorConfig:
             "kp_nm_per_rad",
             "kd_nms_per_rad",
             "ki_nm_per_rad_s",
+            "link_damping_nms_per_rad",
         ):
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
@@ -141,6 +146,7 @@ class SeriesElasticActuators:
         inv_j = 1.0 / cfg.motor_inertia_kgm2
         decay = 1.0 - self.dt * cfg.motor_damping_nms_per_rad * inv_j
         self._g = np.hstack([cfg.kp_nm_per_rad * eye, cfg.kd_nms_per_rad * eye])
+        self._h = np.hstack([np.zeros((n, n)), cfg.link_damping_nms_per_rad * eye])
         self._kb = np.hstack([np.diag(self.k), np.diag(self.b)])
         self._phi = np.block([[eye, self.dt * decay * eye], [np.zeros((n, n)), decay * eye]])
         self._gamma = np.vstack([self.dt**2 * inv_j * eye, self.dt * inv_j * eye])
@@ -171,7 +177,7 @@ class SeriesElasticActuators:
         sample (n,) or a whole trajectory (N, n); q_m,ref = q_ref (+ τ_ff / K_s)."""
         cfg = self.cfg
         q_ref = np.asarray(q_ref, dtype=float)
-        u = cfg.kd_nms_per_rad * np.asarray(dq_ref, dtype=float)
+        u = (cfg.kd_nms_per_rad + cfg.link_damping_nms_per_rad) * np.asarray(dq_ref, dtype=float)
         if cfg.gravity_feedforward:
             tau_ff = np.asarray(tau_ff, dtype=float)
             return u + cfg.kp_nm_per_rad * (q_ref + tau_ff / self.k) + tau_ff
@@ -211,6 +217,8 @@ class SeriesElasticActuators:
         """
         s = self.s
         tau = u - self._g @ s
+        if self.cfg.link_damping_nms_per_rad:
+            tau -= self._h @ y
         if qm_ref is not None and self.cfg.ki_nm_per_rad_s:
             self.integral += (qm_ref - s[: self.n]) * self.dt
             tau = tau + self.cfg.ki_nm_per_rad_s * self.integral

@@ -27,7 +27,7 @@ import numpy as np
 
 from comanwalk import model
 from comanwalk.ik import leg_ik, limit_violations
-from comanwalk.kinematics import center_of_mass, forward_kinematics, static_joint_torques
+from comanwalk.kinematics import center_of_mass, forward_kinematics, joint_torques, link_motion
 from comanwalk.pattern import Pattern, PatternConfig, PatternError, make_pattern
 from comanwalk.sim import JointTrajectory
 
@@ -84,16 +84,28 @@ def feedforward_torques(
     cop: np.ndarray,
     sole_point: dict[str, np.ndarray],
     camera_staff: bool = False,
+    dt_s: float | None = None,
 ) -> np.ndarray:
-    """Quasi-static joint torques (N, 15) [N·m] for a planned support.
+    """Feed-forward joint torques (N, 15) [N·m] for a planned support.
 
-    The weight m·g is split between the feet by ``left_load`` (fraction on the left foot).
-    The resultant acts at ``cop`` (N, 2) (the planned ZMP); in double support each foot's
-    centre of pressure is its ``sole_point`` shifted by the same offset so that the two
-    together act at ``cop``.
+    The ground reaction is split between the feet by ``left_load`` (fraction on the left
+    foot) and acts at ``cop`` (N, 2) (the planned ZMP); in double support each foot's centre
+    of pressure is its ``sole_point`` shifted by the same offset so that the two together
+    act at ``cop``. Quasi-static by default: the reaction is the weight m·g and the links
+    are at rest. With ``dt_s`` (the samples form a trajectory) the torques are the inverse
+    dynamics of the planned motion: link accelerations by finite differences and a ground
+    reaction m·(g + a_CoM) with the planned horizontal CoM acceleration.
     """
-    mg = model.total_mass_kg(camera_staff) * model.GRAVITY_MPS2
+    m = model.total_mass_kg(camera_staff)
+    mg = m * model.GRAVITY_MPS2
     n = left_load.shape[0]
+    motion = None
+    horizontal = np.zeros((n, 2))
+    if dt_s is not None:
+        motion = link_motion(frames, dt_s)
+        horizontal = m * np.gradient(
+            np.gradient(center_of_mass(frames, camera_staff)[:, :2], dt_s, axis=0), dt_s, axis=0
+        )
     w = {"L": left_load, "R": 1.0 - left_load}
     mean = w["L"][:, None] * sole_point["L"][:, :2] + w["R"][:, None] * sole_point["R"][:, :2]
     shift = cop - mean
@@ -101,11 +113,12 @@ def feedforward_torques(
     for side in ("L", "R"):
         f = np.zeros((n, 3))
         f[:, 2] = w[side] * mg
+        f[:, :2] = w[side][:, None] * horizontal
         force[side] = f
         p = np.zeros((n, 3))
         p[:, :2] = sole_point[side][:, :2] + shift
         point[side] = p
-    return static_joint_torques(frames, force, point, camera_staff=camera_staff)
+    return joint_torques(frames, force, point, motion, camera_staff=camera_staff)
 
 
 def standing_trajectory(
@@ -156,6 +169,10 @@ class GaitConfig:
             feed-forward: "zmp" (the cart-table ZMP of the planned CoM, so the ankle
             feed-forward includes the planned dynamic ankle torque) or "com" (under the CoM:
             purely static).
+        feedforward: "static" (quasi-static torques of the planned support, the
+            simulator issue's gravity feed-forward) or "dynamic" (inverse dynamics of the
+            planned motion, which also pre-tensions the springs for the swing leg's and the
+            body's accelerations).
         joint_limit_margin_rad: refuse plans that come closer than this to a joint limit.
     """
 
@@ -164,6 +181,7 @@ class GaitConfig:
     step_size_bounds_m: tuple[float, float] = (0.005, 0.15)
     sway_bounds_m: tuple[float, float] = (0.0, 0.10)
     feedforward_cop: str = "zmp"
+    feedforward: str = "static"
     joint_limit_margin_rad: float = 0.0
 
     def __post_init__(self):
@@ -173,6 +191,10 @@ class GaitConfig:
             lo, hi = getattr(self, name)
             if not (np.isfinite(lo) and np.isfinite(hi) and 0 <= lo < hi):
                 raise ValueError(f"gait.{name} must be 0 ≤ low < high, got {(lo, hi)!r}")
+        if self.feedforward not in ("static", "dynamic"):
+            raise ValueError(
+                f"gait.feedforward must be 'static' or 'dynamic', got {self.feedforward!r}"
+            )
         if self.feedforward_cop not in ("zmp", "com"):
             raise ValueError(
                 f"gait.feedforward_cop must be 'zmp' or 'com', got {self.feedforward_cop!r}"
@@ -242,7 +264,8 @@ def plan(
     if bad:
         raise GaitInfeasible(f"joint limits exceeded: {', '.join(bad)}")
     cop = pat.zmp if cfg.feedforward_cop == "zmp" else pat.com[:, :2]
-    tau = feedforward_torques(frames, pat.left_load, cop, sole, camera_staff)
+    dyn = pcfg.dt_s if cfg.feedforward == "dynamic" else None
+    tau = feedforward_torques(frames, pat.left_load, cop, sole, camera_staff, dt_s=dyn)
     f = pcfg.double_support_fraction
     checks = []
     for step in pat.footholds:

@@ -130,6 +130,81 @@ def center_of_mass(frames: Frames, camera_staff: bool = False) -> np.ndarray:
     return np.einsum("l,nli->ni", m, frames.com) / m.sum()
 
 
+def link_motion(frames: Frames, dt_s: float) -> dict[str, np.ndarray]:
+    """Link CoM accelerations, angular velocities and accelerations of a sampled trajectory,
+    by central finite differences over its time axis (world frame).
+
+    Returns:
+        {"acc": (N, 16, 3) [m/s²], "omega": (N, 16, 3) [rad/s], "alpha": (N, 16, 3) [rad/s²]}
+    """
+    vel = np.gradient(frames.com, dt_s, axis=0)
+    acc = np.gradient(vel, dt_s, axis=0)
+    rdot = np.gradient(frames.rot, dt_s, axis=0)
+    w = rdot @ np.transpose(frames.rot, (0, 1, 3, 2))  # skew(ω) = Ṙ Rᵀ
+    omega = 0.5 * np.stack(
+        [w[..., 2, 1] - w[..., 1, 2], w[..., 0, 2] - w[..., 2, 0], w[..., 1, 0] - w[..., 0, 1]],
+        axis=-1,
+    )
+    alpha = np.gradient(omega, dt_s, axis=0)
+    return {"acc": acc, "omega": omega, "alpha": alpha}
+
+
+def joint_torques(
+    frames: Frames,
+    foot_force: dict[str, np.ndarray],
+    foot_point: dict[str, np.ndarray],
+    motion: dict[str, np.ndarray] | None = None,
+    g: float = model.GRAVITY_MPS2,
+    camera_staff: bool = False,
+) -> np.ndarray:
+    """Joint torques that produce a configuration's motion (or hold it, quasi-statically).
+
+    For joint j the subtree it moves (the links on the side away from the Waist) obeys
+    Newton–Euler about the joint: τ_j a_j plus the moments of gravity, of the ground forces
+    on any foot in the subtree and of the joint's constraint (⊥ a_j) equal the rate of change
+    of the subtree's angular momentum, Σ (c_l − p_j) × m_l a_l + I_l α_l + ω_l × I_l ω_l.
+    Hence τ_j = −a_j · M_j with M_j the moment about p_j of gravity, the ground forces and
+    the d'Alembert forces −m_l a_l and moments −(I_l α_l + ω_l × I_l ω_l). Without
+    ``motion`` the accelerations are zero: the quasi-static torques the springs must carry.
+
+    Args:
+        frames: link frames of N configurations.
+        foot_force: {"L": (N, 3), "R": (N, 3)} ground force on each foot, world frame [N].
+        foot_point: {"L": (N, 3), "R": (N, 3)} its point of application, world frame [m].
+        motion: optional :func:`link_motion` of the same samples.
+
+    Returns:
+        (N, 15) joint torques [N·m], positive about the joint axis acting on the child.
+    """
+    t = _tree(camera_staff)
+    n = frames.pos.shape[0]
+    link_force = np.zeros((n, 16, 3))
+    link_force[:, :, 2] = -g * t.mass
+    if motion is not None:
+        link_force -= t.mass[None, :, None] * motion["acc"]
+    foot_links = [model.LINK_NAMES.index(model.FOOT_LINKS[s]) for s in ("L", "R")]
+    points = np.concatenate(
+        [frames.com, np.stack([foot_point["L"], foot_point["R"]], axis=1)], axis=1
+    )
+    forces = np.concatenate(
+        [link_force, np.stack([foot_force["L"], foot_force["R"]], axis=1)], axis=1
+    )
+    member = np.concatenate([t.subtree, t.subtree[:, foot_links]], axis=1).astype(float)
+    moment_origin = np.einsum("jp,npi->nji", member, np.cross(points, forces))
+    if motion is not None:
+        inertia = np.array([lk.inertia_kgm2 for lk in model.links(camera_staff)])
+        i_world = frames.rot @ inertia[None] @ np.transpose(frames.rot, (0, 1, 3, 2))
+        w, a = motion["omega"], motion["alpha"]
+        spin = np.einsum("nlij,nlj->nli", i_world, a) + np.cross(
+            w, np.einsum("nlij,nlj->nli", i_world, w)
+        )
+        moment_origin -= np.einsum("jl,nli->nji", t.subtree.astype(float), spin)
+    force_sum = np.einsum("jp,npi->nji", member, forces)
+    joint_pos = frames.pos[:, 1:]
+    moment = moment_origin - np.cross(joint_pos, force_sum)
+    return -np.einsum("nji,nji->nj", frames.joint_axes(camera_staff), moment)
+
+
 def static_joint_torques(
     frames: Frames,
     foot_force: dict[str, np.ndarray],
@@ -137,36 +212,6 @@ def static_joint_torques(
     g: float = model.GRAVITY_MPS2,
     camera_staff: bool = False,
 ) -> np.ndarray:
-    """Quasi-static joint torques that hold a configuration against gravity.
-
-    For joint j the subtree it moves (the links on the side away from the Waist) is in
-    static equilibrium under gravity, the ground forces on any foot in that subtree and the
-    joint torque τ_j acting about its axis a_j, so τ_j = −a_j · M_j with M_j the moment of
-    those external forces about the joint. This is the torque the joint's spring (or drive)
-    must carry: the gravity feed-forward of the actuators.
-
-    Args:
-        frames: link frames of N configurations.
-        foot_force: {"L": (N, 3), "R": (N, 3)} ground force on each foot, world frame [N].
-        foot_point: {"L": (N, 3), "R": (N, 3)} its point of application (the foot's centre
-            of pressure), world frame [m].
-
-    Returns:
-        (N, 15) joint torques [N·m], positive about the joint axis acting on the child.
-    """
-    t = _tree(camera_staff)
-    n = frames.pos.shape[0]
-    # Point forces: link weights, then the two ground forces.
-    weights = np.zeros((n, 16, 3))
-    weights[:, :, 2] = -g * t.mass
-    foot_links = [model.LINK_NAMES.index(model.FOOT_LINKS[s]) for s in ("L", "R")]
-    points = np.concatenate(
-        [frames.com, np.stack([foot_point["L"], foot_point["R"]], axis=1)], axis=1
-    )
-    forces = np.concatenate([weights, np.stack([foot_force["L"], foot_force["R"]], axis=1)], axis=1)
-    member = np.concatenate([t.subtree, t.subtree[:, foot_links]], axis=1).astype(float)
-    moment_origin = np.einsum("jp,npi->nji", member, np.cross(points, forces))
-    force_sum = np.einsum("jp,npi->nji", member, forces)
-    joint_pos = frames.pos[:, 1:]
-    moment = moment_origin - np.cross(joint_pos, force_sum)
-    return -np.einsum("nji,nji->nj", frames.joint_axes(camera_staff), moment)
+    """Quasi-static joint torques (N, 15) [N·m] holding a configuration against gravity and
+    the given ground forces: :func:`joint_torques` without motion."""
+    return joint_torques(frames, foot_force, foot_point, None, g, camera_staff)

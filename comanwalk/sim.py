@@ -397,9 +397,9 @@ class World:
                 if f > max_swing:
                     max_swing = f
             while check_i < len(checks) and checks[check_i][0] <= k:
-                _, side, x, y = checks[check_i]
+                _, side, x_plan, y_plan = checks[check_i]
                 lp = ls[0 if side == "L" else 1][4]
-                foot_err = max(foot_err, math.hypot(lp[0] - x, lp[1] - y))
+                foot_err = max(foot_err, math.hypot(lp[0] - x_plan, lp[1] - y_plan))
                 check_i += 1
             if traces and k % cfg.trace_every == 0:
                 bp, bo = pb.getBasePositionAndOrientation(b, physicsClientId=c)

@@ -1,0 +1,111 @@
+"""The ``comanwalk`` command line (Typer). Thin: parse, validate, call the library.
+
+Every usage error exits with code 2 and one line on stderr, without a traceback.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from pathlib import Path
+
+import typer
+
+app = typer.Typer(
+    add_completion=False,
+    no_args_is_help=True,
+    help="Find stable walking gaits for the compliant humanoid COMAN by global policy search "
+    "(RLPF) in a PyBullet simulation (Dallali et al. 2012).",
+)
+
+
+@app.callback()
+def _root() -> None:
+    """comanwalk: stable walking gaits for COMAN by RLPF in PyBullet."""
+
+
+class UsageError(Exception):
+    """A user mistake: reported as one line on stderr with exit code 2."""
+
+
+def _fail(message: str, code: int = 2):
+    typer.echo(f"comanwalk: error: {message}", err=True)
+    raise typer.Exit(code)
+
+
+def _json_line(record: dict) -> str:
+    def clean(v):
+        if isinstance(v, float) and not math.isfinite(v):
+            return None
+        if hasattr(v, "item"):
+            return clean(v.item())
+        return v
+
+    return json.dumps({k: clean(v) for k, v in record.items()}, sort_keys=False)
+
+
+def _print_result(record: dict, as_json: bool) -> None:
+    if as_json:
+        typer.echo(_json_line(record))
+        return
+    for key, value in record.items():
+        if isinstance(value, float):
+            value = f"{value:.6g}"
+        typer.echo(f"{key:>22}: {value}")
+
+
+@app.command()
+def simulate(
+    stand: float | None = typer.Option(
+        None, "--stand", help="Hold the initial posture for this many seconds."
+    ),
+    speed: float | None = typer.Option(None, "--speed", help="Desired speed V_d [m/s]."),
+    step_size: float | None = typer.Option(None, "--step-size", help="Step size L [m]."),
+    sway: float | None = typer.Option(None, "--sway", help="Lateral sway amplitude [m]."),
+    steps: int | None = typer.Option(None, "--steps", help="Number of steps (default 4)."),
+    config: Path | None = typer.Option(None, "--config", help="TOML configuration file."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object on the last line."),
+):
+    """Simulate one trial (standing, or walking with given gait parameters) and print its
+    TrialResult."""
+    from comanwalk import config as cfgmod
+    from comanwalk.trial import run_standing, run_trial
+
+    try:
+        cfg = cfgmod.load(config) if config else cfgmod.Config()
+        if steps is not None:
+            cfg = cfgmod.with_overrides(cfg, {"gait": {"n_steps": steps}})
+        if stand is not None:
+            if any(v is not None for v in (speed, step_size, sway)):
+                raise UsageError("--stand cannot be combined with --speed/--step-size/--sway")
+            if not (math.isfinite(stand) and 0 < stand <= 600):
+                raise UsageError(f"--stand must be a duration in (0, 600] s, got {stand}")
+            record = run_standing(stand, cfg)
+        else:
+            missing = [
+                n
+                for n, v in (("--speed", speed), ("--step-size", step_size), ("--sway", sway))
+                if v is None
+            ]
+            if missing:
+                raise UsageError(
+                    f"give --stand SECONDS, or all of --speed, --step-size, --sway "
+                    f"(missing {', '.join(missing)})"
+                )
+            from comanwalk.gait import check_parameters
+
+            check_parameters(step_size, sway, speed, cfg.gait)
+            record = run_trial(step_size, sway, speed, cfg)
+    except (UsageError, ValueError, cfgmod.ConfigError) as exc:
+        _fail(str(exc))
+    if record["status"] == "infeasible" and not as_json:
+        typer.echo(f"infeasible gait: {record['error']}")
+    _print_result(record, as_json)
+
+
+def main() -> None:  # the console script
+    try:
+        app()
+    except KeyboardInterrupt:  # pragma: no cover
+        sys.exit(130)

@@ -1,0 +1,184 @@
+"""The resolved configuration of a run: one frozen dataclass per layer, loaded from TOML.
+
+``Config`` nests the layers' own dataclasses (``sim`` with ``ground`` and ``actuators``,
+``gait`` with ``pattern``, ``reward``, ``rlpf``, ``run``). A TOML file may set any subset;
+unknown keys are an error (a typo must not be silently ignored). The resolved configuration
+is saved beside every result (``run.json``) and can be rebuilt from it exactly.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from comanwalk.gait import GaitConfig
+from comanwalk.reward import RewardConfig
+from comanwalk.sim import SimConfig
+
+
+class ConfigError(ValueError):
+    """A configuration file or value that cannot be used (the message names it)."""
+
+
+@dataclass(frozen=True)
+class RLPFConfig:
+    """RLPF settings (Algorithm 1; see :class:`comanwalk.rlpf.RLPF`).
+
+    Defaults are the 0.05 m/s experiment's (``comanwalk.rlpf.PAPER_EXPERIMENT_DEFAULTS``;
+    the paper prints none): L = 20 uniform trials, ε₀ = 10 % of each range, λ = 0.977 so
+    that the last of 120 trials has ε₀/10, σ = 30 particles, rank transform.
+
+    Attributes:
+        n_init: L, the initial uniform trials.
+        noise0: ε₀, the initial perturbation std as a fraction of each parameter's range.
+        decay: λ, the per-trial noise decay factor.
+        max_particles: σ, the particle set's cap.
+        transform: the reward transformation g (a name known to :mod:`comanwalk.rlpf`).
+        niching: None for the faithful Algorithm 1, or a mode-preserving rule's name.
+    """
+
+    n_init: int = 20
+    noise0: float = 0.10
+    decay: float = 0.977
+    max_particles: int = 30
+    transform: str = "rank"
+    niching: str | None = None
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """Experiment settings.
+
+    Attributes:
+        speed_mps: desired walking speed V_d [m/s].
+        trials: N, the trial budget.
+        seed: run seed (RLPF and every trial's SeedSequence child).
+        batch: trials per generation B (fixed, independent of the worker count).
+        workers: worker processes (execution only: never changes the trials).
+        backend: "loky" (local processes) or "dask" (a Dask distributed cluster).
+        scheduler: Dask scheduler address for backend "dask".
+        trial_timeout_s: wall-clock watchdog per trial [s] (catches real hangs only).
+    """
+
+    speed_mps: float = 0.05
+    trials: int = 120
+    seed: int = 0
+    batch: int = 2
+    workers: int = 2
+    backend: str = "loky"
+    scheduler: str | None = None
+    trial_timeout_s: float = 300.0
+
+
+@dataclass(frozen=True)
+class Config:
+    """Everything a run depends on."""
+
+    run: RunConfig = field(default_factory=RunConfig)
+    rlpf: RLPFConfig = field(default_factory=RLPFConfig)
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    gait: GaitConfig = field(default_factory=GaitConfig)
+    sim: SimConfig = field(default_factory=SimConfig)
+
+
+#: Keys of ``run`` that only say how trials are executed; they may differ on ``--resume``.
+EXECUTION_KEYS = frozenset({"workers", "backend", "scheduler", "trial_timeout_s"})
+
+
+def to_dict(obj) -> dict:
+    """Plain nested dict (JSON/TOML friendly) of a config dataclass."""
+    return dataclasses.asdict(obj)
+
+
+def _build(cls, data: dict, where: str):
+    if not isinstance(data, dict):
+        raise ConfigError(f"{where or 'config'} must be a table, got {type(data).__name__}")
+    hints = typing.get_type_hints(cls)
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - names)
+    if unknown:
+        raise ConfigError(f"unknown setting {where + '.' if where else ''}{unknown[0]}")
+    kwargs = {}
+    for f in dataclasses.fields(cls):
+        if f.name not in data:
+            continue
+        value = data[f.name]
+        hint = hints[f.name]
+        key = f"{where}.{f.name}" if where else f.name
+        if dataclasses.is_dataclass(hint):
+            kwargs[f.name] = _build(hint, value, key)
+        else:
+            kwargs[f.name] = _coerce(value, hint, key)
+    try:
+        return cls(**kwargs)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{where or 'config'}: {exc}") from exc
+
+
+def _coerce(value, hint, key):
+    origin = typing.get_origin(hint)
+    args = typing.get_args(hint)
+    if origin is tuple:
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(f"{key} must be a list, got {value!r}")
+        return tuple(_coerce(v, args[0] if args else float, key) for v in value)
+    if origin in (typing.Union, getattr(__import__("types"), "UnionType", ())):
+        if value is None:
+            return None
+        inner = [a for a in args if a is not type(None)]
+        return _coerce(value, inner[0], key) if inner else value
+    if hint is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{key} must be true or false, got {value!r}")
+        return value
+    if hint is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{key} must be an integer, got {value!r}")
+        return value
+    if hint is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"{key} must be a number, got {value!r}")
+        if not math.isfinite(float(value)):
+            raise ConfigError(f"{key} must be finite, got {value!r}")
+        return float(value)
+    if hint is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{key} must be a string, got {value!r}")
+        return value
+    return value
+
+
+def from_dict(data: dict) -> Config:
+    """Config from a (possibly partial) nested dict; missing values take their defaults."""
+    return _build(Config, data, "")
+
+
+def _merge(base: dict, over: dict) -> dict:
+    out = dict(base)
+    for k, v in over.items():
+        if isinstance(v, dict) and isinstance(out.get(k), dict):
+            out[k] = _merge(out[k], v)
+        else:
+            out[k] = v
+    return out
+
+
+def with_overrides(cfg: Config, overrides: dict) -> Config:
+    """A copy of ``cfg`` with a nested dict of values replaced (validated like a file)."""
+    return from_dict(_merge(to_dict(cfg), overrides))
+
+
+def load(path: str | Path) -> Config:
+    """Read a TOML configuration file."""
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"config file {path} does not exist")
+    try:
+        data = tomllib.loads(path.read_text())
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"config file {path} is not valid TOML: {exc}") from exc
+    return from_dict(data)

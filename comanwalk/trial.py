@@ -1,0 +1,80 @@
+"""One trial end to end, as a worker runs it: θ → gait plan → simulation → reward → record.
+
+A record is a plain dict (picklable, JSON-friendly) with the TrialResult fields plus the
+trial's parameters and its reward (eq. 4). An infeasible plan is a record with status
+``infeasible``, counted as fallen with V = 0, never an exception.
+"""
+
+from __future__ import annotations
+
+import time
+
+from comanwalk.config import Config
+from comanwalk.gait import GaitInfeasible, plan, standing_trajectory
+from comanwalk.reward import reward
+from comanwalk.sim import TrialResult, simulate
+
+
+def _finish(res: TrialResult, speed_mps: float, cfg: Config) -> dict:
+    rec = res.to_dict()
+    ok = res.status == "ok"
+    v = res.speed_mps if ok else 0.0
+    rec["speed_mps"] = v
+    rec["reward"] = reward(res.fell or not ok, v, speed_mps, cfg.reward)
+    return rec
+
+
+def run_trial(
+    step_size_m: float,
+    sway_m: float,
+    speed_mps: float,
+    cfg: Config,
+    traces: bool = False,
+    seed: int | None = None,
+) -> dict:
+    """Simulate one walking trial and return its record (see the module docstring).
+
+    Args:
+        step_size_m, sway_m: the gait parameters θ [m].
+        speed_mps: desired speed V_d [m/s].
+        cfg: the run's configuration.
+        traces: keep the time traces (under key ``traces``; not picklable-light).
+        seed: the trial's seed (recorded; the simulation itself is deterministic).
+    """
+    t0 = time.perf_counter()
+    try:
+        gp = plan(step_size_m, sway_m, speed_mps, cfg.gait, camera_staff=cfg.sim.camera_staff)
+    except GaitInfeasible as exc:
+        res = TrialResult(
+            status="infeasible", fell=True, fall_reason="infeasible plan", error=str(exc)
+        )
+    else:
+        res = simulate(gp.trajectory, cfg.sim, traces=traces)
+    rec = _finish(res, speed_mps, cfg)
+    if traces:
+        rec["traces"] = res.traces
+    rec.update(
+        step_size_m=float(step_size_m),
+        lateral_sway_m=float(sway_m),
+        desired_speed_mps=float(speed_mps),
+        seed=seed,
+        wall_time_s=time.perf_counter() - t0,
+    )
+    return rec
+
+
+def run_standing(duration_s: float, cfg: Config) -> dict:
+    """Hold the initial posture for ``duration_s`` and return the record (V_d = 0)."""
+    p = cfg.gait.pattern
+    traj = standing_trajectory(
+        duration_s,
+        com_height_m=p.com_height_m,
+        zmp_offset_x_m=p.zmp_offset_x_m,
+        foot_separation_m=p.foot_separation_m,
+        dt_s=p.dt_s,
+        camera_staff=cfg.sim.camera_staff,
+    )
+    res = simulate(traj, cfg.sim)
+    rec = _finish(res, 0.0, cfg)
+    rec["desired_speed_mps"] = 0.0
+    return rec
