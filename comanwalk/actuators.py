@@ -58,8 +58,9 @@ class ActuatorConfig:
         kd_nms_per_rad: motor-velocity gain.
         ki_nm_per_rad_s: integral gain (0: a prototype's standing went unstable with it).
         link_damping_nms_per_rad: K_l, a velocity gain on the link side,
-            τ_m += K_l (q̇_ref − q̇): damps the link's oscillation on its spring, which a
-            motor-position servo alone leaves almost undamped (B_s is tiny).
+            τ_m += K_l (q̇_ref − q̇) on the series-elastic joints: damps the link's
+            oscillation on its spring, which a motor-position servo alone damps weakly
+            (B_s is tiny).
         torque_limit_nm: motor torque saturation |τ_m| ≤ limit.
         gravity_feedforward: add τ_ff and pre-deflect the motor reference.
     """
@@ -146,7 +147,12 @@ class SeriesElasticActuators:
         inv_j = 1.0 / cfg.motor_inertia_kgm2
         decay = 1.0 - self.dt * cfg.motor_damping_nms_per_rad * inv_j
         self._g = np.hstack([cfg.kp_nm_per_rad * eye, cfg.kd_nms_per_rad * eye])
-        self._h = np.hstack([np.zeros((n, n)), cfg.link_damping_nms_per_rad * eye])
+        # Link damping only where a soft spring separates motor and link: a stiff joint's
+        # motor already moves with its link, and feeding back the stiff drive's fast link
+        # velocity only excites its mode.
+        kl = cfg.link_damping_nms_per_rad * np.asarray(series_elastic, dtype=float)
+        self._kl = kl
+        self._h = np.hstack([np.zeros((n, n)), np.diag(kl)])
         self._kb = np.hstack([np.diag(self.k), np.diag(self.b)])
         self._phi = np.block([[eye, self.dt * decay * eye], [np.zeros((n, n)), decay * eye]])
         self._gamma = np.vstack([self.dt**2 * inv_j * eye, self.dt * inv_j * eye])
@@ -177,7 +183,7 @@ class SeriesElasticActuators:
         sample (n,) or a whole trajectory (N, n); q_m,ref = q_ref (+ τ_ff / K_s)."""
         cfg = self.cfg
         q_ref = np.asarray(q_ref, dtype=float)
-        u = (cfg.kd_nms_per_rad + cfg.link_damping_nms_per_rad) * np.asarray(dq_ref, dtype=float)
+        u = (cfg.kd_nms_per_rad + self._kl) * np.asarray(dq_ref, dtype=float)
         if cfg.gravity_feedforward:
             tau_ff = np.asarray(tau_ff, dtype=float)
             return u + cfg.kp_nm_per_rad * (q_ref + tau_ff / self.k) + tau_ff

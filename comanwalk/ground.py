@@ -36,6 +36,11 @@ class GroundConfig:
         tangential_stiffness_n_per_m: K_F.
         tangential_damping_ns_per_m: D_F.
         friction_coefficient: μ.
+        model: "corners" — the paper's explicit corner law above (default, faithful); or
+            "pybullet" — PyBullet's own compliant contact on the sole boxes (the same K_G,
+            D_G per contact point, solved implicitly in its constraint solver, with a rigid
+            Coulomb friction cone instead of the tangential spring). The second is stable at
+            larger timesteps; see the README for how far it agrees with the first.
     """
 
     normal_stiffness_n_per_m: float = 150000.0
@@ -43,8 +48,11 @@ class GroundConfig:
     tangential_stiffness_n_per_m: float = 150000.0
     tangential_damping_ns_per_m: float = 150.0
     friction_coefficient: float = 0.9
+    model: str = "corners"
 
     def __post_init__(self):
+        if self.model not in ("corners", "pybullet"):
+            raise ValueError(f"ground.model must be 'corners' or 'pybullet', got {self.model!r}")
         for name in ("normal_stiffness_n_per_m", "tangential_stiffness_n_per_m"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):

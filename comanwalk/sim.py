@@ -183,8 +183,11 @@ class World:
         self.cid = -1
 
     # -- world construction -------------------------------------------------------------
-    def rebuild(self, timestep_s: float) -> None:
-        """Fresh world: reset, reload the robot, zero PyBullet's own damping and motors."""
+    def rebuild(self, timestep_s: float, ground: GroundConfig | None = None) -> None:
+        """Fresh world: reset, reload the robot, zero PyBullet's own damping and motors.
+
+        With ``ground.model == "pybullet"`` a ground plane is added and PyBullet's compliant
+        contact acts between it and the two sole boxes only."""
         c = self.cid
         pb.resetSimulation(physicsClientId=c)
         pb.setPhysicsEngineParameter(
@@ -215,6 +218,23 @@ class World:
             forces=[0.0] * model.N_JOINTS,
             physicsClientId=c,
         )
+        self.plane = -1
+        if ground is not None and ground.model == "pybullet":
+            col = pb.createCollisionShape(pb.GEOM_PLANE, physicsClientId=c)
+            self.plane = pb.createMultiBody(0, col, physicsClientId=c)
+            contact = dict(
+                lateralFriction=ground.friction_coefficient,
+                spinningFriction=0.0,
+                rollingFriction=0.0,
+                contactStiffness=ground.normal_stiffness_n_per_m,
+                contactDamping=ground.normal_damping_ns_per_m,
+                physicsClientId=c,
+            )
+            pb.changeDynamics(self.plane, -1, **contact)
+            for side in ("L", "R"):
+                foot = model.FOOT_LINK_INDEX[side]
+                pb.setCollisionFilterGroupMask(b, foot, 1, 1, physicsClientId=c)
+                pb.changeDynamics(b, foot, **contact)
         info = pb.getDynamicsInfo(b, -1, physicsClientId=c)
         self.base_inertial = (info[3], info[4])  # CoM frame in the Waist link frame
 
@@ -249,7 +269,8 @@ class World:
         """Simulate one trial; never raises for physical failures (they become falls)."""
         t_wall = time.perf_counter()
         dt = cfg.timestep_s
-        self.rebuild(dt)
+        self.rebuild(dt, cfg.ground)
+        engine_ground = self.plane >= 0
         c, b = self.cid, self.body
         gcfg = cfg.ground
 
@@ -348,7 +369,9 @@ class World:
                 b, feet, computeLinkVelocity=1, computeForwardKinematics=1, physicsClientId=c
             )
             cop_acc[0] = cop_acc[1] = cop_acc[2] = 0.0
-            for fi in (0, 1):
+            if engine_ground:
+                self._engine_contacts(feet, fz_feet, corner_fz, cop_acc, ls if traces else None)
+            for fi in (0, 1) if not engine_ground else ():
                 st = ls[fi]
                 pcx, pcy, pcz = st[0]
                 lpx, lpy, lpz = st[4]
@@ -468,6 +491,27 @@ class World:
             result.traces = {key: np.asarray(v) for key, v in rec.items()}
         result.wall_time_s = time.perf_counter() - t_wall
         return result
+
+    def _engine_contacts(self, feet, fz_feet, corner_fz, cop_acc, link_states) -> None:
+        """Per-foot normal forces (and CoP sums) of PyBullet's own contact, from the last
+        step's contact points; with ``link_states`` (traces on) each point is also credited
+        to the sole corner of its quadrant."""
+        fz_feet[0] = fz_feet[1] = 0.0
+        for i in range(8):
+            corner_fz[i] = 0.0
+        for cp in pb.getContactPoints(self.body, self.plane, physicsClientId=self.cid):
+            link, pos, fn = cp[3], cp[5], cp[9]
+            fi = 0 if link == feet[0] else 1
+            fz_feet[fi] += fn
+            cop_acc[0] += pos[0] * fn
+            cop_acc[1] += pos[1] * fn
+            cop_acc[2] += fn
+            if link_states is None:
+                continue
+            st = link_states[fi]
+            local = pb.multiplyTransforms(*pb.invertTransform(st[4], st[5]), pos, (0, 0, 0, 1))[0]
+            ci = (0 if local[0] > 0.03 else 3) if local[1] > 0 else (1 if local[0] > 0.03 else 2)
+            corner_fz[4 * fi + ci] += fn
 
     def _check(self, y, non_foot, inv_inertial, cfg: SimConfig):
         """Fall test: (reason or "", Waist position, Waist roll-pitch-yaw, Waist tilt)."""

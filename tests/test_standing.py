@@ -118,3 +118,17 @@ def test_deterministic_across_processes_and_after_another_trial():
     assert again == here
     other = Parallel(n_jobs=2, backend="loky")(delayed(_stand_result)(0.5) for _ in range(2))
     assert [_strip(o) for o in other] == [here, here]
+
+
+def test_pybullet_ground_alternative_holds_the_weight_at_twice_the_timestep():
+    """The selectable engine contact (ground.model = "pybullet") is steady at dt = 0.5 ms,
+    where the faithful explicit corner law chatters; it carries m*g like the faithful one."""
+    from comanwalk.ground import GroundConfig
+
+    cfg = sim.SimConfig(timestep_s=0.0005, trace_every=1, ground=GroundConfig(model="pybullet"))
+    res = sim.simulate(gait.standing_trajectory(2.0), cfg, traces=True)
+    assert not res.fell
+    last = _last_second(res)
+    fz = res.traces["foot_fz"].sum(axis=1)[last]
+    assert fz.mean() == pytest.approx(MG, rel=0.01)
+    assert fz.std() < 0.005 * MG
