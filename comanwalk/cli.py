@@ -104,6 +104,13 @@ def simulate(
     _print_result(record, as_json)
 
 
+from comanwalk.figures_cli import pattern_command, plot_command, snapshots_command  # noqa: E402
+
+app.command("plot")(plot_command)
+app.command("snapshots")(snapshots_command)
+app.command("pattern")(pattern_command)
+
+
 def main() -> None:  # the console script
     try:
         app()
