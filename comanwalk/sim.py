@@ -22,6 +22,11 @@ pelvis below ``min_pelvis_height_m``; pelvis tilted more than ``max_trunk_tilt_r
 vertical; a non-foot link frame below ``min_link_height_m``; a non-finite state
 ("numerical blow-up"). The trial length is bounded by ``max_steps``.
 
+Stability margins logged per trial: the smallest signed distance of the centre of pressure
+to the edge of the loaded corners' support polygon (``min_cop_margin_m``, sampled with the
+fall checks), the peak pelvis tilt, the largest total sliding distance of a sole corner
+(``max_foot_slip_m``), the fraction of steps with a saturated motor and the fall time.
+
 Achieved speed: V = (x_CoM at the end of the plan − x_CoM at the walk start) /
 ``travel_time_s``, where the travel time is the planned CoM travel divided by the desired
 speed — a perfect tracker achieves exactly V_d (:mod:`comanwalk.pattern`). If the robot
@@ -40,6 +45,7 @@ from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 import pybullet as pb
+from scipy.spatial.transform import Rotation
 
 from comanwalk import model
 from comanwalk.actuators import ActuatorConfig, SeriesElasticActuators
@@ -144,6 +150,8 @@ class TrialResult:
     max_lateral_drift_m: float = 0.0
     max_yaw_rad: float = 0.0
     max_trunk_tilt_rad: float = 0.0
+    min_cop_margin_m: float = float("nan")
+    max_foot_slip_m: float = 0.0
     saturation_fraction: float = 0.0
     sim_time_s: float = 0.0
     sim_steps: int = 0
@@ -240,8 +248,6 @@ class World:
 
     def set_state(self, base_pos, base_rot, q) -> None:
         """Place the Waist link frame and the joints; all velocities zero."""
-        from scipy.spatial.transform import Rotation
-
         orn = Rotation.from_matrix(np.asarray(base_rot)).as_quat()
         com_pos, com_orn = pb.multiplyTransforms(list(base_pos), list(orn), *self.base_inertial)
         pb.resetBasePositionAndOrientation(self.body, com_pos, com_orn, physicsClientId=self.cid)
@@ -356,6 +362,9 @@ class World:
         max_drift = max_yaw = max_tilt = 0.0
         fz_feet = [0.0, 0.0]
         corner_fz = [0.0] * 8
+        corner_xy = [(0.0, 0.0)] * 8
+        slip = [0.0] * 8
+        min_margin = math.inf
         cop_acc = [0.0, 0.0, 0.0]
         k = 0
         for k in range(n_total):
@@ -393,10 +402,13 @@ class World:
                     cvx = vx + wy * rz - wz * ry
                     cvy = vy + wz * rx - wx * rz
                     cvz = vz + wx * ry - wy * rx
-                    fx, fy, fz, anchors[ai] = corner_force(
-                        px, py, pz, cvx, cvy, cvz, anchors[ai], gcfg
-                    )
+                    old = anchors[ai]
+                    fx, fy, fz, new = corner_force(px, py, pz, cvx, cvy, cvz, old, gcfg)
+                    anchors[ai] = new
+                    if new is not old and old is not None:  # the corner slid
+                        slip[ai] += math.hypot(new[0] - old[0], new[1] - old[1])
                     corner_fz[ai] = fz
+                    corner_xy[ai] = (px, py)
                     fx_t += fx
                     fy_t += fy
                     fz_t += fz
@@ -451,14 +463,21 @@ class World:
                 max_yaw = max(max_yaw, abs(rpy[2]))
                 max_drift = max(max_drift, abs(lpos[1] - plan_base_y[k]))
                 max_tilt = max(max_tilt, tilt)
+                if not engine_ground and cop_acc[2] > 0.0:
+                    pts = [corner_xy[i] for i in range(8) if corner_fz[i] > 0.0]
+                    m = support_margin(cop_acc[0] / cop_acc[2], cop_acc[1] / cop_acc[2], pts)
+                    if m < min_margin:
+                        min_margin = m
             step_sim(physicsClientId=c)
 
         steps_done = k + 1
         result.sim_steps = steps_done
         result.sim_time_s = steps_done * dt
-        result.max_lateral_drift_m = max_drift
+        result.max_lateral_drift_m = float(max_drift)
         result.max_yaw_rad = max_yaw
         result.max_trunk_tilt_rad = max_tilt
+        result.min_cop_margin_m = min_margin if math.isfinite(min_margin) else math.nan
+        result.max_foot_slip_m = max(slip)
         en = act.energy()
         result.saturation_fraction = en["saturation_fraction"]
         result.energy_j = en["positive_work_j"] + en["copper_loss_j"]
@@ -538,6 +557,46 @@ class World:
             if st[4][2] < cfg.min_link_height_m:
                 return f"{model.LINK_NAMES[j + 1]} below ground", lpos, rpy, tilt
         return "", lpos, rpy, tilt
+
+
+def support_margin(x: float, y: float, points: list[tuple[float, float]]) -> float:
+    """Signed distance [m] of the point (x, y) to the edge of the convex hull of ``points``
+    (the support polygon of the loaded corners, world frame): positive inside, negative
+    outside. With one or two points the "polygon" is a point or a segment, and the margin
+    is minus the distance to it."""
+    pts = sorted(set(points))
+    if not pts:
+        return math.nan
+    if len(pts) <= 2:
+        return -_dist_to_segment(x, y, pts[0], pts[-1])
+
+    def cross(o, a, b):
+        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+    lower, upper = [], []
+    for p in pts:  # Andrew's monotone chain
+        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0:
+            lower.pop()
+        lower.append(p)
+    for p in reversed(pts):
+        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
+            upper.pop()
+        upper.append(p)
+    hull = lower[:-1] + upper[:-1]  # counter-clockwise
+    if len(hull) < 3:
+        return -_dist_to_segment(x, y, hull[0], hull[-1])
+    inside = all(cross(hull[i], hull[(i + 1) % len(hull)], (x, y)) >= 0 for i in range(len(hull)))
+    d = min(_dist_to_segment(x, y, hull[i], hull[(i + 1) % len(hull)]) for i in range(len(hull)))
+    return d if inside else -d
+
+
+def _dist_to_segment(x, y, a, b) -> float:
+    ax, ay = a
+    bx, by = b
+    dx, dy = bx - ax, by - ay
+    L2 = dx * dx + dy * dy
+    t = 0.0 if L2 == 0 else max(0.0, min(1.0, ((x - ax) * dx + (y - ay) * dy) / L2))
+    return math.hypot(x - (ax + t * dx), y - (ay + t * dy))
 
 
 def _interp_rows(t: np.ndarray, grid: np.ndarray, values: np.ndarray) -> np.ndarray:

@@ -75,3 +75,13 @@ def test_block_slides_above_mu_fz_and_the_anchor_follows():
 def test_bad_ground_config_names_the_field():
     with pytest.raises(ValueError, match="friction_coefficient"):
         GroundConfig(friction_coefficient=-1.0)
+
+
+def test_support_margin_of_the_centre_of_pressure():
+    from comanwalk.sim import support_margin
+
+    sole = [(0.13, 0.05), (0.13, -0.05), (-0.07, -0.05), (-0.07, 0.05)]
+    assert support_margin(0.03, 0.0, sole) == pytest.approx(0.05)  # centre: 5 cm to the sides
+    assert support_margin(0.12, 0.0, sole) == pytest.approx(0.01)
+    assert support_margin(0.15, 0.0, sole) == pytest.approx(-0.02)  # 2 cm ahead of the toe
+    assert support_margin(0.0, 0.0, [(0.0, 0.1)]) == pytest.approx(-0.1)  # one loaded corner
