@@ -105,7 +105,9 @@ def simulate(
 
 
 from comanwalk.figures_cli import pattern_command, plot_command, snapshots_command  # noqa: E402
+from comanwalk.learn import learn_command  # noqa: E402
 
+app.command("learn")(learn_command)
 app.command("plot")(plot_command)
 app.command("snapshots")(snapshots_command)
 app.command("pattern")(pattern_command)
