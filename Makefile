@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: install test learn bench lint clean
+.PHONY: install test learn bench lint reproduce clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -22,6 +22,9 @@ learn: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python -m comanwalk.bench
+
+reproduce: $(STAMP)
+	$(BIN)/python -m comanwalk.reproduce
 
 lint: $(STAMP)
 	$(BIN)/ruff check comanwalk tests

@@ -65,6 +65,10 @@ def simulate(
     sway: float | None = typer.Option(None, "--sway", help="Lateral sway amplitude [m]."),
     steps: int | None = typer.Option(None, "--steps", help="Number of steps (default 4)."),
     config: Path | None = typer.Option(None, "--config", help="TOML configuration file."),
+    run: Path | None = typer.Option(
+        None, "--run", help="Re-simulate a logged trial of this run directory (with --trial)."
+    ),
+    trial: int | None = typer.Option(None, "--trial", help="Trial number in --run."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object on the last line."),
 ):
     """Simulate one trial (standing, or walking with given gait parameters) and print its
@@ -72,6 +76,9 @@ def simulate(
     from comanwalk import config as cfgmod
     from comanwalk.trial import run_standing, run_trial
 
+    if run is not None or trial is not None:
+        _resimulate(run, trial, as_json, [stand, speed, step_size, sway, steps, config])
+        return
     try:
         cfg = cfgmod.load(config) if config else cfgmod.Config()
         if steps is not None:
@@ -105,12 +112,34 @@ def simulate(
 
 
 from comanwalk.figures_cli import pattern_command, plot_command, snapshots_command  # noqa: E402
+from comanwalk.grid import grid_command  # noqa: E402
 from comanwalk.learn import learn_command  # noqa: E402
 
 app.command("learn")(learn_command)
+app.command("grid")(grid_command)
 app.command("plot")(plot_command)
 app.command("snapshots")(snapshots_command)
 app.command("pattern")(pattern_command)
+
+
+def _resimulate(run: Path | None, trial: int | None, as_json: bool, others: list) -> None:
+    from comanwalk.trial import resimulate
+
+    if run is None or trial is None:
+        _fail("--run DIR and --trial N go together")
+    if any(v is not None for v in others):
+        _fail("--run/--trial take the gait and configuration from the run; drop the other options")
+    try:
+        record, _, diffs = resimulate(run, trial)
+    except ValueError as exc:
+        _fail(str(exc))
+    _print_result(record, as_json)
+    if diffs:
+        typer.echo(
+            f"comanwalk: the re-simulation differs from the logged row in: {', '.join(diffs)}",
+            err=True,
+        )
+        raise typer.Exit(1)
 
 
 def main() -> None:  # the console script

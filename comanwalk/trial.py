@@ -7,6 +7,7 @@ trial's parameters and its reward (eq. 4). An infeasible plan is a record with s
 
 from __future__ import annotations
 
+import math
 import time
 
 from comanwalk.config import Config
@@ -78,3 +79,68 @@ def run_standing(duration_s: float, cfg: Config) -> dict:
     rec = _finish(res, 0.0, cfg)
     rec["desired_speed_mps"] = 0.0
     return rec
+
+
+#: Columns of a logged row that a re-simulation must reproduce exactly.
+REPRODUCED_COLUMNS = (
+    "status",
+    "fell",
+    "fall_reason",
+    "speed_mps",
+    "distance_m",
+    "reward",
+    "energy_j",
+    "cost_of_transport",
+    "foothold_error_m",
+    "sim_time_s",
+)
+
+
+def _same(a, b) -> bool:
+    """Equal, with None, NaN and a missing number treated alike and floats compared exactly."""
+    if a is None and isinstance(b, float) and math.isnan(b):
+        return True
+    if b is None and isinstance(a, float) and math.isnan(a):
+        return True
+    try:
+        fa, fb = float(a), float(b)
+    except (TypeError, ValueError):
+        return (a if a is not None else "") == (b if b is not None else "")
+    if math.isnan(fa) and math.isnan(fb):
+        return True
+    return fa == fb
+
+
+def resimulate(run_dir, trial: int) -> tuple[dict, dict, list[str]]:
+    """Re-simulate logged trial ``trial`` of a run with the run's stored configuration.
+
+    Returns:
+        (the new record, the logged row as a dict, the names of the reproduced columns
+        whose values differ — empty when the re-simulation reproduces the row exactly).
+
+    Raises:
+        ValueError: no such run or trial (the message says which).
+    """
+    from comanwalk import config as cfgmod
+    from comanwalk import store
+
+    try:
+        meta = store.read_meta(run_dir)
+        df = store.read_trials(run_dir)
+    except store.StoreError as exc:
+        raise ValueError(str(exc)) from None
+    cfg = cfgmod.from_dict(meta["config"])
+    hits = df[df["trial"] == int(trial)]
+    if hits.empty:
+        raise ValueError(f"trial {trial} is not in {run_dir} ({len(df)} trials stored)")
+    row = {k: (v.item() if hasattr(v, "item") else v) for k, v in hits.iloc[0].to_dict().items()}
+    seed = row.get("seed")
+    rec = run_trial(
+        row["step_size_m"],
+        row["lateral_sway_m"],
+        row["desired_speed_mps"],
+        cfg,
+        seed=None if seed is None or (isinstance(seed, float) and math.isnan(seed)) else int(seed),
+    )
+    diffs = [k for k in REPRODUCED_COLUMNS if k in row and not _same(rec.get(k), row[k])]
+    return rec, row, diffs
