@@ -39,7 +39,7 @@ class GaitInfeasible(ValueError):
 def whole_body_posture(
     com_target: np.ndarray,
     ankle: dict[str, np.ndarray],
-    iterations: int = 6,
+    iterations: int = 12,
     tol_m: float = 1e-5,
     camera_staff: bool = False,
 ):
@@ -63,7 +63,7 @@ def whole_body_posture(
     pelvis = com_target - np.array([0.0, 0.0, 0.03])
     err = np.inf
     frames = None
-    for _ in range(iterations):
+    for it in range(iterations):
         reachable = np.ones(n, dtype=bool)
         for side in ("L", "R"):
             res = leg_ik(side, pelvis, eye, ankle[side], eye)
@@ -72,8 +72,8 @@ def whole_body_posture(
         frames = forward_kinematics(pelvis, eye, q, camera_staff)
         delta = com_target - center_of_mass(frames, camera_staff)
         err = float(np.abs(delta).max())
-        if err < tol_m:
-            break
+        if err < tol_m or it == iterations - 1:
+            break  # keep the pelvis that the joint angles were solved for
         pelvis = pelvis + delta
     return pelvis, q, frames, err, reachable
 
