@@ -70,15 +70,29 @@ def simulate(
     ),
     trial: int | None = typer.Option(None, "--trial", help="Trial number in --run."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object on the last line."),
+    gui: bool = typer.Option(
+        False, "--gui", help="Watch the walking trial in PyBullet's GUI in real time (a display)."
+    ),
 ):
     """Simulate one trial (standing, or walking with given gait parameters) and print its
     TrialResult."""
     from comanwalk import config as cfgmod
     from comanwalk.trial import run_standing, run_trial
 
+    if gui:
+        from comanwalk.viewer import NoDisplay, require_display
+
+        if stand is not None or run is not None or trial is not None:
+            _fail("--gui shows a walking trial: use it with --speed, --step-size and --sway")
+        try:
+            require_display()
+        except NoDisplay as exc:
+            _fail(str(exc))
+
     if run is not None or trial is not None:
         _resimulate(run, trial, as_json, [stand, speed, step_size, sway, steps, config])
         return
+    traces = None
     try:
         cfg = cfgmod.load(config) if config else cfgmod.Config()
         if steps is not None:
@@ -103,23 +117,33 @@ def simulate(
             from comanwalk.gait import check_parameters
 
             check_parameters(step_size, sway, speed, cfg.gait)
-            record = run_trial(step_size, sway, speed, cfg)
+            record = run_trial(step_size, sway, speed, cfg, traces=gui)
+            traces = record.pop("traces", None)
     except (UsageError, ValueError, cfgmod.ConfigError) as exc:
         _fail(str(exc))
     if record["status"] == "infeasible" and not as_json:
         typer.echo(f"infeasible gait: {record['error']}")
     _print_result(record, as_json)
+    if traces is not None:
+        from comanwalk.viewer import replay
+
+        typer.echo("replaying in the PyBullet window (close it to finish)", err=True)
+        replay(traces, cfg.sim.camera_staff)
 
 
+from comanwalk.export import export_command  # noqa: E402
 from comanwalk.figures_cli import pattern_command, plot_command, snapshots_command  # noqa: E402
 from comanwalk.grid import grid_command  # noqa: E402
 from comanwalk.learn import learn_command  # noqa: E402
+from comanwalk.report import report_command  # noqa: E402
 
 app.command("learn")(learn_command)
 app.command("grid")(grid_command)
 app.command("plot")(plot_command)
 app.command("snapshots")(snapshots_command)
 app.command("pattern")(pattern_command)
+app.command("report")(report_command)
+app.command("export")(export_command)
 
 
 def _resimulate(run: Path | None, trial: int | None, as_json: bool, others: list) -> None:
