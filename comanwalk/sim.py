@@ -20,7 +20,9 @@ motors are switched off, so they add nothing to eq. (1).
 Falls (checked every ``fall_check_every`` steps, and a fall ends the trial at once):
 pelvis below ``min_pelvis_height_m``; pelvis tilted more than ``max_trunk_tilt_rad`` from
 vertical; a non-foot link frame below ``min_link_height_m``; a non-finite state
-("numerical blow-up"). The trial length is bounded by ``max_steps``.
+("numerical blow-up"); and, at the end of the trial, a whole-body CoM outside the support
+polygon of the loaded corners (the robot is still falling when the plan ends). The trial
+length is bounded by ``max_steps``.
 
 Stability margins logged per trial: the smallest signed distance of the centre of pressure
 to the edge of the loaded corners' support polygon (``min_cop_margin_m``, sampled with the
@@ -64,6 +66,9 @@ class SimConfig:
         min_pelvis_height_m: fall if the Waist frame goes lower [m] (stance ≈ 0.47 m).
         max_trunk_tilt_rad: fall if the Waist z axis tilts more from vertical [rad].
         min_link_height_m: fall if a non-foot link frame goes lower [m].
+        end_com_tolerance_m: at the end of the trial the whole-body CoM must project inside
+            the support polygon of the loaded sole corners (to this tolerance [m]); otherwise
+            the robot is falling and the trial counts as a fall.
         fall_check_every: fall checks every this many steps.
         max_steps: simulation-step budget of one trial.
         trace_every: with traces on, record every this many steps.
@@ -75,6 +80,7 @@ class SimConfig:
     min_pelvis_height_m: float = 0.30
     max_trunk_tilt_rad: float = 0.6
     min_link_height_m: float = 0.03
+    end_com_tolerance_m: float = 0.0
     fall_check_every: int = 16
     max_steps: int = 160_000
     trace_every: int = 4
@@ -486,6 +492,14 @@ class World:
         com_end = self.com() if np.isfinite(y).all() else None
         if com_start is None:
             com_start = com_end if com_end is not None else np.zeros(3)
+        if not fell and com_end is not None and not engine_ground:
+            # The trial ends standing: a robot whose CoM has left its support polygon is
+            # falling even if it has not hit a threshold yet (it would, given time).
+            pts = [corner_xy[i] for i in range(8) if corner_fz[i] > 0.0]
+            margin = support_margin(float(com_end[0]), float(com_end[1]), pts)
+            if not margin >= -cfg.end_com_tolerance_m:
+                fell, k_fall = True, k
+                reason = "not balanced at the end (CoM outside the support polygon)"
         if fell:
             result.fell = True
             result.fall_reason = reason

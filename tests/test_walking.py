@@ -42,3 +42,13 @@ def test_zero_sway_falls():
     r = _run(0.10, 0.0)
     assert r.fell
     assert r.fall_time_s < 6.0
+
+
+@pytest.mark.slow
+def test_a_trial_that_ends_leaning_out_of_its_support_is_a_fall():
+    """Found in a reproduction run: 0.89 cm steps with 9.6 cm sway end with the trunk at
+    0.45 rad and the CoM 22 cm behind the feet, no threshold crossed yet when the plan ends.
+    The end-of-trial balance check must call it a fall."""
+    r = _run(0.008923, 0.095827)
+    assert r.fell
+    assert "not balanced at the end" in r.fall_reason
