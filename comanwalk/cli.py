@@ -131,6 +131,7 @@ def simulate(
         replay(traces, cfg.sim.camera_staff)
 
 
+from comanwalk.compare import compare_command  # noqa: E402
 from comanwalk.export import export_command  # noqa: E402
 from comanwalk.figures_cli import pattern_command, plot_command, snapshots_command  # noqa: E402
 from comanwalk.grid import grid_command  # noqa: E402
@@ -144,6 +145,7 @@ app.command("snapshots")(snapshots_command)
 app.command("pattern")(pattern_command)
 app.command("report")(report_command)
 app.command("export")(export_command)
+app.command("compare")(compare_command)
 
 
 def _resimulate(run: Path | None, trial: int | None, as_json: bool, others: list) -> None:
