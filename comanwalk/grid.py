@@ -26,7 +26,7 @@ from comanwalk.store import RunStore, StoreError, is_empty_dir, read_meta, read_
 
 def _core(config: dict) -> dict:
     """A config dict without the execution-only keys (they may change on resume)."""
-    d = json.loads(json.dumps(config))
+    d = cfgmod.to_dict(cfgmod.from_dict(config))  # in the current schema (new keys defaulted)
     for k in cfgmod.EXECUTION_KEYS:
         d.get("run", {}).pop(k, None)
     return d

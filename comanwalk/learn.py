@@ -191,7 +191,15 @@ def _lookup(d: dict, path: str) -> Any:
 
 
 def check_same_run(cfg: Config, stored: dict, directory: Path) -> None:
-    """Refuse (LearnError) if ``cfg`` differs from the stored configuration beyond execution."""
+    """Refuse (LearnError) if ``cfg`` differs from the stored configuration beyond execution.
+
+    The stored configuration is first read into the current schema, so a setting added to
+    comanwalk after the run was stored takes its default (which keeps the old behaviour)
+    instead of making every older run unresumable; an unknown stored setting is refused."""
+    try:
+        stored = cfgmod.to_dict(cfgmod.from_dict(stored))
+    except ConfigError as exc:
+        raise LearnError(f"--resume: {directory}/run.json: {exc}") from None
     now, then = _strip_execution(cfgmod.to_dict(cfg)), _strip_execution(stored)
     diff = _first_difference(then, now)
     if diff:

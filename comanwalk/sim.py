@@ -69,6 +69,9 @@ class SimConfig:
         end_com_tolerance_m: at the end of the trial the whole-body CoM must project inside
             the support polygon of the loaded sole corners (to this tolerance [m]); otherwise
             the robot is falling and the trial counts as a fall.
+        pushes: external pushes on the pelvis, each (t_s, fx_n, fy_n, fz_n, duration_s): a
+            constant force [N] in the world frame applied at the Waist's CoM from plan time
+            t_s [s] for duration_s [s] (for robustness tests; none by default).
         fall_check_every: fall checks every this many steps.
         max_steps: simulation-step budget of one trial.
         trace_every: with traces on, record every this many steps.
@@ -81,6 +84,7 @@ class SimConfig:
     max_trunk_tilt_rad: float = 0.6
     min_link_height_m: float = 0.03
     end_com_tolerance_m: float = 0.0
+    pushes: tuple[tuple[float, float, float, float, float], ...] = ()
     fall_check_every: int = 16
     max_steps: int = 160_000
     trace_every: int = 4
@@ -92,6 +96,11 @@ class SimConfig:
             raise ValueError(f"sim.timestep_s must be in (0, 0.01] s, got {self.timestep_s!r}")
         if not (math.isfinite(self.settle_s) and self.settle_s >= 0):
             raise ValueError(f"sim.settle_s must be ≥ 0, got {self.settle_s!r}")
+        for p in self.pushes:
+            if len(p) != 5 or not all(math.isfinite(float(v)) for v in p) or p[4] <= 0:
+                raise ValueError(
+                    f"sim.pushes entries must be (t_s, fx_n, fy_n, fz_n, duration_s > 0), got {p!r}"
+                )
         for name in ("fall_check_every", "max_steps", "trace_every"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"sim.{name} must be ≥ 1")
@@ -322,6 +331,11 @@ class World:
             span = t1 - t0  # central 60 % of the swing: the foot must be fully unloaded
             a, e = step_of(t0 + 0.2 * span), step_of(t1 - 0.2 * span)
             swing_code[max(a, 0) : min(e, n_total)] = 1 if side == "L" else 2
+        push_at = np.full(n_total, -1, dtype=np.int32)
+        for i, (t_push, _, _, _, dur) in enumerate(cfg.pushes):
+            a, e = step_of(t_push), step_of(t_push + dur)
+            push_at[max(a, 0) : max(min(e, n_total), 0)] = i
+        push_forces = [tuple(map(float, p[1:4])) for p in cfg.pushes]
         checks = sorted((step_of(t), side, x, y) for side, t, x, y in traj.foothold_checks)
         check_i = 0
         foot_err = 0.0 if checks else float("nan")
@@ -430,6 +444,9 @@ class World:
                         b, feet[fi], (fx_t, fy_t, fz_t), (pcx, pcy, pcz), world, physicsClientId=c
                     )
                     apply_t(b, feet[fi], (tx, ty, tz), world, physicsClientId=c)
+            if cfg.pushes and push_at[k] >= 0:
+                bcom = pb.getBasePositionAndOrientation(b, physicsClientId=c)[0]
+                apply_f(b, -1, push_forces[push_at[k]], bcom, world, physicsClientId=c)
             tau = act.step_link(y, servo_u[k], None if qm_ref is None else qm_ref[k])
             set_motors(b, joint_ids, torques, forces=tau.tolist(), physicsClientId=c)
             code = swing_code[k]

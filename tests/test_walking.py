@@ -52,3 +52,18 @@ def test_a_trial_that_ends_leaning_out_of_its_support_is_a_fall():
     r = _run(0.008923, 0.095827)
     assert r.fell
     assert "not balanced at the end" in r.fall_reason
+
+
+@pytest.mark.slow
+def test_pushes_on_the_pelvis():
+    """A 40 N, 0.1 s lateral push at t = 5 s (mid-walk) is absorbed by the 10 cm / 6 cm gait;
+    150 N for 0.1 s topples it (measured: no fall / trunk tilted past 0.6 rad)."""
+    from dataclasses import replace
+
+    traj = gait.plan(0.10, 0.06, V_D).trajectory
+    small = sim.simulate(traj, replace(sim.SimConfig(), pushes=((5.0, 0.0, 40.0, 0.0, 0.1),)))
+    big = sim.simulate(traj, replace(sim.SimConfig(), pushes=((5.0, 0.0, 150.0, 0.0, 0.1),)))
+    assert not small.fell
+    assert big.fell and big.fall_time_s > 5.0 + sim.SimConfig().settle_s
+    with pytest.raises(ValueError, match="pushes"):
+        sim.SimConfig(pushes=((1.0, 0.0, 1.0, 0.0, 0.0),))
