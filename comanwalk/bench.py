@@ -15,9 +15,8 @@ import resource
 import statistics
 import time
 
-import pybullet as pb
-
 from comanwalk import gait, sim
+from comanwalk._pybullet import pb
 
 
 def bench_simulator(repeats: int = 5, walk_s: float = 4.0) -> dict[str, float]:

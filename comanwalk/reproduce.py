@@ -111,9 +111,44 @@ def _sensitivity(df: pd.DataFrame) -> dict[str, float]:
     return out
 
 
+def _grid_coverage(grid_df: pd.DataFrame, run_df: pd.DataFrame, bounds, eps: float = 0.08):
+    """Which clusters of the grid's stable gaits a run found, and when.
+
+    A grid cluster counts as found by the run once one of the run's stable trials lies
+    within ``eps`` (range-normalised distance, the cluster function's own radius) of one of
+    the cluster's grid points. Returns one entry per grid cluster (largest first)."""
+    lo = np.array([b[0] for b in bounds])
+    span = np.array([b[1] - b[0] for b in bounds])
+    grid_cl = _clusters(grid_df, _stable(grid_df), bounds)
+    pts = grid_df.set_index("trial")[["step_size_m", "lateral_sway_m"]]
+    rs = run_df.loc[_stable(run_df)].sort_values("trial")
+    rpts = (rs[["step_size_m", "lateral_sway_m"]].to_numpy() - lo) / span
+    out = []
+    for c in sorted(grid_cl, key=lambda c: -c.size):
+        g = (pts.loc[list(c.members)].to_numpy() - lo) / span
+        if len(rpts):
+            d = np.sqrt(((rpts[:, None, :] - g[None, :, :]) ** 2).sum(-1)).min(axis=1)
+            hit = np.flatnonzero(d <= eps)
+        else:
+            hit = np.array([], dtype=int)
+        out.append(
+            {
+                "grid_cluster_size": int(c.size),
+                "step_m": [float(c.lows[0]), float(c.highs[0])],
+                "sway_m": [float(c.lows[1]), float(c.highs[1])],
+                "found": bool(len(hit)),
+                "first_trial": int(rs["trial"].iloc[hit[0]]) if len(hit) else None,
+                "run_trials_inside": int(len(hit)),
+            }
+        )
+    return out
+
+
 def summarize() -> dict:
     """The figures quoted in docs/reproduction.md."""
     out: dict = {}
+    grid_dir = OUT / f"grid-v0.05-{GRID[0]}x{GRID[1]}"
+    grid_df = read_trials(grid_dir) if (grid_dir / "trials.parquet").exists() else None
     for d in sorted(p for p in OUT.iterdir() if p.is_dir()):
         df = read_trials(d)
         meta = json.loads((d / "run.json").read_text())
@@ -148,9 +183,13 @@ def summarize() -> dict:
             if len(s)
             else None,
             "clusters_stable": [_cl(c) for c in cl],
+            "clusters_stable_3plus": sum(1 for c in cl if c.size >= 3),
             "clusters_walking": [_cl(c) for c in wcl],
+            "clusters_walking_3plus": sum(1 for c in wcl if c.size >= 3),
             "sensitivity_spread": _sensitivity(df),
         }
+        if grid_df is not None and d.name.startswith("v0.05"):
+            out[d.name]["grid_clusters"] = _grid_coverage(grid_df, df, bounds)
     return out
 
 

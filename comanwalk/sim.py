@@ -46,10 +46,10 @@ import time
 from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
-import pybullet as pb
 from scipy.spatial.transform import Rotation
 
 from comanwalk import model
+from comanwalk._pybullet import pb
 from comanwalk.actuators import ActuatorConfig, SeriesElasticActuators
 from comanwalk.ground import GroundConfig, corner_force
 

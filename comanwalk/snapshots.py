@@ -177,9 +177,9 @@ def render_frames(
     Returns:
         One (height, width, 3) uint8 RGB image per frame.
     """
-    import pybullet as pb
     from scipy.spatial.transform import Rotation
 
+    from comanwalk._pybullet import pb
     from comanwalk.sim import World
 
     for key in ("t", "base_pos", "base_quat", "q"):

@@ -59,8 +59,7 @@ def require_display() -> None:
 
 def _connect_gui(camera_staff: bool):
     """A :class:`comanwalk.sim.World` whose client is a GUI client."""
-    import pybullet as pb
-
+    from comanwalk._pybullet import pb
     from comanwalk.sim import World
 
     world = World(camera_staff)  # opens a DIRECT client: swap it for a GUI one
@@ -93,9 +92,9 @@ def replay(
     Raises:
         NoDisplay: no display, or PyBullet could not open its GUI.
     """
-    import pybullet as pb
     from scipy.spatial.transform import Rotation
 
+    from comanwalk._pybullet import pb
     from comanwalk.snapshots import Camera, _add_ground
 
     require_display()
