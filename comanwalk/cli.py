@@ -137,6 +137,8 @@ from comanwalk.figures_cli import pattern_command, plot_command, snapshots_comma
 from comanwalk.grid import grid_command  # noqa: E402
 from comanwalk.learn import learn_command  # noqa: E402
 from comanwalk.report import report_command  # noqa: E402
+from comanwalk.robustness import robustness_command  # noqa: E402
+from comanwalk.sensitivity import sensitivity_command  # noqa: E402
 from comanwalk.sweep import sweep_command  # noqa: E402
 
 app.command("learn")(learn_command)
@@ -148,6 +150,8 @@ app.command("report")(report_command)
 app.command("export")(export_command)
 app.command("compare")(compare_command)
 app.command("sweep")(sweep_command)
+app.command("sensitivity")(sensitivity_command)
+app.command("robustness")(robustness_command)
 
 
 def _resimulate(run: Path | None, trial: int | None, as_json: bool, others: list) -> None:

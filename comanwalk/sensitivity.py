@@ -1,0 +1,1080 @@
+"""How far can a stable gait's parameters move before the robot falls? (issue 8; paper §5, Fig. 8)
+
+The paper remarks that "lateral sway has less sensitivity on stability compared to the step
+length". ``comanwalk sensitivity RUN_DIR`` quantifies it with a *local line scan* around each
+cluster of stable gaits of a run:
+
+1. the clusters are those of ``comanwalk plot`` and ``comanwalk report``: the stable trials
+   (did not fall, status ``ok``) clustered by :func:`comanwalk.clusters.find_clusters` with the
+   same gait box, rewards, ``eps`` and ``min_samples``, so ``C0`` is the ``C0`` box of the
+   reward landscape;
+2. the scan starts from the cluster's best member (by reward) that passes the criterion (with
+   ``criterion="walking"`` that is the best *walking* member; a cluster without one is not
+   scanned) and re-simulates it (a centre that no longer passes is reported, not scanned);
+3. from there it steps along +/− each parameter axis with the other parameter fixed, in
+   increments of ``resolution`` × the axis' range of the gait box, until the box edge or the
+   first probe that fails the criterion; the boundary is then bisected ``bisections`` times
+   between the last passing and the first failing probe;
+4. every probe is one trial simulated with the run's stored configuration (``run.json``) on
+   one :class:`comanwalk.farm.Farm`; the next probe of every open scan line forms one
+   generation and runs in parallel.
+
+Criteria (:func:`passes`):
+
+``stable``
+    did not fall and status ``ok`` (the definition of every other command);
+``walking``
+    stable, every landed foot within 1 cm of its planned foothold (``foothold_error_m ≤
+    0.01``) and the swing feet unloaded (``max_swing_load_n < 1``): a walk, not a creep or a
+    shuffle (README, "What walks"; the thresholds of ``comanwalk report --walking-only``).
+
+Result per cluster and axis: the *stable interval* ``[lo, hi]`` [m] spanned by the passing
+probes (conservative: the true edge lies between it and the first failing probe, within
+``resolution × range / 2^bisections`` once bisected), its width [m] and as a fraction of the
+axis' range, what ended each side (``box edge`` — the interval is censored there — or the first
+failing probe's outcome, e.g. ``falls (pelvis too low …)``, ``infeasible (…)``, ``creeps
+(foothold 14 mm)``), and the ratio of the widths as fractions of the ranges, sway / step: a
+ratio above 1 means the gait tolerates a larger share of the sway range than of the step range
+— what the paper's remark claims.
+
+The scan is local: it follows the two axis-parallel lines through the centre and stops at the
+first failure, so a stable region beyond a hole, or a diagonal extension, is not seen.
+
+Outputs: ``sensitivity.json`` (every probe, the intervals) and ``sensitivity.png`` (the reward
+landscape of the run with the scan lines and their stable intervals), in the run directory or
+``--out``.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, TextIO
+
+import numpy as np
+import typer
+
+from comanwalk.clusters import find_clusters
+
+if TYPE_CHECKING:  # matplotlib and the simulator are imported only when needed
+    from comanwalk import plots
+    from comanwalk.farm import Farm, TrialFn
+
+__all__ = [
+    "AXES",
+    "CRITERIA",
+    "WALKING_FOOTHOLD_ERROR_M",
+    "WALKING_SWING_LOAD_N",
+    "AxisInterval",
+    "ClusterSensitivity",
+    "SensitivityError",
+    "SensitivityResult",
+    "format_summary",
+    "outcome",
+    "passes",
+    "plot_sensitivity",
+    "scan_lines",
+    "scan_sensitivity",
+    "sensitivity_command",
+]
+
+#: The scanned parameters, in the order of θ.
+AXES: tuple[str, str] = ("step_size_m", "lateral_sway_m")
+#: Criteria a probe can be asked to pass (see the module docstring).
+CRITERIA: tuple[str, ...] = ("stable", "walking")
+#: ``walking``: largest landed-foot distance to the plan [m] (as ``report --walking-only``).
+WALKING_FOOTHOLD_ERROR_M = 0.01
+#: ``walking``: swing feet must carry less than this [N] (middle 60 % of the swing).
+WALKING_SWING_LOAD_N = 1.0
+
+#: Output files.
+JSON_FILE = "sensitivity.json"
+FIGURE_FILE = "sensitivity.png"
+
+#: Evaluates gait parameters: a list of θ = (step size [m], sway [m]) → one record each.
+Evaluator = Callable[[list[tuple[float, float]]], list[dict]]
+
+
+class SensitivityError(ValueError):
+    """A run that cannot be scanned, or a bad request; the message says why."""
+
+
+# --------------------------------------------------------------------------------------------
+# Criteria
+# --------------------------------------------------------------------------------------------
+
+
+def _num(rec: Mapping, key: str) -> float:
+    v = rec.get(key)
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        return math.nan
+
+
+def _is_stable(rec: Mapping) -> bool:
+    return rec.get("status") == "ok" and not bool(rec.get("fell", True))
+
+
+def passes(rec: Mapping, criterion: str = "stable") -> bool:
+    """Whether a trial record (or a stored row) passes ``criterion`` ("stable" or "walking").
+
+    A missing or NaN foothold error or swing load fails ``walking``.
+    """
+    if criterion not in CRITERIA:
+        raise SensitivityError(f"criterion must be one of {', '.join(CRITERIA)}, got {criterion!r}")
+    if not _is_stable(rec):
+        return False
+    if criterion == "stable":
+        return True
+    foot, swing = _num(rec, "foothold_error_m"), _num(rec, "max_swing_load_n")
+    return foot <= WALKING_FOOTHOLD_ERROR_M and swing < WALKING_SWING_LOAD_N
+
+
+def outcome(rec: Mapping) -> str:
+    """A short sentence for a record: ``walks``, ``creeps (foothold 14 mm)``, ``shuffles (swing
+    load 5 N)``, ``falls (reason)``, ``infeasible (reason)``, ``failed (…)``/``timeout``."""
+    status = rec.get("status", "ok")
+    if status == "infeasible":
+        why = rec.get("error") or rec.get("fall_reason") or ""
+        return f"infeasible ({why})" if why else "infeasible"
+    if status in ("failed", "timeout"):
+        why = rec.get("error") or ""
+        return f"{status} ({why})" if why else str(status)
+    if bool(rec.get("fell", True)):
+        why = rec.get("fall_reason") or ""
+        return f"falls ({why})" if why else "falls"
+    foot, swing = _num(rec, "foothold_error_m"), _num(rec, "max_swing_load_n")
+    if not foot <= WALKING_FOOTHOLD_ERROR_M:
+        return f"creeps (foothold {foot * 1e3:.0f} mm)" if math.isfinite(foot) else "creeps"
+    if not swing < WALKING_SWING_LOAD_N:
+        return f"shuffles (swing load {swing:.0f} N)" if math.isfinite(swing) else "shuffles"
+    return "walks"
+
+
+# --------------------------------------------------------------------------------------------
+# The line scan (pure: evaluates through a callable)
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass
+class _Ray:
+    """One scan line from a centre along one axis in one direction."""
+
+    key: int  # index of the centre
+    axis: int  # 0: step size, 1: sway
+    direction: int  # +1 or −1
+    x0: float  # the centre's value on the axis [m]
+    edge: float  # the box edge in this direction [m]
+    h: float  # march increment [m]
+    bisections: int
+    ok: float = math.nan  # last passing value [m]
+    bad: float | None = None  # first failing value [m] (None: none yet)
+    bad_rec: dict | None = None
+    k: int = 0  # march steps taken
+    left: int = 0  # bisections left
+    done: bool = False
+    limited_by: str = ""
+    n_probes: int = 0
+
+    def __post_init__(self):
+        self.ok = self.x0
+        self.left = self.bisections
+
+    def _close(self, x: float) -> bool:
+        return abs(x - self.edge) <= 1e-12 * max(1.0, abs(self.edge))
+
+    def next(self) -> tuple[float, str] | None:
+        """The next value to probe and its role (``march`` / ``bisect``), or None when done."""
+        if self.done:
+            return None
+        if self.bad is None:
+            if self._close(self.ok):
+                self.done, self.limited_by = True, "box edge"
+                return None
+            x = self.x0 + self.direction * (self.k + 1) * self.h
+            if self.direction * (x - self.edge) >= 0 or self._close(x):
+                x = self.edge
+            return x, "march"
+        return 0.5 * (self.ok + self.bad), "bisect"
+
+    def update(self, x: float, role: str, ok: bool, rec: dict) -> None:
+        self.n_probes += 1
+        if role == "march":
+            self.k += 1
+            if ok:
+                self.ok = x
+                if self._close(x):
+                    self.done, self.limited_by = True, "box edge"
+                return
+            self.bad, self.bad_rec = x, rec
+        else:
+            if ok:
+                self.ok = x
+            else:
+                self.bad, self.bad_rec = x, rec
+            self.left -= 1
+        if self.left <= 0:
+            self.done = True
+            self.limited_by = outcome(self.bad_rec or {})
+
+
+@dataclass(frozen=True)
+class AxisInterval:
+    """The stable interval of one centre along one axis.
+
+    Attributes:
+        axis: ``step_size_m`` or ``lateral_sway_m``.
+        interval_m: (lo, hi), the smallest and largest passing probe on the line [m].
+        width_m: hi − lo [m]; width_fraction: as a fraction of the axis' range of the box.
+        bracket_m: (first failing value below, first failing value above) [m]; ``None`` where
+            the scan reached the box edge.
+        limited_by: what ended each side: ``box edge`` (censored: the interval may go on
+            beyond the box) or the first failing probe's :func:`outcome`.
+        censored: (low side, high side) reached the box edge while passing.
+        n_probes: probes on this axis (both directions).
+        uncertainty_m: the largest distance from an interval end to its failing bracket [m]
+            (0 where censored).
+    """
+
+    axis: str
+    interval_m: tuple[float, float]
+    width_m: float
+    width_fraction: float
+    bracket_m: tuple[float | None, float | None]
+    limited_by: tuple[str, str]
+    censored: tuple[bool, bool]
+    n_probes: int
+    uncertainty_m: float
+
+
+def _interval(axis: int, lo_ray: _Ray, hi_ray: _Ray, rng: float) -> AxisInterval:
+    lo, hi = lo_ray.ok, hi_ray.ok
+    unc = [abs(r.ok - r.bad) for r in (lo_ray, hi_ray) if r.bad is not None]
+    return AxisInterval(
+        axis=AXES[axis],
+        interval_m=(float(lo), float(hi)),
+        width_m=float(hi - lo),
+        width_fraction=float((hi - lo) / rng),
+        bracket_m=(lo_ray.bad, hi_ray.bad),
+        limited_by=(lo_ray.limited_by, hi_ray.limited_by),
+        censored=(lo_ray.bad is None, hi_ray.bad is None),
+        n_probes=lo_ray.n_probes + hi_ray.n_probes,
+        uncertainty_m=float(max(unc, default=0.0)),
+    )
+
+
+def _key(theta: Sequence[float]) -> tuple[float, float]:
+    return (round(float(theta[0]), 12), round(float(theta[1]), 12))
+
+
+def scan_lines(
+    centres: Sequence[tuple[float, float]],
+    bounds: Sequence[Sequence[float]],
+    evaluate: Evaluator,
+    *,
+    criterion: str = "stable",
+    resolution: float = 0.05,
+    bisections: int = 2,
+    progress: Callable[[int, int], None] | None = None,
+) -> tuple[list[dict | None], list[dict], list[dict]]:
+    """Line scans along both axes from every centre (see the module docstring).
+
+    Each generation evaluates the centres (generation 0) or the next probe of every open scan
+    line in one call of ``evaluate``; identical θ are simulated once (the simulation is
+    deterministic). The first march probes run with the centres, before it is known whether
+    the centres pass; the lines of a centre that fails are then dropped.
+
+    Args:
+        centres: θ = (step size, sway) [m] to scan from.
+        bounds: the gait box ((step lo, hi), (sway lo, hi)) [m].
+        evaluate: θ list → one record each (e.g. trials on a farm).
+        criterion: ``stable`` or ``walking`` (:func:`passes`).
+        resolution: march increment as a fraction of each axis' range, in (0, 1].
+        bisections: bisections of each boundary after the first failing probe (≥ 0).
+        progress: called with (generation, probes so far) after every generation.
+
+    Returns:
+        (per centre: ``{"record": centre record, "passes": bool, "axes": {name:
+        AxisInterval}}``, or the same without ``axes`` if the centre fails; the probe log, one
+        dict per probe use: ``centre``, ``axis``, ``direction`` (+1/−1, 0 for the centre),
+        ``role`` (centre/march/bisect), ``generation``, ``step_size_m``, ``lateral_sway_m``,
+        ``passes``, ``outcome`` and the record's measurements; the distinct records).
+    """
+    if criterion not in CRITERIA:
+        raise SensitivityError(f"criterion must be one of {', '.join(CRITERIA)}, got {criterion!r}")
+    if not (isinstance(resolution, int | float) and 0 < resolution <= 1):
+        raise SensitivityError(f"resolution must be in (0, 1], got {resolution!r}")
+    if isinstance(bisections, bool) or not isinstance(bisections, int) or bisections < 0:
+        raise SensitivityError(f"bisections must be an integer ≥ 0, got {bisections!r}")
+    box = np.asarray(bounds, dtype=float)
+    rng = box[:, 1] - box[:, 0]
+    cache: dict[tuple[float, float], dict] = {}
+    log: list[dict] = []
+    rays: list[_Ray] = []
+    for i, c in enumerate(centres):
+        for axis in (0, 1):
+            for d in (-1, +1):
+                rays.append(
+                    _Ray(
+                        key=i,
+                        axis=axis,
+                        direction=d,
+                        x0=float(c[axis]),
+                        edge=float(box[axis, 0] if d < 0 else box[axis, 1]),
+                        h=float(resolution * rng[axis]),
+                        bisections=bisections,
+                    )
+                )
+
+    def run(points: list[tuple[float, float]]) -> None:
+        todo = list(dict.fromkeys(_key(p) for p in points if _key(p) not in cache))
+        if todo:
+            recs = evaluate([(float(s), float(a)) for s, a in todo])
+            if len(recs) != len(todo):
+                raise SensitivityError(f"evaluate returned {len(recs)} records for {len(todo)}")
+            cache.update(zip(todo, recs, strict=True))
+
+    def entry(centre, axis, direction, role, gen, theta) -> dict:
+        rec = cache[_key(theta)]
+        ok = passes(rec, criterion)
+        log.append(
+            {
+                "centre": centre,
+                "axis": "" if axis is None else AXES[axis],
+                "direction": direction,
+                "role": role,
+                "generation": gen,
+                "step_size_m": float(theta[0]),
+                "lateral_sway_m": float(theta[1]),
+                "passes": ok,
+                "outcome": outcome(rec),
+                **{k: rec.get(k) for k in _RECORD_KEYS},
+            }
+        )
+        return rec
+
+    def theta_of(ray: _Ray, x: float) -> tuple[float, float]:
+        c = list(centres[ray.key])
+        c[ray.axis] = x
+        return (float(c[0]), float(c[1]))
+
+    def next_probes() -> list[tuple[_Ray, float, str]]:
+        out = []
+        for r in rays:
+            nxt = r.next()
+            if nxt is not None:
+                out.append((r, *nxt))
+        return out
+
+    gen = 0
+    pending = next_probes()  # the first march probes run with the centres (speculatively)
+    run([tuple(map(float, c)) for c in centres] + [theta_of(r, x) for r, x, _ in pending])
+    centre_ok = []
+    for i, c in enumerate(centres):
+        rec = entry(i, None, 0, "centre", gen, c)
+        centre_ok.append(passes(rec, criterion))
+    while True:
+        for r, x, role in pending:
+            if not centre_ok[r.key]:
+                r.done, r.limited_by = True, "centre does not pass"
+                continue
+            rec = entry(r.key, r.axis, r.direction, role, gen, theta_of(r, x))
+            r.update(x, role, passes(rec, criterion), rec)
+        if progress is not None:
+            progress(gen, len(cache))
+        pending = next_probes()
+        if not pending:
+            break
+        gen += 1
+        run([theta_of(r, x) for r, x, _ in pending])
+
+    results: list[dict | None] = []
+    for i, c in enumerate(centres):
+        rec = cache[_key(c)]
+        item: dict = {"record": rec, "passes": centre_ok[i]}
+        if centre_ok[i]:
+            mine = {(r.axis, r.direction): r for r in rays if r.key == i}
+            item["axes"] = {
+                AXES[a]: _interval(a, mine[(a, -1)], mine[(a, +1)], float(rng[a])) for a in (0, 1)
+            }
+        results.append(item)
+    return results, log, list(cache.values())
+
+
+_RECORD_KEYS = (
+    "status",
+    "fell",
+    "fall_reason",
+    "speed_mps",
+    "foothold_error_m",
+    "max_swing_load_n",
+    "reward",
+)
+
+
+# --------------------------------------------------------------------------------------------
+# A run's clusters, scanned on a farm
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class ClusterSensitivity:
+    """The local sensitivity of one cluster of stable gaits.
+
+    Attributes:
+        label: the cluster's label (as in the reward landscape); size: its stable trials.
+        trial: the stored trial the scan started from (``None``: no member passes the
+            criterion); centre: its θ (step size, sway) [m].
+        centre_passes: whether its re-simulation passes the criterion.
+        centre_outcome: :func:`outcome` of that re-simulation ("" if not simulated).
+        axes: per axis its :class:`AxisInterval` (empty if not scanned).
+        sway_to_step_ratio: width fraction of the sway interval / that of the step interval
+            (``None`` if not scanned or the step width is zero).
+        note: why a cluster was not scanned ("" if it was).
+    """
+
+    label: int
+    size: int
+    trial: int | None
+    centre: tuple[float, float] | None
+    centre_passes: bool
+    centre_outcome: str
+    axes: dict[str, AxisInterval] = field(default_factory=dict)
+    sway_to_step_ratio: float | None = None
+    note: str = ""
+
+
+@dataclass
+class SensitivityResult:
+    """What :func:`scan_sensitivity` found and wrote."""
+
+    run_dir: Path
+    criterion: str
+    resolution: float
+    bisections: int
+    bounds: tuple[tuple[float, float], tuple[float, float]]
+    speed_mps: float
+    n_clusters: int
+    clusters: list[ClusterSensitivity]
+    probes: list[dict]
+    n_simulated: int
+    wall_time_s: float
+    notes: list[str] = field(default_factory=list)
+    json_path: Path | None = None
+    figure: plots.FigureData | None = None
+
+    def to_json(self) -> dict:
+        """The JSON document written to ``sensitivity.json`` (non-finite numbers as null)."""
+
+        def axis_doc(a: AxisInterval) -> dict:
+            return {
+                "interval_m": list(a.interval_m),
+                "width_m": a.width_m,
+                "width_fraction": a.width_fraction,
+                "bracket_m": list(a.bracket_m),
+                "limited_by": list(a.limited_by),
+                "censored": list(a.censored),
+                "uncertainty_m": a.uncertainty_m,
+                "n_probes": a.n_probes,
+            }
+
+        doc = {
+            "run_dir": str(self.run_dir),
+            "criterion": self.criterion,
+            "criterion_thresholds": {
+                "foothold_error_m": WALKING_FOOTHOLD_ERROR_M,
+                "max_swing_load_n": WALKING_SWING_LOAD_N,
+            }
+            if self.criterion == "walking"
+            else {},
+            "resolution": self.resolution,
+            "bisections": self.bisections,
+            "increments_m": {
+                AXES[i]: self.resolution * (hi - lo) for i, (lo, hi) in enumerate(self.bounds)
+            },
+            "bounds_m": {AXES[i]: list(b) for i, b in enumerate(self.bounds)},
+            "desired_speed_mps": self.speed_mps,
+            "n_clusters": self.n_clusters,
+            "clusters": [
+                {
+                    "label": c.label,
+                    "size": c.size,
+                    "trial": c.trial,
+                    "centre_m": None if c.centre is None else list(c.centre),
+                    "centre_passes": c.centre_passes,
+                    "centre_outcome": c.centre_outcome,
+                    "axes": {k: axis_doc(v) for k, v in c.axes.items()},
+                    "sway_to_step_ratio": c.sway_to_step_ratio,
+                    "note": c.note,
+                }
+                for c in self.clusters
+            ],
+            "n_simulated": self.n_simulated,
+            "wall_time_s": self.wall_time_s,
+            "notes": list(self.notes),
+            "probes": self.probes,
+        }
+        return _clean(doc)
+
+
+def _clean(obj):
+    """JSON-safe: NaN/inf → None, numpy scalars → Python, tuples → lists."""
+    if isinstance(obj, dict):
+        return {str(k): _clean(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_clean(v) for v in obj]
+    if hasattr(obj, "item") and not isinstance(obj, str):
+        obj = obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+def _load(run_dir: Path):
+    from comanwalk import config as cfgmod
+    from comanwalk import store
+
+    if not run_dir.exists():
+        raise SensitivityError(f"run directory {run_dir} does not exist")
+    try:
+        meta = store.read_meta(run_dir)
+        df = store.read_trials(run_dir)
+    except store.StoreError as exc:
+        raise SensitivityError(str(exc)) from None
+    try:
+        cfg = cfgmod.from_dict(meta["config"])
+    except cfgmod.ConfigError as exc:
+        raise SensitivityError(f"{run_dir / store.META_FILE}: {exc}") from None
+    if len(df) == 0:
+        raise SensitivityError(f"{run_dir} has no trials yet")
+    return cfg, df
+
+
+def _farm_evaluator(farm: Farm, speed_mps: float, run_seed: int) -> Evaluator:
+    from comanwalk.farm import TrialJob, trial_seed
+
+    counter = [0]
+
+    def evaluate(points: list[tuple[float, float]]) -> list[dict]:
+        jobs = []
+        for s, a in points:
+            counter[0] += 1
+            n = counter[0]
+            jobs.append(TrialJob(n, s, a, speed_mps, trial_seed(run_seed, n)))
+        return farm.run(jobs)
+
+    return evaluate
+
+
+def scan_sensitivity(
+    run_dir: str | Path,
+    *,
+    cluster: int | None = None,
+    max_clusters: int = 3,
+    resolution: float = 0.05,
+    bisections: int = 2,
+    criterion: str = "stable",
+    out_dir: str | Path | None = None,
+    trial_fn: TrialFn | None = None,
+    workers: int | None = None,
+    farm: Farm | None = None,
+    eps: float = 0.08,
+    min_samples: int = 1,
+    progress: TextIO | None = None,
+    figure: bool = True,
+) -> SensitivityResult:
+    """Scan the clusters of stable gaits of a run and write ``sensitivity.json`` (+ figure).
+
+    Args:
+        run_dir: the run directory (``run.json``, ``trials.parquet``).
+        cluster: scan only this cluster label (default: the first ``max_clusters``).
+        max_clusters: clusters scanned, best first (ignored with ``cluster``).
+        resolution: march increment as a fraction of each axis' range, in (0, 1].
+        bisections: bisections of each boundary (≥ 0).
+        criterion: ``stable`` or ``walking`` (:func:`passes`).
+        out_dir: where the files go (default: the run directory).
+        trial_fn: the trial function (default :func:`comanwalk.trial.run_trial`; picklable).
+        workers: loky workers (default: the run's ``run.workers``).
+        farm: an open farm to use instead (its configuration must be the run's).
+        eps, min_samples: the clustering of the stable trials (as ``comanwalk plot``).
+        progress: a stream for a progress line (None: quiet).
+        figure: draw ``sensitivity.png``.
+
+    Raises:
+        SensitivityError: no such run or cluster, no stable trial, a bad argument.
+    """
+    from comanwalk.store import atomic_write_json
+
+    t0 = time.perf_counter()
+    run_dir = Path(run_dir)
+    if criterion not in CRITERIA:
+        raise SensitivityError(
+            f"--criterion must be one of {', '.join(CRITERIA)}, got {criterion!r}"
+        )
+    if not (isinstance(resolution, int | float) and math.isfinite(resolution)):
+        raise SensitivityError(f"--resolution must be a number in (0, 1], got {resolution!r}")
+    if not 0 < resolution <= 1:
+        raise SensitivityError(f"--resolution must be in (0, 1], got {resolution:g}")
+    if isinstance(bisections, bool) or not isinstance(bisections, int) or bisections < 0:
+        raise SensitivityError(f"--bisect must be an integer ≥ 0, got {bisections!r}")
+    if cluster is None and max_clusters < 1:
+        raise SensitivityError(f"--max-clusters must be at least 1, got {max_clusters}")
+    if cluster is not None and cluster < 0:
+        raise SensitivityError(f"--cluster must be a label ≥ 0, got {cluster}")
+    out = run_dir if out_dir is None else Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise SensitivityError(f"output {out} exists and is not a directory")
+    cfg, df = _load(run_dir)
+    bounds = cfg.gait.bounds
+
+    stable = (~df["fell"].to_numpy(dtype=bool)) & (df["status"].to_numpy(dtype=object) == "ok")
+    if not stable.any():
+        raise SensitivityError(f"{run_dir} has no stable trial: there is nothing to scan")
+    num = {c: df[c].to_numpy(dtype=float) for c in ("step_size_m", "lateral_sway_m", "reward")}
+    trial = df["trial"].to_numpy(dtype=int)
+    clusters = find_clusters(
+        np.column_stack([num["step_size_m"][stable], num["lateral_sway_m"][stable]]),
+        bounds,
+        rewards=num["reward"][stable],
+        trial_ids=trial[stable],
+        eps=eps,
+        min_samples=min_samples,
+    )
+    if cluster is not None:
+        chosen = [c for c in clusters if c.label == cluster]
+        if not chosen:
+            raise SensitivityError(
+                f"--cluster {cluster}: {run_dir} has {len(clusters)} cluster(s) of stable gaits "
+                f"(labels 0-{len(clusters) - 1})"
+            )
+    else:
+        chosen = clusters[:max_clusters]
+
+    rows = {int(t): df.iloc[i].to_dict() for i, t in enumerate(trial)}
+    notes: list[str] = []
+    starts: list[tuple[int, int]] = []  # (cluster index in chosen, trial)
+    for k, c in enumerate(chosen):
+        members = [t for t in c.members if passes(rows[t], criterion)]
+        if members:
+            best = max(members, key=lambda t: (float(rows[t]["reward"]), -t))
+            starts.append((k, best))
+    if len(clusters) > len(chosen) and cluster is None:
+        notes.append(
+            f"{len(clusters)} clusters of stable gaits; the best {len(chosen)} scanned "
+            f"(--max-clusters)"
+        )
+    centres = [(float(rows[t]["step_size_m"]), float(rows[t]["lateral_sway_m"])) for _, t in starts]
+    speed = float(cfg.run.speed_mps)
+
+    def report(gen: int, n: int) -> None:
+        if progress is not None:
+            progress.write(f"\rcomanwalk sensitivity: generation {gen}, {n} gaits simulated")
+            progress.flush()
+
+    results: list[dict] = []
+    log: list[dict] = []
+    n_sim = 0
+    if centres:
+        own = None
+        if farm is None:
+            from comanwalk.farm import Farm
+            from comanwalk.trial import run_trial
+
+            own = farm = Farm(cfg, workers=workers, backend="loky", trial_fn=trial_fn or run_trial)
+        try:
+            evaluate = _farm_evaluator(farm, speed, int(cfg.run.seed))
+            results, log, recs = scan_lines(
+                centres,
+                bounds,
+                evaluate,
+                criterion=criterion,
+                resolution=resolution,
+                bisections=bisections,
+                progress=report,
+            )
+            n_sim = len(recs)
+        finally:
+            if own is not None:
+                own.close()
+            if progress is not None:
+                progress.write("\n")
+                progress.flush()
+
+    by_cluster = {k: (t, results[i]) for i, (k, t) in enumerate(starts)}
+    out_clusters: list[ClusterSensitivity] = []
+    for k, c in enumerate(chosen):
+        if k not in by_cluster:
+            out_clusters.append(
+                ClusterSensitivity(
+                    label=c.label,
+                    size=c.size,
+                    trial=None,
+                    centre=None,
+                    centre_passes=False,
+                    centre_outcome="",
+                    note=f"no member passes the criterion {criterion!r}: not scanned",
+                )
+            )
+            continue
+        t, res = by_cluster[k]
+        centre = (float(rows[t]["step_size_m"]), float(rows[t]["lateral_sway_m"]))
+        axes = res.get("axes", {})
+        ratio = None
+        if axes and axes[AXES[0]].width_fraction > 0:
+            ratio = axes[AXES[1]].width_fraction / axes[AXES[0]].width_fraction
+        note = ""
+        if not res["passes"]:
+            note = (
+                f"the re-simulated centre (trial {t}) does not pass {criterion!r} "
+                f"({outcome(res['record'])}): not scanned"
+            )
+        out_clusters.append(
+            ClusterSensitivity(
+                label=c.label,
+                size=c.size,
+                trial=t,
+                centre=centre,
+                centre_passes=bool(res["passes"]),
+                centre_outcome=outcome(res["record"]),
+                axes=axes,
+                sway_to_step_ratio=ratio,
+                note=note,
+            )
+        )
+    for entry in log:  # the cluster label instead of the index into the centres
+        entry["cluster"] = chosen[starts[entry.pop("centre")][0]].label
+    result = SensitivityResult(
+        run_dir=run_dir,
+        criterion=criterion,
+        resolution=float(resolution),
+        bisections=bisections,
+        bounds=(tuple(bounds[0]), tuple(bounds[1])),
+        speed_mps=speed,
+        n_clusters=len(clusters),
+        clusters=out_clusters,
+        probes=log,
+        n_simulated=n_sim,
+        wall_time_s=time.perf_counter() - t0,
+        notes=notes,
+    )
+    out.mkdir(parents=True, exist_ok=True)
+    result.json_path = out / JSON_FILE
+    atomic_write_json(result.json_path, result.to_json())
+    if figure:
+        result.figure = plot_sensitivity(result, out / FIGURE_FILE)
+    return result
+
+
+# --------------------------------------------------------------------------------------------
+# Figure and text
+# --------------------------------------------------------------------------------------------
+
+_CLUSTER_COLOURS = ("#d62728", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf")
+
+
+def plot_sensitivity(result: SensitivityResult, out: str | Path | None = None) -> plots.FigureData:
+    """The run's reward landscape (stored trials) with the scan lines and stable intervals.
+
+    Series: ``stable`` / ``fallen`` (the stored trials), ``probes_pass`` / ``probes_fail``,
+    and per scanned cluster k ``interval_C{k}_step`` / ``interval_C{k}_sway`` (the stable
+    interval, a line through the centre) and ``centre_C{k}``.
+    """
+    from matplotlib.colors import Normalize
+    from matplotlib.lines import Line2D
+
+    from comanwalk import plots
+
+    run = plots._load_run(result.run_dir)
+    with plots.plt.rc_context(plots.STYLE):
+        fig, ax = plots.plt.subplots(figsize=(7.5, 5.6))
+        panel = plots.Panel()
+        clim = plots._reward_clim(run.reward)
+        norm = Normalize(vmin=clim[0], vmax=clim[1])
+        st, fa = run.stable, run.fallen
+        art = plots._scatter(
+            ax,
+            panel,
+            "stable",
+            run.step[st],
+            run.sway[st],
+            label="stored: did not fall",
+            marker=plots.M_STABLE,
+            ids=run.trial[st],
+            c=run.reward[st],
+            cmap=plots.CMAP,
+            norm=norm,
+            s=30,
+            edgecolors="black",
+            linewidths=0.4,
+            zorder=3,
+            clip_on=False,
+        )
+        art_f = plots._scatter(
+            ax,
+            panel,
+            "fallen",
+            run.step[fa],
+            run.sway[fa],
+            label="stored: fell",
+            marker=plots.M_FALLEN,
+            ids=run.trial[fa],
+            c=run.reward[fa],
+            cmap=plots.CMAP,
+            norm=norm,
+            s=32,
+            linewidths=1.2,
+            zorder=3,
+            clip_on=False,
+            alpha=0.7,
+        )
+        probes = [p for p in result.probes if p["role"] != "centre"]
+        ok = np.array([bool(p["passes"]) for p in probes], dtype=bool)
+        px = np.array([p["step_size_m"] for p in probes], dtype=float)
+        py = np.array([p["lateral_sway_m"] for p in probes], dtype=float)
+        plots._scatter(
+            ax,
+            panel,
+            "probes_pass",
+            px[ok] if ok.size else [],
+            py[ok] if ok.size else [],
+            label=f"probe passes ({result.criterion})",
+            marker="o",
+            s=11,
+            facecolors="white",
+            edgecolors="black",
+            linewidths=0.6,
+            zorder=6,
+            clip_on=False,
+        )
+        plots._scatter(
+            ax,
+            panel,
+            "probes_fail",
+            px[~ok] if ok.size else [],
+            py[~ok] if ok.size else [],
+            label="probe fails",
+            marker="x",
+            s=16,
+            color="black",
+            linewidths=0.9,
+            zorder=6,
+            clip_on=False,
+        )
+        handles = [
+            Line2D(
+                [],
+                [],
+                marker="o",
+                ls="",
+                mfc="#777777",
+                mec="black",
+                mew=0.4,
+                label="stored: did not fall",
+            ),
+            Line2D([], [], marker="x", ls="", mec="#777777", mew=1.2, label="stored: fell"),
+            Line2D(
+                [],
+                [],
+                marker="o",
+                ls="",
+                ms=4,
+                mfc="white",
+                mec="black",
+                mew=0.6,
+                label=f"probe passes ({result.criterion})",
+            ),
+            Line2D([], [], marker="x", ls="", ms=4, mec="black", mew=0.9, label="probe fails"),
+        ]
+        for i, c in enumerate(result.clusters):
+            if not c.axes:
+                continue
+            colour = _CLUSTER_COLOURS[i % len(_CLUSTER_COLOURS)]
+            s_int, a_int = c.axes[AXES[0]].interval_m, c.axes[AXES[1]].interval_m
+            plots._line(
+                ax,
+                panel,
+                f"interval_C{c.label}_step",
+                s_int,
+                (c.centre[1], c.centre[1]),
+                label="",
+                color=colour,
+                linewidth=3.2,
+                alpha=0.75,
+                solid_capstyle="butt",
+                zorder=5,
+            )
+            plots._line(
+                ax,
+                panel,
+                f"interval_C{c.label}_sway",
+                (c.centre[0], c.centre[0]),
+                a_int,
+                label="",
+                color=colour,
+                linewidth=3.2,
+                alpha=0.75,
+                solid_capstyle="butt",
+                zorder=5,
+            )
+            plots._scatter(
+                ax,
+                panel,
+                f"centre_C{c.label}",
+                [c.centre[0]],
+                [c.centre[1]],
+                label="",
+                marker=plots.M_BEST,
+                s=200,
+                facecolors=colour,
+                edgecolors="black",
+                linewidths=0.8,
+                zorder=7,
+                clip_on=False,
+            )
+            ratio = "—" if c.sway_to_step_ratio is None else f"{c.sway_to_step_ratio:.2f}"
+            text = (
+                f"C{c.label} (trial {c.trial}): step {c.axes[AXES[0]].width_fraction:.0%}, "
+                f"sway {c.axes[AXES[1]].width_fraction:.0%} of range, ratio {ratio}"
+            )
+            handles.append(Line2D([], [], color=colour, lw=3.2, alpha=0.75, label=text))
+            panel.notes.append(text)
+        for c in result.clusters:
+            if c.note:
+                panel.notes.append(f"C{c.label}: {c.note}")
+        mappable = art if st.any() else art_f
+        mappable.set_clim(*clim)
+        panel.clim = tuple(float(v) for v in mappable.get_clim())
+        cbar = fig.colorbar(mappable, ax=ax, pad=0.02)
+        panel.colorbar_label = "reward R(\u03b8) [points]"
+        cbar.set_label(panel.colorbar_label)
+        ax.set_xlim(*result.bounds[0])
+        ax.set_ylim(*result.bounds[1])
+        ax.set_xlabel("step size L [m]")
+        ax.set_ylabel("lateral sway A [m]")
+        title = (
+            f"Local sensitivity: stable intervals along each axis (criterion {result.criterion}, "
+            f"{result.resolution:.0%} steps)\n{run.title_suffix()}"
+        )
+        ax.set_title(title, fontsize=10)
+        ax.legend(
+            handles=handles,
+            loc="upper center",
+            bbox_to_anchor=(0.5, -0.11),
+            ncols=2,
+            frameon=False,
+            fontsize=8,
+        )
+        plots._finish_panel(ax, panel)
+        path = plots._save(fig, out)
+        plots.plt.close(fig)
+    return plots.FigureData("sensitivity", title, path, {"main": panel})
+
+
+def _fmt_interval(a: AxisInterval, unit_scale: float = 100.0) -> str:
+    lo, hi = a.interval_m
+    marks = ("[" if not a.censored[0] else "|", "]" if not a.censored[1] else "|")
+    return (
+        f"{marks[0]}{lo * unit_scale:.1f}, {hi * unit_scale:.1f}{marks[1]} cm "
+        f"= {a.width_fraction:.0%}"
+    )
+
+
+def format_summary(result: SensitivityResult) -> str:
+    """Human-readable lines: one block per cluster."""
+    lines = [
+        f"criterion {result.criterion}; increments {result.resolution:.0%} of each range "
+        f"({result.resolution * (result.bounds[0][1] - result.bounds[0][0]) * 100:.2f} cm of "
+        f"step, {result.resolution * (result.bounds[1][1] - result.bounds[1][0]) * 100:.2f} cm "
+        f"of sway), {result.bisections} bisection(s); {result.n_simulated} gaits simulated "
+        f"in {result.wall_time_s:.0f} s"
+    ]
+    for c in result.clusters:
+        head = f"C{c.label} ({c.size} stable trial{'s' if c.size != 1 else ''})"
+        if not c.axes:
+            lines.append(f"{head}: {c.note}")
+            continue
+        lines.append(
+            f"{head}, from trial {c.trial} at step {c.centre[0] * 100:.1f} cm, sway "
+            f"{c.centre[1] * 100:.1f} cm ({c.centre_outcome}):"
+        )
+        for name, label in zip(AXES, ("step size", "sway"), strict=True):
+            a = c.axes[name]
+            lines.append(
+                f"    {label:<9} {_fmt_interval(a):<28} ended by: {a.limited_by[0]} / "
+                f"{a.limited_by[1]}"
+            )
+        ratio = (
+            "n/a (zero step width)"
+            if c.sway_to_step_ratio is None
+            else (f"{c.sway_to_step_ratio:.2f}")
+        )
+        lines.append(f"    sway/step width ratio (fractions of range): {ratio}")
+    lines.append("(| marks an end at the box edge: the interval may extend beyond the box)")
+    return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------------------------
+# Command
+# --------------------------------------------------------------------------------------------
+
+
+def _fail(message: str, code: int = 2):
+    typer.echo(f"comanwalk: error: {' '.join(str(message).split())}", err=True)
+    raise typer.Exit(code)
+
+
+def sensitivity_command(
+    run_dir: Path = typer.Argument(
+        ..., metavar="RUN_DIR", help="Run directory (trials.parquet, run.json)."
+    ),
+    cluster: int | None = typer.Option(
+        None, "--cluster", help="Scan only this cluster (label as in reward_landscape)."
+    ),
+    max_clusters: int = typer.Option(
+        3, "--max-clusters", help="Clusters scanned, best first (ignored with --cluster)."
+    ),
+    resolution: float = typer.Option(
+        0.05, "--resolution", help="Scan increment as a fraction of each parameter's range."
+    ),
+    bisect: int = typer.Option(2, "--bisect", help="Bisections of each boundary."),
+    criterion: str = typer.Option(
+        "stable",
+        "--criterion",
+        help="stable (did not fall) or walking (also footholds within 1 cm, swing feet unloaded).",
+    ),
+    out: Path | None = typer.Option(
+        None, "--out", help="Directory for sensitivity.json/.png (default: the run directory)."
+    ),
+    quiet: bool = typer.Option(False, "--quiet", help="No progress line."),
+):
+    """How far can each gait parameter move before the robot falls? Scans step size and
+    lateral sway from the best gait of each cluster of stable gaits (re-simulating with the
+    run's configuration) and reports the stable interval along each axis."""
+    from comanwalk.farm import FarmError
+
+    if criterion not in CRITERIA:
+        _fail(f"--criterion must be one of {', '.join(CRITERIA)}, got {criterion!r}")
+    try:
+        res = scan_sensitivity(
+            run_dir,
+            cluster=cluster,
+            max_clusters=max_clusters,
+            resolution=resolution,
+            bisections=bisect,
+            criterion=criterion,
+            out_dir=out,
+            progress=None if quiet else sys.stderr,
+        )
+    except (SensitivityError, FarmError, OSError) as exc:
+        _fail(str(exc))
+    for note in res.notes:
+        typer.echo(note)
+    typer.echo(format_summary(res))
+    typer.echo(str(res.json_path))
+    if res.figure is not None and res.figure.path is not None:
+        typer.echo(str(res.figure.path))
