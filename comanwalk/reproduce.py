@@ -111,7 +111,9 @@ def _sensitivity(df: pd.DataFrame) -> dict[str, float]:
     return out
 
 
-def _grid_coverage(grid_df: pd.DataFrame, run_df: pd.DataFrame, bounds, eps: float = 0.08):
+def _grid_coverage(
+    grid_df: pd.DataFrame, run_df: pd.DataFrame, bounds, eps: float = 0.08, mask=None
+):
     """Which clusters of the grid's stable gaits a run found, and when.
 
     A grid cluster counts as found by the run once one of the run's stable trials lies
@@ -119,9 +121,10 @@ def _grid_coverage(grid_df: pd.DataFrame, run_df: pd.DataFrame, bounds, eps: flo
     the cluster's grid points. Returns one entry per grid cluster (largest first)."""
     lo = np.array([b[0] for b in bounds])
     span = np.array([b[1] - b[0] for b in bounds])
-    grid_cl = _clusters(grid_df, _stable(grid_df), bounds)
+    mask = mask or _stable
+    grid_cl = _clusters(grid_df, mask(grid_df), bounds)
     pts = grid_df.set_index("trial")[["step_size_m", "lateral_sway_m"]]
-    rs = run_df.loc[_stable(run_df)].sort_values("trial")
+    rs = run_df.loc[mask(run_df)].sort_values("trial")
     rpts = (rs[["step_size_m", "lateral_sway_m"]].to_numpy() - lo) / span
     out = []
     for c in sorted(grid_cl, key=lambda c: -c.size):
@@ -164,7 +167,9 @@ def summarize() -> dict:
         first_walk = int(df.loc[walking, "trial"].min()) if walking.any() else None
         n = len(df)
         halves = [df.iloc[: n // 2], df.iloc[n // 2 :]]
+        walk_sens = _sensitivity(df.assign(fell=~walking.to_numpy()))
         out[d.name] = {
+            "sensitivity_spread_walking": walk_sens,
             "trials": n,
             "stable": int(stable.sum()),
             "walking": int(walking.sum()),
@@ -190,6 +195,9 @@ def summarize() -> dict:
         }
         if grid_df is not None and d.name.startswith("v0.05"):
             out[d.name]["grid_clusters"] = _grid_coverage(grid_df, df, bounds)
+            out[d.name]["grid_clusters_walking"] = _grid_coverage(
+                grid_df, df, bounds, mask=_walking
+            )
     return out
 
 
@@ -210,7 +218,12 @@ def main(argv: list[str] | None = None) -> None:
     times = {} if "--no-run" in argv else run_all()
     if "--no-figures" not in argv:
         figures()
-    summary = {"wall_time_s": times, "total_wall_time_s": time.perf_counter() - t0}
+    previous = OUT / "summary.json"
+    if not times and previous.exists():  # --no-run: keep the wall times of the runs
+        old = json.loads(previous.read_text())
+        summary = {k: old[k] for k in ("wall_time_s", "total_wall_time_s") if k in old}
+    else:
+        summary = {"wall_time_s": times, "total_wall_time_s": time.perf_counter() - t0}
     summary["runs"] = summarize()
     (OUT / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
     print(f"wrote {OUT / 'summary.json'} ({summary['total_wall_time_s']:.0f} s in all)")
