@@ -43,7 +43,7 @@ from __future__ import annotations
 import math
 import os
 import time
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -505,7 +505,7 @@ class World:
         result.saturation_fraction = en["saturation_fraction"]
         result.energy_j = en["positive_work_j"] + en["copper_loss_j"]
         result.max_swing_load_n = max_swing
-        result.foothold_error_m = foot_err if check_i == len(checks) or not fell else foot_err
+        result.foothold_error_m = foot_err
         com_end = self.com() if np.isfinite(y).all() else None
         if com_start is None:
             com_start = com_end if com_end is not None else np.zeros(3)
@@ -660,6 +660,5 @@ __all__ = [
     "TrialResult",
     "World",
     "get_world",
-    "replace",
     "simulate",
 ]
