@@ -66,6 +66,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from comanwalk.clusters import check_bounds
 from comanwalk.config import Config
 
 __all__ = [
@@ -152,18 +153,6 @@ def _child_seed(seed: int, *key: int) -> int:
     return int(ss.generate_state(1, dtype=np.uint32)[0])
 
 
-def _check_bounds(bounds: Sequence[Sequence[float]]) -> tuple[np.ndarray, np.ndarray]:
-    try:
-        arr = np.asarray(bounds, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError("bounds: expected a sequence of (low, high) pairs") from None
-    if arr.ndim != 2 or arr.shape[1] != 2 or arr.shape[0] == 0:
-        raise ValueError(f"bounds: expected a non-empty sequence of (low, high) pairs, got {arr!r}")
-    if not np.all(np.isfinite(arr)) or np.any(arr[:, 0] >= arr[:, 1]):
-        raise ValueError(f"bounds: every pair must be finite with low < high, got {arr.tolist()}")
-    return arr[:, 0].copy(), arr[:, 1].copy()
-
-
 # ----------------------------------------------------------------------------- the adapter
 
 
@@ -178,7 +167,7 @@ class _Baseline:
     name = "?"
 
     def __init__(self, bounds, budget: int, seed: int, batch: int):
-        self.low, self.high = _check_bounds(bounds)
+        self.low, self.high = check_bounds(bounds)
         self.dim = self.low.size
         for key, value, least in (("budget", budget, 1), ("seed", seed, 0), ("batch", batch, 1)):
             if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < least:

@@ -90,7 +90,7 @@ def find_clusters(
 
     Memory is ``O(n²)`` (a boolean neighbour matrix), fine for the few thousand trials of a run.
     """
-    low, high = _check_bounds(bounds)
+    low, high = check_bounds(bounds)
     d = low.size
     x = np.asarray(points, dtype=float)
     if x.size == 0:
@@ -220,7 +220,8 @@ def describe(
     return lines
 
 
-def _check_bounds(bounds: Sequence[Sequence[float]]) -> tuple[np.ndarray, np.ndarray]:
+def check_bounds(bounds: Sequence[Sequence[float]]) -> tuple[np.ndarray, np.ndarray]:
+    """(low, high) arrays of a box given as (low, high) pairs; ValueError naming ``bounds``."""
     try:
         arr = np.asarray(bounds, dtype=float)
     except (TypeError, ValueError):
@@ -229,4 +230,4 @@ def _check_bounds(bounds: Sequence[Sequence[float]]) -> tuple[np.ndarray, np.nda
         raise ValueError(f"bounds: expected a non-empty sequence of (low, high) pairs, got {arr!r}")
     if not np.all(np.isfinite(arr)) or np.any(arr[:, 0] >= arr[:, 1]):
         raise ValueError(f"bounds: every pair must be finite with low < high, got {arr.tolist()}")
-    return arr[:, 0], arr[:, 1]
+    return arr[:, 0].copy(), arr[:, 1].copy()

@@ -356,24 +356,7 @@ def _run_search(
             opt.tell(thetas, rewards)
             t_opt += time.monotonic() - t1
             generation = store.n_generations + 1
-            rows = []
-            for job, th, rec, parent, noise in zip(
-                jobs, thetas, records, parents, noises, strict=True
-            ):
-                row = {**lm._DEFAULT_RECORD, **rec}
-                row.update(
-                    trial=job.trial,
-                    generation=generation,
-                    step_size_m=float(th[0]),
-                    lateral_sway_m=float(th[1]),
-                    desired_speed_mps=run.speed_mps,
-                    reward=float(rec["reward"]),
-                    parent=parent,
-                    noise=noise,
-                    seed=job.seed,
-                )
-                rows.append(row)
-            store.append(rows)
+            store.append(lm.stored_rows(jobs, records, generation, parents, noises))
             info["optimizer"] = baselines.settings_of(opt)
             info["optimizer_time_s"] = float(info.get("optimizer_time_s", 0.0)) + t_opt
             info["wall_time_s"] = float(info.get("wall_time_s", 0.0)) + time.monotonic() - t0

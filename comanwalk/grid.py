@@ -21,6 +21,7 @@ import typer
 
 from comanwalk import config as cfgmod
 from comanwalk.farm import Farm, TrialJob, trial_seed
+from comanwalk.learn import stored_rows
 from comanwalk.store import RunStore, StoreError, is_empty_dir, read_meta, read_trials
 
 
@@ -87,22 +88,7 @@ def run_grid(
                     for i in idx
                 ]
                 generation += 1
-                rows = []
-                for job, rec in zip(jobs, farm.run(jobs), strict=True):
-                    rows.append(
-                        {
-                            **rec,
-                            "trial": job.trial,
-                            "generation": generation,
-                            "step_size_m": job.step_size_m,
-                            "lateral_sway_m": job.sway_m,
-                            "desired_speed_mps": job.speed_mps,
-                            "parent": None,
-                            "noise": math.nan,
-                            "seed": job.seed,
-                        }
-                    )
-                store.append(rows)
+                store.append(stored_rows(jobs, farm.run(jobs), generation))
                 n = store.n_trials
                 if progress is not None:
                     progress.write(f"\rcomanwalk grid: {n}/{len(points)} trials")

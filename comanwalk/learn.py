@@ -645,24 +645,7 @@ def execute(
                 records = farm.run(jobs)
                 rewards = np.array([float(r["reward"]) for r in records])
                 opt.tell(thetas, rewards)
-                rows = []
-                for job, th, rec, parent, noise in zip(
-                    jobs, thetas, records, parents, noises, strict=True
-                ):
-                    row = {**_DEFAULT_RECORD, **rec}  # a minimal record gets the defaults
-                    row.update(
-                        trial=job.trial,
-                        generation=generation,
-                        step_size_m=float(th[0]),
-                        lateral_sway_m=float(th[1]),
-                        desired_speed_mps=run.speed_mps,
-                        reward=float(rec["reward"]),
-                        parent=parent,
-                        noise=noise,
-                        seed=job.seed,
-                    )
-                    rows.append(row)
-                store.append(rows)
+                store.append(stored_rows(jobs, records, generation, parents, noises))
                 store.write_meta(_progress_meta(meta, store.trials, cfg))
                 bar.update(store.trials)
     finally:
@@ -673,6 +656,31 @@ def execute(
     return LearnResult(
         directory, trials, summary(trials, cfg, directory), len(trials) - n0, True, cfg
     )
+
+
+def stored_rows(jobs, records, generation: int, parents=None, noises=None) -> list[dict]:
+    """The store rows of one generation: each trial's record (defaults filled in for a
+    minimal one) with the trial's number, generation, θ, desired speed, reward, parent,
+    noise and seed; ``parents``/``noises`` default to none (not a perturbation)."""
+    n = len(jobs)
+    parents = [None] * n if parents is None else parents
+    noises = [math.nan] * n if noises is None else noises
+    rows = []
+    for job, rec, parent, noise in zip(jobs, records, parents, noises, strict=True):
+        row = {**_DEFAULT_RECORD, **rec}
+        row.update(
+            trial=job.trial,
+            generation=generation,
+            step_size_m=float(job.step_size_m),
+            lateral_sway_m=float(job.sway_m),
+            desired_speed_mps=float(job.speed_mps),
+            reward=float(rec["reward"]),
+            parent=parent,
+            noise=noise,
+            seed=job.seed,
+        )
+        rows.append(row)
+    return rows
 
 
 def _close_client(plan: Plan) -> None:
