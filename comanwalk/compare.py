@@ -67,6 +67,7 @@ from comanwalk.store import (
     atomic_write_json,
     empty_frame,
     is_empty_dir,
+    json_safe,
     read_meta,
     read_trials,
 )
@@ -712,21 +713,8 @@ def compare(
         "config": cfgmod.to_dict(cfg),
         "figure": FIGURE_FILE,
     }
-    atomic_write_json(directory / COMPARE_FILE, _finite(doc))
+    atomic_write_json(directory / COMPARE_FILE, json_safe(doc))
     return CompareResult(directory, rows, runs, skipped, text, frames)
-
-
-def _finite(obj: Any) -> Any:
-    """JSON-safe copy: non-finite floats → None, numpy scalars → Python."""
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_finite(v) for v in obj]
-    if isinstance(obj, np.generic):
-        obj = obj.item()
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
 
 
 # ----------------------------------------------------------------------------- the command

@@ -504,7 +504,7 @@ class RobustnessResult:
         return self.outcomes[avail].isin(SURVIVES).sum(axis=1)
 
     def to_json(self) -> dict:
-        from comanwalk.sensitivity import _clean
+        from comanwalk.store import json_safe
 
         rows = []
         for g in self.gaits:
@@ -555,7 +555,7 @@ class RobustnessResult:
             "wall_time_s": self.wall_time_s,
             "notes": list(self.notes),
         }
-        return _clean(doc)
+        return json_safe(doc)
 
 
 _RECORD_KEYS = (

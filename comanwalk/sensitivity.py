@@ -59,6 +59,7 @@ import numpy as np
 import typer
 
 from comanwalk.clusters import find_clusters
+from comanwalk.store import json_safe
 
 if TYPE_CHECKING:  # matplotlib and the simulator are imported only when needed
     from comanwalk import plots
@@ -519,20 +520,7 @@ class SensitivityResult:
             "notes": list(self.notes),
             "probes": self.probes,
         }
-        return _clean(doc)
-
-
-def _clean(obj):
-    """JSON-safe: NaN/inf → None, numpy scalars → Python, tuples → lists."""
-    if isinstance(obj, dict):
-        return {str(k): _clean(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_clean(v) for v in obj]
-    if hasattr(obj, "item") and not isinstance(obj, str):
-        obj = obj.item()
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
+        return json_safe(doc)
 
 
 def _load(run_dir: Path):

@@ -238,6 +238,20 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
     _fsync_dir(path.parent)
 
 
+def json_safe(obj):
+    """A JSON-ready copy: non-finite floats → None, numpy scalars → Python numbers, tuples →
+    lists, dict keys → str (so that :func:`atomic_write_json` accepts it)."""
+    if isinstance(obj, dict):
+        return {k if isinstance(k, str) else str(k): json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [json_safe(v) for v in obj]
+    if hasattr(obj, "item") and not isinstance(obj, str):
+        obj = obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
 def atomic_write_json(path: str | Path, obj) -> None:
     """Write ``obj`` as indented JSON, atomically (non-finite floats are refused)."""
     text = json.dumps(obj, indent=2, allow_nan=False, sort_keys=False) + "\n"

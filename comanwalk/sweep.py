@@ -73,6 +73,7 @@ from comanwalk.store import (
     StoreError,
     atomic_write_json,
     is_empty_dir,
+    json_safe,
     read_meta,
     read_trials,
 )
@@ -647,21 +648,8 @@ def gait_map(
         gm.png_path = out_dir / FIGURE_FILE
         gm.figure = plot_gait_map(gm, gm.png_path, periods_s=periods_s)
         gm.json_path = out_dir / MAP_FILE
-        atomic_write_json(gm.json_path, _finite(gm.to_dict()))
+        atomic_write_json(gm.json_path, json_safe(gm.to_dict()))
     return gm
-
-
-def _finite(obj: Any) -> Any:
-    """JSON-safe copy: non-finite floats → None, numpy scalars → Python."""
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_finite(v) for v in obj]
-    if isinstance(obj, np.generic):
-        obj = obj.item()
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
 
 
 # ----------------------------------------------------------------------------- the figure
