@@ -247,7 +247,10 @@ def _inspect(search: _Search) -> None:
         raise CompareError(f"{d} holds a learn run, not a compare search; move it away")
     if stored_method != search.method:
         raise CompareError(f"{d} holds a {stored_method} search, not {search.method}")
-    then = lm._strip_execution(meta["config"])
+    try:  # into the current schema: a setting added later takes its default (as learn does)
+        then = lm._strip_execution(cfgmod.to_dict(cfgmod.from_dict(meta["config"])))
+    except cfgmod.ConfigError as exc:
+        raise CompareError(f"{d}/{META_FILE}: {exc}") from None
     now = lm._strip_execution(cfgmod.to_dict(search.cfg))
     diff = lm._first_difference(then, now)
     if diff:
@@ -272,7 +275,7 @@ def _replay(opt, trials: pd.DataFrame, cfg: Config) -> None:
         raise StoreError(f"the stored generations have {sizes} trials, batch gives {expected}")
     for _, g in trials.groupby("generation", sort=True):
         thetas = opt.ask(len(g))
-        stored = g[["step_size_m", "lateral_sway_m"]].to_numpy(dtype=float)
+        stored = g[list(cfg.gait.parameter_names)].to_numpy(dtype=float)
         first = int(g["trial"].iloc[0])
         if not np.array_equal(thetas, stored):
             raise StoreError(f"replay differs from the store at generation of trial {first}")
@@ -348,7 +351,9 @@ def _run_search(
             t_opt = time.monotonic() - t0
             first = opt.n_asked - n + 1
             jobs = [
-                TrialJob(t, float(th[0]), float(th[1]), run.speed_mps, trial_seed(run.seed, t))
+                TrialJob.from_theta(
+                    t, th, cfg.gait.parameter_names, run.speed_mps, trial_seed(run.seed, t)
+                )
                 for t, th in enumerate(thetas, start=first)
             ]
             records = farm.run(jobs)
@@ -378,6 +383,7 @@ def run_summary(trials: pd.DataFrame, cfg: Config) -> dict:
     """The per-search figures of the table (see the module docstring) from its stored rows."""
     from comanwalk.clusters import find_clusters
 
+    names = cfg.gait.parameter_names
     n = len(trials)
     stable = lm.stable_mask(trials) if n else np.zeros(0, dtype=bool)
     rewards = trials["reward"].to_numpy(dtype=float)
@@ -392,10 +398,10 @@ def run_summary(trials: pd.DataFrame, cfg: Config) -> dict:
     }
     if n:
         b = trials.iloc[int(np.argmax(rewards))]
-        out["best_theta"] = [float(b["step_size_m"]), float(b["lateral_sway_m"])]
+        out["best_theta"] = [float(b[n]) for n in names]
     st = trials[stable]
     clusters = find_clusters(
-        st[["step_size_m", "lateral_sway_m"]].to_numpy(dtype=float).reshape(-1, 2),
+        st[list(names)].to_numpy(dtype=float).reshape(-1, len(names)),
         cfg.gait.bounds,
         rewards=st["reward"].to_numpy(dtype=float),
         trial_ids=st["trial"].to_numpy(dtype=int),

@@ -36,6 +36,7 @@ never replaced unless ``force``; files are written atomically.
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import json
 import math
@@ -203,8 +204,9 @@ def export_trial(
 
     from comanwalk import __version__, store
     from comanwalk import config as cfgmod
-    from comanwalk.gait import GaitInfeasible, plan
+    from comanwalk.gait import GaitInfeasible
     from comanwalk.model import JOINT_NAMES
+    from comanwalk.trial import plan_for, row_extra
 
     run_dir, out = Path(run_dir), Path(out)
     fmt = infer_format(out, fmt)
@@ -237,7 +239,8 @@ def export_trial(
             f"{where} fell in simulation ({why}); pass --allow-fallen to export it anyway"
         )
     try:
-        gp = plan(step, sway, speed, cfg.gait, camera_staff=cfg.sim.camera_staff)
+        cfg = dataclasses.replace(cfg, gait=cfg.gait.with_values(row_extra(row, cfg)))
+        gp = plan_for(step, sway, speed, cfg)
     except GaitInfeasible as exc:
         raise ExportError(f"{where} cannot be planned: {exc}") from None
     except ValueError as exc:  # outside the run's gait box
@@ -256,6 +259,8 @@ def export_trial(
         "step_size_m": float(step),
         "lateral_sway_m": float(sway),
         "desired_speed_mps": float(speed),
+        **cfg.gait.pattern_values(),
+        "sole_height_m": float(traj.sole_height_m),
         "dt_s": float(traj.dt_s),
         "n_samples": int(len(frame)),
         "duration_s": float(traj.duration_s),

@@ -38,7 +38,8 @@ never depend on the number of workers or on their timing.
 
 The trial function is injectable (``trial_fn``): any picklable module-level callable with the
 signature of :func:`comanwalk.trial.run_trial` (``fn(step_size_m, sway_m, speed_mps, cfg,
-seed=seed) -> dict``).
+seed=seed) -> dict``, and an ``extra=`` keyword for jobs of a search with extra gait
+parameters).
 """
 
 from __future__ import annotations
@@ -105,6 +106,8 @@ class TrialJob:
         sway_m: lateral sway amplitude [m].
         speed_mps: desired speed V_d [m/s].
         seed: the trial's seed (:func:`trial_seed`).
+        extra: ``(name, value)`` pairs of searched extra gait parameters
+            (``gait.extra_parameters``, in that order); empty for the paper's 2-D search.
     """
 
     trial: int
@@ -112,6 +115,29 @@ class TrialJob:
     sway_m: float
     speed_mps: float
     seed: int
+    extra: tuple[tuple[str, float], ...] = ()
+
+    @classmethod
+    def from_theta(cls, trial: int, theta, names, speed_mps: float, seed: int) -> TrialJob:
+        """The job of a search point ``theta`` whose coordinates are the parameters ``names``
+        (``cfg.gait.parameter_names``: step size, sway, then the extras)."""
+        theta = [float(v) for v in theta]
+        if len(theta) != len(names):
+            raise ValueError(f"theta has {len(theta)} coordinates, the search {len(names)}")
+        return cls(
+            trial,
+            theta[0],
+            theta[1],
+            float(speed_mps),
+            int(seed),
+            tuple(zip(tuple(names)[2:], theta[2:], strict=True)),
+        )
+
+
+def job_kwargs(job: TrialJob) -> dict:
+    """Keyword arguments a trial function gets besides ``seed``: ``extra`` only when the job
+    has extra parameters (so 2-D trial functions need not accept it)."""
+    return {"extra": dict(job.extra)} if job.extra else {}
 
 
 def trial_seed(run_seed: int, trial: int) -> int:
@@ -141,6 +167,7 @@ def failed_record(job: TrialJob, status: str, error: str, cfg: Config, wall_time
         desired_speed_mps=float(job.speed_mps),
         seed=job.seed,
         wall_time_s=float(wall_time_s),
+        **dict(job.extra),
     )
     return rec
 
@@ -165,7 +192,9 @@ def execute(trial_fn: TrialFn, job: TrialJob, cfg: Config) -> dict:
     t0 = time.perf_counter()
     with _TRIAL_LOCK:
         try:
-            rec = trial_fn(job.step_size_m, job.sway_m, job.speed_mps, cfg, seed=job.seed)
+            rec = trial_fn(
+                job.step_size_m, job.sway_m, job.speed_mps, cfg, seed=job.seed, **job_kwargs(job)
+            )
             problem = _check_record(rec)
             if problem:
                 return failed_record(

@@ -146,11 +146,12 @@ def pattern_command(
         cfg = _load_config(config)
         measured = None
         if simulate:
-            from comanwalk.gait import GaitInfeasible, plan
+            from comanwalk.gait import GaitInfeasible
             from comanwalk.sim import simulate as run_sim
+            from comanwalk.trial import plan_for
 
             try:
-                gp = plan(step_size, sway, speed, cfg.gait, camera_staff=cfg.sim.camera_staff)
+                gp = plan_for(step_size, sway, speed, cfg)
             except GaitInfeasible as exc:
                 _fail(f"the gait is infeasible: {exc}")
             pattern = gp.pattern

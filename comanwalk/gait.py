@@ -20,7 +20,9 @@ the trial runner turns it into a trial with status ``infeasible``.
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -128,14 +130,16 @@ def standing_trajectory(
     foot_separation_m: float = model.HIP_WIDTH_M,
     dt_s: float = 0.005,
     camera_staff: bool = False,
+    sole_height_m: float = model.ANKLE_HEIGHT_M,
 ) -> JointTrajectory:
     """Hold the initial double-support posture: feet side by side at x = 0, the whole-body
-    CoM at (zmp_offset_x_m, 0, com_height_m) over the middle of the support polygon."""
+    CoM at (zmp_offset_x_m, 0, com_height_m) over the middle of the support polygon
+    (``sole_height_m``: the ankle-to-sole height assumed [m])."""
     n = max(2, int(round(duration_s / dt_s)) + 1)
     half = foot_separation_m / 2.0
     ankle = {
-        "L": np.tile([0.0, half, model.ANKLE_HEIGHT_M], (n, 1)),
-        "R": np.tile([0.0, -half, model.ANKLE_HEIGHT_M], (n, 1)),
+        "L": np.tile([0.0, half, sole_height_m], (n, 1)),
+        "R": np.tile([0.0, -half, sole_height_m], (n, 1)),
     }
     com = np.tile([zmp_offset_x_m, 0.0, com_height_m], (n, 1))
     pelvis, q, frames, err, reachable = whole_body_posture(com, ankle, camera_staff=camera_staff)
@@ -144,7 +148,7 @@ def standing_trajectory(
     bad = limit_violations(q)
     if bad:
         raise GaitInfeasible(f"joint limits exceeded: {', '.join(bad)}")
-    sole = {s: ankle[s] - [0.0, 0.0, model.ANKLE_HEIGHT_M] for s in ankle}
+    sole = {s: ankle[s] - [0.0, 0.0, sole_height_m] for s in ankle}
     tau = feedforward_torques(frames, np.full(n, 0.5), com[:, :2], sole, camera_staff)
     return JointTrajectory(
         dt_s=dt_s,
@@ -153,7 +157,22 @@ def standing_trajectory(
         base_pos=pelvis,
         base_rot0=np.eye(3),
         label=f"stand {duration_s:g} s",
+        sole_height_m=float(sole_height_m),
     )
+
+
+#: The two parameters the paper searches, θ = (step size, lateral sway), as stored (column names).
+BASE_PARAMETERS: tuple[str, str] = ("step_size_m", "lateral_sway_m")
+
+#: Gait parameters that may be searched besides θ (``gait.extra_parameters``): each is the
+#: :class:`~comanwalk.pattern.PatternConfig` field of the same name, and its search box is the
+#: :class:`GaitConfig` attribute named here. Not in the paper (it fixes them); comanwalk's
+#: extension.
+EXTRA_PARAMETERS: dict[str, str] = {
+    "com_height_m": "com_height_bounds_m",
+    "double_support_fraction": "double_support_fraction_bounds",
+    "swing_height_m": "swing_height_bounds_m",
+}
 
 
 @dataclass(frozen=True)
@@ -174,6 +193,19 @@ class GaitConfig:
             planned motion, which also pre-tensions the springs for the swing leg's and the
             body's accelerations).
         joint_limit_margin_rad: refuse plans that come closer than this to a joint limit.
+        sole_height_m: the ankle-to-sole height the planner assumes [m]; ``None`` (default):
+            the simulated robot's, ``sim.sole_height_m``. Set it to plan for one foot and
+            simulate another (a model-mismatch test, ``comanwalk robustness``).
+        extra_parameters: pattern settings searched as extra dimensions after θ, in this
+            order (names from :data:`EXTRA_PARAMETERS`); empty (the paper's 2-D search) by
+            default. A searched value replaces the ``pattern`` value for that trial.
+        com_height_bounds_m: search box of the cart-table CoM height z_c [m]. Measured with
+            :func:`plan` at 0.05 m/s, sway 5 cm: 0.44 m still plans, above 0.53 m the legs
+            cannot reach the initial stance, and 10–12 cm steps become unreachable from
+            0.52 m (those trials are ``infeasible``, not refused).
+        double_support_fraction_bounds: search box of the double-support fraction of the
+            step period [-].
+        swing_height_bounds_m: search box of the swing-foot apex height above the ground [m].
     """
 
     pattern: PatternConfig = field(default_factory=PatternConfig)
@@ -183,14 +215,40 @@ class GaitConfig:
     feedforward_cop: str = "zmp"
     feedforward: str = "static"
     joint_limit_margin_rad: float = 0.0
+    sole_height_m: float | None = None
+    extra_parameters: tuple[str, ...] = ()
+    com_height_bounds_m: tuple[float, float] = (0.44, 0.53)
+    double_support_fraction_bounds: tuple[float, float] = (0.10, 0.60)
+    swing_height_bounds_m: tuple[float, float] = (0.01, 0.06)
 
     def __post_init__(self):
         if int(self.n_steps) != self.n_steps or self.n_steps < 1:
             raise ValueError(f"gait.n_steps must be a positive integer, got {self.n_steps!r}")
-        for name in ("step_size_bounds_m", "sway_bounds_m"):
-            lo, hi = getattr(self, name)
+        for name in ("step_size_bounds_m", "sway_bounds_m", *EXTRA_PARAMETERS.values()):
+            box = getattr(self, name)
+            if len(box) != 2:
+                raise ValueError(f"gait.{name} must be [low, high], got {box!r}")
+            lo, hi = box
             if not (np.isfinite(lo) and np.isfinite(hi) and 0 <= lo < hi):
                 raise ValueError(f"gait.{name} must be 0 ≤ low < high, got {(lo, hi)!r}")
+        h = self.sole_height_m
+        if h is not None and not (math.isfinite(h) and 0.05 <= h <= 0.12):
+            raise ValueError(f"gait.sole_height_m must be in [0.05, 0.12] m or unset, got {h!r}")
+        lo, hi = self.double_support_fraction_bounds
+        if hi >= 1.0 or lo <= 0.0:
+            raise ValueError(
+                f"gait.double_support_fraction_bounds must lie inside (0, 1), got {(lo, hi)!r}"
+            )
+        for name in self.extra_parameters:
+            if name not in EXTRA_PARAMETERS:
+                raise ValueError(
+                    f"gait.extra_parameters: unknown parameter {name!r}; choose from "
+                    f"{', '.join(EXTRA_PARAMETERS)}"
+                )
+        if len(set(self.extra_parameters)) != len(self.extra_parameters):
+            raise ValueError(
+                f"gait.extra_parameters names a parameter twice: {list(self.extra_parameters)}"
+            )
         if self.feedforward not in ("static", "dynamic"):
             raise ValueError(
                 f"gait.feedforward must be 'static' or 'dynamic', got {self.feedforward!r}"
@@ -201,9 +259,48 @@ class GaitConfig:
             )
 
     @property
-    def bounds(self) -> tuple[tuple[float, float], tuple[float, float]]:
-        """The parameter box θ = (step size, lateral sway) [m]."""
-        return (tuple(self.step_size_bounds_m), tuple(self.sway_bounds_m))
+    def parameter_names(self) -> tuple[str, ...]:
+        """The searched parameters in order: step size, lateral sway, then the extras (the
+        store's column names)."""
+        return BASE_PARAMETERS + tuple(self.extra_parameters)
+
+    @property
+    def bounds(self) -> tuple[tuple[float, float], ...]:
+        """The search box, ``(low, high)`` per parameter of :attr:`parameter_names`
+        (θ = (step size [m], lateral sway [m]) unless extras are searched)."""
+        boxes = [tuple(self.step_size_bounds_m), tuple(self.sway_bounds_m)]
+        boxes += [tuple(getattr(self, EXTRA_PARAMETERS[n])) for n in self.extra_parameters]
+        return tuple(boxes)
+
+    def pattern_values(self) -> dict[str, float]:
+        """The value every extra parameter takes in :attr:`pattern` (searched or not)."""
+        return {n: float(getattr(self.pattern, n)) for n in EXTRA_PARAMETERS}
+
+    def with_values(self, extra: Mapping[str, float] | None) -> GaitConfig:
+        """This configuration with searched extra parameters set in its pattern.
+
+        Raises:
+            ValueError: a name that is not searched, a value that is not finite or lies
+                outside its box (a usage error).
+        """
+        if not extra:
+            return self
+        changes = {}
+        for name, value in extra.items():
+            if name not in self.extra_parameters:
+                raise ValueError(
+                    f"{name} is not a searched gait parameter (gait.extra_parameters = "
+                    f"{list(self.extra_parameters)})"
+                )
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)):
+                raise ValueError(f"{name} must be a finite number, got {value!r}")
+            if not math.isfinite(value):
+                raise ValueError(f"{name} must be a finite number, got {value!r}")
+            lo, hi = getattr(self, EXTRA_PARAMETERS[name])
+            if not lo <= value <= hi:
+                raise ValueError(f"{name} = {value} is outside the box [{lo}, {hi}]")
+            changes[name] = float(value)
+        return dataclasses.replace(self, pattern=dataclasses.replace(self.pattern, **changes))
 
 
 @dataclass(frozen=True, eq=False)
@@ -222,7 +319,7 @@ def check_parameters(step_size_m: float, sway_m: float, speed_mps: float, cfg: G
             raise ValueError(f"{name} must be a finite number, got {v!r}")
     if speed_mps <= 0:
         raise ValueError(f"speed_mps must be > 0, got {speed_mps!r}")
-    (slo, shi), (alo, ahi) = cfg.bounds
+    (slo, shi), (alo, ahi) = cfg.bounds[:2]
     if not slo <= step_size_m <= shi:
         raise ValueError(f"step_size_m = {step_size_m} is outside the box [{slo}, {shi}] m")
     if not alo <= sway_m <= ahi:
@@ -235,8 +332,13 @@ def plan(
     speed_mps: float,
     cfg: GaitConfig = GaitConfig(),
     camera_staff: bool = False,
+    sole_height_m: float | None = None,
 ) -> GaitPlan:
     """θ = (step size, lateral sway) at a desired speed → the joint references of a walk.
+
+    The model assumed is the robot without (or with) the camera staff and an ankle-to-sole
+    height of ``sole_height_m`` (default ``cfg.sole_height_m``, else the URDF's 0.090 m);
+    :func:`comanwalk.trial.plan_for` fills both from a run's configuration.
 
     Raises:
         ValueError: parameters outside the box or not finite (a usage error).
@@ -249,7 +351,9 @@ def plan(
         pat = make_pattern(step_size_m, sway_m, speed_mps, n_steps=cfg.n_steps, cfg=pcfg)
     except PatternError as exc:
         raise GaitInfeasible(str(exc)) from exc
-    lift = np.array([0.0, 0.0, model.ANKLE_HEIGHT_M])
+    if sole_height_m is None:
+        sole_height_m = model.ANKLE_HEIGHT_M if cfg.sole_height_m is None else cfg.sole_height_m
+    lift = np.array([0.0, 0.0, sole_height_m])
     sole = {"L": pat.left_foot, "R": pat.right_foot}
     ankle = {s: sole[s] + lift for s in sole}
     pelvis, q, frames, err, reachable = whole_body_posture(
@@ -283,6 +387,7 @@ def plan(
         swing_intervals=tuple((_SIDE[s], t0, t1) for s, t0, t1 in pat.swings),
         foothold_checks=tuple(checks),
         label=f"step {step_size_m:.4f} m, sway {sway_m:.4f} m, {speed_mps:g} m/s",
+        sole_height_m=float(sole_height_m),
     )
     return GaitPlan(pattern=pat, trajectory=traj, com_placement_error_m=err)
 

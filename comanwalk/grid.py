@@ -35,7 +35,7 @@ def _core(config: dict) -> dict:
 
 def grid_points(cfg: cfgmod.Config, n_step: int, n_sway: int) -> np.ndarray:
     """(n_step · n_sway, 2) grid points (step size [m], sway [m]), step-major order."""
-    (slo, shi), (alo, ahi) = cfg.gait.bounds
+    (slo, shi), (alo, ahi) = cfg.gait.bounds[:2]  # extra parameters stay at their pattern values
     steps = np.linspace(slo, shi, n_step)
     sways = np.linspace(alo, ahi, n_sway)
     return np.array([(s, a) for s in steps for a in sways])

@@ -242,7 +242,7 @@ def replay(opt: RLPF, trials: pd.DataFrame, cfg: Config) -> None:
             f"the stored generations have {sizes} trials, batch {cfg.run.batch} gives {expected}"
         )
     for g in groups:
-        thetas = g[["step_size_m", "lateral_sway_m"]].to_numpy(dtype=float)
+        thetas = g[list(cfg.gait.parameter_names)].to_numpy(dtype=float)
         rewards = g["reward"].to_numpy(dtype=float)
         try:
             opt.replay(thetas, rewards)
@@ -299,10 +299,11 @@ def summary(trials: pd.DataFrame, cfg: Config, directory: Path | str | None = No
     verdict = (
         "stable" if stable_mask(trials)[b] else f"fell: {best['fall_reason'] or best['status']}"
     )
+    extras = "".join(f", {n} {float(best[n]):.4g}" for n in cfg.gait.extra_parameters)
     lines.append(
         f"best gait: trial {int(best['trial'])}, step size {best['step_size_m']:.4f} m, "
-        f"lateral sway {best['lateral_sway_m']:.4f} m, speed {best['speed_mps']:.4f} m/s, "
-        f"reward {best['reward']:.1f} ({verdict})"
+        f"lateral sway {best['lateral_sway_m']:.4f} m{extras}, speed {best['speed_mps']:.4f} "
+        f"m/s, reward {best['reward']:.1f} ({verdict})"
     )
     stable = stable_mask(trials)
     counts = trials["status"].value_counts()
@@ -315,13 +316,13 @@ def summary(trials: pd.DataFrame, cfg: Config, directory: Path | str | None = No
     )
     st = trials[stable]
     clusters = find_clusters(
-        st[["step_size_m", "lateral_sway_m"]].to_numpy(dtype=float),
+        st[list(cfg.gait.parameter_names)].to_numpy(dtype=float),
         cfg.gait.bounds,
         rewards=st["reward"].to_numpy(dtype=float),
         trial_ids=st["trial"].to_numpy(dtype=int),
     )
     lines.append(f"clusters of stable gaits: {len(clusters)}")
-    lines.extend(f"  {line}" for line in describe(clusters))
+    lines.extend(f"  {line}" for line in describe(clusters, cfg.gait.parameter_names))
     return "\n".join(lines)
 
 
@@ -639,7 +640,9 @@ def execute(
                 parents, noises = opt.last_parents, opt.last_noise
                 generation = opt.generation
                 jobs = [
-                    TrialJob(t, float(th[0]), float(th[1]), run.speed_mps, trial_seed(run.seed, t))
+                    TrialJob.from_theta(
+                        t, th, cfg.gait.parameter_names, run.speed_mps, trial_seed(run.seed, t)
+                    )
                     for t, th in zip(numbers, thetas, strict=True)
                 ]
                 records = farm.run(jobs)
@@ -678,6 +681,7 @@ def stored_rows(jobs, records, generation: int, parents=None, noises=None) -> li
             parent=parent,
             noise=noise,
             seed=job.seed,
+            **dict(job.extra),
         )
         rows.append(row)
     return rows
@@ -840,6 +844,13 @@ def learn_command(
         None, "--trial-timeout", help="Wall-clock watchdog per trial in s (default 300)."
     ),
     quiet: bool = typer.Option(False, "--quiet", help="Print only the final summary."),
+    search: str | None = typer.Option(
+        None,
+        "--search",
+        help="Extra gait parameters to search besides step size and sway, comma-separated: "
+        "com_height_m, double_support_fraction, swing_height_m (gait.extra_parameters; boxes "
+        "in the config).",
+    ),
 ):
     """Learn walking gaits for a desired speed with RLPF; trials are stored in --out."""
     try:
@@ -880,6 +891,9 @@ def learn_command(
         over: dict[str, Any] = {"run": {k: v for k, v in run_over.items() if v is not None}}
         if init is not None:
             over["rlpf"] = {"n_init": init}
+        if search is not None:
+            names = [n.strip() for n in search.split(",") if n.strip() and n.strip() != "none"]
+            over["gait"] = {"extra_parameters": names}
         cfg = cfgmod.with_overrides(base, over)
         plan = prepare(cfg, out, resume=resume)
     except (LearnError, StoreError, ConfigError) as exc:

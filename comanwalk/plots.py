@@ -34,6 +34,7 @@ so that tests and scripts can check a figure without looking at its pixels.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from collections.abc import Mapping
@@ -284,6 +285,10 @@ class RunData:
         step_bounds, sway_bounds: the gait box [m].
         n_rows: rows in trials.parquet (rows with a non-finite reward are not plotted).
         missing: optional columns absent from the table.
+        extra: searched extra gait parameters (``gait.extra_parameters``), name → values per
+            plotted trial; the landscapes are then projections onto step × sway, and the
+            clusters are found in all dimensions (as ``learn`` and ``report`` find them).
+        extra_bounds: their search boxes, name → (low, high).
     """
 
     run_dir: Path
@@ -301,6 +306,18 @@ class RunData:
     sway_bounds: tuple[float, float]
     n_rows: int
     missing: tuple[str, ...] = ()
+    extra: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
+    extra_bounds: dict[str, tuple[float, float]] = dataclasses.field(default_factory=dict)
+
+    @property
+    def points(self) -> np.ndarray:
+        """(n, d) searched parameters per trial: step size, sway, then the extras."""
+        return np.column_stack([self.step, self.sway, *self.extra.values()])
+
+    @property
+    def bounds(self) -> tuple[tuple[float, float], ...]:
+        """The search box of :attr:`points`."""
+        return (self.step_bounds, self.sway_bounds, *self.extra_bounds.values())
 
     @property
     def n(self) -> int:
@@ -315,7 +332,8 @@ class RunData:
     def title_suffix(self) -> str:
         speed = "V_d = ?" if not math.isfinite(self.speed_mps) else f"V_d = {self.speed_mps:g} m/s"
         seed = "?" if self.seed is None else str(self.seed)
-        return f"{speed}, {self.n_rows} trial{'s' if self.n_rows != 1 else ''}, seed {seed}"
+        extra = f", also searched: {', '.join(self.extra)}" if self.extra else ""
+        return f"{speed}, {self.n_rows} trial{'s' if self.n_rows != 1 else ''}, seed {seed}{extra}"
 
 
 def _get(d: Mapping, *keys, default=None):
@@ -426,7 +444,19 @@ def _load_run(run_dir: str | Path) -> RunData:
     step_bounds = _pair(_get(cfg, "gait", "step_size_bounds_m"), _DEFAULT_STEP_BOUNDS)
     sway_bounds = _pair(_get(cfg, "gait", "sway_bounds_m"), _DEFAULT_SWAY_BOUNDS)
 
+    from comanwalk.gait import EXTRA_PARAMETERS, GaitConfig
+
+    names = _get(cfg, "gait", "extra_parameters", default=()) or ()
+    extra, extra_bounds = {}, {}
+    for name in names:
+        if name not in EXTRA_PARAMETERS or name not in df.columns:
+            raise PlotError(f"{run_dir}: the searched parameter {name!r} has no column")
+        box = getattr(GaitConfig(), EXTRA_PARAMETERS[name])
+        extra_bounds[name] = _pair(_get(cfg, "gait", EXTRA_PARAMETERS[name]), box)
+        extra[name] = num(name)
     keep = np.isfinite(reward) & np.isfinite(step) & np.isfinite(sway)
+    for values in extra.values():
+        keep &= np.isfinite(values)
     if not keep.any():
         raise PlotError(f"{run_dir}: no trial has a finite reward, step size and sway")
     return RunData(
@@ -445,6 +475,8 @@ def _load_run(run_dir: str | Path) -> RunData:
         sway_bounds=sway_bounds,
         n_rows=n_rows,
         missing=missing,
+        extra={k: v[keep] for k, v in extra.items()},
+        extra_bounds=extra_bounds,
     )
 
 
@@ -540,8 +572,8 @@ def _cluster_boxes(run: RunData, eps: float, min_samples: int) -> list[Box]:
     if not st.any():
         return []
     clusters = find_clusters(
-        np.column_stack([run.step[st], run.sway[st]]),
-        (run.step_bounds, run.sway_bounds),
+        run.points[st],
+        run.bounds,
         rewards=run.reward[st],
         trial_ids=run.trial[st],
         eps=eps,

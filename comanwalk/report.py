@@ -257,7 +257,7 @@ def build_report(
     clusters = []
     if stable.any():
         clusters = find_clusters(
-            np.column_stack([num("step_size_m")[stable], num("lateral_sway_m")[stable]]),
+            np.column_stack([num(c)[stable] for c in cfg.gait.parameter_names]),
             cfg.gait.bounds,
             rewards=num("reward")[stable],
             trial_ids=trial[stable],

@@ -38,8 +38,9 @@ run without the staff) is not simulated again: it shows the baseline's results.
 
 The default list (:data:`VARIANTS`): the spring K_s at the source's 390 and 415 N·m/rad (our
 default is 400), with and without the Xtion camera staff, ground stiffness K_G 1.5e5 (Table 1)
-and 1e6 N/m, friction μ 0.6 / 0.8 / 1.0 (default 0.9), a 20-step walk, and a sagittal and a
-lateral push at mid-swing of the second step.
+and 1e6 N/m, friction μ 0.6 / 0.8 / 1.0 (default 0.9), the 0.0793 m sole planned for and
+not planned for, a 20-step walk, and a sagittal and a lateral push at mid-swing of the second
+step.
 
 Stiff ground and the timestep (measured, this model): standing 3 s with K_G = 1e6 N/m at
 0.25 ms, the summed vertical contact force over the last second has a standard deviation of
@@ -49,10 +50,11 @@ footholds to 0.01 mm at 0.25 and 0.125 ms. At 0.5 ms it chatters at 154 % of the
 the 10 cm gait falls. The default 0.25 ms is therefore stable; ``ground_k_1e6`` caps the step
 at 0.25 ms for runs configured coarser (e.g. shortened test runs at 0.5 ms).
 
-Not done: the sole height 0.079 m (Robotran contact points) against 0.090 m (URDF box). The
-ankle-to-sole height is a module constant of :mod:`comanwalk.model` (``ANKLE_HEIGHT_M``,
-``SOLE_CORNERS_M``) used by the gait planner and the contact loop, not a configuration
-value, so it cannot be varied by an override.
+Sole height: the reference data lists three ankle-to-sole heights (0.090 m URDF box,
+0.0793 m Robotran contact points, 0.0932 m CAD mesh). ``sole_0.079`` plans and simulates the
+0.0793 m sole (``sim.sole_height_m``, which the planner follows); ``sole_0.079_unplanned``
+keeps the plan of the 0.090 m sole (``gait.sole_height_m``) on a robot whose sole is 0.0793 m:
+what happens if the model's foot is wrong.
 
 Pushes use ``sim.pushes`` of :class:`comanwalk.sim.SimConfig` (timed forces on the Waist).
 """
@@ -128,6 +130,8 @@ class Variant:
             plan.
         max_timestep_s: run at a physics step of at most this [s] (``sim.max_steps`` scaled
             to the same simulated time); ``None``: the run's step.
+        offsets: dotted key → amount added to the run's value after the overrides (e.g.
+            ``{"gait.pattern.com_height_m": -0.0107}``), for changes relative to the run.
     """
 
     name: str
@@ -136,8 +140,11 @@ class Variant:
     push: tuple[float, float, float, float] | None = None
     push_at_swing: int | None = None
     max_timestep_s: float | None = None
+    offsets: Mapping[str, float] = field(default_factory=dict)
 
 
+#: The reference data's other ankle-to-sole height (Robotran contact points) [m].
+SOLE_HEIGHT_ROBOTRAN_M = 0.0793
 #: Push of the default push variants: 30 N for 0.1 s (3 N·s, a CoM velocity change of
 #: 0.095 m/s on the 31.5 kg robot), centred on the middle of the second swing. Measured on the
 #: 10.4 cm / 6.5 cm gait at 0.05 m/s (0.1 s pushes): forward, 10 N walks, 20 N puts a foothold
@@ -196,6 +203,19 @@ VARIANTS: tuple[Variant, ...] = (
         "friction coefficient μ = 1.0",
     ),
     Variant(
+        "sole_0.079",
+        {"sim": {"sole_height_m": SOLE_HEIGHT_ROBOTRAN_M}},
+        "ankle-to-sole height 0.0793 m (the Robotran contact points; URDF 0.090 m), planned for "
+        "it with the same leg posture: the CoM height z_c lowered by the 10.7 mm difference",
+        offsets={"gait.pattern.com_height_m": SOLE_HEIGHT_ROBOTRAN_M - 0.09},
+    ),
+    Variant(
+        "sole_0.079_unplanned",
+        {"sim": {"sole_height_m": SOLE_HEIGHT_ROBOTRAN_M}, "gait": {"sole_height_m": 0.09}},
+        "the gait planned for the URDF's 0.090 m sole on a robot whose sole is 0.0793 m (a "
+        "model mismatch: the same joint references, the robot 10.7 mm lower than planned)",
+    ),
+    Variant(
         "walk_20_steps",
         {"gait": {"n_steps": 20}, "sim": {"max_steps": 800_000}},
         "a 20-step walk instead of 4 (step budget 800 000 steps: 200 s at 0.25 ms)",
@@ -219,14 +239,8 @@ VARIANTS: tuple[Variant, ...] = (
     ),
 )
 
-#: Variants asked for but not implemented, with the reason.
-NOT_DONE: dict[str, str] = {
-    "sole_height_0.079": (
-        "the ankle-to-sole height (0.090 m) is a module constant of comanwalk.model "
-        "(ANKLE_HEIGHT_M, SOLE_CORNERS_M) used by the gait planner and the contact loop, not a "
-        "configuration value: it cannot be varied by a config override"
-    ),
-}
+#: Variants asked for but not implemented, with the reason (none at present).
+NOT_DONE: dict[str, str] = {}
 
 
 def push_available() -> bool:
@@ -266,6 +280,22 @@ def resolve_variant(base: Config, variant: Variant) -> tuple[Config, list[str]]:
     """
     cfg = cfgmod.with_overrides(base, dict(variant.overrides))
     notes = []
+    for key, delta in variant.offsets.items():
+        *path, leaf = key.split(".")
+        node = cfgmod.to_dict(cfg)
+        for k in path:
+            node = node.get(k) if isinstance(node, dict) else None
+        if not isinstance(node, dict) or not isinstance(node.get(leaf), int | float):
+            raise ConfigError(f"variant {variant.name}: {key} is not a numeric setting")
+        value = float(node[leaf]) + float(delta)
+        nested: dict = {leaf: value}
+        for k in reversed(path):
+            nested = {k: nested}
+        cfg = cfgmod.with_overrides(cfg, nested)
+        if leaf in cfg.gait.extra_parameters:
+            notes.append(f"{key} is searched: each gait's own value is used, not the offset")
+        else:
+            notes.append(f"{key} = {value:.4g}")
     if variant.max_timestep_s is not None and cfg.sim.timestep_s > variant.max_timestep_s:
         scale = cfg.sim.timestep_s / variant.max_timestep_s
         notes.append(
@@ -328,11 +358,13 @@ class VariantTrial:
     pushes: tuple
     trial_fn: Any = None
 
-    def __call__(self, step_size_m, sway_m, speed_mps, cfg, seed=None) -> dict:
+    def __call__(self, step_size_m, sway_m, speed_mps, cfg, seed=None, extra=None) -> dict:
         from comanwalk.trial import run_trial
 
         key = int(seed)
         vcfg = self.configs[key]
+        if extra:  # the gait's searched extra parameters (the push timing depends on them)
+            vcfg = dataclasses.replace(vcfg, gait=vcfg.gait.with_values(extra))
         push = self.pushes[key]
         if push is not None:
             swing, (fx, fy, fz, dur) = push
@@ -356,6 +388,8 @@ class Gait:
         trial: its trial number; step_size_m, lateral_sway_m: θ [m].
         cluster: its cluster of stable gaits (−1: none, e.g. a --trial that fell).
         reward: its stored reward; stored_outcome: :func:`classify` of the stored row.
+        extra: ``(name, value)`` of the run's searched extra gait parameters (none for the
+            paper's 2-D search).
     """
 
     trial: int
@@ -364,6 +398,7 @@ class Gait:
     cluster: int
     reward: float
     stored_outcome: str
+    extra: tuple[tuple[str, float], ...] = ()
 
     @property
     def label(self) -> str:
@@ -393,6 +428,7 @@ def select_gaits(
     top: int = 5,
     eps: float = 0.08,
     min_samples: int = 1,
+    names: Sequence[str] = ("step_size_m", "lateral_sway_m"),
 ) -> list[Gait]:
     """Trial ``trial``, or the top ``top`` stable trials by reward, distinct clusters first.
 
@@ -405,14 +441,14 @@ def select_gaits(
     """
     stable = (~df["fell"].to_numpy(dtype=bool)) & (df["status"].to_numpy(dtype=object) == "ok")
     trials = df["trial"].to_numpy(dtype=int)
-    step = df["step_size_m"].to_numpy(dtype=float)
-    sway = df["lateral_sway_m"].to_numpy(dtype=float)
+    points = df[list(names)].to_numpy(dtype=float)  # step size, sway, then the extras
+    step, sway = points[:, 0], points[:, 1]
     reward = df["reward"].to_numpy(dtype=float)
     label = np.full(len(df), -1, dtype=int)
     clusters = []
     if stable.any():
         clusters = find_clusters(
-            np.column_stack([step[stable], sway[stable]]),
+            points[stable],
             bounds,
             rewards=reward[stable],
             trial_ids=trials[stable],
@@ -432,6 +468,7 @@ def select_gaits(
             int(label[i]),
             float(reward[i]),
             classify(rec),
+            tuple((n, float(v)) for n, v in zip(names[2:], points[i, 2:], strict=True)),
         )
 
     if trial is not None:
@@ -448,7 +485,7 @@ def select_gaits(
     order += [int(i) for i in rest]
     chosen, seen = [], set()
     for i in order:
-        key = (round(step[i], 12), round(sway[i], 12))
+        key = tuple(round(float(v), 12) for v in points[i])
         if key in seen:
             continue
         seen.add(key)
@@ -649,7 +686,13 @@ def evaluate_robustness(
         raise RobustnessError(f"output {out} exists and is not a directory")
     base, df = _load(run_dir)
     gaits = select_gaits(
-        df, base.gait.bounds, trial=trial, top=top, eps=eps, min_samples=min_samples
+        df,
+        base.gait.bounds,
+        trial=trial,
+        top=top,
+        eps=eps,
+        min_samples=min_samples,
+        names=base.gait.parameter_names,
     )
     notes = []
     if trial is not None and gaits[0].stored_outcome not in SURVIVES:
@@ -692,7 +735,7 @@ def evaluate_robustness(
     for g in gaits:
         for k in range(len(configs)):
             job_of[(g.trial, k)] = len(jobs)
-            jobs.append(TrialJob(len(jobs) + 1, g.step_size_m, g.lateral_sway_m, speed, k))
+            jobs.append(TrialJob(len(jobs) + 1, g.step_size_m, g.lateral_sway_m, speed, k, g.extra))
     recs: list[dict] = []
     if jobs:
         if progress is not None:

@@ -2,19 +2,21 @@
 
 The paper remarks that "lateral sway has less sensitivity on stability compared to the step
 length". ``comanwalk sensitivity RUN_DIR`` quantifies it with a *local line scan* around each
-cluster of stable gaits of a run:
+cluster of stable gaits of a run, along every searched parameter (``gait.parameter_names``:
+step size, lateral sway and the run's ``gait.extra_parameters``, if any):
 
 1. the clusters are those of ``comanwalk plot`` and ``comanwalk report``: the stable trials
-   (did not fall, status ``ok``) clustered by :func:`comanwalk.clusters.find_clusters` with the
-   same gait box, rewards, ``eps`` and ``min_samples``, so ``C0`` is the ``C0`` box of the
-   reward landscape;
+   (did not fall, status ``ok``) clustered by :func:`comanwalk.clusters.find_clusters` in all
+   searched dimensions with the same gait box (``gait.bounds``), rewards, ``eps`` and
+   ``min_samples``, so ``C0`` is the ``C0`` box of the reward landscape;
 2. the scan starts from the cluster's best member (by reward) that passes the criterion (with
    ``criterion="walking"`` that is the best *walking* member; a cluster without one is not
-   scanned) and re-simulates it (a centre that no longer passes is reported, not scanned);
-3. from there it steps along +/− each parameter axis with the other parameter fixed, in
-   increments of ``resolution`` × the axis' range of the gait box, until the box edge or the
-   first probe that fails the criterion; the boundary is then bisected ``bisections`` times
-   between the last passing and the first failing probe;
+   scanned) and re-simulates it with all its stored parameters, extras included (a centre
+   that no longer passes is reported, not scanned);
+3. from there it steps along +/− every parameter axis with all the other parameters fixed at
+   the centre's values, in increments of ``resolution`` × the axis' range of the gait box,
+   until the box edge or the first probe that fails the criterion; the boundary is then
+   bisected ``bisections`` times between the last passing and the first failing probe;
 4. every probe is one trial simulated with the run's stored configuration (``run.json``) on
    one :class:`comanwalk.farm.Farm`; the next probe of every open scan line forms one
    generation and runs in parallel.
@@ -28,21 +30,26 @@ Criteria (:func:`passes`):
     0.01``) and the swing feet unloaded (``max_swing_load_n < 1``): a walk, not a creep or a
     shuffle (README, "What walks"; the thresholds of ``comanwalk report --walking-only``).
 
-Result per cluster and axis: the *stable interval* ``[lo, hi]`` [m] spanned by the passing
-probes (conservative: the true edge lies between it and the first failing probe, within
-``resolution × range / 2^bisections`` once bisected), its width [m] and as a fraction of the
-axis' range, what ended each side (``box edge`` — the interval is censored there — or the first
-failing probe's outcome, e.g. ``falls (pelvis too low …)``, ``infeasible (…)``, ``creeps
-(foothold 14 mm)``), and the ratio of the widths as fractions of the ranges, sway / step: a
-ratio above 1 means the gait tolerates a larger share of the sway range than of the step range
-— what the paper's remark claims.
+Result per cluster and axis: the *stable interval* ``[lo, hi]`` spanned by the passing probes
+(conservative: the true edge lies between it and the first failing probe, within ``resolution
+× range / 2^bisections`` once bisected), its width and as a fraction of the axis' range, what
+ended each side (``box edge`` — the interval is censored there — or the first failing probe's
+outcome, e.g. ``falls (pelvis too low …)``, ``infeasible (…)``, ``creeps (foothold 14 mm)``),
+and the ratio of the widths as fractions of the ranges, sway / step: a ratio above 1 means the
+gait tolerates a larger share of the sway range than of the step range — what the paper's
+remark claims. Units: step size, sway, ``com_height_m`` and ``swing_height_m`` in m,
+``double_support_fraction`` as a fraction of the step period [-] (the JSON keys keep the
+``_m`` suffix for every axis; each axis states its ``unit``); the width fractions compare the
+axes of any dimension.
 
-The scan is local: it follows the two axis-parallel lines through the centre and stops at the
-first failure, so a stable region beyond a hole, or a diagonal extension, is not seen.
+The scan is local: it follows the axis-parallel lines through the centre, one per parameter,
+and stops at the first failure, so a stable region beyond a hole, or a diagonal extension, is
+not seen.
 
 Outputs: ``sensitivity.json`` (every probe, the intervals) and ``sensitivity.png`` (the reward
-landscape of the run with the scan lines and their stable intervals), in the run directory or
-``--out``.
+landscape of the run with the step and sway scan lines and their stable intervals — a
+projection onto step × sway when extra parameters are searched, then with a second panel of
+the width fraction per axis and cluster), in the run directory or ``--out``.
 """
 
 from __future__ import annotations
@@ -81,9 +88,11 @@ __all__ = [
     "scan_lines",
     "scan_sensitivity",
     "sensitivity_command",
+    "unit",
 ]
 
-#: The scanned parameters, in the order of θ.
+#: The scanned parameters of the paper's 2-D search, in the order of θ (the default; a run
+#: scans its ``gait.parameter_names``, which begin with these two).
 AXES: tuple[str, str] = ("step_size_m", "lateral_sway_m")
 #: Criteria a probe can be asked to pass (see the module docstring).
 CRITERIA: tuple[str, ...] = ("stable", "walking")
@@ -96,8 +105,35 @@ WALKING_SWING_LOAD_N = 1.0
 JSON_FILE = "sensitivity.json"
 FIGURE_FILE = "sensitivity.png"
 
-#: Evaluates gait parameters: a list of θ = (step size [m], sway [m]) → one record each.
-Evaluator = Callable[[list[tuple[float, float]]], list[dict]]
+#: Evaluates gait parameters: a list of θ = (step size [m], sway [m], *extras) (one
+#: coordinate per scanned parameter, in order) → one record each.
+Evaluator = Callable[[list[tuple[float, ...]]], list[dict]]
+
+#: Labels of the parameters in the text summary and the figure.
+_LABELS = {
+    "step_size_m": "step size",
+    "lateral_sway_m": "sway",
+    "com_height_m": "CoM height",
+    "double_support_fraction": "double support",
+    "swing_height_m": "swing height",
+}
+#: Shorter labels where they differ (the increments of the summary's first line).
+_SHORT = {"step_size_m": "step"}
+
+
+def _label(name: str) -> str:
+    return _LABELS.get(name, name)
+
+
+def unit(name: str) -> str:
+    """The unit of a gait parameter: ``m`` for lengths (names ending in ``_m``), else ``-``
+    (``double_support_fraction``: a fraction of the step period)."""
+    return "m" if name.endswith("_m") else "-"
+
+
+def _display(name: str) -> tuple[float, str, int]:
+    """(scale, unit, decimals) of a parameter in the text summary: lengths in cm."""
+    return (100.0, "cm", 1) if unit(name) == "m" else (1.0, "[-]", 3)
 
 
 class SensitivityError(ValueError):
@@ -167,14 +203,14 @@ class _Ray:
     """One scan line from a centre along one axis in one direction."""
 
     key: int  # index of the centre
-    axis: int  # 0: step size, 1: sway
+    axis: int  # index of the parameter (0: step size, 1: sway, then the extras)
     direction: int  # +1 or −1
-    x0: float  # the centre's value on the axis [m]
-    edge: float  # the box edge in this direction [m]
-    h: float  # march increment [m]
+    x0: float  # the centre's value on the axis (in the axis' unit, as every value here)
+    edge: float  # the box edge in this direction
+    h: float  # march increment
     bisections: int
-    ok: float = math.nan  # last passing value [m]
-    bad: float | None = None  # first failing value [m] (None: none yet)
+    ok: float = math.nan  # last passing value
+    bad: float | None = None  # first failing value (None: none yet)
     bad_rec: dict | None = None
     k: int = 0  # march steps taken
     left: int = 0  # bisections left
@@ -228,18 +264,22 @@ class _Ray:
 class AxisInterval:
     """The stable interval of one centre along one axis.
 
+    Values are in the axis' :attr:`unit` (m, or [-] for ``double_support_fraction``); the
+    ``_m`` field names are those of the 2-D version, kept for every axis.
+
     Attributes:
-        axis: ``step_size_m`` or ``lateral_sway_m``.
-        interval_m: (lo, hi), the smallest and largest passing probe on the line [m].
-        width_m: hi − lo [m]; width_fraction: as a fraction of the axis' range of the box.
-        bracket_m: (first failing value below, first failing value above) [m]; ``None`` where
+        axis: the parameter name (``step_size_m``, ``lateral_sway_m`` or an extra parameter).
+        interval_m: (lo, hi), the smallest and largest passing probe on the line.
+        width_m: hi − lo; width_fraction: as a fraction of the axis' range of the box.
+        bracket_m: (first failing value below, first failing value above); ``None`` where
             the scan reached the box edge.
         limited_by: what ended each side: ``box edge`` (censored: the interval may go on
             beyond the box) or the first failing probe's :func:`outcome`.
         censored: (low side, high side) reached the box edge while passing.
         n_probes: probes on this axis (both directions).
-        uncertainty_m: the largest distance from an interval end to its failing bracket [m]
+        uncertainty_m: the largest distance from an interval end to its failing bracket
             (0 where censored).
+        unit: ``m`` or ``-`` (:func:`unit`).
     """
 
     axis: str
@@ -251,13 +291,16 @@ class AxisInterval:
     censored: tuple[bool, bool]
     n_probes: int
     uncertainty_m: float
+    unit: str = "m"
 
 
-def _interval(axis: int, lo_ray: _Ray, hi_ray: _Ray, rng: float) -> AxisInterval:
+def _interval(
+    axis: int, lo_ray: _Ray, hi_ray: _Ray, rng: float, names: Sequence[str] = AXES
+) -> AxisInterval:
     lo, hi = lo_ray.ok, hi_ray.ok
     unc = [abs(r.ok - r.bad) for r in (lo_ray, hi_ray) if r.bad is not None]
     return AxisInterval(
-        axis=AXES[axis],
+        axis=names[axis],
         interval_m=(float(lo), float(hi)),
         width_m=float(hi - lo),
         width_fraction=float((hi - lo) / rng),
@@ -266,15 +309,16 @@ def _interval(axis: int, lo_ray: _Ray, hi_ray: _Ray, rng: float) -> AxisInterval
         censored=(lo_ray.bad is None, hi_ray.bad is None),
         n_probes=lo_ray.n_probes + hi_ray.n_probes,
         uncertainty_m=float(max(unc, default=0.0)),
+        unit=unit(names[axis]),
     )
 
 
-def _key(theta: Sequence[float]) -> tuple[float, float]:
-    return (round(float(theta[0]), 12), round(float(theta[1]), 12))
+def _key(theta: Sequence[float]) -> tuple[float, ...]:
+    return tuple(round(float(v), 12) for v in theta)
 
 
 def scan_lines(
-    centres: Sequence[tuple[float, float]],
+    centres: Sequence[Sequence[float]],
     bounds: Sequence[Sequence[float]],
     evaluate: Evaluator,
     *,
@@ -282,8 +326,9 @@ def scan_lines(
     resolution: float = 0.05,
     bisections: int = 2,
     progress: Callable[[int, int], None] | None = None,
+    names: Sequence[str] | None = None,
 ) -> tuple[list[dict | None], list[dict], list[dict]]:
-    """Line scans along both axes from every centre (see the module docstring).
+    """Line scans along every axis from every centre (see the module docstring).
 
     Each generation evaluates the centres (generation 0) or the next probe of every open scan
     line in one call of ``evaluate``; identical θ are simulated once (the simulation is
@@ -291,20 +336,25 @@ def scan_lines(
     the centres pass; the lines of a centre that fails are then dropped.
 
     Args:
-        centres: θ = (step size, sway) [m] to scan from.
-        bounds: the gait box ((step lo, hi), (sway lo, hi)) [m].
-        evaluate: θ list → one record each (e.g. trials on a farm).
+        centres: points θ to scan from, one coordinate per parameter of ``names`` (step
+            size [m], sway [m], then the extras).
+        bounds: the gait box, ``(low, high)`` per parameter (``gait.bounds``).
+        evaluate: θ list → one record each (e.g. trials on a farm); each θ is a tuple of
+            ``len(bounds)`` floats.
         criterion: ``stable`` or ``walking`` (:func:`passes`).
         resolution: march increment as a fraction of each axis' range, in (0, 1].
         bisections: bisections of each boundary after the first failing probe (≥ 0).
         progress: called with (generation, probes so far) after every generation.
+        names: the parameter names of the coordinates (``gait.parameter_names``); default
+            :data:`AXES`, the 2-D θ (required for any other dimension).
 
     Returns:
         (per centre: ``{"record": centre record, "passes": bool, "axes": {name:
         AxisInterval}}``, or the same without ``axes`` if the centre fails; the probe log, one
         dict per probe use: ``centre``, ``axis``, ``direction`` (+1/−1, 0 for the centre),
-        ``role`` (centre/march/bisect), ``generation``, ``step_size_m``, ``lateral_sway_m``,
-        ``passes``, ``outcome`` and the record's measurements; the distinct records).
+        ``role`` (centre/march/bisect), ``generation``, the probe's value of every parameter
+        (keyed by its name: ``step_size_m``, ``lateral_sway_m``, …), ``passes``, ``outcome``
+        and the record's measurements; the distinct records).
     """
     if criterion not in CRITERIA:
         raise SensitivityError(f"criterion must be one of {', '.join(CRITERIA)}, got {criterion!r}")
@@ -313,12 +363,23 @@ def scan_lines(
     if isinstance(bisections, bool) or not isinstance(bisections, int) or bisections < 0:
         raise SensitivityError(f"bisections must be an integer ≥ 0, got {bisections!r}")
     box = np.asarray(bounds, dtype=float)
+    if box.ndim != 2 or box.shape[1] != 2 or box.shape[0] < 1:
+        raise SensitivityError(f"bounds must be (low, high) per parameter, got {bounds!r}")
+    dim = box.shape[0]
+    names = tuple(AXES if names is None and dim == 2 else names or ())
+    if len(names) != dim:
+        raise SensitivityError(
+            f"names must name the {dim} parameter(s) of the bounds, got {list(names)!r}"
+        )
+    for c in centres:
+        if len(c) != dim:
+            raise SensitivityError(f"centre {tuple(c)!r} does not have {dim} coordinates")
     rng = box[:, 1] - box[:, 0]
-    cache: dict[tuple[float, float], dict] = {}
+    cache: dict[tuple[float, ...], dict] = {}
     log: list[dict] = []
     rays: list[_Ray] = []
     for i, c in enumerate(centres):
-        for axis in (0, 1):
+        for axis in range(dim):
             for d in (-1, +1):
                 rays.append(
                     _Ray(
@@ -332,10 +393,10 @@ def scan_lines(
                     )
                 )
 
-    def run(points: list[tuple[float, float]]) -> None:
+    def run(points: list[tuple[float, ...]]) -> None:
         todo = list(dict.fromkeys(_key(p) for p in points if _key(p) not in cache))
         if todo:
-            recs = evaluate([(float(s), float(a)) for s, a in todo])
+            recs = evaluate([tuple(float(v) for v in p) for p in todo])
             if len(recs) != len(todo):
                 raise SensitivityError(f"evaluate returned {len(recs)} records for {len(todo)}")
             cache.update(zip(todo, recs, strict=True))
@@ -346,12 +407,11 @@ def scan_lines(
         log.append(
             {
                 "centre": centre,
-                "axis": "" if axis is None else AXES[axis],
+                "axis": "" if axis is None else names[axis],
                 "direction": direction,
                 "role": role,
                 "generation": gen,
-                "step_size_m": float(theta[0]),
-                "lateral_sway_m": float(theta[1]),
+                **{n: float(v) for n, v in zip(names, theta, strict=True)},
                 "passes": ok,
                 "outcome": outcome(rec),
                 **{k: rec.get(k) for k in _RECORD_KEYS},
@@ -359,10 +419,10 @@ def scan_lines(
         )
         return rec
 
-    def theta_of(ray: _Ray, x: float) -> tuple[float, float]:
+    def theta_of(ray: _Ray, x: float) -> tuple[float, ...]:
         c = list(centres[ray.key])
         c[ray.axis] = x
-        return (float(c[0]), float(c[1]))
+        return tuple(float(v) for v in c)
 
     def next_probes() -> list[tuple[_Ray, float, str]]:
         out = []
@@ -401,7 +461,8 @@ def scan_lines(
         if centre_ok[i]:
             mine = {(r.axis, r.direction): r for r in rays if r.key == i}
             item["axes"] = {
-                AXES[a]: _interval(a, mine[(a, -1)], mine[(a, +1)], float(rng[a])) for a in (0, 1)
+                names[a]: _interval(a, mine[(a, -1)], mine[(a, +1)], float(rng[a]), names)
+                for a in range(dim)
             }
         results.append(item)
     return results, log, list(cache.values())
@@ -430,10 +491,11 @@ class ClusterSensitivity:
     Attributes:
         label: the cluster's label (as in the reward landscape); size: its stable trials.
         trial: the stored trial the scan started from (``None``: no member passes the
-            criterion); centre: its θ (step size, sway) [m].
+            criterion); centre: its θ, one value per scanned parameter (step size [m], sway
+            [m], then the run's extra parameters, in ``gait.parameter_names`` order).
         centre_passes: whether its re-simulation passes the criterion.
         centre_outcome: :func:`outcome` of that re-simulation ("" if not simulated).
-        axes: per axis its :class:`AxisInterval` (empty if not scanned).
+        axes: per scanned parameter its :class:`AxisInterval` (empty if not scanned).
         sway_to_step_ratio: width fraction of the sway interval / that of the step interval
             (``None`` if not scanned or the step width is zero).
         note: why a cluster was not scanned ("" if it was).
@@ -442,23 +504,33 @@ class ClusterSensitivity:
     label: int
     size: int
     trial: int | None
-    centre: tuple[float, float] | None
+    centre: tuple[float, ...] | None
     centre_passes: bool
     centre_outcome: str
     axes: dict[str, AxisInterval] = field(default_factory=dict)
     sway_to_step_ratio: float | None = None
     note: str = ""
 
+    @property
+    def width_fractions(self) -> dict[str, float]:
+        """The width of every axis' interval as a fraction of its range (empty if not
+        scanned): comparable across parameters of different units."""
+        return {k: a.width_fraction for k, a in self.axes.items()}
+
 
 @dataclass
 class SensitivityResult:
-    """What :func:`scan_sensitivity` found and wrote."""
+    """What :func:`scan_sensitivity` found and wrote.
+
+    ``bounds`` holds ``(low, high)`` per scanned parameter of ``names`` (the run's
+    ``gait.parameter_names``; :data:`AXES` for the paper's 2-D search).
+    """
 
     run_dir: Path
     criterion: str
     resolution: float
     bisections: int
-    bounds: tuple[tuple[float, float], tuple[float, float]]
+    bounds: tuple[tuple[float, float], ...]
     speed_mps: float
     n_clusters: int
     clusters: list[ClusterSensitivity]
@@ -468,6 +540,7 @@ class SensitivityResult:
     notes: list[str] = field(default_factory=list)
     json_path: Path | None = None
     figure: plots.FigureData | None = None
+    names: tuple[str, ...] = AXES
 
     def to_json(self) -> dict:
         """The JSON document written to ``sensitivity.json`` (non-finite numbers as null)."""
@@ -482,6 +555,7 @@ class SensitivityResult:
                 "censored": list(a.censored),
                 "uncertainty_m": a.uncertainty_m,
                 "n_probes": a.n_probes,
+                "unit": a.unit,
             }
 
         doc = {
@@ -495,10 +569,12 @@ class SensitivityResult:
             else {},
             "resolution": self.resolution,
             "bisections": self.bisections,
+            "parameters": list(self.names),
+            "units": {n: unit(n) for n in self.names},
             "increments_m": {
-                AXES[i]: self.resolution * (hi - lo) for i, (lo, hi) in enumerate(self.bounds)
+                self.names[i]: self.resolution * (hi - lo) for i, (lo, hi) in enumerate(self.bounds)
             },
-            "bounds_m": {AXES[i]: list(b) for i, b in enumerate(self.bounds)},
+            "bounds_m": {self.names[i]: list(b) for i, b in enumerate(self.bounds)},
             "desired_speed_mps": self.speed_mps,
             "n_clusters": self.n_clusters,
             "clusters": [
@@ -510,6 +586,7 @@ class SensitivityResult:
                     "centre_passes": c.centre_passes,
                     "centre_outcome": c.centre_outcome,
                     "axes": {k: axis_doc(v) for k, v in c.axes.items()},
+                    "width_fractions": c.width_fractions,
                     "sway_to_step_ratio": c.sway_to_step_ratio,
                     "note": c.note,
                 }
@@ -543,17 +620,22 @@ def _load(run_dir: Path):
     return cfg, df
 
 
-def _farm_evaluator(farm: Farm, speed_mps: float, run_seed: int) -> Evaluator:
+def _farm_evaluator(
+    farm: Farm, speed_mps: float, run_seed: int, names: Sequence[str] = AXES
+) -> Evaluator:
+    """θ (coordinates of the parameters ``names``) → trials on ``farm``, numbered 1, 2, … in
+    the order asked, the extra parameters passed as the jobs' ``extra``."""
     from comanwalk.farm import TrialJob, trial_seed
 
     counter = [0]
+    names = tuple(names)
 
-    def evaluate(points: list[tuple[float, float]]) -> list[dict]:
+    def evaluate(points: list[tuple[float, ...]]) -> list[dict]:
         jobs = []
-        for s, a in points:
+        for theta in points:
             counter[0] += 1
             n = counter[0]
-            jobs.append(TrialJob(n, s, a, speed_mps, trial_seed(run_seed, n)))
+            jobs.append(TrialJob.from_theta(n, theta, names, speed_mps, trial_seed(run_seed, n)))
         return farm.run(jobs)
 
     return evaluate
@@ -618,17 +700,36 @@ def scan_sensitivity(
     if out.exists() and not out.is_dir():
         raise SensitivityError(f"output {out} exists and is not a directory")
     cfg, df = _load(run_dir)
-    bounds = cfg.gait.bounds
+    names = tuple(cfg.gait.parameter_names)
+    bounds = tuple(tuple(float(v) for v in b) for b in cfg.gait.bounds)
+    absent = [n for n in names if n not in df.columns]
+    if absent:
+        raise SensitivityError(
+            f"{run_dir} stores no column {', '.join(absent)} of its searched parameters"
+        )
+    notes: list[str] = []
 
     stable = (~df["fell"].to_numpy(dtype=bool)) & (df["status"].to_numpy(dtype=object) == "ok")
     if not stable.any():
         raise SensitivityError(f"{run_dir} has no stable trial: there is nothing to scan")
-    num = {c: df[c].to_numpy(dtype=float) for c in ("step_size_m", "lateral_sway_m", "reward")}
+    coords = df[list(names)].to_numpy(dtype=float).reshape(-1, len(names))
+    unknown = stable & ~np.isfinite(coords).all(axis=1)
+    if unknown.any():  # e.g. rows of a store written before the extras were recorded
+        notes.append(
+            f"{int(unknown.sum())} stable trial(s) without a value of every searched parameter "
+            f"({', '.join(names)}) are not clustered"
+        )
+        stable = stable & ~unknown
+        if not stable.any():
+            raise SensitivityError(
+                f"{run_dir} has no stable trial with a value of every searched parameter"
+            )
+    reward = df["reward"].to_numpy(dtype=float)
     trial = df["trial"].to_numpy(dtype=int)
     clusters = find_clusters(
-        np.column_stack([num["step_size_m"][stable], num["lateral_sway_m"][stable]]),
+        coords[stable],
         bounds,
-        rewards=num["reward"][stable],
+        rewards=reward[stable],
         trial_ids=trial[stable],
         eps=eps,
         min_samples=min_samples,
@@ -644,7 +745,6 @@ def scan_sensitivity(
         chosen = clusters[:max_clusters]
 
     rows = {int(t): df.iloc[i].to_dict() for i, t in enumerate(trial)}
-    notes: list[str] = []
     starts: list[tuple[int, int]] = []  # (cluster index in chosen, trial)
     for k, c in enumerate(chosen):
         members = [t for t in c.members if passes(rows[t], criterion)]
@@ -656,7 +756,9 @@ def scan_sensitivity(
             f"{len(clusters)} clusters of stable gaits; the best {len(chosen)} scanned "
             f"(--max-clusters)"
         )
-    centres = [(float(rows[t]["step_size_m"]), float(rows[t]["lateral_sway_m"])) for _, t in starts]
+    # The centre is re-simulated with every stored parameter of its row, the extras included
+    # (the values ``comanwalk.trial.row_extra`` gives).
+    centres = [tuple(float(rows[t][n]) for n in names) for _, t in starts]
     speed = float(cfg.run.speed_mps)
 
     def report(gen: int, n: int) -> None:
@@ -675,7 +777,7 @@ def scan_sensitivity(
 
             own = farm = Farm(cfg, workers=workers, backend="loky", trial_fn=trial_fn or run_trial)
         try:
-            evaluate = _farm_evaluator(farm, speed, int(cfg.run.seed))
+            evaluate = _farm_evaluator(farm, speed, int(cfg.run.seed), names)
             results, log, recs = scan_lines(
                 centres,
                 bounds,
@@ -684,6 +786,7 @@ def scan_sensitivity(
                 resolution=resolution,
                 bisections=bisections,
                 progress=report,
+                names=names,
             )
             n_sim = len(recs)
         finally:
@@ -693,7 +796,7 @@ def scan_sensitivity(
                 progress.write("\n")
                 progress.flush()
 
-    by_cluster = {k: (t, results[i]) for i, (k, t) in enumerate(starts)}
+    by_cluster = {k: (t, results[i], centres[i]) for i, (k, t) in enumerate(starts)}
     out_clusters: list[ClusterSensitivity] = []
     for k, c in enumerate(chosen):
         if k not in by_cluster:
@@ -709,8 +812,7 @@ def scan_sensitivity(
                 )
             )
             continue
-        t, res = by_cluster[k]
-        centre = (float(rows[t]["step_size_m"]), float(rows[t]["lateral_sway_m"]))
+        t, res, centre = by_cluster[k]
         axes = res.get("axes", {})
         ratio = None
         if axes and axes[AXES[0]].width_fraction > 0:
@@ -741,7 +843,7 @@ def scan_sensitivity(
         criterion=criterion,
         resolution=float(resolution),
         bisections=bisections,
-        bounds=(tuple(bounds[0]), tuple(bounds[1])),
+        bounds=bounds,
         speed_mps=speed,
         n_clusters=len(clusters),
         clusters=out_clusters,
@@ -749,6 +851,7 @@ def scan_sensitivity(
         n_simulated=n_sim,
         wall_time_s=time.perf_counter() - t0,
         notes=notes,
+        names=names,
     )
     out.mkdir(parents=True, exist_ok=True)
     result.json_path = out / JSON_FILE
@@ -768,9 +871,15 @@ _CLUSTER_COLOURS = ("#d62728", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17b
 def plot_sensitivity(result: SensitivityResult, out: str | Path | None = None) -> plots.FigureData:
     """The run's reward landscape (stored trials) with the scan lines and stable intervals.
 
-    Series: ``stable`` / ``fallen`` (the stored trials), ``probes_pass`` / ``probes_fail``,
-    and per scanned cluster k ``interval_C{k}_step`` / ``interval_C{k}_sway`` (the stable
-    interval, a line through the centre) and ``centre_C{k}``.
+    Panel ``main`` — series: ``stable`` / ``fallen`` (the stored trials), ``probes_pass`` /
+    ``probes_fail`` (the probes along step size and sway), and per scanned cluster k
+    ``interval_C{k}_step`` / ``interval_C{k}_sway`` (the stable interval, a line through the
+    centre) and ``centre_C{k}``. When the run searches extra parameters the panel is the
+    projection onto step size × sway (the stored trials at any value of the extras; the
+    probes along the extra axes, which project onto the centre, are not drawn) and a second
+    panel ``widths`` shows, per scanned cluster k (series ``width_C{k}``: x the axis index in
+    ``result.names``, y the width fraction), the width of the stable interval of every axis
+    as a fraction of its range.
     """
     from matplotlib.colors import Normalize
     from matplotlib.lines import Line2D
@@ -778,8 +887,14 @@ def plot_sensitivity(result: SensitivityResult, out: str | Path | None = None) -
     from comanwalk import plots
 
     run = plots._load_run(result.run_dir)
+    names = tuple(result.names)
     with plots.plt.rc_context(plots.STYLE):
-        fig, ax = plots.plt.subplots(figsize=(7.5, 5.6))
+        if len(names) > 2:
+            fig, (ax, bx) = plots.plt.subplots(
+                1, 2, figsize=(13.5, 5.6), gridspec_kw={"width_ratios": (1.45, 1.0)}
+            )
+        else:
+            fig, ax = plots.plt.subplots(figsize=(7.5, 5.6))
         panel = plots.Panel()
         clim = plots._reward_clim(run.reward)
         norm = Normalize(vmin=clim[0], vmax=clim[1])
@@ -820,7 +935,7 @@ def plot_sensitivity(result: SensitivityResult, out: str | Path | None = None) -
             clip_on=False,
             alpha=0.7,
         )
-        probes = [p for p in result.probes if p["role"] != "centre"]
+        probes = [p for p in result.probes if p["role"] != "centre" and p["axis"] in AXES]
         ok = np.array([bool(p["passes"]) for p in probes], dtype=bool)
         px = np.array([p["step_size_m"] for p in probes], dtype=float)
         py = np.array([p["lateral_sway_m"] for p in probes], dtype=float)
@@ -925,9 +1040,12 @@ def plot_sensitivity(result: SensitivityResult, out: str | Path | None = None) -
                 clip_on=False,
             )
             ratio = "—" if c.sway_to_step_ratio is None else f"{c.sway_to_step_ratio:.2f}"
+            extras = "".join(
+                f", {_label(n)} {c.axes[n].width_fraction:.0%}" for n in names[2:] if n in c.axes
+            )
             text = (
                 f"C{c.label} (trial {c.trial}): step {c.axes[AXES[0]].width_fraction:.0%}, "
-                f"sway {c.axes[AXES[1]].width_fraction:.0%} of range, ratio {ratio}"
+                f"sway {c.axes[AXES[1]].width_fraction:.0%}{extras} of range, ratio {ratio}"
             )
             handles.append(Line2D([], [], color=colour, lw=3.2, alpha=0.75, label=text))
             panel.notes.append(text)
@@ -944,9 +1062,15 @@ def plot_sensitivity(result: SensitivityResult, out: str | Path | None = None) -
         ax.set_ylim(*result.bounds[1])
         ax.set_xlabel("step size L [m]")
         ax.set_ylabel("lateral sway A [m]")
+        projection = ""
+        if len(names) > 2:
+            projection = (
+                f"\nprojection of the {len(names)}-D search onto step size \u00d7 sway "
+                f"(the other parameters at each centre's values)"
+            )
         title = (
             f"Local sensitivity: stable intervals along each axis (criterion {result.criterion}, "
-            f"{result.resolution:.0%} steps)\n{run.title_suffix()}"
+            f"{result.resolution:.0%} steps){projection}\n{run.title_suffix()}"
         )
         ax.set_title(title, fontsize=10)
         ax.legend(
@@ -958,42 +1082,109 @@ def plot_sensitivity(result: SensitivityResult, out: str | Path | None = None) -
             fontsize=8,
         )
         plots._finish_panel(ax, panel)
+        panels = {"main": panel}
+        if len(names) > 2:
+            panels["widths"] = _width_bars(bx, result)
         path = plots._save(fig, out)
         plots.plt.close(fig)
-    return plots.FigureData("sensitivity", title, path, {"main": panel})
+    return plots.FigureData("sensitivity", title, path, panels)
 
 
-def _fmt_interval(a: AxisInterval, unit_scale: float = 100.0) -> str:
+def _width_bars(ax, result: SensitivityResult) -> plots.Panel:
+    """Bars of the width fraction of every axis' stable interval, grouped by axis, one colour
+    per scanned cluster (as in the landscape); hatched where an end reached the box edge."""
+    from matplotlib.ticker import PercentFormatter
+
+    from comanwalk import plots
+
+    panel = plots.Panel()
+    names = tuple(result.names)
+    scanned = [(i, c) for i, c in enumerate(result.clusters) if c.axes]
+    x = np.arange(len(names), dtype=float)
+    w = 0.8 / max(1, len(scanned))
+    for j, (i, c) in enumerate(scanned):
+        colour = _CLUSTER_COLOURS[i % len(_CLUSTER_COLOURS)]
+        xs = x - 0.4 + w * (j + 0.5)
+        ys = np.array([c.axes[n].width_fraction for n in names], dtype=float)
+        bars = ax.bar(
+            xs,
+            ys,
+            width=w,
+            color=colour,
+            alpha=0.75,
+            edgecolor="black",
+            linewidth=0.6,
+            label=f"C{c.label} (trial {c.trial})",
+            zorder=3,
+        )
+        for patch, n in zip(bars.patches, names, strict=True):
+            if any(c.axes[n].censored):
+                patch.set_hatch("//")
+        panel.series[f"width_C{c.label}"] = plots.Series(
+            x=np.asarray(xs, dtype=float), y=ys, label=f"C{c.label}", kind="bar"
+        )
+    ax.set_xticks(x, [f"{_label(n).replace(' ', chr(10))}\n[{unit(n)}]" for n in names])
+    ax.set_xlim(-0.6, len(names) - 0.4)
+    ax.set_ylim(0.0, 1.0)
+    ax.yaxis.set_major_formatter(PercentFormatter(1.0))
+    ax.set_ylabel("width of the stable interval [fraction of the axis' range]")
+    ax.set_title(
+        "Width of the stable interval per parameter\n(hatched: an end at the box edge, censored)",
+        fontsize=10,
+    )
+    if scanned:
+        ax.legend(loc="upper right", frameon=False, fontsize=8)
+    plots._finish_panel(ax, panel)
+    return panel
+
+
+def _fmt_interval(
+    a: AxisInterval, unit_scale: float = 100.0, unit_text: str = "cm", digits: int = 1
+) -> str:
     lo, hi = a.interval_m
     marks = ("[" if not a.censored[0] else "|", "]" if not a.censored[1] else "|")
     return (
-        f"{marks[0]}{lo * unit_scale:.1f}, {hi * unit_scale:.1f}{marks[1]} cm "
-        f"= {a.width_fraction:.0%}"
+        f"{marks[0]}{lo * unit_scale:.{digits}f}, {hi * unit_scale:.{digits}f}{marks[1]} "
+        f"{unit_text} = {a.width_fraction:.0%}"
     )
 
 
+def _fmt_value(name: str, value: float, digits: int | None = None) -> str:
+    scale, text, d = _display(name)
+    d = d if digits is None else digits
+    return f"{value * scale:.{d}f} cm" if text == "cm" else f"{value * scale:.{d}f}"
+
+
 def format_summary(result: SensitivityResult) -> str:
-    """Human-readable lines: one block per cluster."""
+    """Human-readable lines: one block per cluster, one line per scanned parameter (lengths
+    in cm, the double-support fraction [-]; % = width as a fraction of the axis' range)."""
+    names = tuple(result.names)
+    steps = ", ".join(
+        f"{_fmt_value(n, result.resolution * (hi - lo), digits=2 if unit(n) == 'm' else 3)} of "
+        f"{_SHORT.get(n, _label(n))}"
+        for n, (lo, hi) in zip(names, result.bounds, strict=True)
+    )
     lines = [
         f"criterion {result.criterion}; increments {result.resolution:.0%} of each range "
-        f"({result.resolution * (result.bounds[0][1] - result.bounds[0][0]) * 100:.2f} cm of "
-        f"step, {result.resolution * (result.bounds[1][1] - result.bounds[1][0]) * 100:.2f} cm "
-        f"of sway), {result.bisections} bisection(s); {result.n_simulated} gaits simulated "
+        f"({steps}), {result.bisections} bisection(s); {result.n_simulated} gaits simulated "
         f"in {result.wall_time_s:.0f} s"
     ]
+    width = max([9] + [len(_label(n)) for n in names])
     for c in result.clusters:
         head = f"C{c.label} ({c.size} stable trial{'s' if c.size != 1 else ''})"
         if not c.axes:
             lines.append(f"{head}: {c.note}")
             continue
-        lines.append(
-            f"{head}, from trial {c.trial} at step {c.centre[0] * 100:.1f} cm, sway "
-            f"{c.centre[1] * 100:.1f} cm ({c.centre_outcome}):"
+        at = ", ".join(
+            f"{_SHORT.get(n, _label(n))} {_fmt_value(n, v)}"
+            for n, v in zip(names, c.centre, strict=True)
         )
-        for name, label in zip(AXES, ("step size", "sway"), strict=True):
+        lines.append(f"{head}, from trial {c.trial} at {at} ({c.centre_outcome}):")
+        for name in names:
             a = c.axes[name]
+            interval = _fmt_interval(a, *_display(name))
             lines.append(
-                f"    {label:<9} {_fmt_interval(a):<28} ended by: {a.limited_by[0]} / "
+                f"    {_label(name):<{width}} {interval:<28} ended by: {a.limited_by[0]} / "
                 f"{a.limited_by[1]}"
             )
         ratio = (
@@ -1003,6 +1194,16 @@ def format_summary(result: SensitivityResult) -> str:
         )
         lines.append(f"    sway/step width ratio (fractions of range): {ratio}")
     lines.append("(| marks an end at the box edge: the interval may extend beyond the box)")
+    if len(names) > 2:
+        dsf = (
+            "; the double-support fraction is a fraction of the step period [-]"
+            if any(unit(n) == "-" for n in names)
+            else ""
+        )
+        lines.append(
+            f"(lengths in cm{dsf}; % is the interval's width as a fraction of the axis' range, "
+            f"comparable across parameters)"
+        )
     return "\n".join(lines)
 
 
@@ -1040,9 +1241,10 @@ def sensitivity_command(
     ),
     quiet: bool = typer.Option(False, "--quiet", help="No progress line."),
 ):
-    """How far can each gait parameter move before the robot falls? Scans step size and
-    lateral sway from the best gait of each cluster of stable gaits (re-simulating with the
-    run's configuration) and reports the stable interval along each axis."""
+    """How far can each gait parameter move before the robot falls? Scans every searched
+    parameter (step size, lateral sway and any gait.extra_parameters of the run) from the best
+    gait of each cluster of stable gaits (re-simulating with the run's configuration) and
+    reports the stable interval along each axis."""
     from comanwalk.farm import FarmError
 
     if criterion not in CRITERIA:

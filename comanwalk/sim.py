@@ -75,6 +75,11 @@ class SimConfig:
         fall_check_every: fall checks every this many steps.
         max_steps: simulation-step budget of one trial.
         trace_every: with traces on, record every this many steps.
+        sole_height_m: ankle-to-sole height of the simulated robot [m]: the contact corners
+            lie at z = −sole_height_m in the ankle frame. 0.090 m is the URDF's sole box and
+            sole frame; the reference data also lists 0.0793 m (Robotran contact points) and
+            0.0932 m (CAD mesh). Only the corner ground model can change it (PyBullet's own
+            contact uses the URDF's sole box).
     """
 
     timestep_s: float = 0.00025
@@ -88,6 +93,7 @@ class SimConfig:
     fall_check_every: int = 16
     max_steps: int = 160_000
     trace_every: int = 4
+    sole_height_m: float = model.ANKLE_HEIGHT_M
     ground: GroundConfig = field(default_factory=GroundConfig)
     actuators: ActuatorConfig = field(default_factory=ActuatorConfig)
 
@@ -104,6 +110,15 @@ class SimConfig:
         for name in ("fall_check_every", "max_steps", "trace_every"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"sim.{name} must be ≥ 1")
+        if not (math.isfinite(self.sole_height_m) and 0.05 <= self.sole_height_m <= 0.12):
+            raise ValueError(
+                f"sim.sole_height_m must be in [0.05, 0.12] m, got {self.sole_height_m!r}"
+            )
+        if self.ground.model == "pybullet" and self.sole_height_m != model.ANKLE_HEIGHT_M:
+            raise ValueError(
+                f"sim.sole_height_m = {self.sole_height_m} needs ground.model = 'corners' (the "
+                f"'pybullet' ground contacts the URDF's sole box at {model.ANKLE_HEIGHT_M} m)"
+            )
 
 
 @dataclass(frozen=True)
@@ -125,6 +140,9 @@ class JointTrajectory:
         foothold_checks: (side, t_check, x, y): planned ankle position of a landed foot,
             checked at t_check [s] in the world frame [m].
         label: free text for logs.
+        sole_height_m: the ankle-to-sole height the plan assumed [m]. If the simulated robot's
+            (``SimConfig.sole_height_m``) differs, the robot starts lowered by the difference
+            so that its soles rest on the ground.
     """
 
     dt_s: float
@@ -138,6 +156,7 @@ class JointTrajectory:
     swing_intervals: tuple = ()
     foothold_checks: tuple = ()
     label: str = ""
+    sole_height_m: float = model.ANKLE_HEIGHT_M
 
     @property
     def duration_s(self) -> float:
@@ -316,6 +335,7 @@ class World:
 
         # Initial state: the first reference, soles at their standing penetration.
         sink = self.mass_kg * model.GRAVITY_MPS2 / (8 * gcfg.normal_stiffness_n_per_m)
+        sink += traj.sole_height_m - cfg.sole_height_m  # soles on the ground if plan ≠ robot
         base0 = np.array(traj.base_pos[0], dtype=float) - [0.0, 0.0, sink]
         self.set_state(base0, traj.base_rot0, q_ref[0])
         act = SeriesElasticActuators(cfg.actuators, dt)
@@ -343,7 +363,7 @@ class World:
         plan_base_y = _interp_rows(t_plan, grid, traj.base_pos[:, 1:2])[:, 0]
 
         feet = [model.FOOT_LINK_INDEX["L"], model.FOOT_LINK_INDEX["R"]]
-        corners = [tuple(map(float, cn)) for cn in model.SOLE_CORNERS_M]
+        corners = [(float(x), float(y), -cfg.sole_height_m) for x, y, _ in model.SOLE_CORNERS_M]
         anchors: list = [None] * 8
         non_foot = [j for j in self.joint_ids if j not in feet]
         torques = pb.TORQUE_CONTROL

@@ -19,6 +19,7 @@ of the final one, or until the fall).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -365,6 +366,15 @@ def _row_dict(row) -> dict:
     return out
 
 
+def _row_extra(logged: dict, cfg) -> dict[str, float]:
+    from comanwalk.trial import row_extra
+
+    try:
+        return row_extra(logged, cfg)
+    except ValueError as exc:
+        raise SnapshotError(str(exc)) from None
+
+
 def _walk_times(plan, traces, settle_s: float, n_frames: int, fell: bool) -> np.ndarray:
     """Trace times of the strip: the walk (first weight shift … final one), or until the fall."""
     t = np.asarray(traces["t"], dtype=float)
@@ -393,14 +403,17 @@ def _render_gait(
     camera: Camera | None,
     fps: float,
     seed: int | None = None,
+    extra: dict[str, float] | None = None,
 ) -> SnapshotResult:
-    from comanwalk.gait import GaitInfeasible, plan
-    from comanwalk.trial import run_trial
+    from comanwalk.gait import GaitInfeasible
+    from comanwalk.trial import plan_for, run_trial
 
     if int(frames) < 1:
         raise SnapshotError(f"frames must be >= 1, got {frames}")
     try:
-        gp = plan(step_size_m, sway_m, speed_mps, cfg.gait, camera_staff=cfg.sim.camera_staff)
+        if extra:  # searched extra gait parameters of a stored trial
+            cfg = dataclasses.replace(cfg, gait=cfg.gait.with_values(extra))
+        gp = plan_for(step_size_m, sway_m, speed_mps, cfg)
     except GaitInfeasible as exc:
         raise SnapshotError(f"the gait is infeasible: {exc}") from None
     rec = run_trial(step_size_m, sway_m, speed_mps, cfg, traces=True, seed=seed)
@@ -536,6 +549,7 @@ def snapshots_for_run(
         camera=camera,
         fps=fps,
         seed=seed,
+        extra=_row_extra(logged, cfg),
     )
     res.trial = number
     res.logged = logged

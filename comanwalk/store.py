@@ -40,8 +40,11 @@ noise             float64      ε_n, std as a fraction of each range; NaN for un
 seed              int64        the trial's seed (SeedSequence child of the run seed)
 ================  ===========  ==============================================================
 
-followed by the extra measurements of the trial record (:data:`EXTRA_COLUMNS`). Text columns
-are never null ("" means none); float columns use NaN for "not measured".
+followed by the extra measurements of the trial record (:data:`EXTRA_COLUMNS`), ending with
+the gait's extra parameters ``com_height_m``, ``double_support_fraction`` and
+``swing_height_m`` (the values the trial used, searched or not; NaN in stores written before
+they were recorded, :data:`ADDED_COLUMNS`). Text columns are never null ("" means none);
+float columns use NaN for "not measured".
 """
 
 from __future__ import annotations
@@ -61,6 +64,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 __all__ = [
+    "ADDED_COLUMNS",
     "COLUMNS",
     "EXTRA_COLUMNS",
     "META_FILE",
@@ -124,7 +128,13 @@ _EXTRA = [
     ("min_cop_margin_m", _F),
     ("max_foot_slip_m", _F),
     ("sim_steps", _I),
+    ("com_height_m", _F),
+    ("double_support_fraction", _F),
+    ("swing_height_m", _F),
 ]
+#: Columns added after the first stores were written (the gait's extra parameters, always
+#: recorded with the value the trial used): a store without them is read with NaN there.
+ADDED_COLUMNS: tuple[str, ...] = ("com_height_m", "double_support_fraction", "swing_height_m")
 
 #: Column names in order: DESIGN.md's contract, then :data:`EXTRA_COLUMNS`.
 COLUMNS: tuple[str, ...] = tuple(name for name, _ in _CONTRACT + _EXTRA)
@@ -303,8 +313,14 @@ def read_trials(directory: str | Path) -> pd.DataFrame:
         df = pd.read_parquet(path)
     except Exception as exc:
         raise StoreError(f"{path} is corrupt: {' '.join(str(exc).split())}") from None
+    expected = arrow_schema()
+    older = [c for c in ADDED_COLUMNS if c not in schema.names]
+    if len(older) == len(ADDED_COLUMNS):  # written before these columns existed
+        for c in older:
+            df[c] = math.nan
+        expected = pa.schema([f for f in expected if f.name not in older])
     df = _conform(df)
-    if not _same_types(schema, arrow_schema()):
+    if not _same_types(schema, expected):
         raise StoreError(f"{path} has other column types than this version writes")
     _check_rows(df, path)
     return df

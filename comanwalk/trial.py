@@ -7,13 +7,37 @@ trial's parameters and its reward (eq. 4). An infeasible plan is a record with s
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
+from collections.abc import Mapping
 
 from comanwalk.config import Config
-from comanwalk.gait import GaitInfeasible, plan, standing_trajectory
+from comanwalk.gait import GaitInfeasible, GaitPlan, plan, standing_trajectory
 from comanwalk.reward import reward
 from comanwalk.sim import TrialResult, simulate
+
+
+def planned_sole_height_m(cfg: Config) -> float:
+    """The ankle-to-sole height the planner assumes [m]: ``gait.sole_height_m`` if set, else
+    the simulated robot's ``sim.sole_height_m``."""
+    return cfg.sim.sole_height_m if cfg.gait.sole_height_m is None else cfg.gait.sole_height_m
+
+
+def plan_for(step_size_m: float, sway_m: float, speed_mps: float, cfg: Config) -> GaitPlan:
+    """:func:`comanwalk.gait.plan` with the robot model of ``cfg`` (camera staff, sole height).
+
+    Raises:
+        ValueError, GaitInfeasible: as :func:`comanwalk.gait.plan`.
+    """
+    return plan(
+        step_size_m,
+        sway_m,
+        speed_mps,
+        cfg.gait,
+        camera_staff=cfg.sim.camera_staff,
+        sole_height_m=planned_sole_height_m(cfg),
+    )
 
 
 def _finish(res: TrialResult, speed_mps: float, cfg: Config) -> dict:
@@ -32,6 +56,7 @@ def run_trial(
     cfg: Config,
     traces: bool = False,
     seed: int | None = None,
+    extra: Mapping[str, float] | None = None,
 ) -> dict:
     """Simulate one walking trial and return its record (see the module docstring).
 
@@ -41,10 +66,18 @@ def run_trial(
         cfg: the run's configuration.
         traces: keep the time traces (under key ``traces``; not picklable-light).
         seed: the trial's seed (recorded; the simulation itself is deterministic).
+        extra: values of searched extra gait parameters (``cfg.gait.extra_parameters``, e.g.
+            ``{"com_height_m": 0.50}``); they replace the pattern's values for this trial.
+            The record holds the value of every extra parameter the trial used.
+
+    Raises:
+        ValueError: an extra parameter that is not searched or lies outside its box.
     """
     t0 = time.perf_counter()
+    if extra:
+        cfg = dataclasses.replace(cfg, gait=cfg.gait.with_values(extra))
     try:
-        gp = plan(step_size_m, sway_m, speed_mps, cfg.gait, camera_staff=cfg.sim.camera_staff)
+        gp = plan_for(step_size_m, sway_m, speed_mps, cfg)
     except GaitInfeasible as exc:
         res = TrialResult(
             status="infeasible", fell=True, fall_reason="infeasible plan", error=str(exc)
@@ -59,9 +92,29 @@ def run_trial(
         lateral_sway_m=float(sway_m),
         desired_speed_mps=float(speed_mps),
         seed=seed,
-        wall_time_s=time.perf_counter() - t0,
+        **cfg.gait.pattern_values(),
     )
+    rec["wall_time_s"] = time.perf_counter() - t0
     return rec
+
+
+def row_extra(row: Mapping, cfg: Config) -> dict[str, float]:
+    """The searched extra gait parameters of a stored row (``run_trial``'s ``extra``).
+
+    Raises:
+        ValueError: a searched parameter's column is missing or not a number in the row.
+    """
+    out = {}
+    for name in cfg.gait.extra_parameters:
+        value = row.get(name)
+        try:
+            value = float(value)
+        except (TypeError, ValueError):
+            value = math.nan
+        if not math.isfinite(value):
+            raise ValueError(f"the row has no value of the searched parameter {name}")
+        out[name] = value
+    return out
 
 
 def run_standing(duration_s: float, cfg: Config) -> dict:
@@ -74,6 +127,7 @@ def run_standing(duration_s: float, cfg: Config) -> dict:
         foot_separation_m=p.foot_separation_m,
         dt_s=p.dt_s,
         camera_staff=cfg.sim.camera_staff,
+        sole_height_m=planned_sole_height_m(cfg),
     )
     res = simulate(traj, cfg.sim)
     rec = _finish(res, 0.0, cfg)
@@ -141,6 +195,7 @@ def resimulate(run_dir, trial: int) -> tuple[dict, dict, list[str]]:
         row["desired_speed_mps"],
         cfg,
         seed=None if seed is None or (isinstance(seed, float) and math.isnan(seed)) else int(seed),
+        extra=row_extra(row, cfg),
     )
     diffs = [k for k in REPRODUCED_COLUMNS if k in row and not _same(rec.get(k), row[k])]
     return rec, row, diffs

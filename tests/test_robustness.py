@@ -10,6 +10,7 @@ import json
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 import typer
 from typer.testing import CliRunner
@@ -17,7 +18,7 @@ from typer.testing import CliRunner
 from comanwalk import config as cfgmod
 from comanwalk import robustness as rb
 from comanwalk.store import RunStore
-from comanwalk.trial import run_trial
+from comanwalk.trial import plan_for, run_trial
 
 SHORT = {
     "run": {"speed_mps": 0.05, "workers": 2},
@@ -65,8 +66,9 @@ def test_variant_list_is_declarative_and_unique():
         "walk_20_steps",
         *PUSH,
     }
+    wanted |= {"sole_0.079", "sole_0.079_unplanned"}
     assert wanted <= set(names)
-    assert "sole_height_0.079" in rb.NOT_DONE  # not feasible without editing model.py
+    assert rb.NOT_DONE == {}  # every variant the issue asks for is offered
 
 
 @pytest.mark.parametrize("variant", rb.VARIANTS, ids=lambda v: v.name)
@@ -74,13 +76,32 @@ def test_each_variant_resolves_and_changes_what_it_says(variant):
     base = cfgmod.Config()
     cfg, notes = rb.resolve_variant(base, variant)
     wanted = _leaves(dict(variant.overrides))
+    wanted |= {k: _get(base, k) + d for k, d in variant.offsets.items()}
     for key, value in wanted.items():
         got = _get(cfg, key)
-        assert (list(got) if isinstance(got, tuple) else got) == value, key
+        assert (list(got) if isinstance(got, tuple) else got) == pytest.approx(value), key
     changed = rb.changes(base, cfg)
     assert set(changed) <= set(wanted)  # nothing else moves
     assert {k for k, v in wanted.items() if _get(base, k) != v} <= set(changed)
-    assert notes == []  # the default 0.25 ms step needs no change
+    # The default 0.25 ms step needs no change; an offset says what it set.
+    assert notes == [f"{k} = {_get(cfg, k):.4g}" for k in variant.offsets]
+
+
+def test_the_sole_variants_plan_for_and_against_the_robotran_sole():
+    base = cfgmod.Config()
+    got = {v.name: rb.resolve_variant(base, v)[0] for v in rb.VARIANTS}
+    planned, unplanned = got["sole_0.079"], got["sole_0.079_unplanned"]
+    assert planned.sim.sole_height_m == unplanned.sim.sole_height_m == 0.0793
+    # Same leg posture: the CoM 10.7 mm lower over a 10.7 mm shorter foot.
+    assert planned.gait.pattern.com_height_m == pytest.approx(0.51 - 0.0107)
+    assert planned.gait.sole_height_m is None  # the planner follows the robot's sole
+    assert unplanned.gait.sole_height_m == 0.09 and unplanned.gait.pattern.com_height_m == 0.51
+    p = plan_for(0.08, 0.06, 0.05, planned).trajectory
+    u = plan_for(0.08, 0.06, 0.05, unplanned).trajectory
+    assert (p.sole_height_m, u.sole_height_m) == (0.0793, 0.09)
+    # Same joint references (same posture relative to the feet) up to the z_c change.
+    assert np.abs(p.q_ref[0] - u.q_ref[0]).max() < 2e-3
+    assert p.base_pos[0, 2] == pytest.approx(u.base_pos[0, 2] - 0.0107, abs=2e-4)
 
 
 def test_expected_values_of_the_default_variants():
@@ -246,7 +267,7 @@ def test_table_one_row_per_gait_one_column_per_variant(fake_run, tmp_path):
     lines = text.splitlines()
     assert all(name in lines[0] for name in table.columns)
     assert sum(line.startswith("trial ") for line in lines) == 3
-    assert "walks 0.0500" in text and "sole_height_0.079: not done" in text
+    assert "walks 0.0500" in text and "not done" not in text
     doc = json.loads((tmp_path / "robustness.json").read_text())
     assert doc["table"]["2"]["mu_0.6"] == "falls"
     assert len(doc["results"]) == 3 * len(variants)

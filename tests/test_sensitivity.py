@@ -1,6 +1,8 @@
 """Tests of comanwalk.sensitivity: the criteria, the line scan on an analytic stability map
 (a known stable rectangle: the scan must find its edges within the resolution), the scan of a
-stored run on the farm, the command's errors, and one tiny real run.
+stored run on the farm, searches with extra parameters (a 3-D box, a 5-D ellipsoid, a stored
+4-D run: every axis scanned, the extras carried by the jobs), the command's errors, and one
+tiny real run.
 
 The analytic trial functions are module-level so that loky workers can unpickle them. Real
 trials are shortened (1 step, short holds, 0.5 ms physics step: well under a second each).
@@ -19,6 +21,8 @@ from typer.testing import CliRunner
 
 from comanwalk import config as cfgmod
 from comanwalk import sensitivity as sm
+from comanwalk.farm import TrialJob, job_kwargs, trial_seed
+from comanwalk.gait import EXTRA_PARAMETERS, GaitConfig
 from comanwalk.store import RunStore
 from comanwalk.trial import run_trial
 
@@ -291,6 +295,289 @@ def test_scan_sensitivity_cluster_choice_and_walking_centre(tmp_path):
     fallen = analytic_run(tmp_path / "fallen", [(0.12, 0.02)])
     with pytest.raises(sm.SensitivityError, match="no stable trial"):
         sm.scan_sensitivity(fallen, farm=InlineFarm(box_record))
+
+
+# ----------------------------------------------------------------------------- N-D searches
+
+#: The extra searched parameters of the 4-D analytic run, and their stable ranges: a CoM
+#: height of [0.46, 0.50] m (box 0.44-0.53 m) and a double-support fraction of [0.2, 0.5]
+#: (box 0.1-0.6): together with RECT a 4-D stable box.
+COM_OK = (0.46, 0.50)
+DSF_OK = (0.20, 0.50)
+NAMES3 = ("step_size_m", "lateral_sway_m", "com_height_m")
+BOX3 = (*BOX, (0.44, 0.53))
+NAMES4 = (*NAMES3, "double_support_fraction")
+SHORT4 = {
+    **SHORT,
+    "gait": {**SHORT["gait"], "extra_parameters": ["com_height_m", "double_support_fraction"]},
+}
+
+
+def box4_record(step, sway, com_height_m=0.48, double_support_fraction=0.35) -> dict:
+    """box_record, also falling outside COM_OK or DSF_OK; the reward drops 1000 points per
+    metre of CoM height away from 0.48 m (so the records show the CoM height they used)."""
+    rec = box_record(step, sway)
+    if rec["status"] != "ok" or rec["fell"]:
+        return rec
+    if not (
+        COM_OK[0] <= com_height_m <= COM_OK[1] and DSF_OK[0] <= double_support_fraction <= DSF_OK[1]
+    ):
+        return {
+            **rec,
+            "fell": True,
+            "fall_reason": "trunk tilted",
+            "reward": 100.0,
+            "foothold_error_m": None,
+            "max_swing_load_n": None,
+        }
+    return {**rec, "reward": rec["reward"] - 1000.0 * abs(com_height_m - 0.48)}
+
+
+def box4_trial(step_size_m, sway_m, speed_mps, cfg, seed=None, extra=None):
+    """The 4-D analytic map as a farm trial function; it needs the ``extra`` of the job."""
+    return box4_record(step_size_m, sway_m, **extra)
+
+
+class RecordingFarm:
+    """A farm stand-in recording the jobs and running them in this process with their extras."""
+
+    def __init__(self, fn):
+        self.fn = fn
+        self.jobs = []
+
+    def run(self, jobs):
+        jobs = list(jobs)
+        self.jobs += jobs
+        return [self.fn(j.step_size_m, j.sway_m, **dict(j.extra)) for j in jobs]
+
+
+def analytic_run4(path: Path, points) -> Path:
+    """A stored 4-D run (SHORT4) of box4_record at ``points`` (step, sway, com, dsf); a None
+    coordinate is stored as NaN."""
+    recs = []
+    for s, a, com, dsf in points:
+        rec = box4_record(s, a, 0.48 if com is None else com, 0.35 if dsf is None else dsf)
+        recs.append(
+            {
+                **rec,
+                "step_size_m": s,
+                "lateral_sway_m": a,
+                "com_height_m": com,
+                "double_support_fraction": dsf,
+            }
+        )
+    return store_run(path, cfgmod.from_dict(SHORT4), recs)
+
+
+def test_the_default_axes_are_the_2d_theta():
+    assert sm.AXES == ("step_size_m", "lateral_sway_m")
+    assert GaitConfig().parameter_names == sm.AXES
+    assert [sm.unit(n) for n in NAMES4] == ["m", "m", "m", "-"]
+
+
+@pytest.mark.parametrize("resolution, bisections", [(0.05, 2), (0.1, 3), (0.25, 0)])
+def test_scan_finds_a_3d_box_along_every_axis_within_the_resolution(resolution, bisections):
+    calls = []
+
+    def evaluate(points):
+        calls.append(list(points))
+        assert all(len(p) == 3 for p in points)
+        return [box4_record(s, a, com) for s, a, com in points]
+
+    centre = (0.08, 0.05, 0.48)
+    res, log, recs = sm.scan_lines(
+        [centre], BOX3, evaluate, names=NAMES3, resolution=resolution, bisections=bisections
+    )
+    assert res[0]["passes"]
+    axes = res[0]["axes"]
+    assert list(axes) == list(NAMES3)
+    for i, (name, (lo, hi)) in enumerate(zip(NAMES3, (RECT[:2], RECT[2:], COM_OK), strict=True)):
+        a = axes[name]
+        rng = BOX3[i][1] - BOX3[i][0]
+        tol = resolution * rng / 2**bisections + 1e-12
+        assert a.axis == name and a.unit == "m"
+        assert lo - 1e-12 <= a.interval_m[0] <= lo + tol  # conservative: inside the region
+        assert hi - tol <= a.interval_m[1] <= hi + 1e-12
+        assert a.bracket_m[0] < lo and a.bracket_m[1] > hi
+        assert a.uncertainty_m <= tol and a.censored == (False, False)
+        assert a.width_fraction == pytest.approx((a.interval_m[1] - a.interval_m[0]) / rng)
+    assert axes["com_height_m"].limited_by == ("falls (trunk tilted)",) * 2
+    assert axes["step_size_m"].limited_by == ("falls (pelvis too low (0.250 m))",) * 2
+    # Every probe moves exactly the coordinate of its axis, all others stay at the centre.
+    for p in log:
+        moved = [n for n, c in zip(NAMES3, centre, strict=True) if p[n] != c]
+        assert moved == ([] if p["role"] == "centre" else [p["axis"]])
+    assert {p["axis"] for p in log} == {"", *NAMES3}
+    # Generation 0: the centre and the first probe of all six lines; no θ simulated twice.
+    assert len(calls[0]) == 7 and all(len(c) <= 6 for c in calls[1:])
+    assert len(recs) == sum(len(c) for c in calls)
+
+
+def test_scan_recovers_the_chords_of_an_ellipsoid_in_a_5d_search():
+    gait = GaitConfig(extra_parameters=tuple(EXTRA_PARAMETERS))
+    names, box = gait.parameter_names, np.asarray(gait.bounds, dtype=float)
+    assert len(names) == 5
+    mid, radius = box.mean(axis=1), 0.3 * (box[:, 1] - box[:, 0])  # well inside the box
+    start = mid + radius * np.array([0.4, -0.3, 0.2, 0.0, -0.5])
+
+    def evaluate(points):
+        return [
+            {"status": "ok", "fell": float(np.sum(((np.asarray(p) - mid) / radius) ** 2)) > 1}
+            for p in points
+        ]
+
+    res, _, _ = sm.scan_lines(
+        [tuple(start)], gait.bounds, evaluate, names=names, resolution=0.05, bisections=3
+    )
+    axes = res[0]["axes"]
+    for i, name in enumerate(names):
+        others = sum(((start[j] - mid[j]) / radius[j]) ** 2 for j in range(5) if j != i)
+        half_chord = radius[i] * math.sqrt(1 - others)
+        lo, hi = mid[i] - half_chord, mid[i] + half_chord
+        tol = 0.05 * (box[i, 1] - box[i, 0]) / 2**3 + 1e-12
+        a = axes[name]
+        assert lo - 1e-12 <= a.interval_m[0] <= lo + tol, name
+        assert hi - tol <= a.interval_m[1] <= hi + 1e-12, name
+        assert a.bracket_m[0] < lo and a.bracket_m[1] > hi
+        assert a.unit == ("-" if name == "double_support_fraction" else "m")
+
+
+def test_scan_lines_checks_the_dimensions():
+    evaluate, _ = evaluator()
+    with pytest.raises(sm.SensitivityError, match="names"):
+        sm.scan_lines([(0.08, 0.05, 0.48)], BOX3, evaluate)  # N-D needs the names
+    with pytest.raises(sm.SensitivityError, match="names"):
+        sm.scan_lines([(0.08, 0.05, 0.48)], BOX3, evaluate, names=sm.AXES)
+    with pytest.raises(sm.SensitivityError, match="3 coordinates"):
+        sm.scan_lines([(0.08, 0.05)], BOX3, evaluate, names=NAMES3)
+
+
+def test_farm_evaluator_builds_jobs_carrying_the_extras():
+    farm = RecordingFarm(lambda s, a, **extra: {"status": "ok", "fell": False, **extra})
+    evaluate = sm._farm_evaluator(farm, 0.05, 7, NAMES4)
+    recs = evaluate([(0.08, 0.05, 0.48, 0.3), (0.09, 0.04, 0.5, 0.2)])
+    evaluate([(0.1, 0.06, 0.45, 0.55)])
+    j1, j2, j3 = farm.jobs
+    assert [j.trial for j in farm.jobs] == [1, 2, 3]  # numbered across calls
+    assert [j.seed for j in farm.jobs] == [trial_seed(7, n) for n in (1, 2, 3)]
+    assert (j1.step_size_m, j1.sway_m, j1.speed_mps) == (0.08, 0.05, 0.05)
+    assert j1.extra == (("com_height_m", 0.48), ("double_support_fraction", 0.3))
+    assert j3.extra == (("com_height_m", 0.45), ("double_support_fraction", 0.55))
+    assert job_kwargs(j2) == {"extra": {"com_height_m": 0.5, "double_support_fraction": 0.2}}
+    assert recs[1]["com_height_m"] == 0.5
+    # 2-D: the jobs of before, without extra (2-D trial functions need not accept it).
+    flat = RecordingFarm(lambda s, a: {"status": "ok", "fell": False})
+    sm._farm_evaluator(flat, 0.05, 7)([(0.08, 0.05)])
+    assert flat.jobs == [TrialJob(1, 0.08, 0.05, 0.05, trial_seed(7, 1))]
+    assert job_kwargs(flat.jobs[0]) == {}
+
+
+@pytest.fixture(scope="module")
+def run4(tmp_path_factory) -> Path:
+    """A stored 4-D run: C0 = trials 1-2 (CoM 0.48 m), C1 = trial 4 (RECT2), C2 = trial 6 —
+    at the θ of trial 1 but a CoM height of 0.46 m, its own cluster only in 4-D — and trial 7,
+    stable but without stored extras."""
+    points = [
+        (0.08, 0.05, 0.48, 0.35),
+        (0.085, 0.052, 0.48, 0.35),
+        (0.08, 0.05, 0.52, 0.35),  # falls: CoM too high
+        (0.02, 0.08, 0.47, 0.30),
+        (0.12, 0.02, 0.48, 0.35),
+        (0.08, 0.05, 0.46, 0.35),
+        (0.09, 0.05, None, None),
+    ]
+    return analytic_run4(tmp_path_factory.mktemp("box4") / "run", points)
+
+
+def test_scan_sensitivity_of_a_4d_run(run4, tmp_path):
+    farm = RecordingFarm(box4_record)
+    res = sm.scan_sensitivity(run4, out_dir=tmp_path, farm=farm, resolution=0.1, bisections=2)
+    assert res.names == NAMES4 and len(res.bounds) == 4
+    assert res.n_clusters == 3  # trials 1 and 6 share θ: clustered in all 4 dimensions
+    assert any("1 stable trial(s) without a value" in n for n in res.notes)
+    c0, c1, c2 = res.clusters
+    assert (c0.trial, c1.trial, c2.trial) == (1, 4, 6)
+    assert c0.centre == (0.08, 0.05, 0.48, 0.35) and c2.centre == (0.08, 0.05, 0.46, 0.35)
+    # Each centre is re-simulated with the extras of its stored row.
+    centre_jobs = farm.jobs[:3]
+    assert [j.extra for j in centre_jobs] == [
+        (("com_height_m", 0.48), ("double_support_fraction", 0.35)),
+        (("com_height_m", 0.47), ("double_support_fraction", 0.30)),
+        (("com_height_m", 0.46), ("double_support_fraction", 0.35)),
+    ]
+    assert [p["reward"] for p in res.probes if p["role"] == "centre"] == pytest.approx(
+        [2000.0, 2000.0 - 6.0 - 10.0, 2000.0 - 20.0]
+    )
+    assert all(len(j.extra) == 2 for j in farm.jobs)
+    assert list(c0.axes) == list(NAMES4)
+    for name, (lo, hi), (blo, bhi) in (
+        ("com_height_m", COM_OK, (0.44, 0.53)),
+        ("double_support_fraction", DSF_OK, (0.1, 0.6)),
+    ):
+        a = c0.axes[name]
+        tol = 0.1 * (bhi - blo) / 4 + 1e-12
+        assert lo - 1e-12 <= a.interval_m[0] <= lo + tol
+        assert hi - tol <= a.interval_m[1] <= hi + 1e-12
+        assert a.limited_by == ("falls (trunk tilted)",) * 2
+    assert c0.axes["double_support_fraction"].unit == "-"
+    assert c2.axes["com_height_m"].interval_m[0] == 0.46  # it starts on the region's edge
+    assert c0.width_fractions == {n: c0.axes[n].width_fraction for n in NAMES4}
+    assert c0.sway_to_step_ratio == pytest.approx(
+        c0.axes["lateral_sway_m"].width_fraction / c0.axes["step_size_m"].width_fraction
+    )
+    doc = json.loads((tmp_path / "sensitivity.json").read_text())
+    assert doc["parameters"] == list(NAMES4)
+    assert doc["units"] == {
+        "step_size_m": "m",
+        "lateral_sway_m": "m",
+        "com_height_m": "m",
+        "double_support_fraction": "-",
+    }
+    assert doc["bounds_m"]["com_height_m"] == [0.44, 0.53]
+    assert doc["increments_m"]["double_support_fraction"] == pytest.approx(0.05)
+    d0 = doc["clusters"][0]
+    assert d0["centre_m"] == [0.08, 0.05, 0.48, 0.35]
+    assert d0["axes"]["com_height_m"]["interval_m"] == list(c0.axes["com_height_m"].interval_m)
+    assert d0["axes"]["double_support_fraction"]["unit"] == "-"
+    assert d0["width_fractions"] == pytest.approx(c0.width_fractions)
+    assert {p["axis"] for p in doc["probes"]} == {"", *NAMES4}
+    assert all(p["double_support_fraction"] is not None for p in doc["probes"])
+    # The figure: the step × sway projection (probes along step and sway only) and the bars.
+    fig = res.figure
+    assert list(fig.panels) == ["main", "widths"] and "projection of the 4-D search" in fig.title
+    n_plane = sum(p["role"] != "centre" and p["axis"] in sm.AXES for p in res.probes)
+    assert len(fig.series["probes_pass"]) + len(fig.series["probes_fail"]) == n_plane
+    assert n_plane < sum(p["role"] != "centre" for p in res.probes)
+    bars = fig.panels["widths"].series
+    assert set(bars) == {"width_C0", "width_C1", "width_C2"}
+    assert bars["width_C0"].y.tolist() == pytest.approx([c0.width_fractions[n] for n in NAMES4])
+    assert (tmp_path / "sensitivity.png").stat().st_size > 0
+    text = sm.format_summary(res)
+    assert "at step 8.0 cm, sway 5.0 cm, CoM height 48.0 cm, double support 0.350" in text
+    assert "1.00 cm of sway, 0.90 cm of CoM height, 0.050 of double support" in text
+    lo, hi = c0.axes["double_support_fraction"].interval_m
+    assert f"double support [{lo:.3f}, {hi:.3f}] [-] = " in text
+    assert "fraction of the step period [-]" in text and "sway/step width ratio" in text
+
+
+def test_scan_sensitivity_of_a_4d_run_on_the_farm(run4, tmp_path):
+    # The farm passes each job's extras to the trial function (box4_trial needs them).
+    res = sm.scan_sensitivity(
+        run4,
+        cluster=0,
+        out_dir=tmp_path,
+        trial_fn=box4_trial,
+        workers=1,
+        resolution=0.25,
+        bisections=1,
+        figure=False,
+    )
+    (c0,) = res.clusters
+    assert c0.centre_passes and c0.centre_outcome == "walks"
+    com = c0.axes["com_height_m"]
+    assert com.bracket_m[0] < COM_OK[0] <= com.interval_m[0] <= 0.48 <= com.interval_m[1]
+    assert com.interval_m[1] <= COM_OK[1] < com.bracket_m[1]
+    assert all(p["status"] == "ok" for p in res.probes)
 
 
 # ----------------------------------------------------------------------------- command
