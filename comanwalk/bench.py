@@ -7,6 +7,8 @@
 * Farm (:mod:`comanwalk.bench_learn`, when present): trials per minute with 1 and 2 workers,
   the speed-up, and optionally the wall time of the 120-trial 0.05 m/s experiment
   (``COMANWALK_BENCH_FULL=1``).
+* Compare (:mod:`comanwalk.bench_compare`): every method's optimizer cost per trial (2-D and
+  5-D, no physics) and a short ``compare`` of all methods on real trials.
 """
 
 from __future__ import annotations
@@ -53,11 +55,10 @@ def main() -> None:
     print(f"  ratio            {s['ratio']:7.2f}×   (target ≤ 2.5×)")
     print(f"  real-time factor {s['real_time_factor']:7.2f}    (one core)")
     print(f"  peak memory      {s['peak_rss_mb']:7.0f} MB")
-    try:
-        from comanwalk import bench_learn
-    except ImportError:
-        return
-    bench_learn.main()
+    from comanwalk import bench_compare, bench_learn
+
+    bench_learn.main([])
+    bench_compare.main([])
 
 
 if __name__ == "__main__":

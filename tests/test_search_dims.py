@@ -226,3 +226,33 @@ def test_a_robot_with_a_lower_sole_stands_lower_by_the_difference():
     fz = np.asarray(low["foot_fz"], dtype=float).sum(axis=1)
     mg = model.total_mass_kg() * model.GRAVITY_MPS2
     assert abs(fz[0] - mg) < 0.05 * mg and abs(fz[-1] - mg) < 1e-3 * mg
+
+
+# ----------------------------------------------------------------------------- the 5-D experiment
+
+
+def test_the_5d_experiment_file_keeps_the_2d_noise_schedule():
+    from pathlib import Path
+
+    from comanwalk.learn import make_optimizer
+
+    path = Path(__file__).resolve().parent.parent / "experiments" / "coman_0.05mps_5d.toml"
+    cfg = cfgmod.load(path)
+    assert cfg.gait.parameter_names == (
+        "step_size_m",
+        "lateral_sway_m",
+        "com_height_m",
+        "double_support_fraction",
+        "swing_height_m",
+    )
+    opt = make_optimizer(cfg)
+    two_d = make_optimizer(cfgmod.Config())
+    # The last trial's noise is ε_0/10 in both, as the file's comment says.
+    assert opt.noise_at(cfg.run.trials) == pytest.approx(0.1 * cfg.rlpf.noise0, rel=1e-3)
+    assert two_d.noise_at(120) == pytest.approx(0.1 * two_d.noise_at(21), rel=0.05)
+    # Every other setting is the 0.05 m/s experiment's.
+    base = cfgmod.to_dict(cfgmod.load(path.with_name("coman_0.05mps.toml")))
+    mine = cfgmod.to_dict(cfg)
+    for layer in ("reward", "sim"):
+        assert mine[layer] == base[layer]
+    assert mine["gait"]["pattern"] == base["gait"]["pattern"]
