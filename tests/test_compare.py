@@ -20,6 +20,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 import typer
+from support import SHORT_TRIAL_TOML
 from typer.testing import CliRunner
 
 from comanwalk import baselines as bl
@@ -33,7 +34,8 @@ from comanwalk.store import COLUMNS, META_FILE, TRIALS_FILE, arrow_schema, read_
 AVAILABLE = [m for m in bl.METHODS if bl.missing_library(m) is None]
 BOX = ((-5.0, 5.0), (0.0, 0.1))  # not the gait box: units differ by 100x
 
-SHORT_TOML = """\
+SHORT_TOML = (
+    """\
 [run]
 speed_mps = 0.05
 trials = 4
@@ -45,17 +47,9 @@ workers = 2
 n_init = 2
 max_particles = 4
 
-[gait]
-n_steps = 1
-
-[gait.pattern]
-start_hold_s = 0.3
-end_hold_s = 0.2
-
-[sim]
-timestep_s = 0.0005
-settle_s = 0.1
 """
+    + SHORT_TRIAL_TOML
+)
 
 
 def corner_reward(th: np.ndarray) -> np.ndarray:

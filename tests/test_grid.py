@@ -2,15 +2,13 @@
 
 import pandas as pd
 import pytest
+from support import short
 
 from comanwalk import config as cfgmod
 from comanwalk import grid
 from comanwalk.store import read_trials
 
-SHORT = {
-    "gait": {"n_steps": 1, "pattern": {"start_hold_s": 0.3, "end_hold_s": 0.2}},
-    "sim": {"timestep_s": 0.0005, "settle_s": 0.1},
-}
+SHORT = short()
 
 
 def _cfg():

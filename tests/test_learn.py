@@ -23,6 +23,7 @@ import pandas as pd
 import pyarrow.parquet as pq
 import pytest
 import typer
+from support import SHORT_TRIAL_TOML
 from typer.testing import CliRunner
 
 from comanwalk import config as cfgmod
@@ -35,7 +36,8 @@ from comanwalk.trial import run_trial
 
 REPO = Path(__file__).resolve().parent.parent
 
-SHORT_TOML = """\
+SHORT_TOML = (
+    """\
 [run]
 speed_mps = 0.05
 trials = 8
@@ -46,17 +48,9 @@ workers = 2
 [rlpf]
 n_init = 4
 
-[gait]
-n_steps = 1
-
-[gait.pattern]
-start_hold_s = 0.3
-end_hold_s = 0.2
-
-[sim]
-timestep_s = 0.0005
-settle_s = 0.1
 """
+    + SHORT_TRIAL_TOML
+)
 
 app = typer.Typer(add_completion=False)
 app.command()(lm.learn_command)

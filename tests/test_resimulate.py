@@ -2,6 +2,7 @@
 
 import json
 
+from support import short
 from typer.testing import CliRunner
 
 from comanwalk import config as cfgmod
@@ -10,12 +11,7 @@ from comanwalk.learn import learn
 from comanwalk.store import read_trials
 from comanwalk.trial import REPRODUCED_COLUMNS, resimulate
 
-SHORT = {
-    "run": {"trials": 4, "seed": 5, "batch": 2, "workers": 1},
-    "rlpf": {"n_init": 2},
-    "gait": {"n_steps": 1, "pattern": {"start_hold_s": 0.3, "end_hold_s": 0.2}},
-    "sim": {"timestep_s": 0.0005, "settle_s": 0.1},
-}
+SHORT = short({"run": {"trials": 4, "seed": 5, "batch": 2, "workers": 1}, "rlpf": {"n_init": 2}})
 
 
 def test_every_logged_trial_is_reproduced(tmp_path):

@@ -13,18 +13,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 import typer
+from support import short, store_run
 from typer.testing import CliRunner
 
 from comanwalk import config as cfgmod
 from comanwalk import robustness as rb
-from comanwalk.store import RunStore
 from comanwalk.trial import plan_for, run_trial
 
-SHORT = {
-    "run": {"speed_mps": 0.05, "workers": 2},
-    "gait": {"n_steps": 1, "pattern": {"start_hold_s": 0.3, "end_hold_s": 0.2}},
-    "sim": {"timestep_s": 0.0005, "settle_s": 0.1},
-}
+SHORT = short({"run": {"speed_mps": 0.05, "workers": 2}})
 BY_NAME = {v.name: v for v in rb.VARIANTS}
 PUSH = ("push_sagittal", "push_lateral")
 
@@ -178,32 +174,6 @@ def fake_record(step, sway, cfg) -> dict:
 
 def fake_trial(step_size_m, sway_m, speed_mps, cfg, seed=None):
     return fake_record(step_size_m, sway_m, cfg)
-
-
-def store_run(path: Path, cfg: cfgmod.Config, records: list[dict]) -> Path:
-    store = RunStore.create(path, {"config": cfgmod.to_dict(cfg), "seed": cfg.run.seed})
-    for i, rec in enumerate(records, start=1):
-        row = {
-            "trial": i,
-            "generation": i,
-            "desired_speed_mps": cfg.run.speed_mps,
-            "speed_mps": 0.0,
-            "distance_m": 0.0,
-            "energy_j": 0.0,
-            "cost_of_transport": math.nan,
-            "foothold_error_m": math.nan,
-            "sim_time_s": 1.0,
-            "wall_time_s": 0.1,
-            "parent": None,
-            "noise": math.nan,
-            "seed": i,
-            "error": "",
-            "fall_reason": "",
-            **{k: v for k, v in rec.items() if v is not None and k != "seed"},
-        }
-        store.append([row])
-    store.unlock()
-    return path
 
 
 #: Stored gaits: three clusters; trial 2 is the best of cluster 0 but trial 1 is near it.

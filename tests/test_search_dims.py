@@ -15,6 +15,7 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
+import support
 
 from comanwalk import config as cfgmod
 from comanwalk import learn as lm
@@ -25,12 +26,12 @@ from comanwalk.sim import SimConfig, simulate
 from comanwalk.store import ADDED_COLUMNS, COLUMNS, TRIALS_FILE, read_trials
 from comanwalk.trial import REPRODUCED_COLUMNS, resimulate, row_extra, run_trial
 
-SHORT = {
-    "run": {"speed_mps": 0.05, "trials": 8, "seed": 5, "batch": 2, "workers": 2},
-    "rlpf": {"n_init": 4},
-    "gait": {"n_steps": 1, "pattern": {"start_hold_s": 0.3, "end_hold_s": 0.2}},
-    "sim": {"timestep_s": 0.0005, "settle_s": 0.1},
-}
+SHORT = support.short(
+    {
+        "run": {"speed_mps": 0.05, "trials": 8, "seed": 5, "batch": 2, "workers": 2},
+        "rlpf": {"n_init": 4},
+    }
+)
 THREE_D = {**SHORT, "gait": {**SHORT["gait"], "extra_parameters": ["double_support_fraction"]}}
 
 

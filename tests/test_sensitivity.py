@@ -17,13 +17,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 import typer
+from support import short, store_run
 from typer.testing import CliRunner
 
 from comanwalk import config as cfgmod
 from comanwalk import sensitivity as sm
 from comanwalk.farm import TrialJob, job_kwargs, trial_seed
 from comanwalk.gait import EXTRA_PARAMETERS, GaitConfig
-from comanwalk.store import RunStore
 from comanwalk.trial import run_trial
 
 BOX = ((0.005, 0.15), (0.0, 0.10))
@@ -32,11 +32,7 @@ RECT = (0.04, 0.11, 0.03, 0.075)
 #: A second stable region, touching the top of the box: step [0.01, 0.025] × sway [0.06, 0.10].
 RECT2 = (0.01, 0.025, 0.06, 0.10)
 
-SHORT = {
-    "run": {"speed_mps": 0.05, "workers": 2},
-    "gait": {"n_steps": 1, "pattern": {"start_hold_s": 0.3, "end_hold_s": 0.2}},
-    "sim": {"timestep_s": 0.0005, "settle_s": 0.1},
-}
+SHORT = short({"run": {"speed_mps": 0.05, "workers": 2}})
 
 
 def _inside(step, sway, rect) -> bool:
@@ -93,33 +89,6 @@ class InlineFarm:
     def run(self, jobs):
         self.jobs += list(jobs)
         return [self.fn(j.step_size_m, j.sway_m) for j in jobs]
-
-
-def store_run(path: Path, cfg: cfgmod.Config, records: list[dict]) -> Path:
-    """A run directory holding ``records`` as its trials (one generation each)."""
-    store = RunStore.create(path, {"config": cfgmod.to_dict(cfg), "seed": cfg.run.seed})
-    for i, rec in enumerate(records, start=1):
-        row = {
-            "trial": i,
-            "generation": i,
-            "desired_speed_mps": cfg.run.speed_mps,
-            "speed_mps": 0.0,
-            "distance_m": 0.0,
-            "energy_j": 0.0,
-            "cost_of_transport": math.nan,
-            "foothold_error_m": math.nan,
-            "sim_time_s": 1.0,
-            "wall_time_s": 0.1,
-            "parent": None,
-            "noise": math.nan,
-            "seed": i,
-            "error": "",
-            "fall_reason": "",
-            **{k: v for k, v in rec.items() if v is not None and k != "seed"},
-        }
-        store.append([row])
-    store.unlock()
-    return path
 
 
 def analytic_run(path: Path, points, **kw) -> Path:

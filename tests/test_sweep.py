@@ -16,13 +16,15 @@ import numpy as np
 import pytest
 import typer
 from PIL import Image
+from support import SHORT_TRIAL_TOML
 from typer.testing import CliRunner
 
 from comanwalk import config as cfgmod
 from comanwalk import sweep as sw
 from comanwalk.store import META_FILE, TRIALS_FILE, RunStore, read_trials
 
-SHORT_TOML = """\
+SHORT_TOML = (
+    """\
 [run]
 speed_mps = 0.05
 trials = 4
@@ -34,17 +36,9 @@ workers = 2
 n_init = 2
 max_particles = 4
 
-[gait]
-n_steps = 1
-
-[gait.pattern]
-start_hold_s = 0.3
-end_hold_s = 0.2
-
-[sim]
-timestep_s = 0.0005
-settle_s = 0.1
 """
+    + SHORT_TRIAL_TOML
+)
 
 # --------------------------------------------------------------------------------------------
 # Synthetic stores

@@ -1,0 +1,75 @@
+"""Scaffolding shared by the tests: a shortened trial and synthetic run directories.
+
+The shortened trial (1 step, 0.3 s / 0.2 s holds, 0.5 ms physics step, 0.1 s settle) costs
+~0.3 s instead of ~2 s; physics tests that need the default trial do not use it. Import as
+``from support import ...`` (pytest puts ``tests/`` on the path).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+from comanwalk import config as cfgmod
+from comanwalk.store import RunStore
+
+#: The shortened trial as config overrides (the ``gait`` and ``sim`` layers only).
+SHORT_TRIAL: dict = {
+    "gait": {"n_steps": 1, "pattern": {"start_hold_s": 0.3, "end_hold_s": 0.2}},
+    "sim": {"timestep_s": 0.0005, "settle_s": 0.1},
+}
+
+#: The same as TOML tables, to append to a file's own ``[run]`` / ``[rlpf]`` tables.
+SHORT_TRIAL_TOML = """\
+[gait]
+n_steps = 1
+
+[gait.pattern]
+start_hold_s = 0.3
+end_hold_s = 0.2
+
+[sim]
+timestep_s = 0.0005
+settle_s = 0.1
+"""
+
+
+def merge(base: dict, over: dict) -> dict:
+    """``base`` with the nested dict ``over`` merged in (neither is changed)."""
+    out = dict(base)
+    for k, v in over.items():
+        out[k] = merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def short(over: dict | None = None) -> dict:
+    """The shortened trial's overrides with ``over`` merged in (a dict for ``from_dict``)."""
+    return merge(SHORT_TRIAL, over or {})
+
+
+def store_run(path: Path, cfg: cfgmod.Config, records: list[dict]) -> Path:
+    """A run directory holding ``records`` as its trials (one generation each); the columns a
+    record lacks take neutral values (V = 0, no energy, no error)."""
+    store = RunStore.create(path, {"config": cfgmod.to_dict(cfg), "seed": cfg.run.seed})
+    for i, rec in enumerate(records, start=1):
+        row = {
+            "trial": i,
+            "generation": i,
+            "desired_speed_mps": cfg.run.speed_mps,
+            "speed_mps": 0.0,
+            "distance_m": 0.0,
+            "energy_j": 0.0,
+            "cost_of_transport": math.nan,
+            "foothold_error_m": math.nan,
+            "sim_time_s": 1.0,
+            "wall_time_s": 0.1,
+            "parent": None,
+            "noise": math.nan,
+            "seed": i,
+            "error": "",
+            "fall_reason": "",
+            **{k: v for k, v in rec.items() if v is not None and k != "seed"},
+        }
+        store.append([row])
+    store.unlock()
+    return path
