@@ -184,6 +184,7 @@ class Panel:
     hlines: dict[str, float] = field(default_factory=dict)
     spans: list[tuple[float, float]] = field(default_factory=list)
     boxes: list[Box] = field(default_factory=list)
+    drawn_boxes: list[Box] = field(default_factory=list)  # the boxes drawn (at most 12)
     clim: tuple[float, float] | None = None
     colorbar_label: str | None = None
     notes: list[str] = field(default_factory=list)
@@ -332,7 +333,7 @@ class RunData:
     def title_suffix(self) -> str:
         speed = "V_d = ?" if not math.isfinite(self.speed_mps) else f"V_d = {self.speed_mps:g} m/s"
         seed = "?" if self.seed is None else str(self.seed)
-        extra = f", also searched: {', '.join(self.extra)}" if self.extra else ""
+        extra = f", {2 + len(self.extra)}-D search" if self.extra else ""
         return f"{speed}, {self.n_rows} trial{'s' if self.n_rows != 1 else ''}, seed {seed}{extra}"
 
 
@@ -567,6 +568,10 @@ def plot_reward_vs_trial(run: RunData, out: str | Path | None = None) -> FigureD
     return FigureData("reward_vs_trial", title, path, {"main": panel})
 
 
+#: The reward landscape draws the boxes of at most this many clusters (the largest).
+MAX_DRAWN_CLUSTERS = 12
+
+
 def _cluster_boxes(run: RunData, eps: float, min_samples: int) -> list[Box]:
     st = run.stable
     if not st.any():
@@ -642,7 +647,12 @@ def _landscape_legend(ax, panel: Panel) -> list:
                 ec=C_CLUSTER,
                 ls="--",
                 lw=1.2,
-                label="stable cluster Ck (n trials)",
+                label="stable cluster Ck (n trials)"
+                + (
+                    f", the {len(panel.drawn_boxes)} largest of {len(panel.boxes)}"
+                    if len(panel.drawn_boxes) < len(panel.boxes)
+                    else ""
+                ),
             )
         )
     return handles
@@ -722,7 +732,12 @@ def plot_reward_landscape(
                 clip_on=False,
             )
         panel.boxes = _cluster_boxes(run, eps, min_samples)
-        for i, box in enumerate(panel.boxes):
+        # Draw at most MAX_DRAWN_CLUSTERS boxes, the largest clusters first (a 5-D search
+        # can have dozens of single-trial clusters, which would bury the figure).
+        drawn = sorted(panel.boxes, key=lambda b: (-len(b.members), b.label))
+        drawn = sorted(drawn[:MAX_DRAWN_CLUSTERS], key=lambda b: b.label)
+        panel.drawn_boxes = drawn
+        for i, box in enumerate(drawn):
             ax.add_patch(
                 Rectangle(
                     (box.x0, box.y0),
@@ -760,6 +775,8 @@ def plot_reward_landscape(
         ax.set_xlabel("step size L [m]")
         ax.set_ylabel("lateral sway A [m]")
         title = f"Reward in the gait parameter space (Fig. 8/10) \u2014 {run.title_suffix()}"
+        if run.extra:
+            title += "\n(projected on step \u00d7 sway; clusters found in all dimensions)"
         ax.set_title(title, fontsize=10.5)
         ax.legend(
             handles=_landscape_legend(ax, panel),

@@ -308,8 +308,10 @@ def build_report(
             "max_swing_load_n": swing[rows],
             "cluster": label[rows],
             "pareto": np.zeros(rows.size, dtype=bool),
+            # searched extra gait parameters (none for the paper's 2-D search)
+            **{n: num(n)[rows] for n in cfg.gait.extra_parameters},
         },
-        columns=list(_CANDIDATE_COLUMNS),
+        columns=[*_CANDIDATE_COLUMNS, *cfg.gait.extra_parameters],
     )
     front = pareto_front(cand["speed_error_mps"], cand["cost_of_transport"])
     cand.loc[front, "pareto"] = True
@@ -484,15 +486,18 @@ def _fmt(v: float, scale: float = 1.0, digits: int = 3) -> str:
 def format_table(candidates: pd.DataFrame, top: int | None = None) -> str:
     """The candidates (already ranked) as aligned plain text, one gait per line.
 
-    Columns: rank, trial, step [m], sway [m], V [m/s], |V − V_d| [m/s], energy [J], cost of
-    transport [–], foothold error [mm], smallest CoP margin [mm], cluster, and ``*`` for a
-    gait on the Pareto front.
+    Columns: rank, trial, step [m], sway [m], the searched extra gait parameters (if any:
+    the candidates' columns after :data:`_CANDIDATE_COLUMNS`), V [m/s], |V − V_d| [m/s],
+    energy [J], cost of transport [–], foothold error [mm], smallest CoP margin [mm],
+    cluster, and ``*`` for a gait on the Pareto front.
     """
+    extra = [c for c in candidates.columns if c not in _CANDIDATE_COLUMNS]
     head = (
         "rank",
         "trial",
         "step_m",
         "sway_m",
+        *extra,
         "V_mps",
         "|V-Vd|_mps",
         "energy_J",
@@ -511,6 +516,7 @@ def format_table(candidates: pd.DataFrame, top: int | None = None) -> str:
                 str(r.trial),
                 _fmt(r.step_size_m, digits=4),
                 _fmt(r.lateral_sway_m, digits=4),
+                *(_fmt(getattr(r, c), digits=4) for c in extra),
                 _fmt(r.speed_mps, digits=4),
                 _fmt(r.speed_error_mps, digits=4),
                 _fmt(r.energy_j, digits=1),

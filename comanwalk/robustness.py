@@ -922,7 +922,8 @@ def robustness_command(
     ),
 ):
     """Re-simulate stable gaits of a run under model changes (spring stiffness, camera staff,
-    ground stiffness and friction, a 20-step walk, pushes) and print which survive which."""
+    ground stiffness and friction, sole height, a 20-step walk, pushes) and print which
+    survive which."""
     from comanwalk.farm import FarmError
 
     if top < 1:

@@ -23,3 +23,18 @@ def test_best_gait_of_a_committed_run_reproduces_exactly(run):
     _, row, diffs = resimulate(RESULTS / run, best)
     assert diffs == [], diffs
     assert not row["fell"]
+
+
+BEYOND = RESULTS.parent / "beyond"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("run", "trial"), [("v0.05-5d-seed1", 161), ("sweep-seed1/v0.08", 118)])
+def test_quoted_gaits_of_the_beyond_the_paper_runs_reproduce_exactly(run, trial):
+    """The cheapest walking gait of the 5-D search (docs/beyond_the_paper.md) and the most
+    efficient 0.08 m/s gait of the gait map re-simulate to their logged rows."""
+    if not (BEYOND / run / "trials.parquet").exists():
+        pytest.skip(f"{run} is not committed")
+    rec, row, diffs = resimulate(BEYOND / run, trial)
+    assert diffs == [], diffs
+    assert not row["fell"] and row["foothold_error_m"] <= 0.01

@@ -401,3 +401,41 @@ def test_plots_read_a_run_written_by_the_run_store(tmp_path):
     )
     s_ = figs["reward_landscape"].series
     assert len(s_["stable"]) + len(s_["fallen"]) == 12
+
+
+def test_a_5d_run_is_clustered_in_all_dimensions_and_draws_the_largest_clusters(tmp_path):
+    """20 stable trials at one (step, sway): 6 share every coordinate (one cluster), the other
+    14 each sit alone in CoM height × double support × swing height — 15 clusters in 5-D, one
+    in the step × sway projection. The landscape keeps all 15 and draws the 12 largest."""
+    df = synthetic_rows(n=20).iloc[:20].copy()
+    n = len(df)
+    df["step_size_m"], df["lateral_sway_m"] = 0.10, 0.05
+    df["fell"], df["status"] = False, "ok"
+    df["reward"] = 2000.0 - np.arange(n)
+    grid = [(a, b, c) for a in (0.1, 0.5, 0.9) for b in (0.1, 0.5, 0.9) for c in (0.2, 0.8)]
+    extra = np.full((n, 3), 0.5)  # normalized coordinates u in the box
+    extra[6:] = grid[:14]  # 0.4 apart or more: far beyond eps = 0.08
+    lo = np.array([0.44, 0.10, 0.01])
+    hi = np.array([0.53, 0.60, 0.06])
+    vals = lo + extra * (hi - lo)
+    for k, name in enumerate(("com_height_m", "double_support_fraction", "swing_height_m")):
+        df[name] = vals[:, k]
+    meta = {
+        "format": "comanwalk-run",
+        "format_version": 1,
+        "seed": 1,
+        "config": {
+            "run": {"speed_mps": 0.05, "seed": 1},
+            "gait": {
+                "extra_parameters": ["com_height_m", "double_support_fraction", "swing_height_m"]
+            },
+        },
+    }
+    run = write_store(tmp_path / "run5d", df, meta)
+    land = by_name(plots.plot_run(run))["reward_landscape"]
+    boxes = land.panel.boxes
+    sizes = sorted((len(b.members) for b in boxes), reverse=True)
+    assert sizes[0] == 6 and sum(sizes) == n  # the 6 identical trials are one cluster
+    assert len(boxes) == n - 5 and len(land.panel.drawn_boxes) == plots.MAX_DRAWN_CLUSTERS
+    assert max(len(b.members) for b in land.panel.drawn_boxes) == 6
+    assert "5-D search" in land.title and "projected" in land.title

@@ -277,3 +277,30 @@ def test_command_errors_are_one_line_exit_2(cli, run_dir, tmp_path, args, words)
     assert len(lines) == 1 and lines[0].startswith("comanwalk: error: "), r.stderr
     for w in words:
         assert w in lines[0]
+
+
+def test_a_search_with_extra_parameters_reports_and_clusters_them(tmp_path, cli):
+    """Trials 1 and 3 share θ but differ in CoM height by the whole box: in the 3-D search
+    they are two clusters, and the table shows each one's CoM height."""
+    rows = [dict(r) for r in KNOWN]
+    heights = {1: 0.44, 2: 0.445, 3: 0.53, 4: 0.50, 5: 0.50, 6: 0.50, 7: 0.50, 8: 0.50, 9: 0.50}
+    for r in rows:
+        r["com_height_m"] = heights[r["trial"]]
+    rows[2].update(step_size_m=0.100, lateral_sway_m=0.060)  # trial 3 at trial 1's θ
+    path = tmp_path / "run3d"
+    config = {
+        "run": {"speed_mps": V_D, "seed": 3},
+        "gait": {"extra_parameters": ["com_height_m"]},
+    }
+    s = RunStore.create(path, {"config": config, "seed": 3})
+    s.append(rows)
+    s.unlock()
+    rep = build_report(path)
+    by = rep.candidates.set_index("trial")
+    assert by.loc[1, "com_height_m"] == 0.44 and by.loc[3, "com_height_m"] == 0.53
+    assert by.loc[1, "cluster"] == by.loc[2, "cluster"] != by.loc[3, "cluster"]
+    res = cli(path)
+    assert res.exit_code == 0
+    header = next(line for line in res.output.splitlines() if line.startswith("rank"))
+    assert header.split()[2:5] == ["step_m", "sway_m", "com_height_m"]
+    assert "0.5300" in res.output and "0.4400" in res.output
