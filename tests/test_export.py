@@ -298,3 +298,22 @@ def test_simulate_gui_without_display_exits_2(monkeypatch):
     r = CliRunner().invoke(cli.app, args)
     assert r.exit_code == 2, r.output
     assert r.stderr.strip().splitlines() == [f"comanwalk: error: {viewer.NO_DISPLAY_MESSAGE}"]
+
+
+def test_a_searched_extra_parameter_shapes_the_exported_trajectory(tmp_path):
+    """A 3-D run's row at z_c = 0.48 m exports the plan at z_c = 0.48 m, not the default's."""
+    cfg = config.from_dict({"gait": {"extra_parameters": ["com_height_m"]}})
+    d = tmp_path / "run3d"
+    s = RunStore.create(d, {"config": config.to_dict(cfg), "seed": 0})
+    s.append([row(1, STEP, SWAY, com_height_m=0.48)])
+    s.unlock()
+    res = export_trial(d, 1, tmp_path / "g.parquet")
+    want = gait.plan(
+        STEP, SWAY, SPEED, config.from_dict({"gait": {"pattern": {"com_height_m": 0.48}}}).gait
+    ).trajectory
+    back = pq.read_table(tmp_path / "g.parquet").to_pandas()
+    np.testing.assert_allclose(back[JOINT_COLUMNS].to_numpy(), want.q_ref, rtol=0, atol=1e-12)
+    default = gait.plan(STEP, SWAY, SPEED, config.Config().gait).trajectory
+    assert np.abs(want.q_ref[0] - default.q_ref[0]).max() > 0.02  # 3 cm lower: knees bent more
+    assert res.metadata["com_height_m"] == 0.48 and res.metadata["sole_height_m"] == 0.09
+    assert res.metadata["config"]["gait"]["pattern"]["com_height_m"] == 0.48

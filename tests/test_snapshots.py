@@ -111,3 +111,23 @@ def test_snapshots_for_run_resimulates_the_best_trial_with_the_stored_config(tmp
 def test_snapshots_for_gait_refuses_parameters_outside_the_box(tmp_path):
     with pytest.raises(snapshots.SnapshotError, match="outside the box"):
         snapshots.snapshots_for_gait(0.05, 0.5, 0.06, out_dir=tmp_path)
+
+
+def test_snapshots_of_a_3d_run_resimulate_with_the_rows_extra_parameter(tmp_path):
+    """The stored row's swing apex (5 cm, not the pattern's 3 cm) must be used, or the
+    re-simulation would not reproduce the logged record."""
+    from support import short
+
+    from comanwalk.config import from_dict
+
+    cfg = from_dict(short({"gait": {"extra_parameters": ["swing_height_m"]}}))
+    rec = run_trial(0.06, 0.06, 0.05, cfg, seed=4, extra={"swing_height_m": 0.05})
+    plain = run_trial(0.06, 0.06, 0.05, cfg, seed=4)
+    assert rec["energy_j"] != plain["energy_j"]  # the apex changes the trial
+    run = tmp_path / "run3d"
+    run.mkdir()
+    pd.DataFrame([dict(rec, trial=1, generation=1)]).to_parquet(run / "trials.parquet")
+    (run / "run.json").write_text(json.dumps({"seed": 0, "config": to_dict(cfg)}))
+    res = snapshots.snapshots_for_run(run, trial=1, frames=2, width=64, height=80)
+    assert res.reproduced is True and res.record["swing_height_m"] == 0.05
+    assert res.record["energy_j"] == rec["energy_j"]
