@@ -210,7 +210,9 @@ class FigureData:
         return self.panel.series
 
 
-def _scatter(ax, panel: Panel, key: str, x, y, *, label: str, marker: str, ids=None, **kw):
+def scatter_series(ax, panel: Panel, key: str, x, y, *, label: str, marker: str, ids=None, **kw):
+    """``ax.scatter`` that also records the drawn points as ``panel.series[key]`` (the data
+    tests and other commands read back); returns the artist."""
     x = np.asarray(x, dtype=float)
     y = np.asarray(y, dtype=float)
     art = ax.scatter(x, y, marker=marker, label=label if x.size else None, **kw)
@@ -228,7 +230,9 @@ def _scatter(ax, panel: Panel, key: str, x, y, *, label: str, marker: str, ids=N
     return art
 
 
-def _line(ax, panel: Panel, key: str, x, y, *, label: str, ids=None, **kw):
+def line_series(ax, panel: Panel, key: str, x, y, *, label: str, ids=None, **kw):
+    """``ax.plot`` that also records the drawn line as ``panel.series[key]``; returns the
+    artist."""
     (art,) = ax.plot(np.asarray(x, dtype=float), np.asarray(y, dtype=float), label=label, **kw)
     marker = art.get_marker()
     panel.series[key] = Series(
@@ -248,7 +252,8 @@ def _hline(ax, panel: Panel, key: str, y: float, *, label: str, **kw):
     return art
 
 
-def _finish_panel(ax, panel: Panel) -> None:
+def finish_panel(ax, panel: Panel) -> None:
+    """Copy the axes' title, labels and limits into ``panel`` (after drawing)."""
     panel.title = ax.get_title()
     panel.xlabel = ax.get_xlabel()
     panel.ylabel = ax.get_ylabel()
@@ -256,7 +261,9 @@ def _finish_panel(ax, panel: Panel) -> None:
     panel.ylim = tuple(float(v) for v in ax.get_ylim())
 
 
-def _save(fig, out: str | Path | None) -> Path | None:
+def save_figure(fig, out: str | Path | None) -> Path | None:
+    """Save ``fig`` to ``out`` (parents created; the format from the suffix); ``None`` for no
+    file. Returns the path written."""
     if out is None:
         return None
     out = Path(out)
@@ -355,7 +362,8 @@ def _pair(value, default: tuple[float, float]) -> tuple[float, float]:
     return lo, hi
 
 
-def _check_run_dir(run_dir: str | Path) -> Path:
+def check_run_dir(run_dir: str | Path) -> Path:
+    """``run_dir`` as a Path if it is an existing, non-empty directory, else PlotError."""
     run_dir = Path(run_dir)
     if not run_dir.exists():
         raise PlotError(f"run directory {run_dir} does not exist")
@@ -366,7 +374,9 @@ def _check_run_dir(run_dir: str | Path) -> Path:
     return run_dir
 
 
-def _read_meta(run_dir: Path) -> dict:
+def read_run_json(run_dir: Path) -> dict:
+    """``run.json`` of a run as a dict ({} if absent); PlotError if it is not a JSON object.
+    Lenient on purpose (figures of partial or foreign runs), unlike ``store.read_meta``."""
     path = run_dir / "run.json"
     if not path.exists():
         return {}
@@ -385,7 +395,9 @@ def _config_dict(meta: Mapping) -> dict:
     return cfg if isinstance(cfg, dict) else dict(meta)
 
 
-def _read_trials(run_dir: Path) -> pd.DataFrame:
+def read_table(run_dir: Path) -> pd.DataFrame:
+    """``trials.parquet`` as it is (any columns; the figures check what they need), unlike
+    ``store.read_trials``, which insists on the store's schema."""
     path = run_dir / "trials.parquet"
     if not path.exists():
         raise PlotError(f"{run_dir} has no trials.parquet (not a comanwalk run, or no trial yet)")
@@ -395,11 +407,11 @@ def _read_trials(run_dir: Path) -> pd.DataFrame:
         raise PlotError(f"{path} is not readable: {' '.join(str(exc).split())}") from None
 
 
-def _load_run(run_dir: str | Path) -> RunData:
+def load_run_data(run_dir: str | Path) -> RunData:
     """Read a run directory for plotting (see the module docstring for what may be missing)."""
-    run_dir = _check_run_dir(run_dir)
-    df = _read_trials(run_dir)
-    meta = _read_meta(run_dir)
+    run_dir = check_run_dir(run_dir)
+    df = read_table(run_dir)
+    meta = read_run_json(run_dir)
     cfg = _config_dict(meta)
     absent = [c for c in _REQUIRED if c not in df.columns]
     if absent:
@@ -486,7 +498,7 @@ def _load_run(run_dir: str | Path) -> RunData:
 # --------------------------------------------------------------------------------------------
 
 
-def _reward_clim(reward: np.ndarray) -> tuple[float, float]:
+def reward_clim(reward: np.ndarray) -> tuple[float, float]:
     """Colour limits: the smallest and largest reward (widened by ±0.5 if they coincide)."""
     if reward.size == 0:
         return (0.0, 1.0)
@@ -501,7 +513,7 @@ def plot_reward_vs_trial(run: RunData, out: str | Path | None = None) -> FigureD
         panel = Panel()
         order = np.argsort(run.trial, kind="stable")
         t, r, f = run.trial[order], run.reward[order], run.fallen[order]
-        _scatter(
+        scatter_series(
             ax,
             panel,
             "stable",
@@ -514,7 +526,7 @@ def plot_reward_vs_trial(run: RunData, out: str | Path | None = None) -> FigureD
             color=C_STABLE,
             zorder=3,
         )
-        _scatter(
+        scatter_series(
             ax,
             panel,
             "fallen",
@@ -528,7 +540,7 @@ def plot_reward_vs_trial(run: RunData, out: str | Path | None = None) -> FigureD
             linewidths=1.3,
             zorder=3,
         )
-        _line(
+        line_series(
             ax,
             panel,
             "running_best",
@@ -562,8 +574,8 @@ def plot_reward_vs_trial(run: RunData, out: str | Path | None = None) -> FigureD
         title = f"Reward per trial (Fig. 7/9) \u2014 {run.title_suffix()}"
         ax.set_title(title)
         ax.legend(loc="lower right", ncols=2)
-        _finish_panel(ax, panel)
-        path = _save(fig, out)
+        finish_panel(ax, panel)
+        path = save_figure(fig, out)
         plt.close(fig)
     return FigureData("reward_vs_trial", title, path, {"main": panel})
 
@@ -675,10 +687,10 @@ def plot_reward_landscape(
     with plt.rc_context(STYLE):
         fig, ax = plt.subplots(figsize=(7.5, 5.2))
         panel = Panel()
-        clim = _reward_clim(run.reward)
+        clim = reward_clim(run.reward)
         norm = Normalize(vmin=clim[0], vmax=clim[1])
         st, fa = run.stable, run.fallen
-        art = _scatter(
+        art = scatter_series(
             ax,
             panel,
             "stable",
@@ -696,7 +708,7 @@ def plot_reward_landscape(
             zorder=3,
             clip_on=False,
         )
-        art_f = _scatter(
+        art_f = scatter_series(
             ax,
             panel,
             "fallen",
@@ -715,7 +727,7 @@ def plot_reward_landscape(
         )
         if run.n:
             b = int(np.argmax(run.reward))  # first maximum
-            _scatter(
+            scatter_series(
                 ax,
                 panel,
                 "best",
@@ -789,8 +801,8 @@ def plot_reward_landscape(
         )
         if not st.any():
             panel.notes.append("no stable trial: no cluster")
-        _finish_panel(ax, panel)
-        path = _save(fig, out)
+        finish_panel(ax, panel)
+        path = save_figure(fig, out)
         plt.close(fig)
     return FigureData("reward_landscape", title, path, {"main": panel})
 
@@ -801,7 +813,7 @@ def plot_speed_vs_step(run: RunData, out: str | Path | None = None) -> FigureDat
         fig, ax = plt.subplots(figsize=(7.5, 4.2))
         panel = Panel()
         sel = run.stable & np.isfinite(run.speed)
-        _scatter(
+        scatter_series(
             ax,
             panel,
             "stable",
@@ -854,8 +866,8 @@ def plot_speed_vs_step(run: RunData, out: str | Path | None = None) -> FigureDat
         ax.set_title(title)
         if sel.any() or panel.hlines:
             ax.legend(loc="lower right")
-        _finish_panel(ax, panel)
-        path = _save(fig, out)
+        finish_panel(ax, panel)
+        path = save_figure(fig, out)
         plt.close(fig)
     return FigureData("speed_vs_step", title, path, {"main": panel})
 
@@ -887,7 +899,7 @@ def plot_run(
     fmt = str(fmt).lower().lstrip(".")
     if fmt not in FORMATS:
         raise PlotError(f"unknown format {fmt!r}: choose one of {', '.join(FORMATS)}")
-    run = _load_run(run_dir)
+    run = load_run_data(run_dir)
     out_dir = run.run_dir if out_dir is None else Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise PlotError(f"output {out_dir} exists and is not a directory")
@@ -983,7 +995,7 @@ def plot_pattern(
                     label="single support" if i == 0 else None,
                 )
                 panel.spans.append((float(t0), float(t1)))
-            _line(
+            line_series(
                 ax,
                 panel,
                 "zmp_ref",
@@ -995,7 +1007,7 @@ def plot_pattern(
                 linewidth=1.2,
                 zorder=5,
             )
-            _line(
+            line_series(
                 ax,
                 panel,
                 "zmp",
@@ -1007,7 +1019,7 @@ def plot_pattern(
                 alpha=0.8,
                 zorder=2,
             )
-            _line(
+            line_series(
                 ax,
                 panel,
                 "com",
@@ -1019,7 +1031,7 @@ def plot_pattern(
                 zorder=4,
             )
             if meas is not None:
-                _line(
+                line_series(
                     ax,
                     panel,
                     "com_measured",
@@ -1030,7 +1042,7 @@ def plot_pattern(
                     linewidth=1.3,
                     zorder=5,
                 )
-                _line(
+                line_series(
                     ax,
                     panel,
                     "cop_measured",
@@ -1044,7 +1056,7 @@ def plot_pattern(
                 )
             for side, marker, colour in (("left", "^", C_BEST), ("right", "v", C_FALLEN)):
                 ft, fx, fy = feet[side]
-                _scatter(
+                scatter_series(
                     ax,
                     panel,
                     f"footholds_{side}",
@@ -1076,7 +1088,7 @@ def plot_pattern(
             frameon=False,
         )
         for ax, panel in zip(axes, panels.values(), strict=True):
-            _finish_panel(ax, panel)
-        path = _save(fig, out)
+            finish_panel(ax, panel)
+        path = save_figure(fig, out)
         plt.close(fig)
     return FigureData("pattern", title, path, panels)

@@ -409,7 +409,7 @@ def plot_pareto(
     with plt.rc_context(plots.STYLE):
         fig, ax = plt.subplots(figsize=(7.5, 4.6))
         panel = plots.Panel()
-        plots._scatter(
+        plots.scatter_series(
             ax,
             panel,
             "gaits",
@@ -423,7 +423,7 @@ def plot_pareto(
             alpha=0.7,
             zorder=3,
         )
-        plots._line(
+        plots.line_series(
             ax,
             panel,
             "front",
@@ -468,8 +468,8 @@ def plot_pareto(
                 fontsize=8,
             )
         ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0))
-        plots._finish_panel(ax, panel)
-        path = plots._save(fig, out)
+        plots.finish_panel(ax, panel)
+        path = plots.save_figure(fig, out)
         plt.close(fig)
     return plots.FigureData("pareto", title, path, {"main": panel})
 

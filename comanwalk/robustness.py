@@ -890,8 +890,8 @@ def plot_robustness(result: RobustnessResult, out: str | Path | None = None) -> 
             frameon=False,
         )
         panel.notes = [f"{g.trial}: {list(result.outcomes.loc[g.trial])}" for g in result.gaits]
-        plots._finish_panel(ax, panel)
-        path = plots._save(fig, out)
+        plots.finish_panel(ax, panel)
+        path = plots.save_figure(fig, out)
         plots.plt.close(fig)
     return plots.FigureData("robustness", ax.get_title(), path, {"main": panel})
 

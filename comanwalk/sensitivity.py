@@ -886,7 +886,7 @@ def plot_sensitivity(result: SensitivityResult, out: str | Path | None = None) -
 
     from comanwalk import plots
 
-    run = plots._load_run(result.run_dir)
+    run = plots.load_run_data(result.run_dir)
     names = tuple(result.names)
     with plots.plt.rc_context(plots.STYLE):
         if len(names) > 2:
@@ -896,10 +896,10 @@ def plot_sensitivity(result: SensitivityResult, out: str | Path | None = None) -
         else:
             fig, ax = plots.plt.subplots(figsize=(7.5, 5.6))
         panel = plots.Panel()
-        clim = plots._reward_clim(run.reward)
+        clim = plots.reward_clim(run.reward)
         norm = Normalize(vmin=clim[0], vmax=clim[1])
         st, fa = run.stable, run.fallen
-        art = plots._scatter(
+        art = plots.scatter_series(
             ax,
             panel,
             "stable",
@@ -917,7 +917,7 @@ def plot_sensitivity(result: SensitivityResult, out: str | Path | None = None) -
             zorder=3,
             clip_on=False,
         )
-        art_f = plots._scatter(
+        art_f = plots.scatter_series(
             ax,
             panel,
             "fallen",
@@ -939,7 +939,7 @@ def plot_sensitivity(result: SensitivityResult, out: str | Path | None = None) -
         ok = np.array([bool(p["passes"]) for p in probes], dtype=bool)
         px = np.array([p["step_size_m"] for p in probes], dtype=float)
         py = np.array([p["lateral_sway_m"] for p in probes], dtype=float)
-        plots._scatter(
+        plots.scatter_series(
             ax,
             panel,
             "probes_pass",
@@ -954,7 +954,7 @@ def plot_sensitivity(result: SensitivityResult, out: str | Path | None = None) -
             zorder=6,
             clip_on=False,
         )
-        plots._scatter(
+        plots.scatter_series(
             ax,
             panel,
             "probes_fail",
@@ -998,7 +998,7 @@ def plot_sensitivity(result: SensitivityResult, out: str | Path | None = None) -
                 continue
             colour = _CLUSTER_COLOURS[i % len(_CLUSTER_COLOURS)]
             s_int, a_int = c.axes[AXES[0]].interval_m, c.axes[AXES[1]].interval_m
-            plots._line(
+            plots.line_series(
                 ax,
                 panel,
                 f"interval_C{c.label}_step",
@@ -1011,7 +1011,7 @@ def plot_sensitivity(result: SensitivityResult, out: str | Path | None = None) -
                 solid_capstyle="butt",
                 zorder=5,
             )
-            plots._line(
+            plots.line_series(
                 ax,
                 panel,
                 f"interval_C{c.label}_sway",
@@ -1024,7 +1024,7 @@ def plot_sensitivity(result: SensitivityResult, out: str | Path | None = None) -
                 solid_capstyle="butt",
                 zorder=5,
             )
-            plots._scatter(
+            plots.scatter_series(
                 ax,
                 panel,
                 f"centre_C{c.label}",
@@ -1081,11 +1081,11 @@ def plot_sensitivity(result: SensitivityResult, out: str | Path | None = None) -
             frameon=False,
             fontsize=8,
         )
-        plots._finish_panel(ax, panel)
+        plots.finish_panel(ax, panel)
         panels = {"main": panel}
         if len(names) > 2:
             panels["widths"] = _width_bars(bx, result)
-        path = plots._save(fig, out)
+        path = plots.save_figure(fig, out)
         plots.plt.close(fig)
     return plots.FigureData("sensitivity", title, path, panels)
 
@@ -1134,7 +1134,7 @@ def _width_bars(ax, result: SensitivityResult) -> plots.Panel:
     )
     if scanned:
         ax.legend(loc="upper right", frameon=False, fontsize=8)
-    plots._finish_panel(ax, panel)
+    plots.finish_panel(ax, panel)
     return panel
 
 

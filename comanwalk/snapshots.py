@@ -324,15 +324,15 @@ def _read_run(run_dir: Path):
 
     from comanwalk import config as cfgmod
 
-    plots._check_run_dir(run_dir)
-    meta = plots._read_meta(run_dir)
+    plots.check_run_dir(run_dir)
+    meta = plots.read_run_json(run_dir)
     if not meta:
         raise SnapshotError(f"{run_dir} has no run.json: the run's configuration is unknown")
     try:
         cfg = cfgmod.from_dict(_config_of(meta))
     except cfgmod.ConfigError as exc:
         raise SnapshotError(f"{run_dir / 'run.json'}: {exc}") from None
-    df = plots._read_trials(run_dir)
+    df = plots.read_table(run_dir)
     if len(df) == 0:
         raise SnapshotError(f"{run_dir} has no trials yet")
     for col in ("step_size_m", "lateral_sway_m"):

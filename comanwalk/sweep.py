@@ -699,7 +699,7 @@ def plot_gait_map(
         fig, ax = plt.subplots(figsize=(8.0, 5.0))
         panel = plots.Panel()
         for T in periods_s:
-            plots._line(
+            plots.line_series(
                 ax,
                 panel,
                 f"period_{T:g}",
@@ -724,7 +724,7 @@ def plot_gait_map(
                 color=plots.C_REF,
             )
         x, y = _bars(entries, [e.stable_step_range_m for e in entries])
-        art = plots._line(
+        art = plots.line_series(
             ax,
             panel,
             "stable_range",
@@ -742,7 +742,7 @@ def plot_gait_map(
         if not np.isfinite(x).any():  # nothing to show: keep it out of the legend
             art.set_label("_nolegend_")
         x, y = _bars(entries, [e.walking_step_range_m for e in entries])
-        art = plots._line(
+        art = plots.line_series(
             ax,
             panel,
             "walking_range",
@@ -764,7 +764,7 @@ def plot_gait_map(
             art.set_label("_nolegend_")
         sx = np.concatenate([np.full(e.stable_steps_m.size, e.speed_mps) for e in entries])
         sy = np.concatenate([e.stable_steps_m for e in entries])
-        plots._scatter(
+        plots.scatter_series(
             ax,
             panel,
             "stable_steps",
@@ -780,7 +780,7 @@ def plot_gait_map(
         )
         for among, face in (("walking", plots.C_BEST), ("stable", "white")):
             mine = [e for e in entries if e.efficient_among == among]
-            plots._scatter(
+            plots.scatter_series(
                 ax,
                 panel,
                 f"efficient_{among}",
@@ -796,7 +796,7 @@ def plot_gait_map(
                 zorder=6,
             )
         best = [e for e in entries if e.best is not None]
-        plots._scatter(
+        plots.scatter_series(
             ax,
             panel,
             "best_reward",
@@ -811,7 +811,7 @@ def plot_gait_map(
             zorder=5,
         )
         none = [e for e in entries if e.n_stable == 0]
-        plots._scatter(
+        plots.scatter_series(
             ax,
             panel,
             "no_stable",
@@ -827,7 +827,7 @@ def plot_gait_map(
         )
         fp = gm.fits.get("constant_period")
         if fp is not None:
-            plots._line(
+            plots.line_series(
                 ax,
                 panel,
                 "fit_constant_period",
@@ -845,7 +845,7 @@ def plot_gait_map(
         fl = gm.fits.get("line")
         if fl is not None:
             xl = np.linspace(float(fl.speeds_mps.min()), float(fl.speeds_mps.max()), 20)
-            plots._line(
+            plots.line_series(
                 ax,
                 panel,
                 "fit_line",
@@ -885,8 +885,8 @@ def plot_gait_map(
                 fontsize=7.5,
             )
         ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0))
-        plots._finish_panel(ax, panel)
-        path = plots._save(fig, out)
+        plots.finish_panel(ax, panel)
+        path = plots.save_figure(fig, out)
         plt.close(fig)
     return plots.FigureData("gait_map", title, path, {"main": panel})
 
