@@ -349,3 +349,23 @@ def test_bad_input_is_one_line_and_exit_2(args, text, tmp_path):
     lines = out.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("comanwalk: error: ") and text in lines[0]
     assert not (tmp_path / "c").exists()
+
+
+def test_a_search_stored_before_a_setting_existed_is_taken_as_finished(tmp_path, fake_farm):
+    """A run.json written before gait.extra_parameters and sim.sole_height_m existed reads
+    with their defaults (as learn --resume reads it): the search is not run again."""
+    cfg = small_cfg(trials=4)
+    cm.compare(cfg, "random", 1, tmp_path / "c", farm=fake_farm, quiet=True)
+    d = cm.run_dir(tmp_path / "c", "random", 0)
+    meta = json.loads((d / META_FILE).read_text())
+    for layer, key in (("gait", "extra_parameters"), ("sim", "sole_height_m")):
+        del meta["config"][layer][key]
+    (d / META_FILE).write_text(json.dumps(meta))
+    before = (d / TRIALS_FILE).read_bytes()
+    res = cm.compare(cfg, "random", 1, tmp_path / "c", farm=fake_farm, quiet=True)
+    assert (d / TRIALS_FILE).read_bytes() == before and len(res.trials[("random", 0)]) == 4
+    # A stored setting this version does not know is still refused.
+    meta["config"]["gait"]["foot_length_m"] = 0.2
+    (d / META_FILE).write_text(json.dumps(meta))
+    with pytest.raises(cm.CompareError, match="foot_length_m"):
+        cm.compare(cfg, "random", 1, tmp_path / "c", farm=fake_farm, quiet=True)
