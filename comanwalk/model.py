@@ -20,7 +20,8 @@ Readings of the source's inconsistencies (see the reference ``.md``):
 * **Ankle height** — 0.090 m (URDF box sole), 0.0793 m (Robotran contact points) and
   0.0932 m (CAD mesh ground). We use 0.090 m, the URDF box sole, whose corners
   (x = +0.13 / −0.07 m, y = ±0.05 m in the ankle frame) are also the repository's foot
-  reference frames.
+  reference frames (``ANKLE_HEIGHT_M``; a run can simulate another with
+  ``sim.sole_height_m``, and ``comanwalk robustness`` tries 0.0793 m).
 * **Upper body** — arms locked hanging straight down and lumped onto DWYTorso (the
   table's "DWYTorso + arms" body). The Xtion camera staff is *not* mounted in the default
   model (31.46 kg in all, matching the "about 31 kg" usually quoted and the 31.45 kg
