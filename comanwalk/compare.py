@@ -21,6 +21,12 @@ Then the searches are summarized (:func:`run_summary`, one row per method in :fu
 ``stable_share``        fraction of a search's trials that were stable, median
 ``clusters``            distinct clusters of the stable trials (:func:`find_clusters`,
                         default ``eps``), median
+``walking_share``       fraction of the trials that walk (:mod:`comanwalk.criteria`: stable,
+                        footholds within 1 cm, swing feet unloaded), median
+``walking_clusters``    distinct clusters of the walking trials, median
+``best_walking_cot``    lowest cost of transport of a walking trial, median (None if none)
+``sim_time_s``          simulated time of a search [s], median: its cost independent of the
+                        machine's load (a walk lasts its whole plan, a fall ends it early)
 ``wall_time_s``         wall-clock time of a search (simulation, optimizer, store), median
 ``optimizer_time_s``    time spent in ``ask``/``tell`` alone, median
 ======================  ==============================================================
@@ -58,6 +64,7 @@ from comanwalk import baselines
 from comanwalk import config as cfgmod
 from comanwalk import learn as lm
 from comanwalk.config import Config, ConfigError
+from comanwalk.criteria import walking_mask
 from comanwalk.farm import Farm, FarmError, TrialFn, TrialJob, trial_seed
 from comanwalk.store import (
     META_FILE,
@@ -103,6 +110,10 @@ TABLE_COLUMNS = (
     "best_reward",
     "stable_share",
     "clusters",
+    "walking_share",
+    "walking_clusters",
+    "best_walking_cot",
+    "sim_time_s",
     "wall_time_s",
     "optimizer_time_s",
 )
@@ -399,15 +410,28 @@ def run_summary(trials: pd.DataFrame, cfg: Config) -> dict:
     if n:
         b = trials.iloc[int(np.argmax(rewards))]
         out["best_theta"] = [float(b[n]) for n in names]
-    st = trials[stable]
-    clusters = find_clusters(
-        st[list(names)].to_numpy(dtype=float).reshape(-1, len(names)),
-        cfg.gait.bounds,
-        rewards=st["reward"].to_numpy(dtype=float),
-        trial_ids=st["trial"].to_numpy(dtype=int),
-    )
+
+    def clusters_of(mask):
+        st = trials[mask]
+        return find_clusters(
+            st[list(names)].to_numpy(dtype=float).reshape(-1, len(names)),
+            cfg.gait.bounds,
+            rewards=st["reward"].to_numpy(dtype=float),
+            trial_ids=st["trial"].to_numpy(dtype=int),
+        )
+
+    clusters = clusters_of(stable)
     out["clusters"] = len(clusters)
     out["cluster_centres"] = [list(c.centre) for c in clusters]
+    # What a researcher picks from: the gaits that really walk, and the cheapest of them.
+    walking = walking_mask(trials) if n else np.zeros(0, dtype=bool)
+    out["n_walking"] = int(walking.sum())
+    out["walking_share"] = float(walking.mean()) if n else None
+    out["walking_clusters"] = len(clusters_of(walking))
+    cot = trials["cost_of_transport"].to_numpy(dtype=float)[walking]
+    cot = cot[np.isfinite(cot)]
+    out["best_walking_cot"] = float(cot.min()) if cot.size else None
+    out["sim_time_s"] = float(np.nansum(trials["sim_time_s"].to_numpy(dtype=float)))
     return out
 
 
@@ -440,6 +464,10 @@ def table(runs: Sequence[dict], methods: Sequence[str]) -> list[dict]:
                 "best_reward": _median([r["best_reward"] for r in mine]),
                 "stable_share": _median([r["stable_share"] for r in mine]),
                 "clusters": _median([r["clusters"] for r in mine]),
+                "walking_share": _median([r.get("walking_share") for r in mine]),
+                "walking_clusters": _median([r.get("walking_clusters") for r in mine]),
+                "best_walking_cot": _median([r.get("best_walking_cot") for r in mine]),
+                "sim_time_s": _median([r.get("sim_time_s") for r in mine]),
                 "wall_time_s": _median([r["wall_time_s"] for r in mine]),
                 "optimizer_time_s": _median([r["optimizer_time_s"] for r in mine]),
             }
@@ -460,6 +488,10 @@ def format_table(rows: Sequence[dict], budget: int) -> str:
         "best reward",
         "stable share",
         "clusters",
+        "walking",
+        "walk clusters",
+        "best CoT walking",
+        "sim time",
         "wall time",
         "optimizer",
     )
@@ -475,6 +507,10 @@ def format_table(rows: Sequence[dict], budget: int) -> str:
                 num(r["best_reward"], ".1f"),
                 num(r["stable_share"], ".2f"),
                 num(r["clusters"], "g"),
+                num(r["walking_share"], ".2f"),
+                num(r["walking_clusters"], "g"),
+                num(r["best_walking_cot"], ".3f"),
+                "-" if r["sim_time_s"] is None else f"{r['sim_time_s']:.0f} s",
                 "-" if r["wall_time_s"] is None else f"{r['wall_time_s']:.1f} s",
                 "-" if r["optimizer_time_s"] is None else f"{r['optimizer_time_s']:.2f} s",
             )

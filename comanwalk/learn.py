@@ -42,6 +42,7 @@ import pandas as pd
 import typer
 
 from comanwalk import config as cfgmod
+from comanwalk import criteria
 from comanwalk.config import EXECUTION_KEYS, Config, ConfigError
 from comanwalk.farm import BACKENDS, Farm, FarmError, TrialFn, TrialJob, connect_dask, trial_seed
 from comanwalk.rlpf import PAPER_EXPERIMENT_DEFAULTS, RLPF
@@ -273,9 +274,7 @@ def replay(opt: RLPF, trials: pd.DataFrame, cfg: Config) -> None:
 # ----------------------------------------------------------------------------- summary
 
 
-def stable_mask(trials: pd.DataFrame) -> np.ndarray:
-    """Stable trials: did not fall and status ``ok``."""
-    return (~trials["fell"].to_numpy(dtype=bool)) & (trials["status"].to_numpy() == "ok")
+stable_mask = criteria.stable_mask  # kept here: learn's summary and older callers use it
 
 
 def summary(trials: pd.DataFrame, cfg: Config, directory: Path | str | None = None) -> str:

@@ -33,6 +33,12 @@ import pandas as pd
 import typer
 
 from comanwalk.clusters import find_clusters
+from comanwalk.criteria import (
+    WALKING_FOOTHOLD_ERROR_M,
+    WALKING_SWING_LOAD_N,
+    stable_mask,
+    walking_mask,
+)
 
 if TYPE_CHECKING:  # matplotlib is imported only when a figure is drawn (a fast CLI start)
     from comanwalk import plots
@@ -51,10 +57,8 @@ __all__ = [
     "report_command",
 ]
 
-#: ``--walking-only``: largest landed-foot distance to the plan [m].
-WALKING_FOOTHOLD_ERROR_M = 0.01
-#: ``--walking-only``: swing feet must carry less than this [N] (middle 60 % of the swing).
-WALKING_SWING_LOAD_N = 1.0
+# ``--walking-only`` keeps the walking gaits of comanwalk.criteria (its thresholds are
+# re-exported here: WALKING_FOOTHOLD_ERROR_M, WALKING_SWING_LOAD_N).
 
 
 class ReportError(ValueError):
@@ -244,10 +248,8 @@ def build_report(
     def num(col: str) -> np.ndarray:
         return df[col].to_numpy(dtype=float)
 
-    stable = (~df["fell"].to_numpy(dtype=bool)) & (df["status"].to_numpy(dtype=object) == "ok")
+    stable, walking = stable_mask(df), walking_mask(df)
     foot, swing = num("foothold_error_m"), num("max_swing_load_n")
-    with np.errstate(invalid="ignore"):
-        walking = stable & (foot <= WALKING_FOOTHOLD_ERROR_M) & (swing < WALKING_SWING_LOAD_N)
     err = np.abs(num("speed_mps") - num("desired_speed_mps"))
     cot = num("cost_of_transport")
     trial = df["trial"].to_numpy(dtype=int)

@@ -20,6 +20,7 @@ import pandas as pd
 
 from comanwalk import config as cfgmod
 from comanwalk.clusters import find_clusters
+from comanwalk.criteria import walking_mask
 from comanwalk.model import PROJECT_DIR
 from comanwalk.store import is_empty_dir, read_trials
 
@@ -76,9 +77,7 @@ def _stable(df: pd.DataFrame) -> pd.Series:
 
 def _walking(df: pd.DataFrame) -> pd.Series:
     """Stable and really walking: every foothold within 1 cm and no shuffling swing foot."""
-    fe = pd.to_numeric(df["foothold_error_m"], errors="coerce")
-    sw = pd.to_numeric(df["max_swing_load_n"], errors="coerce")
-    return _stable(df) & (fe <= 0.01) & (sw < 1.0)
+    return pd.Series(walking_mask(df), index=df.index)
 
 
 def _clusters(df: pd.DataFrame, mask: pd.Series, bounds) -> list:

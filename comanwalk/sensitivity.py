@@ -66,6 +66,7 @@ import numpy as np
 import typer
 
 from comanwalk.clusters import find_clusters
+from comanwalk.criteria import WALKING_FOOTHOLD_ERROR_M, WALKING_SWING_LOAD_N
 from comanwalk.store import json_safe
 
 if TYPE_CHECKING:  # matplotlib and the simulator are imported only when needed
@@ -96,10 +97,8 @@ __all__ = [
 AXES: tuple[str, str] = ("step_size_m", "lateral_sway_m")
 #: Criteria a probe can be asked to pass (see the module docstring).
 CRITERIA: tuple[str, ...] = ("stable", "walking")
-#: ``walking``: largest landed-foot distance to the plan [m] (as ``report --walking-only``).
-WALKING_FOOTHOLD_ERROR_M = 0.01
-#: ``walking``: swing feet must carry less than this [N] (middle 60 % of the swing).
-WALKING_SWING_LOAD_N = 1.0
+# ``walking``: the thresholds of comanwalk.criteria (re-exported here:
+# WALKING_FOOTHOLD_ERROR_M, WALKING_SWING_LOAD_N).
 
 #: Output files.
 JSON_FILE = "sensitivity.json"

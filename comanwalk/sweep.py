@@ -66,8 +66,8 @@ import typer
 from comanwalk import config as cfgmod
 from comanwalk import learn as lm
 from comanwalk.config import EXECUTION_KEYS, Config, ConfigError
+from comanwalk.criteria import WALKING_FOOTHOLD_ERROR_M, WALKING_SWING_LOAD_N, walking_mask
 from comanwalk.farm import FarmError, TrialFn
-from comanwalk.report import WALKING_FOOTHOLD_ERROR_M, WALKING_SWING_LOAD_N
 from comanwalk.store import (
     META_FILE,
     StoreError,
@@ -465,11 +465,7 @@ def _pick(df: pd.DataFrame, i: int, stable, walking, bounds) -> GaitPick:
 
 def _entry(directory: Path, cfg: Config, df: pd.DataFrame) -> SpeedEntry:
     n = len(df)
-    stable = lm.stable_mask(df)
-    foot = df["foothold_error_m"].to_numpy(dtype=float)
-    swing = df["max_swing_load_n"].to_numpy(dtype=float)
-    with np.errstate(invalid="ignore"):
-        walking = stable & (foot <= WALKING_FOOTHOLD_ERROR_M) & (swing < WALKING_SWING_LOAD_N)
+    stable, walking = lm.stable_mask(df), walking_mask(df)
     step = df["step_size_m"].to_numpy(dtype=float)
     cot = df["cost_of_transport"].to_numpy(dtype=float)
     trial = df["trial"].to_numpy(dtype=int)

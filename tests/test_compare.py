@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import io
 import json
+import math
 import shutil
 import sys
 from pathlib import Path
@@ -369,3 +370,77 @@ def test_a_search_stored_before_a_setting_existed_is_taken_as_finished(tmp_path,
     (d / META_FILE).write_text(json.dumps(meta))
     with pytest.raises(cm.CompareError, match="foot_length_m"):
         cm.compare(cfg, "random", 1, tmp_path / "c", farm=fake_farm, quiet=True)
+
+
+def test_run_summary_counts_walking_gaits_and_simulated_time():
+    """Four trials: a walk (CoT 3.0), a cheaper walk far away (2.5), a creep (foothold 2 cm,
+    CoT 1.0: not walking, so not the best walking CoT) and a fall."""
+    from comanwalk.store import to_frame
+
+    base = {
+        "generation": 1,
+        "desired_speed_mps": 0.05,
+        "speed_mps": 0.05,
+        "distance_m": 0.2,
+        "fell": False,
+        "fall_reason": "",
+        "reward": 2000.0,
+        "energy_j": 100.0,
+        "wall_time_s": 1.0,
+        "status": "ok",
+        "error": "",
+        "parent": None,
+        "noise": math.nan,
+        "seed": 1,
+        "max_swing_load_n": 0.0,
+    }
+    rows = [
+        dict(
+            base,
+            trial=1,
+            step_size_m=0.10,
+            lateral_sway_m=0.06,
+            cost_of_transport=3.0,
+            foothold_error_m=0.003,
+            sim_time_s=7.0,
+        ),
+        dict(
+            base,
+            trial=2,
+            step_size_m=0.04,
+            lateral_sway_m=0.05,
+            cost_of_transport=2.5,
+            foothold_error_m=0.004,
+            sim_time_s=9.0,
+        ),
+        dict(
+            base,
+            trial=3,
+            step_size_m=0.02,
+            lateral_sway_m=0.05,
+            cost_of_transport=1.0,
+            foothold_error_m=0.02,
+            sim_time_s=8.0,
+        ),
+        dict(
+            base,
+            trial=4,
+            step_size_m=0.10,
+            lateral_sway_m=0.0,
+            cost_of_transport=math.nan,
+            foothold_error_m=math.nan,
+            sim_time_s=0.5,
+            fell=True,
+            fall_reason="pelvis too low",
+            reward=500.0,
+        ),
+    ]
+    s = cm.run_summary(to_frame(rows), small_cfg())
+    assert (s["n_stable"], s["n_walking"]) == (3, 2)
+    assert s["walking_share"] == 0.5 and s["walking_clusters"] == 2
+    assert s["best_walking_cot"] == 2.5 and s["sim_time_s"] == 24.5
+    row = cm.table(
+        [{**s, "method": "random", "wall_time_s": 1.0, "optimizer_time_s": 0.0}], ["random"]
+    )[0]
+    assert tuple(row) == cm.TABLE_COLUMNS and row["best_walking_cot"] == 2.5
+    assert "2.500" in cm.format_table([row], 4)
