@@ -221,7 +221,7 @@ def _seed_cfg(cfg: Config, seed: int) -> Config:
 
 
 def _without_run(cfg: Config) -> dict:
-    d = lm._plain(cfgmod.to_dict(cfg))
+    d = cfgmod.plain(cfgmod.to_dict(cfg))
     d.pop("run", None)
     return d
 
@@ -259,13 +259,13 @@ def _inspect(search: _Search) -> None:
     if stored_method != search.method:
         raise CompareError(f"{d} holds a {stored_method} search, not {search.method}")
     try:  # into the current schema: a setting added later takes its default (as learn does)
-        then = lm._strip_execution(cfgmod.to_dict(cfgmod.from_dict(meta["config"])))
+        then = cfgmod.without_execution(cfgmod.to_dict(cfgmod.from_dict(meta["config"])))
     except cfgmod.ConfigError as exc:
         raise CompareError(f"{d}/{META_FILE}: {exc}") from None
-    now = lm._strip_execution(cfgmod.to_dict(search.cfg))
-    diff = lm._first_difference(then, now)
+    now = cfgmod.without_execution(cfgmod.to_dict(search.cfg))
+    diff = cfgmod.first_difference(then, now)
     if diff:
-        old, new = (json.dumps(lm._lookup(x, diff)) for x in (then, now))
+        old, new = (json.dumps(cfgmod.lookup(x, diff)) for x in (then, now))
         raise CompareError(
             f"{d} was run with {diff} = {old}, now {new}; use another --out to compare other "
             "settings"
@@ -301,17 +301,17 @@ def _replay(opt, trials: pd.DataFrame, cfg: Config) -> None:
 
 def _meta_for(search: _Search, opt, n_before: int) -> dict:
     cfg = search.cfg
-    versions = {**lm._versions(cfg.run.backend), **baselines.library_versions(search.method)}
+    versions = {**lm.package_versions(cfg.run.backend), **baselines.library_versions(search.method)}
     return {
         "config": cfgmod.to_dict(cfg),
         "seed": cfg.run.seed,
         "desired_speed_mps": cfg.run.speed_mps,
         "trials": cfg.run.trials,
-        "started": lm._now(),
+        "started": lm.now_iso(),
         "versions": versions,
-        "git": lm._git(),
+        "git": lm.git_state(),
         "columns": f"see comanwalk.store ({TRIALS_FILE})",
-        "sessions": [lm._session(cfg, n_before)],
+        "sessions": [lm.session_record(cfg, n_before)],
         "compare": {
             "method": search.method,
             "optimizer": baselines.settings_of(opt),
@@ -344,11 +344,11 @@ def _run_search(
             store.unlock()
             raise
         meta = dict(store.meta)
-        meta["sessions"] = [*meta.get("sessions", []), lm._session(cfg, store.n_trials)]
+        meta["sessions"] = [*meta.get("sessions", []), lm.session_record(cfg, store.n_trials)]
         store.write_meta(meta)
     else:
         meta = _meta_for(search, opt, 0)
-        store = RunStore.create(search.directory, lm._progress_meta(meta, empty_frame(), cfg))
+        store = RunStore.create(search.directory, lm.progress_meta(meta, empty_frame(), cfg))
     info = meta["compare"]
     bar = lm.Progress(run.trials, store.n_trials, progress, enabled=not quiet)
     bar.enabled = bar.enabled and bar.tty  # live line on a terminal only; else one line a run
@@ -378,7 +378,7 @@ def _run_search(
             info["optimizer_time_s"] = float(info.get("optimizer_time_s", 0.0)) + t_opt
             info["wall_time_s"] = float(info.get("wall_time_s", 0.0)) + time.monotonic() - t0
             meta["compare"] = info
-            meta = lm._progress_meta(meta, store.trials, cfg)
+            meta = lm.progress_meta(meta, store.trials, cfg)
             store.write_meta(meta)
             bar.update(store.trials)
     finally:
@@ -742,7 +742,7 @@ def compare(
     doc = {
         "format": COMPARE_FORMAT,
         "format_version": COMPARE_VERSION,
-        "created": lm._now(),
+        "created": lm.now_iso(),
         "desired_speed_mps": cfg.run.speed_mps,
         "trials": cfg.run.trials,
         "batch": cfg.run.batch,
@@ -803,7 +803,7 @@ def compare_command(
             raise CompareError(f"--seeds must be >= 1, got {seeds}")
         result = compare(cfg, chosen, seeds, out, progress=sys.stderr, quiet=quiet)
     except (CompareError, ConfigError, lm.LearnError) as exc:
-        lm._fail(str(exc))
+        lm.fail(str(exc))
     except KeyboardInterrupt:
         typer.echo("comanwalk: interrupted; rerun the same command to continue", err=True)
         raise typer.Exit(130) from None

@@ -9,6 +9,7 @@ is saved beside every result (``run.json``) and can be rebuilt from it exactly.
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import tomllib
 import typing
@@ -92,6 +93,44 @@ EXECUTION_KEYS = frozenset({"workers", "backend", "scheduler", "trial_timeout_s"
 def to_dict(obj) -> dict:
     """Plain nested dict (JSON/TOML friendly) of a config dataclass."""
     return dataclasses.asdict(obj)
+
+
+def plain(d):
+    """JSON-normal form of a configuration dict (tuples → lists), for comparing two."""
+    return json.loads(json.dumps(d))
+
+
+def without_execution(d: dict) -> dict:
+    """:func:`plain` of ``d`` without the ``run`` keys of :data:`EXECUTION_KEYS` (the settings
+    that may change between sessions of one run)."""
+    d = plain(d)
+    for k in EXECUTION_KEYS:
+        d.get("run", {}).pop(k, None)
+    return d
+
+
+def first_difference(a, b, path: str = "") -> str | None:
+    """The dotted key of the first (sorted) setting in which two configuration dicts differ,
+    a key present in only one of them included; ``None`` if they are equal."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        for k in sorted(set(a) | set(b)):
+            sub = f"{path}.{k}" if path else k
+            if k not in a or k not in b:
+                return sub
+            diff = first_difference(a[k], b[k], sub)
+            if diff:
+                return diff
+        return None
+    return None if a == b else path
+
+
+def lookup(d: dict, path: str):
+    """The value at a dotted key of a configuration dict, or ``"(absent)"``."""
+    for k in path.split("."):
+        if not isinstance(d, dict) or k not in d:
+            return "(absent)"
+        d = d[k]
+    return d
 
 
 def _build(cls, data: dict, where: str):

@@ -158,39 +158,6 @@ def check_config(cfg: Config) -> None:
         raise LearnError(f"rlpf settings: {exc}") from None
 
 
-def _plain(d: Any) -> Any:
-    """JSON-normal form (tuples → lists) for comparing configurations."""
-    return json.loads(json.dumps(d))
-
-
-def _strip_execution(d: dict) -> dict:
-    d = _plain(d)
-    for k in EXECUTION_KEYS:
-        d.get("run", {}).pop(k, None)
-    return d
-
-
-def _first_difference(a: Any, b: Any, path: str = "") -> str | None:
-    if isinstance(a, dict) and isinstance(b, dict):
-        for k in sorted(set(a) | set(b)):
-            sub = f"{path}.{k}" if path else k
-            if k not in a or k not in b:
-                return sub
-            diff = _first_difference(a[k], b[k], sub)
-            if diff:
-                return diff
-        return None
-    return None if a == b else path
-
-
-def _lookup(d: dict, path: str) -> Any:
-    for k in path.split("."):
-        if not isinstance(d, dict) or k not in d:
-            return "(absent)"
-        d = d[k]
-    return d
-
-
 def check_same_run(cfg: Config, stored: dict, directory: Path) -> None:
     """Refuse (LearnError) if ``cfg`` differs from the stored configuration beyond execution.
 
@@ -201,13 +168,13 @@ def check_same_run(cfg: Config, stored: dict, directory: Path) -> None:
         stored = cfgmod.to_dict(cfgmod.from_dict(stored))
     except ConfigError as exc:
         raise LearnError(f"--resume: {directory}/run.json: {exc}") from None
-    now, then = _strip_execution(cfgmod.to_dict(cfg)), _strip_execution(stored)
-    diff = _first_difference(then, now)
+    now, then = cfgmod.without_execution(cfgmod.to_dict(cfg)), cfgmod.without_execution(stored)
+    diff = cfgmod.first_difference(then, now)
     if diff:
         allowed = ", ".join(sorted(EXECUTION_KEYS))
         raise LearnError(
-            f"--resume: {directory} was run with {diff} = {json.dumps(_lookup(then, diff))}, "
-            f"now {json.dumps(_lookup(now, diff))}; only {allowed} (and --quiet) may change"
+            f"--resume: {directory} was run with {diff} = {json.dumps(cfgmod.lookup(then, diff))}, "
+            f"now {json.dumps(cfgmod.lookup(now, diff))}; only {allowed} (and --quiet) may change"
         )
 
 
@@ -378,7 +345,8 @@ class Progress:
 # ----------------------------------------------------------------------------- metadata
 
 
-def _versions(backend: str) -> dict[str, str]:
+def package_versions(backend: str) -> dict[str, str]:
+    """Versions of Python and of the packages a run depends on (dask only on the dask backend)."""
     out = {"python": platform.python_version()}
     for name in _VERSIONED:
         if name in ("dask", "distributed") and backend != "dask":
@@ -390,7 +358,8 @@ def _versions(backend: str) -> dict[str, str]:
     return out
 
 
-def _git() -> dict | None:
+def git_state() -> dict | None:
+    """``{"commit", "dirty"}`` of the comanwalk checkout, or None outside git."""
     root = Path(__file__).resolve().parent.parent
     try:
         commit = subprocess.run(
@@ -412,14 +381,16 @@ def _git() -> dict | None:
     return {"commit": commit, "dirty": bool(dirty)} if commit else None
 
 
-def _now() -> str:
+def now_iso() -> str:
+    """The current time, ISO 8601 with the local UTC offset, to the second."""
     return _dt.datetime.now(_dt.UTC).astimezone().isoformat(timespec="seconds")
 
 
-def _session(cfg: Config, trials_before: int) -> dict:
+def session_record(cfg: Config, trials_before: int) -> dict:
+    """One ``sessions`` entry of ``run.json``: when, where and how this invocation runs."""
     r = cfg.run
     return {
-        "started": _now(),
+        "started": now_iso(),
         "trials_before": trials_before,
         "workers": r.workers,
         "backend": r.backend,
@@ -431,11 +402,12 @@ def _session(cfg: Config, trials_before: int) -> dict:
     }
 
 
-def _progress_meta(meta: dict, trials: pd.DataFrame, cfg: Config) -> dict:
+def progress_meta(meta: dict, trials: pd.DataFrame, cfg: Config) -> dict:
+    """``meta`` with its ``updated`` time and ``progress`` (trials and generations done)."""
     n = len(trials)
     return {
         **meta,
-        "updated": _now(),
+        "updated": now_iso(),
         "progress": {
             "trials_done": n,
             "generations_done": int(trials["generation"].max()) if n else 0,
@@ -588,7 +560,7 @@ def execute(
     run = cfg.run
     directory = plan.directory
     if plan.finished:
-        _close_client(plan)
+        close_client(plan)
         text = summary(plan.trials, cfg, directory)
         return LearnResult(directory, plan.trials, text, 0, True, cfg)
 
@@ -601,7 +573,7 @@ def execute(
             raise StoreError(f"{directory} changed since it was checked (another writer?)")
         store.cleanup_temp_files()
         meta = dict(store.meta)
-        meta["sessions"] = [*meta.get("sessions", []), _session(cfg, n0)]
+        meta["sessions"] = [*meta.get("sessions", []), session_record(cfg, n0)]
         store.write_meta(meta)
     else:
         meta = {
@@ -609,13 +581,13 @@ def execute(
             "seed": run.seed,
             "desired_speed_mps": run.speed_mps,
             "trials": run.trials,
-            "started": _now(),
-            "versions": _versions(run.backend),
-            "git": _git(),
+            "started": now_iso(),
+            "versions": package_versions(run.backend),
+            "git": git_state(),
             "columns": f"see comanwalk.store ({TRIALS_FILE})",
-            "sessions": [_session(cfg, 0)],
+            "sessions": [session_record(cfg, 0)],
         }
-        store = RunStore.create(directory, _progress_meta(meta, plan.trials, cfg))
+        store = RunStore.create(directory, progress_meta(meta, plan.trials, cfg))
     say = (
         (lambda msg: None)
         if (quiet or progress is None)
@@ -648,12 +620,12 @@ def execute(
                 rewards = np.array([float(r["reward"]) for r in records])
                 opt.tell(thetas, rewards)
                 store.append(stored_rows(jobs, records, generation, parents, noises))
-                store.write_meta(_progress_meta(meta, store.trials, cfg))
+                store.write_meta(progress_meta(meta, store.trials, cfg))
                 bar.update(store.trials)
     finally:
         bar.close()
         store.unlock()
-        _close_client(plan)
+        close_client(plan)
     trials = store.trials
     return LearnResult(
         directory, trials, summary(trials, cfg, directory), len(trials) - n0, True, cfg
@@ -686,7 +658,8 @@ def stored_rows(jobs, records, generation: int, parents=None, noises=None) -> li
     return rows
 
 
-def _close_client(plan: Plan) -> None:
+def close_client(plan: Plan) -> None:
+    """Close the Dask client of ``plan`` if the plan opened it."""
     if plan.owns_client and plan.client is not None:
         plan.client.close()
         plan.client = None
@@ -808,7 +781,8 @@ def write_experiment_files(directory: str | Path = "experiments") -> list[Path]:
 # ----------------------------------------------------------------------------- the command
 
 
-def _fail(message: str, code: int = 2):
+def fail(message: str, code: int = 2):
+    """Print a one-line usage error on stderr and exit with ``code`` (2 by default)."""
     typer.echo(f"comanwalk: error: {' '.join(str(message).split())}", err=True)
     raise typer.Exit(code)
 
@@ -896,7 +870,7 @@ def learn_command(
         cfg = cfgmod.with_overrides(base, over)
         plan = prepare(cfg, out, resume=resume)
     except (LearnError, StoreError, ConfigError) as exc:
-        _fail(str(exc))
+        fail(str(exc))
     if plan.finished and not quiet:
         typer.echo(f"comanwalk learn: {plan.directory} is finished; nothing to do", err=True)
     try:

@@ -384,7 +384,7 @@ class GaitMap:
         return {
             "format": MAP_FORMAT,
             "format_version": MAP_VERSION,
-            "created": lm._now(),
+            "created": lm.now_iso(),
             "walking": {
                 "foothold_error_m_max": WALKING_FOOTHOLD_ERROR_M,
                 "max_swing_load_n_below": WALKING_SWING_LOAD_N,
@@ -541,20 +541,10 @@ def fit_models(
 
 
 def _comparable(cfg: Config) -> dict:
-    d = lm._plain(cfgmod.to_dict(cfg))
+    d = cfgmod.plain(cfgmod.to_dict(cfg))
     for k in (*EXECUTION_KEYS, "speed_mps"):
         d["run"].pop(k, None)
     return d
-
-
-def _first_difference(a: Any, b: Any, path: str = "") -> str | None:
-    if isinstance(a, dict) and isinstance(b, dict):
-        for k in sorted(set(a) | set(b)):
-            diff = _first_difference(a.get(k), b.get(k), f"{path}.{k}" if path else k)
-            if diff:
-                return diff
-        return None
-    return None if a == b else path
 
 
 def gait_map(
@@ -611,7 +601,7 @@ def gait_map(
         )
     ref_dir, ref = configs[0]
     for p, cfg in configs[1:]:
-        diff = _first_difference(_comparable(ref), _comparable(cfg))
+        diff = cfgmod.first_difference(_comparable(ref), _comparable(cfg))
         if diff:
             notes.append(f"{p.name} differs from {ref_dir.name} in {diff} (not one sweep?)")
     none = [e for e in entries if e.most_efficient is None]
@@ -958,7 +948,7 @@ def sweep(
             plans.append(lm.prepare(cfg, d, resume=True))
         except (lm.LearnError, StoreError) as exc:
             for p in plans:
-                lm._close_client(p)
+                lm.close_client(p)
             raise SweepError(f"{v:g} m/s ({d}): {exc}") from None
     done = sum(p.finished for p in plans)
     say(
