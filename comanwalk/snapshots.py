@@ -130,7 +130,7 @@ def frame_indices(
     return np.where(closer, prev, idx)
 
 
-def _add_ground(pb, cid: int, x_range: tuple[float, float]) -> None:
+def add_ground(pb, cid: int, x_range: tuple[float, float]) -> None:
     """A visual-only floor (top face at z = 0) with lines every 0.1 m across x."""
     half = 12.0
     floor = pb.createVisualShape(
@@ -201,7 +201,7 @@ def render_frames(
     try:
         cid = world.cid
         world.rebuild(0.001)  # the timestep is irrelevant: nothing is stepped
-        _add_ground(pb, cid, x_range)
+        add_ground(pb, cid, x_range)
         proj = pb.computeProjectionMatrixFOV(
             camera.fov_deg, width / height, 0.05, 30.0, physicsClientId=cid
         )

@@ -95,7 +95,7 @@ def replay(
     from scipy.spatial.transform import Rotation
 
     from comanwalk._pybullet import pb
-    from comanwalk.snapshots import Camera, _add_ground
+    from comanwalk.snapshots import Camera, add_ground
 
     require_display()
     if not (math.isfinite(speed) and speed > 0):
@@ -115,7 +115,7 @@ def replay(
     try:
         world.rebuild(0.001)  # nothing is stepped: the poses are set
         pb.configureDebugVisualizer(pb.COV_ENABLE_GUI, 0, physicsClientId=cid)
-        _add_ground(pb, cid, (float(base_pos[:, 0].min()), float(base_pos[:, 0].max())))
+        add_ground(pb, cid, (float(base_pos[:, 0].min()), float(base_pos[:, 0].max())))
         start = time.perf_counter()
         k = 0
         while k < t.size and pb.isConnected(cid):
