@@ -211,6 +211,35 @@ def with_overrides(cfg: Config, overrides: dict) -> Config:
     return from_dict(_merge(to_dict(cfg), overrides))
 
 
+def load_run(run_dir: str | Path, *, need_trials: bool = False):
+    """(configuration, ``run.json``, trials table) of a run directory, the stored
+    configuration read into the current schema (settings added later take their defaults).
+
+    Raises:
+        ConfigError: one line naming what is wrong — no such directory, not a run, a corrupt
+            store, a configuration this version cannot read, or (``need_trials``) no trial.
+    """
+    from comanwalk import store
+
+    run_dir = Path(run_dir)
+    if not run_dir.exists():
+        raise ConfigError(f"run directory {run_dir} does not exist")
+    if not run_dir.is_dir():
+        raise ConfigError(f"{run_dir} is not a directory")
+    try:
+        meta = store.read_meta(run_dir)
+        trials = store.read_trials(run_dir)  # one read: a running job may append meanwhile
+    except store.StoreError as exc:
+        raise ConfigError(str(exc)) from None
+    try:
+        cfg = from_dict(meta["config"])
+    except ConfigError as exc:
+        raise ConfigError(f"{run_dir / store.META_FILE}: {exc}") from None
+    if need_trials and len(trials) == 0:
+        raise ConfigError(f"{run_dir} has no trials yet")
+    return cfg, meta, trials
+
+
 def load(path: str | Path) -> Config:
     """Read a TOML configuration file."""
     path = Path(path)

@@ -217,17 +217,10 @@ def export_trial(
                 raise ExportError(f"{p} exists: pass --force to replace it")
     if out.is_dir():
         raise ExportError(f"{out} is a directory: give a file name")
-    if not run_dir.is_dir():
-        raise ExportError(f"run directory {run_dir} does not exist")
     try:
-        meta = store.read_meta(run_dir)
-        df = store.read_trials(run_dir)
-    except store.StoreError as exc:
-        raise ExportError(str(exc)) from None
-    try:
-        cfg = cfgmod.from_dict(meta["config"])
+        cfg, meta, df = cfgmod.load_run(run_dir)
     except cfgmod.ConfigError as exc:
-        raise ExportError(f"{run_dir / 'run.json'}: {exc}") from None
+        raise ExportError(str(exc)) from None
     row = _logged_row(df, trial, run_dir)
     step, sway, speed = row["step_size_m"], row["lateral_sway_m"], row["desired_speed_mps"]
     where = f"trial {trial} (step {step:.4f} m, sway {sway:.4f} m, {speed:g} m/s)"

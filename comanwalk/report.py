@@ -184,21 +184,6 @@ _CANDIDATE_COLUMNS = (
 )
 
 
-def _read(run_dir: Path) -> tuple[dict, pd.DataFrame]:
-    from comanwalk import store
-
-    if not run_dir.exists():
-        raise ReportError(f"run directory {run_dir} does not exist")
-    if not run_dir.is_dir():
-        raise ReportError(f"{run_dir} is not a directory")
-    try:
-        meta = store.read_meta(run_dir)
-        df = store.read_trials(run_dir)  # one read: a running job may append meanwhile
-    except store.StoreError as exc:
-        raise ReportError(str(exc)) from None
-    return meta, df
-
-
 def _title_suffix(speed_mps: float, n_trials: int, seed) -> str:
     speed = "V_d = ?" if not math.isfinite(speed_mps) else f"V_d = {speed_mps:g} m/s"
     return f"{speed}, {n_trials} trial{'s' if n_trials != 1 else ''}, seed {seed}"
@@ -236,11 +221,10 @@ def build_report(
     ):
         raise ReportError(f"--max-speed-error must be ≥ 0 m/s, got {max_speed_error_mps}")
     run_dir = Path(run_dir)
-    meta, df = _read(run_dir)
     try:
-        cfg = cfgmod.from_dict(meta["config"])
+        cfg, meta, df = cfgmod.load_run(run_dir)
     except cfgmod.ConfigError as exc:
-        raise ReportError(f"{run_dir / 'run.json'}: {exc}") from None
+        raise ReportError(str(exc)) from None
     speed_mps = float(cfg.run.speed_mps)
     seed = meta.get("seed", cfg.run.seed)
     n = len(df)

@@ -615,21 +615,10 @@ _RECORD_KEYS = (
 
 
 def _load(run_dir: Path) -> tuple[Config, pd.DataFrame]:
-    from comanwalk import store
-
-    if not run_dir.exists():
-        raise RobustnessError(f"run directory {run_dir} does not exist")
     try:
-        meta = store.read_meta(run_dir)
-        df = store.read_trials(run_dir)
-    except store.StoreError as exc:
-        raise RobustnessError(str(exc)) from None
-    try:
-        cfg = cfgmod.from_dict(meta["config"])
+        cfg, _, df = cfgmod.load_run(run_dir, need_trials=True)
     except ConfigError as exc:
-        raise RobustnessError(f"{run_dir / store.META_FILE}: {exc}") from None
-    if len(df) == 0:
-        raise RobustnessError(f"{run_dir} has no trials yet")
+        raise RobustnessError(str(exc)) from None
     return cfg, df
 
 

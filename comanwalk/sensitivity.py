@@ -601,21 +601,11 @@ class SensitivityResult:
 
 def _load(run_dir: Path):
     from comanwalk import config as cfgmod
-    from comanwalk import store
 
-    if not run_dir.exists():
-        raise SensitivityError(f"run directory {run_dir} does not exist")
     try:
-        meta = store.read_meta(run_dir)
-        df = store.read_trials(run_dir)
-    except store.StoreError as exc:
-        raise SensitivityError(str(exc)) from None
-    try:
-        cfg = cfgmod.from_dict(meta["config"])
+        cfg, _, df = cfgmod.load_run(run_dir, need_trials=True)
     except cfgmod.ConfigError as exc:
-        raise SensitivityError(f"{run_dir / store.META_FILE}: {exc}") from None
-    if len(df) == 0:
-        raise SensitivityError(f"{run_dir} has no trials yet")
+        raise SensitivityError(str(exc)) from None
     return cfg, df
 
 

@@ -176,14 +176,8 @@ def resimulate(run_dir, trial: int) -> tuple[dict, dict, list[str]]:
         ValueError: no such run or trial (the message says which).
     """
     from comanwalk import config as cfgmod
-    from comanwalk import store
 
-    try:
-        meta = store.read_meta(run_dir)
-        df = store.read_trials(run_dir)
-    except store.StoreError as exc:
-        raise ValueError(str(exc)) from None
-    cfg = cfgmod.from_dict(meta["config"])
+    cfg, _, df = cfgmod.load_run(run_dir)  # ConfigError is a ValueError
     hits = df[df["trial"] == int(trial)]
     if hits.empty:
         raise ValueError(f"trial {trial} is not in {run_dir} ({len(df)} trials stored)")
