@@ -46,7 +46,6 @@ Python API: :func:`compare`; :func:`compare_command` is the Typer command.
 
 from __future__ import annotations
 
-import datetime as _dt
 import json
 import math
 import sys
@@ -65,7 +64,7 @@ from comanwalk import config as cfgmod
 from comanwalk import learn as lm
 from comanwalk.config import Config, ConfigError
 from comanwalk.criteria import walking_mask
-from comanwalk.farm import Farm, FarmError, TrialFn, TrialJob, trial_seed
+from comanwalk.farm import Farm, TrialFn, TrialJob, trial_seed
 from comanwalk.store import (
     META_FILE,
     TRIALS_FILE,
@@ -208,12 +207,7 @@ def run_dir(out: str | Path, method: str, seed: int) -> Path:
 
 def default_out_dir(cfg: Config, root: str | Path = "results") -> Path:
     """``results/compare-<speed>-<timestamp>`` (a numbered suffix if that exists already)."""
-    stamp = _dt.datetime.now().strftime("%Y%m%dT%H%M%S")
-    base = Path(root) / f"compare-{cfg.run.speed_mps:g}-{stamp}"
-    path, k = base, 2
-    while path.exists():
-        path, k = base.with_name(f"{base.name}-{k}"), k + 1
-    return path
+    return lm.timestamped_dir(root, f"compare-{cfg.run.speed_mps:g}")
 
 
 def _seed_cfg(cfg: Config, seed: int) -> Config:
@@ -785,35 +779,26 @@ def compare_command(
     quiet: bool = typer.Option(False, "--quiet", help="Print only the table."),
 ):
     """Compare RLPF with baselines on the same budget, seeds and farm; rerun to continue."""
-    try:
-        if speed is not None and not (math.isfinite(speed) and speed > 0):
-            raise CompareError(f"--speed must be a finite number > 0, got {speed}")
-        if config is not None:
-            base = cfgmod.load(config)
-        elif speed is None:
-            raise CompareError("--speed is required (or give --config FILE)")
-        else:
-            base = Config()
-        run_over = {"speed_mps": speed, "trials": trials, "workers": workers}
-        cfg = cfgmod.with_overrides(
-            base, {"run": {k: v for k, v in run_over.items() if v is not None}}
-        )
-        chosen = parse_methods(methods)
-        if seeds < 1:
-            raise CompareError(f"--seeds must be >= 1, got {seeds}")
-        result = compare(cfg, chosen, seeds, out, progress=sys.stderr, quiet=quiet)
-    except (CompareError, ConfigError, lm.LearnError) as exc:
-        lm.fail(str(exc))
-    except KeyboardInterrupt:
-        typer.echo("comanwalk: interrupted; rerun the same command to continue", err=True)
-        raise typer.Exit(130) from None
-    except (StoreError, FarmError, OSError) as exc:
-        typer.echo(
-            f"comanwalk: error: {' '.join(str(exc).split())}; the finished generations are "
-            "stored, rerun the same command to continue",
-            err=True,
-        )
-        raise typer.Exit(1) from None
+    with lm.rerun_to_continue():
+        try:
+            if speed is not None and not (math.isfinite(speed) and speed > 0):
+                raise CompareError(f"--speed must be a finite number > 0, got {speed}")
+            if config is not None:
+                base = cfgmod.load(config)
+            elif speed is None:
+                raise CompareError("--speed is required (or give --config FILE)")
+            else:
+                base = Config()
+            run_over = {"speed_mps": speed, "trials": trials, "workers": workers}
+            cfg = cfgmod.with_overrides(
+                base, {"run": {k: v for k, v in run_over.items() if v is not None}}
+            )
+            chosen = parse_methods(methods)
+            if seeds < 1:
+                raise CompareError(f"--seeds must be >= 1, got {seeds}")
+            result = compare(cfg, chosen, seeds, out, progress=sys.stderr, quiet=quiet)
+        except (CompareError, ConfigError, lm.LearnError) as exc:
+            lm.fail(str(exc))
     if quiet:  # otherwise compare() has said it already
         for note in result.skipped.values():
             typer.echo(f"comanwalk compare: skipping {note}", err=True)

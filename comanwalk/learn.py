@@ -22,6 +22,7 @@ command.
 
 from __future__ import annotations
 
+import contextlib
 import datetime as _dt
 import importlib.metadata
 import json
@@ -419,14 +420,38 @@ def progress_meta(meta: dict, trials: pd.DataFrame, cfg: Config) -> dict:
 # ----------------------------------------------------------------------------- the run
 
 
-def default_out_dir(cfg: Config, root: str | Path = "results") -> Path:
-    """``results/<speed>-<seed>-<timestamp>`` (a numbered suffix if that exists already)."""
+def timestamped_dir(root: str | Path, prefix: str) -> Path:
+    """``<root>/<prefix>-<timestamp>`` that does not exist yet (a numbered suffix if it does)."""
     stamp = _dt.datetime.now().strftime("%Y%m%dT%H%M%S")
-    base = Path(root) / f"{cfg.run.speed_mps:g}-{cfg.run.seed}-{stamp}"
+    base = Path(root) / f"{prefix}-{stamp}"
     path, k = base, 2
     while path.exists():
         path, k = base.with_name(f"{base.name}-{k}"), k + 1
     return path
+
+
+def default_out_dir(cfg: Config, root: str | Path = "results") -> Path:
+    """``results/<speed>-<seed>-<timestamp>`` (a numbered suffix if that exists already)."""
+    return timestamped_dir(root, f"{cfg.run.speed_mps:g}-{cfg.run.seed}")
+
+
+@contextlib.contextmanager
+def rerun_to_continue():
+    """For the commands whose rerun continues a stopped job (``compare``, ``sweep``): an
+    interrupt exits 130, a store, farm or OS error exits 1, each with one stderr line saying
+    that the finished generations are kept and the same command continues."""
+    try:
+        yield
+    except KeyboardInterrupt:
+        typer.echo("comanwalk: interrupted; rerun the same command to continue", err=True)
+        raise typer.Exit(130) from None
+    except (StoreError, FarmError, OSError) as exc:
+        typer.echo(
+            f"comanwalk: error: {' '.join(str(exc).split())}; the finished generations are "
+            "stored, rerun the same command to continue",
+            err=True,
+        )
+        raise typer.Exit(1) from None
 
 
 @dataclass

@@ -67,7 +67,7 @@ from comanwalk import config as cfgmod
 from comanwalk import learn as lm
 from comanwalk.config import EXECUTION_KEYS, Config, ConfigError
 from comanwalk.criteria import WALKING_FOOTHOLD_ERROR_M, WALKING_SWING_LOAD_N, walking_mask
-from comanwalk.farm import FarmError, TrialFn
+from comanwalk.farm import TrialFn
 from comanwalk.store import (
     META_FILE,
     StoreError,
@@ -1021,44 +1021,35 @@ def sweep_command(
     """Learn gaits at several speeds (one resumable run each, in <out>/v<speed>/) and draw the
     gait map: stable and walking step ranges and the most efficient step against speed, with a
     fitted model of the optimal step length (gait_map.json, gait_map.png)."""
-    try:
-        if no_run:
-            given = [
-                flag
-                for flag, value in (
-                    ("--speeds", speeds),
-                    ("--trials", trials),
-                    ("--seed", seed),
-                    ("--config", config),
-                    ("--workers", workers),
+    with lm.rerun_to_continue():
+        try:
+            if no_run:
+                given = [
+                    flag
+                    for flag, value in (
+                        ("--speeds", speeds),
+                        ("--trials", trials),
+                        ("--seed", seed),
+                        ("--config", config),
+                        ("--workers", workers),
+                    )
+                    if value is not None
+                ]
+                if given:
+                    raise SweepError(
+                        f"--no-run redraws the map of every run stored in --out; drop {given[0]}"
+                    )
+                gm = gait_map(out)
+            else:
+                if speeds is None:
+                    raise SweepError("--speeds is required, e.g. --speeds 0.03,0.05,0.08,0.1")
+                speed_list = parse_speeds(speeds)
+                base = cfgmod.load(config) if config is not None else Config()
+                over = {"trials": trials, "seed": seed, "workers": workers}
+                base = cfgmod.with_overrides(
+                    base, {"run": {k: v for k, v in over.items() if v is not None}}
                 )
-                if value is not None
-            ]
-            if given:
-                raise SweepError(
-                    f"--no-run redraws the map of every run stored in --out; drop {given[0]}"
-                )
-            gm = gait_map(out)
-        else:
-            if speeds is None:
-                raise SweepError("--speeds is required, e.g. --speeds 0.03,0.05,0.08,0.1")
-            speed_list = parse_speeds(speeds)
-            base = cfgmod.load(config) if config is not None else Config()
-            over = {"trials": trials, "seed": seed, "workers": workers}
-            base = cfgmod.with_overrides(
-                base, {"run": {k: v for k, v in over.items() if v is not None}}
-            )
-            gm = sweep(base, speed_list, out, quiet=quiet, progress=sys.stderr).gait_map
-    except (SweepError, ConfigError, lm.LearnError) as exc:
-        _fail(str(exc))
-    except KeyboardInterrupt:
-        typer.echo("comanwalk: interrupted; rerun the same command to continue", err=True)
-        raise typer.Exit(130) from None
-    except (StoreError, FarmError, OSError) as exc:
-        typer.echo(
-            f"comanwalk: error: {' '.join(str(exc).split())}; the finished generations are "
-            "stored, rerun the same command to continue",
-            err=True,
-        )
-        raise typer.Exit(1) from None
+                gm = sweep(base, speed_list, out, quiet=quiet, progress=sys.stderr).gait_map
+        except (SweepError, ConfigError, lm.LearnError) as exc:
+            _fail(str(exc))
     _report(gm)

@@ -34,6 +34,26 @@ settle_s = 0.1
 """
 
 
+#: A whole configuration file for end-to-end runs of 4 shortened trials (L = 2, σ = 4, B = 2,
+#: 2 workers, seed 0) at 0.05 m/s.
+TINY_RUN_TOML = (
+    """\
+[run]
+speed_mps = 0.05
+trials = 4
+seed = 0
+batch = 2
+workers = 2
+
+[rlpf]
+n_init = 2
+max_particles = 4
+
+"""
+    + SHORT_TRIAL_TOML
+)
+
+
 def merge(base: dict, over: dict) -> dict:
     """``base`` with the nested dict ``over`` merged in (neither is changed)."""
     out = dict(base)

@@ -21,7 +21,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 import typer
-from support import SHORT_TRIAL_TOML
+from support import TINY_RUN_TOML
 from typer.testing import CliRunner
 
 from comanwalk import baselines as bl
@@ -34,23 +34,6 @@ from comanwalk.store import COLUMNS, META_FILE, TRIALS_FILE, arrow_schema, read_
 
 AVAILABLE = [m for m in bl.METHODS if bl.missing_library(m) is None]
 BOX = ((-5.0, 5.0), (0.0, 0.1))  # not the gait box: units differ by 100x
-
-SHORT_TOML = (
-    """\
-[run]
-speed_mps = 0.05
-trials = 4
-seed = 0
-batch = 2
-workers = 2
-
-[rlpf]
-n_init = 2
-max_particles = 4
-
-"""
-    + SHORT_TRIAL_TOML
-)
 
 
 def corner_reward(th: np.ndarray) -> np.ndarray:
@@ -240,7 +223,7 @@ def test_a_directory_of_other_settings_is_refused(tmp_path, fake_farm):
 @pytest.fixture(scope="module")
 def short_toml(tmp_path_factory) -> Path:
     path = tmp_path_factory.mktemp("cfg") / "short.toml"
-    path.write_text(SHORT_TOML)
+    path.write_text(TINY_RUN_TOML)
     return path
 
 

@@ -433,3 +433,24 @@ def test_python_m_comanwalk_learn_is_registered():
         timeout=60,
     )
     assert r.returncode == 2 and "--speed" in r.stderr.splitlines()[-1]
+
+
+@pytest.mark.parametrize(
+    ("exc", "code", "words"),
+    [
+        (KeyboardInterrupt(), 130, "interrupted; rerun the same command"),
+        (lm.StoreError("trials.parquet is corrupt"), 1, "trials.parquet is corrupt; the finished"),
+        (OSError("disk full"), 1, "disk full; the finished generations are stored"),
+    ],
+)
+def test_rerun_to_continue_exits_with_one_line(exc, code, words, capsys):
+    """compare and sweep end a stopped job this way: exit code and one stderr line."""
+    with pytest.raises(typer.Exit) as info, lm.rerun_to_continue():
+        raise exc
+    assert info.value.exit_code == code
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and words in err[0]
+    # A usage error (already an Exit) passes through untouched.
+    with pytest.raises(typer.Exit) as info, lm.rerun_to_continue():
+        raise typer.Exit(2)
+    assert info.value.exit_code == 2

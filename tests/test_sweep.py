@@ -16,29 +16,12 @@ import numpy as np
 import pytest
 import typer
 from PIL import Image
-from support import SHORT_TRIAL_TOML
+from support import TINY_RUN_TOML
 from typer.testing import CliRunner
 
 from comanwalk import config as cfgmod
 from comanwalk import sweep as sw
 from comanwalk.store import META_FILE, TRIALS_FILE, RunStore, read_trials
-
-SHORT_TOML = (
-    """\
-[run]
-speed_mps = 0.05
-trials = 4
-seed = 0
-batch = 2
-workers = 2
-
-[rlpf]
-n_init = 2
-max_particles = 4
-
-"""
-    + SHORT_TRIAL_TOML
-)
 
 # --------------------------------------------------------------------------------------------
 # Synthetic stores
@@ -370,7 +353,7 @@ def test_out_that_is_not_a_sweep_is_refused(cli, tmp_path):
 @pytest.fixture(scope="module")
 def short_toml(tmp_path_factory) -> Path:
     path = tmp_path_factory.mktemp("cfg") / "short.toml"
-    path.write_text(SHORT_TOML)
+    path.write_text(TINY_RUN_TOML)
     return path
 
 
