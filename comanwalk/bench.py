@@ -1,11 +1,14 @@
 """Benchmarks (``make bench``): print figures, assert nothing.
 
-* Simulator: µs per simulated step of the full trial loop (contact, actuators, PyBullet) and
-  of a raw ``stepSimulation`` of the same model with the same engine settings (no contact
-  forces, no actuator torques), their ratio, the real-time factor on one core, and the
-  process's peak memory. Each is the median of several repetitions measured in one run.
-* Farm (:mod:`comanwalk.bench_learn`, when present): trials per minute with 1 and 2 workers,
-  the speed-up, and optionally the wall time of the 120-trial 0.05 m/s experiment
+* Simulator: µs per simulated step of the full trial loop — the compiled loop
+  (:mod:`comanwalk.kernel`, the default) and the Python reference loop — and of a raw
+  ``stepSimulation`` of the same model with the same engine settings (no contact forces, no
+  actuator torques), the compiled loop's ratio to the raw step, the real-time factor on one
+  core and the process's peak memory. Each is the median of several repetitions measured
+  in one run. Then where a compiled step's time goes (:func:`comanwalk.bench_kernel.profile`)
+  and how a trial's wall time grows with its length (2, 4, 8, 16 steps).
+* Farm (:mod:`comanwalk.bench_learn`): trials per minute with 1 and 2 workers, the
+  speed-up, and optionally the wall time of the 120-trial 0.05 m/s experiment
   (``COMANWALK_BENCH_FULL=1``).
 * Compare (:mod:`comanwalk.bench_compare`): every method's optimizer cost per trial (2-D and
   5-D, no physics) and a short ``compare`` of all methods on real trials.
@@ -13,6 +16,7 @@
 
 from __future__ import annotations
 
+import os
 import resource
 import statistics
 import time
@@ -22,14 +26,18 @@ from comanwalk._pybullet import pb
 
 
 def bench_simulator(repeats: int = 5, walk_s: float = 4.0) -> dict[str, float]:
-    """Median µs per step of the full loop and of the raw engine step."""
+    """Median µs per step of the compiled loop, the Python loop and the raw engine step."""
     cfg = sim.SimConfig()
     traj = gait.plan(0.10, 0.06, 0.05).trajectory  # a walking trial (contacts change)
     world = sim.get_world(cfg.camera_staff)
-    full, raw = [], []
-    for _ in range(repeats):
-        res = world.run(traj, cfg)
+    world.run(traj, cfg)  # load the compiled loop
+    full, ref, raw = [], [], []
+    for i in range(repeats):
+        res = world.run(traj, cfg, loop="kernel")
         full.append(1e6 * res.wall_time_s / res.sim_steps)
+        if i < max(1, repeats // 2):  # the slow loop fewer times
+            res = world.run(traj, cfg, loop="reference")
+            ref.append(1e6 * res.wall_time_s / res.sim_steps)
         world.rebuild(cfg.timestep_s)
         world.set_state(traj.base_pos[0], traj.base_rot0, traj.q_ref[0])
         n = int(walk_s / cfg.timestep_s)
@@ -37,24 +45,78 @@ def bench_simulator(repeats: int = 5, walk_s: float = 4.0) -> dict[str, float]:
         for _ in range(n):
             pb.stepSimulation(physicsClientId=world.cid)
         raw.append(1e6 * (time.perf_counter() - t0) / n)
-    f, r = statistics.median(full), statistics.median(raw)
+    f, p, r = statistics.median(full), statistics.median(ref), statistics.median(raw)
     return {
         "full_us_per_step": f,
+        "reference_us_per_step": p,
         "raw_us_per_step": r,
         "ratio": f / r,
+        "reference_ratio": p / r,
         "real_time_factor": 1e6 * cfg.timestep_s / f,
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+        "repeats": repeats,
+        "loop": "kernel" if world._capi is not None else f"reference ({world._capi_error})",
     }
 
 
+def trial_length_table(n_steps=(2, 4, 8, 16), repeats: int = 3) -> list[dict]:
+    """Wall time of one walking trial (0.10 m step, 0.06 m sway, 0.05 m/s) against its number
+    of steps: simulated steps, median wall time [s] and µs per step."""
+    from comanwalk.gait import GaitConfig
+
+    world = sim.get_world()
+    cfg = sim.SimConfig()
+    rows = []
+    for n in n_steps:
+        traj = gait.plan(0.10, 0.06, 0.05, GaitConfig(n_steps=n)).trajectory
+        walls, steps, fell = [], 0, False
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            res = world.run(traj, cfg)
+            walls.append(time.perf_counter() - t0)
+            steps, fell = res.sim_steps, res.fell
+        w = statistics.median(walls)
+        rows.append(
+            {
+                "n_steps": n,
+                "sim_steps": steps,
+                "wall_s": w,
+                "us_per_step": 1e6 * w / steps,
+                "fell": fell,
+            }
+        )
+    return rows
+
+
 def main() -> None:
+    load = os.getloadavg()[0]
     s = bench_simulator()
-    print("simulator (dt = 0.25 ms, walking trial 0.10 m step, 0.06 m sway, 0.05 m/s):")
-    print(f"  full loop        {s['full_us_per_step']:7.1f} µs/step (median of 5)")
-    print(f"  raw stepSimulation {s['raw_us_per_step']:5.1f} µs/step (same model and settings)")
-    print(f"  ratio            {s['ratio']:7.2f}×   (target ≤ 2.5×)")
-    print(f"  real-time factor {s['real_time_factor']:7.2f}    (one core)")
-    print(f"  peak memory      {s['peak_rss_mb']:7.0f} MB")
+    print(
+        f"simulator (dt = 0.25 ms, walking trial 0.10 m step, 0.06 m sway, 0.05 m/s; "
+        f"load average {load:.2f} on {os.cpu_count()} CPUs), medians of {s['repeats']}:"
+    )
+    print(f"  compiled loop      {s['full_us_per_step']:7.1f} µs/step  ({s['loop']})")
+    print(f"  Python loop        {s['reference_us_per_step']:7.1f} µs/step  (loop='reference')")
+    print(f"  raw stepSimulation {s['raw_us_per_step']:7.1f} µs/step  (same model and settings)")
+    print(
+        f"  ratio              {s['ratio']:7.2f}×   (target ≤ 2.0×; Python loop "
+        f"{s['reference_ratio']:.2f}×)"
+    )
+    print(f"  real-time factor   {s['real_time_factor']:7.2f}    (one core)")
+    print(f"  peak memory        {s['peak_rss_mb']:7.0f} MB")
+    from comanwalk import bench_kernel
+
+    prof = bench_kernel.profile()
+    print("  where a compiled step goes (µs, engine calls timed alone in compiled loops):")
+    for name, us in prof.items():
+        print(f"    {name:34s} {us:6.1f}")
+    print("trial length (one walking trial, median of 3):")
+    print("  steps  sim steps   wall s   µs/step")
+    for row in trial_length_table():
+        print(
+            f"  {row['n_steps']:5d}  {row['sim_steps']:9d}  {row['wall_s']:7.2f}  "
+            f"{row['us_per_step']:8.1f}{'  (fell)' if row['fell'] else ''}"
+        )
     from comanwalk import bench_compare, bench_learn
 
     bench_learn.main([])

@@ -155,22 +155,23 @@ app.command("robustness")(robustness_command)
 
 
 def _resimulate(run: Path | None, trial: int | None, as_json: bool, others: list) -> None:
-    from comanwalk.trial import resimulate
+    from comanwalk.config import load_run
+    from comanwalk.trial import reproduction_verdict, resimulate
 
     if run is None or trial is None:
         _fail("--run DIR and --trial N go together")
     if any(v is not None for v in others):
         _fail("--run/--trial take the gait and configuration from the run; drop the other options")
     try:
-        record, _, diffs = resimulate(run, trial)
+        record, row, diffs = resimulate(run, trial)
+        meta = load_run(run)[1]
     except ValueError as exc:
         _fail(str(exc))
     _print_result(record, as_json)
-    if diffs:
-        typer.echo(
-            f"comanwalk: the re-simulation differs from the logged row in: {', '.join(diffs)}",
-            err=True,
-        )
+    reproduced, note = reproduction_verdict(meta, record, row, diffs)
+    if note:
+        typer.echo(f"comanwalk: {note}", err=True)
+    if not reproduced:
         raise typer.Exit(1)
 
 

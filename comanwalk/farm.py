@@ -231,10 +231,11 @@ def _death_text(exc: BaseException) -> str:
 
 
 def _warmup() -> int:
-    """Import the trial machinery and create this process's PyBullet client."""
-    from comanwalk.sim import get_world
+    """Import the trial machinery, create this process's PyBullet client and load the
+    compiled step loop (:func:`comanwalk.sim.warm_up`)."""
+    from comanwalk.sim import warm_up
 
-    get_world()
+    warm_up()
     return os.getpid()
 
 
@@ -494,7 +495,10 @@ class Farm:
             results[i] = failed_record(jobs[i], status, text, self.cfg, time.monotonic() - t_sub)
 
         def submit(i: int) -> None:
-            inflight[pool.submit(self.trial_fn, jobs[i], self.cfg)] = (i, time.monotonic())
+            # The clock starts once submit has returned: a (re)started pool starts and warms
+            # its workers inside submit, and that time is not the trial's.
+            handle = pool.submit(self.trial_fn, jobs[i], self.cfg)
+            inflight[handle] = (i, time.monotonic())
 
         try:
             while queue or solo or inflight:

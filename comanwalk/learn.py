@@ -347,8 +347,12 @@ class Progress:
 
 
 def package_versions(backend: str) -> dict[str, str]:
-    """Versions of Python and of the packages a run depends on (dask only on the dask backend)."""
-    out = {"python": platform.python_version()}
+    """Versions of Python and of the packages a run depends on (dask only on the dask
+    backend), and the machine's float environment (:func:`comanwalk.trial.float_environment`:
+    a re-simulation is exact where it is the same)."""
+    from comanwalk.trial import float_environment
+
+    out = {"python": platform.python_version(), "float_environment": float_environment()}
     for name in _VERSIONED:
         if name in ("dask", "distributed") and backend != "dask":
             continue

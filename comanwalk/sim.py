@@ -204,6 +204,16 @@ class TrialResult:
         return d
 
 
+#: Implementations of the step loop (:meth:`World.run`).
+LOOPS = ("kernel", "reference")
+
+
+def default_loop() -> str:
+    """The step loop used when :meth:`World.run` is not told: ``$COMANWALK_LOOP`` or
+    ``"kernel"``."""
+    return os.environ.get("COMANWALK_LOOP", "kernel") or "kernel"
+
+
 def _inv_tf(pos, orn):
     return pb.invertTransform(pos, orn)
 
@@ -218,6 +228,8 @@ class World:
         self.body = -1
         self.mass_kg = model.total_mass_kg(camera_staff)
         self.masses = np.array([lk.mass_kg for lk in model.links(camera_staff)])
+        self._capi = None  # (C handle, status codes, q indices, u indices) once found
+        self._capi_error = ""  # why the compiled loop cannot run on this world
 
     def close(self) -> None:
         if self.cid >= 0 and pb.isConnected(self.cid):
@@ -304,11 +316,26 @@ class World:
 
     # -- one trial ----------------------------------------------------------------------
     def run(
-        self, traj: JointTrajectory, cfg: SimConfig = SimConfig(), traces: bool = False
+        self,
+        traj: JointTrajectory,
+        cfg: SimConfig = SimConfig(),
+        traces: bool = False,
+        loop: str | None = None,
     ) -> TrialResult:
-        """Simulate one trial; never raises for physical failures (they become falls)."""
+        """Simulate one trial; never raises for physical failures (they become falls).
+
+        ``loop`` picks the implementation of the step loop: ``"kernel"`` (the compiled loop
+        of :mod:`comanwalk.kernel`, the default for the corner ground) or ``"reference"``
+        (the Python loop below, which the kernel reproduces bit for bit; also used for the
+        ``pybullet`` ground model and when the C API is unavailable). ``None``: the
+        ``COMANWALK_LOOP`` environment variable, else ``"kernel"``."""
         t_wall = time.perf_counter()
         dt = cfg.timestep_s
+        loop = default_loop() if loop is None else loop
+        if loop not in LOOPS:
+            raise ValueError(f"loop must be one of {LOOPS}, got {loop!r}")
+        if loop == "kernel" and cfg.ground.model == "corners":
+            self._setup_kernel()
         self.rebuild(dt, cfg.ground)
         engine_ground = self.plane >= 0
         c, b = self.cid, self.body
@@ -378,140 +405,184 @@ class World:
         joint_ids = self.joint_ids
         inv_inertial = _inv_tf(*self.base_inertial)
 
-        rec: dict[str, list] = {} if traces else None
-        if traces:
-            for key in (
-                "t",
-                "base_pos",
-                "base_rpy",
-                "base_quat",
-                "com",
-                "cop",
-                "q",
-                "qm",
-                "q_ref",
-                "foot_fz",
-                "corner_fz",
-                "foot_pos",
-                "tau_m",
-            ):
-                rec[key] = []
-
-        com_start = None
-        fell, reason, k_fall = False, "", -1
-        max_drift = max_yaw = max_tilt = 0.0
-        fz_feet = [0.0, 0.0]
-        corner_fz = [0.0] * 8
-        corner_xy = [(0.0, 0.0)] * 8
-        slip = [0.0] * 8
-        min_margin = math.inf
-        cop_acc = [0.0, 0.0, 0.0]
-        k = 0
-        for k in range(n_total):
-            if k == k_walk:
-                com_start = self.com()
-            js = get_js(b, joint_ids, physicsClientId=c)
-            yl = [s[0] for s in js]
-            yl += [s[1] for s in js]
-            y = np.array(yl)
-            ls = get_ls(
-                b, feet, computeLinkVelocity=1, computeForwardKinematics=1, physicsClientId=c
+        if self._use_kernel(loop, engine_ground):
+            (
+                k,
+                fell,
+                reason,
+                k_fall,
+                com_start,
+                max_drift,
+                max_yaw,
+                max_tilt,
+                min_margin,
+                slip,
+                corner_fz,
+                corner_xy,
+                y,
+                foot_err,
+                max_swing,
+                check_i,
+                rec,
+            ) = self._loop_kernel(
+                cfg,
+                act,
+                traces,
+                n_total,
+                k_walk,
+                q_ref,
+                servo_u,
+                qm_ref,
+                swing_code,
+                push_at,
+                checks,
+                plan_base_y,
+                corners,
+                feet,
+                non_foot,
+                foot_err,
+                max_swing,
             )
-            cop_acc[0] = cop_acc[1] = cop_acc[2] = 0.0
-            if engine_ground:
-                self._engine_contacts(feet, fz_feet, corner_fz, cop_acc, ls if traces else None)
-            for fi in (0, 1) if not engine_ground else ():
-                st = ls[fi]
-                pcx, pcy, pcz = st[0]
-                lpx, lpy, lpz = st[4]
-                r = quat_mat(st[5])
-                vx, vy, vz = st[6]
-                wx, wy, wz = st[7]
-                fx_t = fy_t = fz_t = tx = ty = tz = 0.0
-                for ci in range(4):
-                    cx, cy, cz = corners[ci]
-                    px = lpx + r[0] * cx + r[1] * cy + r[2] * cz
-                    py = lpy + r[3] * cx + r[4] * cy + r[5] * cz
-                    pz = lpz + r[6] * cx + r[7] * cy + r[8] * cz
-                    ai = 4 * fi + ci
-                    if pz >= 0.0:
-                        anchors[ai] = None
-                        corner_fz[ai] = 0.0
-                        continue
-                    rx, ry, rz = px - pcx, py - pcy, pz - pcz
-                    cvx = vx + wy * rz - wz * ry
-                    cvy = vy + wz * rx - wx * rz
-                    cvz = vz + wx * ry - wy * rx
-                    old = anchors[ai]
-                    fx, fy, fz, new = corner_force(px, py, pz, cvx, cvy, cvz, old, gcfg)
-                    anchors[ai] = new
-                    if new is not old and old is not None:  # the corner slid
-                        slip[ai] += math.hypot(new[0] - old[0], new[1] - old[1])
-                    corner_fz[ai] = fz
-                    corner_xy[ai] = (px, py)
-                    fx_t += fx
-                    fy_t += fy
-                    fz_t += fz
-                    tx += ry * fz - rz * fy
-                    ty += rz * fx - rx * fz
-                    tz += rx * fy - ry * fx
-                    cop_acc[0] += px * fz
-                    cop_acc[1] += py * fz
-                    cop_acc[2] += fz
-                fz_feet[fi] = fz_t
-                if fz_t > 0.0 or fx_t != 0.0 or fy_t != 0.0:
-                    apply_f(
-                        b, feet[fi], (fx_t, fy_t, fz_t), (pcx, pcy, pcz), world, physicsClientId=c
-                    )
-                    apply_t(b, feet[fi], (tx, ty, tz), world, physicsClientId=c)
-            if cfg.pushes and push_at[k] >= 0:
-                bcom = pb.getBasePositionAndOrientation(b, physicsClientId=c)[0]
-                apply_f(b, -1, push_forces[push_at[k]], bcom, world, physicsClientId=c)
-            tau = act.step_link(y, servo_u[k], None if qm_ref is None else qm_ref[k])
-            set_motors(b, joint_ids, torques, forces=tau.tolist(), physicsClientId=c)
-            code = swing_code[k]
-            if code:
-                f = fz_feet[0] if code == 1 else fz_feet[1]
-                if f > max_swing:
-                    max_swing = f
-            while check_i < len(checks) and checks[check_i][0] <= k:
-                _, side, x_plan, y_plan = checks[check_i]
-                lp = ls[0 if side == "L" else 1][4]
-                foot_err = max(foot_err, math.hypot(lp[0] - x_plan, lp[1] - y_plan))
-                check_i += 1
-            if traces and k % cfg.trace_every == 0:
-                bp, bo = pb.getBasePositionAndOrientation(b, physicsClientId=c)
-                lpos, lorn = pb.multiplyTransforms(bp, bo, *inv_inertial)
-                rec["t"].append(k * dt)
-                rec["base_pos"].append(lpos)
-                rec["base_rpy"].append(pb.getEulerFromQuaternion(lorn))
-                rec["base_quat"].append(lorn)
-                rec["com"].append(self.com())
-                fzs = cop_acc[2]
-                rec["cop"].append(
-                    (cop_acc[0] / fzs, cop_acc[1] / fzs) if fzs > 0 else (math.nan, math.nan)
+        else:
+            rec: dict[str, list] = {} if traces else None
+            if traces:
+                for key in (
+                    "t",
+                    "base_pos",
+                    "base_rpy",
+                    "base_quat",
+                    "com",
+                    "cop",
+                    "q",
+                    "qm",
+                    "q_ref",
+                    "foot_fz",
+                    "corner_fz",
+                    "foot_pos",
+                    "tau_m",
+                ):
+                    rec[key] = []
+
+            com_start = None
+            fell, reason, k_fall = False, "", -1
+            max_drift = max_yaw = max_tilt = 0.0
+            fz_feet = [0.0, 0.0]
+            corner_fz = [0.0] * 8
+            corner_xy = [(0.0, 0.0)] * 8
+            slip = [0.0] * 8
+            min_margin = math.inf
+            cop_acc = [0.0, 0.0, 0.0]
+            k = 0
+            for k in range(n_total):
+                if k == k_walk:
+                    com_start = self.com()
+                js = get_js(b, joint_ids, physicsClientId=c)
+                yl = [s[0] for s in js]
+                yl += [s[1] for s in js]
+                y = np.array(yl)
+                ls = get_ls(
+                    b, feet, computeLinkVelocity=1, computeForwardKinematics=1, physicsClientId=c
                 )
-                rec["q"].append(y[:15])
-                rec["qm"].append(act.qm.copy())
-                rec["q_ref"].append(q_ref[k])
-                rec["foot_fz"].append(tuple(fz_feet))
-                rec["corner_fz"].append(tuple(corner_fz))
-                rec["foot_pos"].append((ls[0][4], ls[1][4]))
-                rec["tau_m"].append(act.tau_m.copy())
-            if k % cfg.fall_check_every == 0:
-                reason, lpos, rpy, tilt = self._check(y, non_foot, inv_inertial, cfg)
-                if reason:
-                    fell, k_fall = True, k
-                    break
-                max_yaw = max(max_yaw, abs(rpy[2]))
-                max_drift = max(max_drift, abs(lpos[1] - plan_base_y[k]))
-                max_tilt = max(max_tilt, tilt)
-                if not engine_ground and cop_acc[2] > 0.0:
-                    pts = [corner_xy[i] for i in range(8) if corner_fz[i] > 0.0]
-                    m = support_margin(cop_acc[0] / cop_acc[2], cop_acc[1] / cop_acc[2], pts)
-                    if m < min_margin:
-                        min_margin = m
-            step_sim(physicsClientId=c)
+                cop_acc[0] = cop_acc[1] = cop_acc[2] = 0.0
+                if engine_ground:
+                    self._engine_contacts(feet, fz_feet, corner_fz, cop_acc, ls if traces else None)
+                for fi in (0, 1) if not engine_ground else ():
+                    st = ls[fi]
+                    pcx, pcy, pcz = st[0]
+                    lpx, lpy, lpz = st[4]
+                    r = quat_mat(st[5])
+                    vx, vy, vz = st[6]
+                    wx, wy, wz = st[7]
+                    fx_t = fy_t = fz_t = tx = ty = tz = 0.0
+                    for ci in range(4):
+                        cx, cy, cz = corners[ci]
+                        px = lpx + r[0] * cx + r[1] * cy + r[2] * cz
+                        py = lpy + r[3] * cx + r[4] * cy + r[5] * cz
+                        pz = lpz + r[6] * cx + r[7] * cy + r[8] * cz
+                        ai = 4 * fi + ci
+                        if pz >= 0.0:
+                            anchors[ai] = None
+                            corner_fz[ai] = 0.0
+                            continue
+                        rx, ry, rz = px - pcx, py - pcy, pz - pcz
+                        cvx = vx + wy * rz - wz * ry
+                        cvy = vy + wz * rx - wx * rz
+                        cvz = vz + wx * ry - wy * rx
+                        old = anchors[ai]
+                        fx, fy, fz, new = corner_force(px, py, pz, cvx, cvy, cvz, old, gcfg)
+                        anchors[ai] = new
+                        if new is not old and old is not None:  # the corner slid
+                            slip[ai] += math.hypot(new[0] - old[0], new[1] - old[1])
+                        corner_fz[ai] = fz
+                        corner_xy[ai] = (px, py)
+                        fx_t += fx
+                        fy_t += fy
+                        fz_t += fz
+                        tx += ry * fz - rz * fy
+                        ty += rz * fx - rx * fz
+                        tz += rx * fy - ry * fx
+                        cop_acc[0] += px * fz
+                        cop_acc[1] += py * fz
+                        cop_acc[2] += fz
+                    fz_feet[fi] = fz_t
+                    if fz_t > 0.0 or fx_t != 0.0 or fy_t != 0.0:
+                        apply_f(
+                            b,
+                            feet[fi],
+                            (fx_t, fy_t, fz_t),
+                            (pcx, pcy, pcz),
+                            world,
+                            physicsClientId=c,
+                        )
+                        apply_t(b, feet[fi], (tx, ty, tz), world, physicsClientId=c)
+                if cfg.pushes and push_at[k] >= 0:
+                    bcom = pb.getBasePositionAndOrientation(b, physicsClientId=c)[0]
+                    apply_f(b, -1, push_forces[push_at[k]], bcom, world, physicsClientId=c)
+                tau = act.step_link(y, servo_u[k], None if qm_ref is None else qm_ref[k])
+                set_motors(b, joint_ids, torques, forces=tau.tolist(), physicsClientId=c)
+                code = swing_code[k]
+                if code:
+                    f = fz_feet[0] if code == 1 else fz_feet[1]
+                    if f > max_swing:
+                        max_swing = f
+                while check_i < len(checks) and checks[check_i][0] <= k:
+                    _, side, x_plan, y_plan = checks[check_i]
+                    lp = ls[0 if side == "L" else 1][4]
+                    foot_err = max(foot_err, math.hypot(lp[0] - x_plan, lp[1] - y_plan))
+                    check_i += 1
+                if traces and k % cfg.trace_every == 0:
+                    bp, bo = pb.getBasePositionAndOrientation(b, physicsClientId=c)
+                    lpos, lorn = pb.multiplyTransforms(bp, bo, *inv_inertial)
+                    rec["t"].append(k * dt)
+                    rec["base_pos"].append(lpos)
+                    rec["base_rpy"].append(pb.getEulerFromQuaternion(lorn))
+                    rec["base_quat"].append(lorn)
+                    rec["com"].append(self.com())
+                    fzs = cop_acc[2]
+                    rec["cop"].append(
+                        (cop_acc[0] / fzs, cop_acc[1] / fzs) if fzs > 0 else (math.nan, math.nan)
+                    )
+                    rec["q"].append(y[:15])
+                    rec["qm"].append(act.qm.copy())
+                    rec["q_ref"].append(q_ref[k])
+                    rec["foot_fz"].append(tuple(fz_feet))
+                    rec["corner_fz"].append(tuple(corner_fz))
+                    rec["foot_pos"].append((ls[0][4], ls[1][4]))
+                    rec["tau_m"].append(act.tau_m.copy())
+                if k % cfg.fall_check_every == 0:
+                    reason, lpos, rpy, tilt = self._check(y, non_foot, inv_inertial, cfg)
+                    if reason:
+                        fell, k_fall = True, k
+                        break
+                    max_yaw = max(max_yaw, abs(rpy[2]))
+                    max_drift = max(max_drift, abs(lpos[1] - plan_base_y[k]))
+                    max_tilt = max(max_tilt, tilt)
+                    if not engine_ground and cop_acc[2] > 0.0:
+                        pts = [corner_xy[i] for i in range(8) if corner_fz[i] > 0.0]
+                        m = support_margin(cop_acc[0] / cop_acc[2], cop_acc[1] / cop_acc[2], pts)
+                        if m < min_margin:
+                            min_margin = m
+                step_sim(physicsClientId=c)
 
         steps_done = k + 1
         result.sim_steps = steps_done
@@ -561,6 +632,200 @@ class World:
             result.traces = {key: np.asarray(v) for key, v in rec.items()}
         result.wall_time_s = time.perf_counter() - t_wall
         return result
+
+    # -- the compiled loop ----------------------------------------------------------------
+    def _setup_kernel(self) -> None:
+        """Find this client's C handle, the server's status codes and the joints' state
+        indices, once per world (see :mod:`comanwalk.bullet_capi`). On failure the world
+        remembers why and runs the reference loop."""
+        if self._capi is not None or self._capi_error:
+            return
+        from comanwalk import bullet_capi
+
+        try:
+            self.rebuild(SimConfig.timestep_s)
+            handle = bullet_capi.client_handle(self.cid, self.body)
+            codes = bullet_capi.status_codes(handle, self.body)
+        except bullet_capi.CapiUnavailable as exc:
+            self._capi_error = str(exc)
+            return
+        info = [pb.getJointInfo(self.body, j, physicsClientId=self.cid) for j in self.joint_ids]
+        self._capi = (
+            handle,
+            codes,
+            np.array([i[3] for i in info], dtype=np.int64),  # qIndex
+            np.array([i[4] for i in info], dtype=np.int64),  # uIndex
+        )
+
+    def _use_kernel(self, loop: str, engine_ground: bool) -> bool:
+        return loop == "kernel" and not engine_ground and self._capi is not None
+
+    def _loop_kernel(
+        self,
+        cfg: SimConfig,
+        act: SeriesElasticActuators,
+        traces: bool,
+        n_total: int,
+        k_walk: int,
+        q_ref: np.ndarray,
+        servo_u: np.ndarray,
+        qm_ref: np.ndarray | None,
+        swing_code: np.ndarray,
+        push_at: np.ndarray,
+        checks: list,
+        plan_base_y: np.ndarray,
+        corners: list,
+        feet: list,
+        non_foot: list,
+        foot_err: float,
+        max_swing: float,
+    ):
+        """The step loop in compiled code (:func:`comanwalk.kernel.run_steps`); returns what
+        the reference loop leaves behind, in the same form."""
+        from comanwalk import kernel
+
+        handle, (ok_state, ok_step), q_index, u_index = self._capi
+        n = model.N_JOINTS
+        anchors = np.zeros((8, 2))
+        anchored = np.zeros(8, dtype=np.bool_)
+        slip = np.zeros(8)
+        corner_fz = np.zeros(8)
+        corner_xy = np.zeros((8, 2))
+        fz_feet = np.zeros(2)
+        acfg = act.cfg
+        act_par = np.array(
+            [
+                acfg.kp_nm_per_rad,
+                acfg.kd_nms_per_rad,
+                acfg.ki_nm_per_rad_s,
+                act._phi[0, n],
+                act._phi[n, n],
+                act._gamma[0, 0],
+                act._gamma[n, 0],
+                act.limit,
+                1.0 if acfg.link_damping_nms_per_rad else 0.0,
+            ]
+        )
+        g = cfg.ground
+        ground = np.array(
+            [
+                g.normal_stiffness_n_per_m,
+                g.normal_damping_ns_per_m,
+                g.tangential_stiffness_n_per_m,
+                g.tangential_damping_ns_per_m,
+                g.friction_coefficient,
+            ]
+        )
+        pushes = np.array([p[1:4] for p in cfg.pushes], dtype=float).reshape(-1, 3)
+        if pushes.shape[0] == 0:
+            pushes = np.zeros((1, 3))
+        inv_pos, inv_orn = (np.array(v, dtype=float) for v in _inv_tf(*self.base_inertial))
+        acc = np.zeros(kernel.N_ACC)
+        acc[kernel.A_MAX_SWING] = max_swing
+        acc[kernel.A_FOOT_ERR] = foot_err
+        acc[kernel.A_MIN_MARGIN] = math.inf
+        iacc = np.zeros(kernel.N_IACC, dtype=np.int64)
+        trace_every = cfg.trace_every if traces else 0
+        trace = np.empty((n_total // trace_every + 1 if traces else 0, kernel.N_TRACE))
+        y = np.zeros(2 * n)
+        args = dict(
+            q_index=q_index,
+            u_index=u_index,
+            feet=np.array(feet, dtype=np.int64),
+            non_foot=np.array(non_foot, dtype=np.int64),
+            inv_inertial_pos=inv_pos,
+            inv_inertial_orn=inv_orn,
+            masses=self.masses.astype(float),
+            corners=np.array(corners, dtype=float),
+            ground=ground,
+            anchors=anchors,
+            anchored=anchored,
+            slip=slip,
+            corner_fz=corner_fz,
+            corner_xy=corner_xy,
+            fz_feet=fz_feet,
+            act_par=act_par,
+            kl=np.ascontiguousarray(act._kl, dtype=float),
+            k_s=np.ascontiguousarray(act.k, dtype=float),
+            b_s=np.ascontiguousarray(act.b, dtype=float),
+            s=act.s,
+            integral=act.integral,
+            servo_u=np.ascontiguousarray(servo_u, dtype=float),
+            qm_ref=np.zeros((0, n)) if qm_ref is None else np.ascontiguousarray(qm_ref, float),
+            log_tau=act._log_tau,
+            log_dqm=act._log_dqm,
+            swing_code=swing_code,
+            push_at=push_at,
+            push_forces=pushes,
+            check_step=np.array([c[0] for c in checks], dtype=np.int64),
+            check_foot=np.array([0 if c[1] == "L" else 1 for c in checks], dtype=np.int64),
+            check_x=np.array([c[2] for c in checks], dtype=float),
+            check_y=np.array([c[3] for c in checks], dtype=float),
+            plan_base_y=np.ascontiguousarray(plan_base_y, dtype=float),
+            falls=np.array(
+                [cfg.min_pelvis_height_m, cfg.max_trunk_tilt_rad, cfg.min_link_height_m]
+            ),
+            fall_check_every=int(cfg.fall_check_every),
+            trace_every=int(trace_every),
+            dt=float(cfg.timestep_s),
+            y=y,
+            acc=acc,
+            iacc=iacc,
+            trace=trace,
+        )
+        com_start = None
+        k = 0
+        for k0, k1 in ((0, k_walk), (k_walk, n_total)):
+            if k0 == k_walk:
+                com_start = self.com()
+            if k1 > k0:
+                k = kernel.run_steps(handle, self.body, ok_state, ok_step, k0, k1, **args)
+            if iacc[kernel.IA_ERROR]:
+                raise RuntimeError(
+                    "PyBullet answered a command of the compiled loop with an unexpected "
+                    f"status (code {int(iacc[kernel.IA_ERROR])}) at step {k}"
+                )
+            if iacc[kernel.IA_FALL]:
+                break
+        act._k = k + 1
+        act.tau_m = act._log_tau[k].copy() if act._log_tau is not None else act.tau_m
+        code = int(iacc[kernel.IA_FALL])
+        value = float(acc[kernel.A_FALL_VALUE])
+        link = model.LINK_NAMES[int(iacc[kernel.IA_FALL_LINK]) + 1]
+        reason = {
+            kernel.FALL_NONE: "",
+            kernel.FALL_BLOWUP: "numerical blow-up",
+            kernel.FALL_PELVIS: f"pelvis too low ({value:.3f} m)",
+            kernel.FALL_TILT: f"trunk tilted {value:.2f} rad",
+            kernel.FALL_LINK: f"{link} below ground",
+        }[code]
+        fell = code != kernel.FALL_NONE
+        rec = None
+        if traces:
+            r = int(iacc[kernel.IA_TRACE])
+            rec = {key: trace[:r, a:b] for key, (a, b) in kernel.TRACE_COLUMNS.items()}
+            rec["t"] = rec["t"][:, 0]
+            rec["foot_pos"] = rec["foot_pos"].reshape(r, 2, 3)
+            rec["q_ref"] = q_ref[np.arange(r) * trace_every]
+        return (
+            k,
+            fell,
+            reason,
+            k if fell else -1,
+            com_start,
+            float(acc[kernel.A_MAX_DRIFT]),
+            float(acc[kernel.A_MAX_YAW]),
+            float(acc[kernel.A_MAX_TILT]),
+            float(acc[kernel.A_MIN_MARGIN]),
+            slip.tolist(),
+            corner_fz.tolist(),
+            [(float(a), float(b)) for a, b in corner_xy],
+            y,
+            float(acc[kernel.A_FOOT_ERR]),
+            float(acc[kernel.A_MAX_SWING]),
+            int(iacc[kernel.IA_CHECK]),
+            rec,
+        )
 
     def _engine_contacts(self, feet, fz_feet, corner_fz, cop_acc, link_states) -> None:
         """Per-foot normal forces (and CoP sums) of PyBullet's own contact, from the last
@@ -669,9 +934,31 @@ def get_world(camera_staff: bool = False) -> World:
     return w
 
 
-def simulate(traj: JointTrajectory, cfg: SimConfig = SimConfig(), traces: bool = False):
-    """Run one trial in this process's world."""
-    return get_world(cfg.camera_staff).run(traj, cfg, traces=traces)
+def simulate(
+    traj: JointTrajectory,
+    cfg: SimConfig = SimConfig(),
+    traces: bool = False,
+    loop: str | None = None,
+):
+    """Run one trial in this process's world (``loop``: see :meth:`World.run`)."""
+    return get_world(cfg.camera_staff).run(traj, cfg, traces=traces, loop=loop)
+
+
+def warm_up(camera_staff: bool = False) -> str:
+    """Create this process's world and load (or compile, the first time on a machine) the
+    compiled step loop, so that no trial pays for either: a worker calls it when its pool
+    starts. Simulates 10 ms of standing. Returns the loop that trials will use
+    (``"kernel"``, or ``"reference"`` with the reason the kernel cannot run)."""
+    from comanwalk.gait import standing_trajectory
+
+    world = get_world(camera_staff)
+    if default_loop() != "kernel":
+        return default_loop()
+    traj = standing_trajectory(0.01, camera_staff=camera_staff)
+    world.run(traj, SimConfig(camera_staff=camera_staff, settle_s=0.0))
+    if world._capi is None:
+        return f"reference ({world._capi_error})"
+    return "kernel"
 
 
 __all__ = [
@@ -681,4 +968,5 @@ __all__ = [
     "World",
     "get_world",
     "simulate",
+    "warm_up",
 ]

@@ -193,3 +193,106 @@ def resimulate(run_dir, trial: int) -> tuple[dict, dict, list[str]]:
     )
     diffs = [k for k in REPRODUCED_COLUMNS if k in row and not _same(rec.get(k), row[k])]
     return rec, row, diffs
+
+
+# -- what exact reproduction depends on ----------------------------------------------------
+#: SIMD levels of numpy's run-time dispatch, best first (numpy picks its kernels for sums,
+#: transcendental functions, … by them, and on AVX-512 uses other implementations).
+_SIMD_LEVELS = ("AVX512_SPR", "AVX512_ICL", "AVX512_SKX", "AVX512F", "AVX2", "FMA3", "SSE42")
+
+
+def float_environment() -> str:
+    """What decides the last bits of a trial's numbers on this machine, as one line: the
+    architecture, the best SIMD level numpy dispatches to, and the kernel set of its BLAS
+    (e.g. ``"x86_64 AVX2 openblas:Haswell"``).
+
+    A trial is a deterministic function of its configuration on one such environment; on
+    another (an AVX-512 machine, another BLAS kernel set) the planner's matrix products and
+    numpy's transcendental functions round differently in the last bit, and the simulated
+    walk, a chaotic system, carries that difference on (measured: 1e-7 relative in energy
+    and speed on the best gaits of the committed runs).
+    """
+    import platform
+
+    simd = "?"
+    try:
+        from numpy._core._multiarray_umath import __cpu_features__ as feats
+    except ImportError:  # pragma: no cover - numpy < 2
+        feats = {}
+    for level in _SIMD_LEVELS:
+        if feats.get(level):
+            simd = level
+            break
+    blas = "?"
+    try:
+        import threadpoolctl
+
+        for lib in threadpoolctl.threadpool_info():
+            if lib.get("user_api") == "blas":
+                blas = f"{lib.get('internal_api')}:{lib.get('architecture')}"
+                break
+    except Exception:  # noqa: BLE001 - an unknown BLAS is reported as such
+        pass
+    return f"{platform.machine()} {simd} {blas}"
+
+
+def stored_float_environment(meta: Mapping) -> str | None:
+    """The :func:`float_environment` a run directory's ``run.json`` recorded (None for runs
+    stored before it was recorded)."""
+    return (meta.get("versions") or {}).get("float_environment")
+
+
+#: Largest relative difference of a reproduced number accepted as "the same trial" when
+#: the row was logged in another float environment (see :func:`float_environment`).
+CROSS_MACHINE_RTOL = 1e-4
+
+
+def largest_relative_difference(rec: Mapping, row: Mapping, columns=REPRODUCED_COLUMNS) -> float:
+    """max |a − b| / max(|a|, |b|) over the numeric reproduced columns (0 when equal; inf
+    when a status, a fall or a reason differs, or a number is missing on one side only)."""
+    worst = 0.0
+    for k in columns:
+        if k not in row or _same(rec.get(k), row[k]):
+            continue
+        a, b = rec.get(k), row[k]
+        if isinstance(a, bool) or isinstance(b, bool) or isinstance(a, str) or isinstance(b, str):
+            return math.inf
+        try:
+            fa, fb = float(a), float(b)
+        except (TypeError, ValueError):
+            return math.inf
+        if not (math.isfinite(fa) and math.isfinite(fb)):
+            return math.inf
+        worst = max(worst, abs(fa - fb) / max(abs(fa), abs(fb)))
+    return worst
+
+
+def reproduction_verdict(meta: Mapping, rec: Mapping, row: Mapping, diffs: list[str]):
+    """Whether a re-simulation reproduces its logged row, and a one-line note.
+
+    In the float environment that logged the row (:func:`float_environment`) the answer is
+    exact equality of the reproduced columns. A row logged elsewhere (or before the
+    environment was recorded) is reproduced when the outcome columns are equal and every
+    number agrees to :data:`CROSS_MACHINE_RTOL`; the note says how close it came.
+
+    Returns:
+        (reproduced, note): the note is empty for an exact reproduction.
+    """
+    if not diffs:
+        return True, ""
+    here, there = float_environment(), stored_float_environment(meta)
+    cols = ", ".join(diffs)
+    if there == here:
+        return False, f"the re-simulation differs from the logged row in: {cols}"
+    rel = largest_relative_difference(rec, row)
+    where = f"in another float environment ({there})" if there else "before comanwalk recorded"
+    where += "" if there else " its float environment"
+    if rel <= CROSS_MACHINE_RTOL:
+        return True, (
+            f"the row was logged {where}; here ({here}) {cols} agree to {rel:.1e} relative "
+            "(a re-simulation is exact only in the environment that logged it)"
+        )
+    return False, (
+        f"the re-simulation differs from the logged row in: {cols} (by up to {rel:.1e} "
+        f"relative; the row was logged {where})"
+    )

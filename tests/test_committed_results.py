@@ -1,14 +1,21 @@
 """The committed reproduction runs still reproduce: the best gait of a run, re-simulated with
 the run's stored configuration, gives exactly its logged row (issue "Reproduce", and a guard
 against a silent change of the physics: if this fails after an intended model change, rerun
-`make reproduce` and commit the new results)."""
+`make reproduce` and commit the new results).
+
+"Exactly" holds in the float environment that logged the run
+(:func:`comanwalk.trial.float_environment`); on another machine the planner's BLAS products
+and numpy's SIMD functions round differently in the last bit and the numbers agree to
+:data:`comanwalk.trial.CROSS_MACHINE_RTOL` with the same outcome
+(:func:`comanwalk.trial.reproduction_verdict`)."""
 
 import json
 from pathlib import Path
 
 import pytest
 
-from comanwalk.trial import resimulate
+from comanwalk.config import load_run
+from comanwalk.trial import reproduction_verdict, resimulate
 
 RESULTS = Path(__file__).resolve().parent.parent / "results" / "reproduction"
 
@@ -20,9 +27,10 @@ def test_best_gait_of_a_committed_run_reproduces_exactly(run):
     if not (RESULTS / run / "trials.parquet").exists():
         pytest.skip(f"{run} is not committed")
     best = json.loads(summary.read_text())["runs"][run]["best_trial"]
-    _, row, diffs = resimulate(RESULTS / run, best)
-    assert diffs == [], diffs
-    assert not row["fell"]
+    rec, row, diffs = resimulate(RESULTS / run, best)
+    reproduced, note = reproduction_verdict(load_run(RESULTS / run)[1], rec, row, diffs)
+    assert reproduced, note
+    assert not row["fell"] and not rec["fell"]
 
 
 BEYOND = RESULTS.parent / "beyond"
@@ -36,5 +44,7 @@ def test_quoted_gaits_of_the_beyond_the_paper_runs_reproduce_exactly(run, trial)
     if not (BEYOND / run / "trials.parquet").exists():
         pytest.skip(f"{run} is not committed")
     rec, row, diffs = resimulate(BEYOND / run, trial)
-    assert diffs == [], diffs
+    reproduced, note = reproduction_verdict(load_run(BEYOND / run)[1], rec, row, diffs)
+    assert reproduced, note
     assert not row["fell"] and row["foothold_error_m"] <= 0.01
+    assert not rec["fell"] and rec["foothold_error_m"] <= 0.01
