@@ -61,14 +61,19 @@ def bench_simulator(repeats: int = 5, walk_s: float = 4.0) -> dict[str, float]:
 
 def trial_length_table(n_steps=(2, 4, 8, 16), repeats: int = 3) -> list[dict]:
     """Wall time of one walking trial (0.10 m step, 0.06 m sway, 0.05 m/s) against its number
-    of steps: simulated steps, median wall time [s] and µs per step."""
+    of steps: simulated steps, median wall time of the simulation [s], µs per simulated
+    step, and the median time of its plan (pattern, preview control, IK) [s]."""
     from comanwalk.gait import GaitConfig
 
     world = sim.get_world()
     cfg = sim.SimConfig()
     rows = []
     for n in n_steps:
-        traj = gait.plan(0.10, 0.06, 0.05, GaitConfig(n_steps=n)).trajectory
+        plans = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            traj = gait.plan(0.10, 0.06, 0.05, GaitConfig(n_steps=n)).trajectory
+            plans.append(time.perf_counter() - t0)
         walls, steps, fell = [], 0, False
         for _ in range(repeats):
             t0 = time.perf_counter()
@@ -88,7 +93,68 @@ def trial_length_table(n_steps=(2, 4, 8, 16), repeats: int = 3) -> list[dict]:
     return rows
 
 
-def main() -> None:
+def plot(sim_figures: dict, profile: dict, lengths: list[dict], path) -> None:
+    """docs/performance.png: where a step's time goes before and after the compiled loop,
+    and a trial's wall time against its length."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.2))
+    parts = [k for k in profile if k != "compiled step (walking trial)"]
+    colors = ["#4c72b0", "#dd8452", "#55a868", "#8172b3", "#c44e52"]
+    bottom = 0.0
+    for name, color in zip(parts, colors, strict=False):
+        ax1.bar(1, profile[name], bottom=bottom, color=color, label=name)
+        bottom += profile[name]
+    ax1.bar(0, sim_figures["reference_us_per_step"], color="#999999", label="Python loop (all)")
+    ax1.bar(2, sim_figures["raw_us_per_step"], color="#8172b3")
+    ax1.set_xticks(
+        [0, 1, 2], ["Python loop\n(before)", "compiled loop\n(after)", "raw\nstepSimulation"]
+    )
+    ax1.set_ylabel("µs per 0.25 ms step")
+    ax1.set_title(
+        f"one step: {sim_figures['reference_ratio']:.1f}× → "
+        f"{sim_figures['ratio']:.2f}× the raw step"
+    )
+    ax1.legend(fontsize=7, loc="upper right")
+    steps = np.array([r["sim_steps"] for r in lengths], dtype=float)
+    wall = np.array([r["wall_s"] for r in lengths])
+    ax2.plot(steps / 1e3, wall, "o-", label="measured")
+    slope, icpt = np.polyfit(steps, wall, 1)
+    ax2.plot(
+        steps / 1e3,
+        slope * steps + icpt,
+        "--",
+        color="gray",
+        label=f"fit: {1e6 * slope:.1f} µs/step + {icpt:.2f} s",
+    )
+    for r in lengths:
+        ax2.annotate(
+            f"{r['n_steps']} steps",
+            (r["sim_steps"] / 1e3, r["wall_s"]),
+            textcoords="offset points",
+            xytext=(5, -12),
+            fontsize=8,
+        )
+    ax2.set_xlabel("simulated physics steps [thousands]")
+    ax2.set_ylabel("wall time of one trial [s]")
+    ax2.set_title("a walking trial (0.10 m, 0.06 m, 0.05 m/s) against its length")
+    ax2.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> None:
+    import argparse
+
+    ap = argparse.ArgumentParser(prog="python -m comanwalk.bench", description=__doc__)
+    ap.add_argument("--plot", metavar="PNG", help="also draw the simulator figures to PNG")
+    ap.add_argument("--simulator-only", action="store_true", help="skip the farm and compare")
+    args = ap.parse_args(argv)
     load = os.getloadavg()[0]
     s = bench_simulator()
     print(
@@ -107,16 +173,22 @@ def main() -> None:
     from comanwalk import bench_kernel
 
     prof = bench_kernel.profile()
+    lengths = trial_length_table()
     print("  where a compiled step goes (µs, engine calls timed alone in compiled loops):")
     for name, us in prof.items():
         print(f"    {name:34s} {us:6.1f}")
     print("trial length (one walking trial, median of 3):")
-    print("  steps  sim steps   wall s   µs/step")
-    for row in trial_length_table():
+    print("  steps  sim steps   wall s   µs/step   plan s")
+    for row in lengths:
         print(
             f"  {row['n_steps']:5d}  {row['sim_steps']:9d}  {row['wall_s']:7.2f}  "
-            f"{row['us_per_step']:8.1f}{'  (fell)' if row['fell'] else ''}"
+            f"{row['us_per_step']:8.1f}  {row['plan_s']:7.2f}{'  (fell)' if row['fell'] else ''}"
         )
+    if args.plot:
+        plot(s, prof, lengths, args.plot)
+        print(f"  figure: {args.plot}")
+    if args.simulator_only:
+        return
     from comanwalk import bench_compare, bench_learn
 
     bench_learn.main([])
