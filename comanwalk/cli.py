@@ -176,7 +176,23 @@ def _resimulate(run: Path | None, trial: int | None, as_json: bool, others: list
 
 
 def main() -> None:  # the console script
+    """Run the app; Click's own usage errors (an unknown flag, a value of the wrong type, a
+    missing option, an unreadable file) become one stderr line and exit code 2, like every
+    other usage error; SIGTERM is an interrupt (exit 143)."""
+    from comanwalk.learn import install_sigterm_handler, interrupt_code
+
+    # Typer vendors Click; its UsageError (the base of every parsing error) is the base of
+    # the exported typer.BadParameter.
+    usage_error = next(c for c in typer.BadParameter.__mro__ if c.__name__ == "UsageError")
+    install_sigterm_handler()
     try:
-        app()
-    except KeyboardInterrupt:  # pragma: no cover
+        rc = app(standalone_mode=False)
+    except usage_error as exc:
+        message = " ".join(exc.format_message().split())
+        typer.echo(f"comanwalk: error: {message}", err=True)
+        sys.exit(2)
+    except typer.Abort:  # Ctrl-C at a prompt
         sys.exit(130)
+    except KeyboardInterrupt as exc:  # pragma: no cover - an interrupt outside a command's own
+        sys.exit(interrupt_code(exc))
+    sys.exit(rc if isinstance(rc, int) else 0)

@@ -59,7 +59,7 @@ import numpy as np
 import pandas as pd
 import typer
 
-from comanwalk import baselines
+from comanwalk import baselines, limits
 from comanwalk import config as cfgmod
 from comanwalk import learn as lm
 from comanwalk.config import Config, ConfigError
@@ -76,6 +76,7 @@ from comanwalk.store import (
     json_safe,
     read_meta,
     read_trials,
+    write_figure,
 )
 from comanwalk.trial import run_trial
 
@@ -581,7 +582,7 @@ def plot_compare(
         ax.legend(fontsize=8, loc="lower right")
     fig.text(0.01, 0.01, "median over seeds, band: 25-75 %", fontsize=7, color="#444444")
     if out is not None:
-        fig.savefig(out, dpi=120)
+        write_figure(fig, out, dpi=120)
     return curves
 
 
@@ -684,7 +685,8 @@ def compare(
         if farm is not None:
             return farm
         if not own_farm:
-            own_farm.append(Farm(cfg, trial_fn=trial_fn, client=client))
+            workers = min(cfg.run.workers, cfg.run.batch)  # no more than a generation uses
+            own_farm.append(Farm(cfg, workers=workers, trial_fn=trial_fn, client=client))
             # Start the workers now, so that their start-up is not timed as part of the first
             # search (Farm has no public start; loky starts on the first submit otherwise).
             start = getattr(getattr(own_farm[0], "_pool", None), "_executor", None)
@@ -779,10 +781,13 @@ def compare_command(
     quiet: bool = typer.Option(False, "--quiet", help="Print only the table."),
 ):
     """Compare RLPF with baselines on the same budget, seeds and farm; rerun to continue."""
-    with lm.rerun_to_continue():
+    with lm.rerun_to_continue(out):
         try:
-            if speed is not None and not (math.isfinite(speed) and speed > 0):
-                raise CompareError(f"--speed must be a finite number > 0, got {speed}")
+            if speed is not None:
+                try:
+                    limits.check_range("--speed", speed, 0.0, limits.MAX_SPEED_MPS, "m/s")
+                except ValueError as exc:
+                    raise CompareError(str(exc)) from None
             if config is not None:
                 base = cfgmod.load(config)
             elif speed is None:

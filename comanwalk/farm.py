@@ -19,7 +19,10 @@ first slow call, and a worker that dies (segfault, ``os._exit``) breaks every ca
 Here every trial is its own future with its own deadline:
 
 * at most one trial per worker (per worker *process* on dask) is in flight, so a trial starts
-  when it is submitted and its wall-clock deadline ``submit + trial_timeout_s`` is fair;
+  when it is submitted; its wall-clock deadline runs from the moment ``submit`` returns, so
+  a pool that (re)starts and warms its workers inside ``submit`` does not eat into it;
+* every loky worker watches its parent (:func:`watch_parent`) and exits when the parent is
+  gone: a ``kill -9`` of the run leaves no process behind;
 * a trial that raises is caught inside the worker (:func:`execute`) and returned as a
   ``failed`` record with the error text;
 * a trial past its deadline becomes a ``timeout`` record; on loky the pool is then killed and
@@ -27,8 +30,10 @@ Here every trial is its own future with its own deadline:
   in flight are submitted again — they are deterministic, so re-running them changes nothing
   but the time spent; on dask the future is cancelled and its worker restarted (best effort);
 * a worker process that dies breaks every loky future in flight and it is not known which
-  trial killed it: those trials are re-run one at a time on a fresh pool, and the one that
-  kills its worker while alone becomes a ``failed`` record ("worker process died …"). On dask
+  trial killed it: those trials are re-run one at a time on a fresh pool. A trial whose
+  worker dies while it runs alone is run alone once more on a fresh pool (the death may have
+  come from outside: a ``kill``, the OOM killer), and becomes a ``failed`` record ("worker
+  process died …; twice, running alone") only when its worker dies a second time. On dask
   the scheduler itself retries a task whose worker died and reports ``KilledWorker`` after
   ``distributed.scheduler.allowed-failures`` deaths; that becomes a ``failed`` record.
 
@@ -81,6 +86,10 @@ BACKENDS = ("loky", "dask")
 #: Environment of loky workers: one BLAS/OpenMP thread each (the arrays are tiny, and more
 #: threads than cores only slow a 2-core machine down).
 _WORKER_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+#: A trial becomes ``failed`` when its worker dies this many times while it runs alone: a
+#: single death may come from outside (a kill, the OOM killer) and must not change the run.
+_DEATHS_TO_FAIL = 2
 
 #: Longest wait for a fresh loky pool to import comanwalk in every worker [s].
 _WARMUP_TIMEOUT_S = 120.0
@@ -230,6 +239,29 @@ def _death_text(exc: BaseException) -> str:
     return f"worker process died ({type(exc).__name__}: {text})" if text else "worker process died"
 
 
+_WATCHER: list[int] = []  # the parent pid this worker watches, once started
+
+
+def watch_parent(interval_s: float = 0.5) -> None:
+    """Make this worker process exit when the process that started it dies (a ``kill -9`` of
+    ``comanwalk learn`` leaves no worker behind): a daemon thread compares ``os.getppid()``
+    with the parent's pid every ``interval_s`` and calls ``os._exit`` once the worker has
+    been re-parented. Idempotent. The compiled step loop releases the GIL, so the thread
+    runs during a trial too."""
+    if _WATCHER:
+        return
+    parent = os.getppid()
+    _WATCHER.append(parent)
+
+    def watch() -> None:
+        while True:
+            time.sleep(interval_s)
+            if os.getppid() != parent:
+                os._exit(0)
+
+    threading.Thread(target=watch, name="comanwalk-parent-watch", daemon=True).start()
+
+
 def _warmup() -> int:
     """Import the trial machinery, create this process's PyBullet client and load the
     compiled step loop (:func:`comanwalk.sim.warm_up`)."""
@@ -255,7 +287,9 @@ class _LokyPool:
         if self._ex is None:
             from joblib.externals import loky
 
-            self._ex = loky.ProcessPoolExecutor(max_workers=self.workers, env=dict(_WORKER_ENV))
+            self._ex = loky.ProcessPoolExecutor(
+                max_workers=self.workers, env=dict(_WORKER_ENV), initializer=watch_parent
+            )
             futs = [self._ex.submit(_warmup) for _ in range(self.workers)]
             loky.wait(futs, timeout=_WARMUP_TIMEOUT_S)
             for f in futs:  # a pool that cannot even import comanwalk is a farm error
@@ -488,6 +522,7 @@ class Farm:
         queue: deque[int] = deque(range(len(jobs)))
         solo: deque[int] = deque()  # suspects of a worker death, re-run one at a time
         inflight: dict = {}  # handle -> (job index, submit time)
+        deaths: dict[int, int] = {}  # job index -> worker deaths while it ran alone
         pool = self._pool
         timeout = self.trial_timeout_s
 
@@ -529,9 +564,14 @@ class Farm:
                     inflight.clear()
                     pool.reset()
                     texts = [v for _, _, v in dead if v]
-                    if len(dead) == 1:  # it was alone: it killed its worker
+                    if len(dead) == 1:  # it was alone: it (or something outside) killed it
                         i, t_sub, _ = dead[0]
-                        fail(i, "failed", texts[0] if texts else "worker process died", t_sub)
+                        deaths[i] = deaths.get(i, 0) + 1
+                        if deaths[i] >= _DEATHS_TO_FAIL:
+                            text = texts[0] if texts else "worker process died"
+                            fail(i, "failed", f"{text}; twice, running alone", t_sub)
+                        else:  # once may be an outside kill: run it again on a fresh pool
+                            solo.appendleft(i)
                     else:  # not known which one: re-run each alone
                         solo.extend(sorted(i for i, _, _ in dead))
                     continue

@@ -222,8 +222,8 @@ class GaitConfig:
     swing_height_bounds_m: tuple[float, float] = (0.01, 0.06)
 
     def __post_init__(self):
-        if int(self.n_steps) != self.n_steps or self.n_steps < 1:
-            raise ValueError(f"gait.n_steps must be a positive integer, got {self.n_steps!r}")
+        if int(self.n_steps) != self.n_steps or not 1 <= self.n_steps <= 100:
+            raise ValueError(f"gait.n_steps must be an integer in [1, 100], got {self.n_steps!r}")
         for name in ("step_size_bounds_m", "sway_bounds_m", *EXTRA_PARAMETERS.values()):
             box = getattr(self, name)
             if len(box) != 2:
@@ -317,8 +317,9 @@ def check_parameters(step_size_m: float, sway_m: float, speed_mps: float, cfg: G
     for name, v in (("step_size_m", step_size_m), ("sway_m", sway_m), ("speed_mps", speed_mps)):
         if not (isinstance(v, (int, float, np.floating)) and math.isfinite(v)):
             raise ValueError(f"{name} must be a finite number, got {v!r}")
-    if speed_mps <= 0:
-        raise ValueError(f"speed_mps must be > 0, got {speed_mps!r}")
+    from comanwalk.limits import MAX_SPEED_MPS, check_range
+
+    check_range("speed_mps", speed_mps, 0.0, MAX_SPEED_MPS, "m/s")
     (slo, shi), (alo, ahi) = cfg.bounds[:2]
     if not slo <= step_size_m <= shi:
         raise ValueError(f"step_size_m = {step_size_m} is outside the box [{slo}, {shi}] m")

@@ -12,7 +12,6 @@ with another grid or configuration).
 from __future__ import annotations
 
 import json
-import math
 import sys
 from pathlib import Path
 
@@ -20,6 +19,7 @@ import numpy as np
 import typer
 
 from comanwalk import config as cfgmod
+from comanwalk import limits
 from comanwalk.farm import Farm, TrialJob, trial_seed
 from comanwalk.learn import stored_rows
 from comanwalk.store import RunStore, StoreError, is_empty_dir, read_meta, read_trials
@@ -73,7 +73,7 @@ def run_grid(
         todo = todo[:limit]
     store.lock()
     try:
-        with Farm(cfg) as farm:
+        with Farm(cfg, workers=min(cfg.run.workers, chunk)) as farm:
             generation = store.n_generations
             for start in range(0, len(todo), chunk):
                 idx = todo[start : start + chunk]
@@ -116,15 +116,29 @@ def grid_command(
         typer.echo(f"comanwalk: error: {msg}", err=True)
         raise typer.Exit(2)
 
-    if not (math.isfinite(speed) and speed > 0):
-        fail(f"--speed must be a finite number > 0, got {speed}")
-    if n_step < 2 or n_sway < 2:
-        fail("--n-step and --n-sway must be at least 2")
-    if workers < 1 or chunk < 1:
-        fail("--workers and --chunk must be at least 1")
+    try:
+        limits.check_range("--speed", speed, 0.0, limits.MAX_SPEED_MPS, "m/s")
+        limits.check_count("--n-step", n_step, 2, limits.MAX_GRID_POINTS)
+        limits.check_count("--n-sway", n_sway, 2, limits.MAX_GRID_POINTS)
+        limits.check_count("--workers", workers, 1, limits.MAX_WORKERS)
+        limits.check_count("--chunk", chunk, 1, limits.MAX_GRID_POINTS**2)
+    except ValueError as exc:
+        fail(str(exc))
     try:
         cfg = cfgmod.load(config) if config else cfgmod.Config()
         cfg = cfgmod.with_overrides(cfg, {"run": {"speed_mps": speed, "workers": workers}})
         run_grid(cfg, out, n_step, n_sway, chunk, resume)
     except (ValueError, StoreError, json.JSONDecodeError) as exc:
         fail(str(exc))
+    except OSError as exc:  # an unwritable --out, a full disk: one line, what is kept
+        stored = (out / "run.json").exists()
+        typer.echo(
+            f"comanwalk: error: {' '.join(str(exc).split())}; "
+            + (
+                "the finished chunks are stored, rerun with --resume to continue"
+                if stored
+                else "nothing was stored"
+            ),
+            err=True,
+        )
+        raise typer.Exit(1) from None

@@ -316,7 +316,7 @@ def support_margin(x, y, px, py, n):
 
 
 # -- the step loop ------------------------------------------------------------------------
-@njit(cache=True)
+@njit(cache=True, nogil=True)  # no Python object is touched: other threads may run meanwhile
 def run_steps(
     client,
     body,

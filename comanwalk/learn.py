@@ -43,7 +43,7 @@ import pandas as pd
 import typer
 
 from comanwalk import config as cfgmod
-from comanwalk import criteria
+from comanwalk import criteria, limits
 from comanwalk.config import EXECUTION_KEYS, Config, ConfigError
 from comanwalk.farm import BACKENDS, Farm, FarmError, TrialFn, TrialJob, connect_dask, trial_seed
 from comanwalk.rlpf import PAPER_EXPERIMENT_DEFAULTS, RLPF
@@ -125,10 +125,15 @@ def make_optimizer(cfg: Config) -> RLPF:
 def check_config(cfg: Config) -> None:
     """Raise :class:`LearnError` for settings a run cannot use (checked before anything runs)."""
     run = cfg.run
-    if not (math.isfinite(run.speed_mps) and run.speed_mps > 0):
-        raise LearnError(f"--speed must be a finite speed > 0 m/s, got {run.speed_mps}")
-    if run.trials < 1:
-        raise LearnError(f"--trials must be >= 1, got {run.trials}")
+    try:
+        limits.check_range("--speed", run.speed_mps, 0.0, limits.MAX_SPEED_MPS, "m/s")
+        limits.check_count("--trials", run.trials, 1, limits.MAX_TRIALS)
+        limits.check_count("--workers", run.workers, 1, limits.MAX_WORKERS)
+        limits.check_range(
+            "--trial-timeout", run.trial_timeout_s, 0.0, limits.MAX_TRIAL_TIMEOUT_S, "s"
+        )
+    except ValueError as exc:
+        raise LearnError(str(exc)) from None
     if cfg.rlpf.n_init < 1:
         raise LearnError(f"--init must be >= 1, got {cfg.rlpf.n_init}")
     if run.trials < cfg.rlpf.n_init:
@@ -439,22 +444,66 @@ def default_out_dir(cfg: Config, root: str | Path = "results") -> Path:
     return timestamped_dir(root, f"{cfg.run.speed_mps:g}-{cfg.run.seed}")
 
 
+class Terminated(KeyboardInterrupt):
+    """A SIGTERM, raised in the main thread by the console script's handler
+    (:func:`install_sigterm_handler`) so that it takes every path an interrupt takes: the farm
+    kills its workers, the store keeps the finished generations, one line says how to go on.
+    Exit code 143 (128 + SIGTERM) instead of an interrupt's 130."""
+
+
+def install_sigterm_handler() -> None:
+    """Turn SIGTERM into :class:`Terminated` in this (main) process."""
+    import signal
+
+    def handler(signum, frame):
+        raise Terminated()
+
+    signal.signal(signal.SIGTERM, handler)
+
+
+def interrupt_code(exc: BaseException) -> int:
+    """Exit code of an interrupt: 143 for a SIGTERM, 130 for Ctrl-C."""
+    return 143 if isinstance(exc, Terminated) else 130
+
+
+def interrupt_word(exc: BaseException) -> str:
+    return "terminated (SIGTERM)" if isinstance(exc, Terminated) else "interrupted"
+
+
+def _stores_anything(out: Path | None) -> bool | None:
+    """Whether ``out`` holds a stored run (a ``run.json`` at any depth); None if unknown."""
+    if out is None:
+        return None
+    out = Path(out)
+    try:
+        return out.is_dir() and next(out.glob("**/run.json"), None) is not None
+    except OSError:
+        return None
+
+
 @contextlib.contextmanager
-def rerun_to_continue():
+def rerun_to_continue(out: Path | None = None):
     """For the commands whose rerun continues a stopped job (``compare``, ``sweep``): an
-    interrupt exits 130, a store, farm or OS error exits 1, each with one stderr line saying
-    that the finished generations are kept and the same command continues."""
+    interrupt exits 130 (a SIGTERM 143), a store, farm or OS error exits 1, each with one
+    stderr line saying that the finished generations are kept and the same command
+    continues — or, when ``out`` holds no stored run, that nothing was stored."""
     try:
         yield
-    except KeyboardInterrupt:
-        typer.echo("comanwalk: interrupted; rerun the same command to continue", err=True)
-        raise typer.Exit(130) from None
-    except (StoreError, FarmError, OSError) as exc:
+    except KeyboardInterrupt as exc:
         typer.echo(
-            f"comanwalk: error: {' '.join(str(exc).split())}; the finished generations are "
-            "stored, rerun the same command to continue",
-            err=True,
+            f"comanwalk: {interrupt_word(exc)}; rerun the same command to continue", err=True
         )
+        raise typer.Exit(interrupt_code(exc)) from None
+    except (StoreError, FarmError, OSError) as exc:
+        text = " ".join(str(exc).split())
+        if _stores_anything(out) is False:
+            typer.echo(f"comanwalk: error: {text}; nothing was stored", err=True)
+        else:
+            typer.echo(
+                f"comanwalk: error: {text}; the finished generations are stored, rerun the "
+                "same command to continue",
+                err=True,
+            )
         raise typer.Exit(1) from None
 
 
@@ -533,6 +582,17 @@ def prepare(
     opt = make_optimizer(cfg)
     meta = None
     fresh = not directory.exists() or is_empty_dir(directory)
+    if not fresh and not resume and (directory / META_FILE).exists():
+        probe = RunStore(directory, {}, empty_frame())
+        try:
+            probe.lock()
+        except StoreError:
+            raise LearnError(
+                f"--out {directory} is being written by another comanwalk process; wait for it "
+                "or choose another directory"
+            ) from None
+        finally:
+            probe.unlock()
     if not fresh and not resume:
         raise LearnError(
             f"--out {directory} is not empty; pass --resume to continue the run stored there, "
@@ -631,7 +691,9 @@ def execute(
     bar = Progress(run.trials, n0, progress, enabled=not quiet)
     opt = plan.optimizer
     try:
-        with Farm(cfg, trial_fn=trial_fn, client=plan.client) as farm:
+        # No more workers than a generation can use.
+        workers = min(cfg.run.workers, cfg.run.batch)
+        with Farm(cfg, workers=workers, trial_fn=trial_fn, client=plan.client) as farm:
             bar.update(store.trials)
             while opt.n_asked < run.trials:
                 n = min(run.batch, run.trials - opt.n_asked)
@@ -875,9 +937,15 @@ def learn_command(
             if speed is None:
                 raise LearnError("--speed is required (or give --config FILE)")
             base = Config()
-        for flag, value in (("--speed", speed), ("--trial-timeout", trial_timeout)):
-            if value is not None and not (math.isfinite(value) and value > 0):
-                raise LearnError(f"{flag} must be a finite number > 0, got {value}")
+        for flag, value, high, unit in (
+            ("--speed", speed, limits.MAX_SPEED_MPS, "m/s"),
+            ("--trial-timeout", trial_timeout, limits.MAX_TRIAL_TIMEOUT_S, "s"),
+        ):
+            if value is not None:
+                try:
+                    limits.check_range(flag, value, 0.0, high, unit)
+                except ValueError as exc:
+                    raise LearnError(str(exc)) from None
         if scheduler is not None and (backend or base.run.backend) != "dask":
             raise LearnError("--scheduler only applies to --backend dask")
         run_over = {
@@ -904,21 +972,26 @@ def learn_command(
         typer.echo(f"comanwalk learn: {plan.directory} is finished; nothing to do", err=True)
     try:
         result = execute(plan, progress=sys.stderr, quiet=quiet)
-    except KeyboardInterrupt:
-        _report_interrupted(plan)
-        raise typer.Exit(130) from None
+    except KeyboardInterrupt as exc:
+        _report_interrupted(plan, interrupted=interrupt_word(exc))
+        raise typer.Exit(interrupt_code(exc)) from None
     except (StoreError, FarmError, OSError) as exc:
         _report_interrupted(plan, str(exc))
         raise typer.Exit(1) from None
     typer.echo(result.summary)
 
 
-def _report_interrupted(plan: Plan, error: str | None = None) -> None:
+def _report_interrupted(
+    plan: Plan, error: str | None = None, interrupted: str = "interrupted"
+) -> None:
     try:
         n = len(read_trials(plan.directory))
     except StoreError:
         n = "?"
-    what = f"error: {' '.join(error.split())}; " if error else "interrupted; "
+    what = f"error: {' '.join(error.split())}; " if error else f"{interrupted}; "
+    if not (plan.directory / META_FILE).exists():
+        typer.echo(f"comanwalk: {what}nothing was stored", err=True)
+        return
     typer.echo(
         f"comanwalk: {what}{n}/{plan.cfg.run.trials} trials are stored in {plan.directory}; "
         f"continue with: comanwalk learn --resume --out {plan.directory}",

@@ -266,10 +266,11 @@ def save_figure(fig, out: str | Path | None) -> Path | None:
     file. Returns the path written."""
     if out is None:
         return None
+    from comanwalk.store import write_figure
+
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out)
-    return out
+    return write_figure(fig, out)
 
 
 # --------------------------------------------------------------------------------------------
@@ -431,6 +432,12 @@ def load_run_data(run_dir: str | Path) -> RunData:
     trial = num("trial") if "trial" in df.columns else np.arange(1, n_rows + 1, dtype=float)
     if not np.all(np.isfinite(trial)):
         trial = np.arange(1, n_rows + 1, dtype=float)
+    values, counts = np.unique(trial, return_counts=True)
+    if (counts > 1).any():  # refuse before any figure is written
+        raise PlotError(
+            f"{run_dir / 'trials.parquet'} holds trial {int(values[counts > 1][0])} "
+            f"{int(counts.max())} times (a corrupt or hand-edited store)"
+        )
     status = (
         df["status"].fillna("ok").astype(str).to_numpy()
         if "status" in df.columns

@@ -22,7 +22,7 @@ from comanwalk import config as cfgmod
 from comanwalk.clusters import find_clusters
 from comanwalk.criteria import walking_mask
 from comanwalk.model import PROJECT_DIR
-from comanwalk.store import is_empty_dir, read_trials
+from comanwalk.store import atomic_write_bytes, is_empty_dir, read_trials
 
 OUT = PROJECT_DIR / "results" / "reproduction"
 EXPERIMENTS = {"0.05": "coman_0.05mps.toml", "0.15": "coman_0.15mps.toml"}
@@ -224,7 +224,7 @@ def main(argv: list[str] | None = None) -> None:
     else:
         summary = {"wall_time_s": times, "total_wall_time_s": time.perf_counter() - t0}
     summary["runs"] = summarize()
-    (OUT / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
+    atomic_write_bytes(OUT / "summary.json", (json.dumps(summary, indent=1) + "\n").encode())
     print(f"wrote {OUT / 'summary.json'} ({summary['total_wall_time_s']:.0f} s in all)")
 
 

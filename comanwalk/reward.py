@@ -100,7 +100,10 @@ DEFAULT = RewardConfig()
 
 def speed_term(speed_mps: float, desired_speed_mps: float, cfg: RewardConfig = DEFAULT) -> float:
     """The speed factor ``exp(−c3 (V_d − V)²)`` in ``(0, 1]``, 1 at ``V = V_d`` (eq. (4))."""
-    return math.exp(-cfg.c3_s2_per_m2 * (desired_speed_mps - speed_mps) ** 2)
+    d = desired_speed_mps - speed_mps
+    if abs(d) > 1e100:  # d ** 2 would overflow; the factor is 0 (or 1 for c3 = 0) long before
+        return 0.0 if cfg.c3_s2_per_m2 > 0 else 1.0
+    return math.exp(-cfg.c3_s2_per_m2 * d**2)
 
 
 def reward(

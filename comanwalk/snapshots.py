@@ -20,6 +20,7 @@ of the final one, or until the fall).
 from __future__ import annotations
 
 import dataclasses
+import io
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -28,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from comanwalk import plots  # sets the Agg backend before pyplot is imported
+from comanwalk.store import atomic_write_bytes, write_figure
 
 __all__ = [
     "Camera",
@@ -285,7 +287,7 @@ def snapshot_strip(
                 )
         if title:
             fig.suptitle(title, y=1.0 - 0.1 / fig_h, va="top", fontsize=10.5)
-        fig.savefig(out, format="png")
+        write_figure(fig, out, format="png")
         plt.close(fig)
     return out
 
@@ -301,8 +303,9 @@ def write_gif(frames: Sequence[np.ndarray], out: str | Path, fps: float = 10.0) 
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     images = [Image.fromarray(np.asarray(f, dtype=np.uint8)) for f in frames]
+    buf = io.BytesIO()
     images[0].save(
-        out,
+        buf,
         format="GIF",
         save_all=True,
         append_images=images[1:],
@@ -310,6 +313,7 @@ def write_gif(frames: Sequence[np.ndarray], out: str | Path, fps: float = 10.0) 
         loop=0,
         optimize=False,
     )
+    atomic_write_bytes(out, buf.getvalue())
     return out
 
 

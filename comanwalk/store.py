@@ -222,6 +222,20 @@ def _conform(df: pd.DataFrame) -> pd.DataFrame:
 # ----------------------------------------------------------------------------- atomic files
 
 
+def write_figure(fig, path: str | Path, **savefig_kwargs) -> Path:
+    """Save a matplotlib figure to ``path`` the way the store writes its files
+    (:func:`atomic_write_bytes`: never through a link, never half-written); the format is
+    the suffix's unless ``format=`` is given."""
+    import io
+
+    path = Path(path)
+    buf = io.BytesIO()
+    fmt = savefig_kwargs.pop("format", None) or (path.suffix.lstrip(".") or "png")
+    fig.savefig(buf, format=fmt, **savefig_kwargs)
+    atomic_write_bytes(path, buf.getvalue())
+    return path
+
+
 def _fsync_dir(directory: Path) -> None:
     fd = os.open(directory, os.O_RDONLY)
     try:
@@ -231,10 +245,20 @@ def _fsync_dir(directory: Path) -> None:
 
 
 def atomic_write_bytes(path: str | Path, data: bytes) -> None:
-    """Replace ``path`` by ``data`` atomically (temp file + fsync + rename + fsync dir)."""
+    """Replace ``path`` by ``data`` atomically (temp file + fsync + rename + fsync dir).
+
+    Never writes through a symbolic link: the temporary file is created exclusively (a link
+    or file already there under its name is removed first, never followed) and the rename
+    replaces a link at ``path`` itself, not its target. A run directory received from someone
+    else cannot make comanwalk write outside it."""
     path = Path(path)
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0)
+    try:
+        fd = os.open(tmp, flags, 0o644)
+    except FileExistsError:
+        os.unlink(tmp)  # a leftover of an earlier process with this pid, or a planted link
+        fd = os.open(tmp, flags, 0o644)
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
@@ -306,11 +330,17 @@ def read_trials(directory: str | Path) -> pd.DataFrame:
         StoreError: If the file is unreadable, has other columns or inconsistent rows.
     """
     path = Path(directory) / TRIALS_FILE
-    if not path.exists():
-        return empty_frame()
     try:
-        schema = pq.read_schema(path).remove_metadata()
-        df = pd.read_parquet(path)
+        # One read of the file: a writer that replaces it meanwhile (every generation) must
+        # not give the schema of one version and the rows of the next.
+        data = path.read_bytes()
+    except FileNotFoundError:
+        return empty_frame()
+    except OSError as exc:
+        raise StoreError(f"{path} is unreadable: {' '.join(str(exc).split())}") from None
+    try:
+        schema = pq.read_schema(pa.BufferReader(data)).remove_metadata()
+        df = pd.read_parquet(io.BytesIO(data))
     except Exception as exc:
         raise StoreError(f"{path} is corrupt: {' '.join(str(exc).split())}") from None
     expected = arrow_schema()
@@ -384,6 +414,7 @@ class RunStore:
         directory.mkdir(parents=True, exist_ok=True)
         store = cls(directory, meta, empty_frame())
         store.lock()
+        store.cleanup_temp_files()
         atomic_write_json(directory / META_FILE, meta)
         atomic_write_bytes(directory / TRIALS_FILE, _parquet_bytes(store._trials))
         return store
@@ -460,6 +491,8 @@ class RunStore:
         """Remove temporary files a killed writer may have left; returns them."""
         gone = []
         for p in self.directory.glob(".*.tmp-*"):
+            if not is_leftover_temp(p.name):
+                continue
             with contextlib.suppress(OSError):
                 p.unlink()
                 gone.append(p)
@@ -472,7 +505,15 @@ class RunStore:
         self.unlock()
 
 
+def is_leftover_temp(name: str) -> bool:
+    """A temporary file of :func:`atomic_write_bytes` (``.<name>.tmp-<pid>``): what a writer
+    killed mid-write leaves behind."""
+    return name.startswith(".") and ".tmp-" in name and name.rsplit(".tmp-", 1)[1].isdigit()
+
+
 def is_empty_dir(path: str | Path) -> bool:
-    """True if ``path`` is a directory without any entry."""
+    """True if ``path`` is a directory whose only entries, if any, are temporary files a
+    killed writer left (:func:`is_leftover_temp`): a run killed during its very first
+    ``run.json`` write stored nothing, so its directory counts as empty."""
     path = Path(path)
-    return path.is_dir() and next(path.iterdir(), None) is None
+    return path.is_dir() and all(is_leftover_temp(p.name) for p in path.iterdir())

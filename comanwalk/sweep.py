@@ -1021,7 +1021,7 @@ def sweep_command(
     """Learn gaits at several speeds (one resumable run each, in <out>/v<speed>/) and draw the
     gait map: stable and walking step ranges and the most efficient step against speed, with a
     fitted model of the optimal step length (gait_map.json, gait_map.png)."""
-    with lm.rerun_to_continue():
+    with lm.rerun_to_continue(out):
         try:
             if no_run:
                 given = [
