@@ -162,14 +162,7 @@ def _profile_kernels():
         v = np.zeros(3)
         for _ in range(n):
             for fi in range(2):
-                cmd = capi.external_force_command(client)
-                capi.external_force(
-                    cmd, body, feet[fi], v.ctypes.data, v.ctypes.data, capi.EF_WORLD_FRAME
-                )
-                capi.submit(client, cmd)
-                cmd = capi.external_force_command(client)
-                capi.external_torque(cmd, body, feet[fi], v.ctypes.data, capi.EF_WORLD_FRAME)
-                capi.submit(client, cmd)
+                kernel.send_wrench(client, body, feet[fi], v, v, v)
 
     @njit
     def torques(client, body, n, u_index):

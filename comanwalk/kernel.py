@@ -577,14 +577,7 @@ def run_steps(
                     force[i] = wrench[fi, i]
                     torque[i] = wrench[fi, 3 + i]
                     point[i] = fb[i]
-                cmd = capi.external_force_command(client)
-                capi.external_force(
-                    cmd, body, feet[fi], force.ctypes.data, point.ctypes.data, capi.EF_WORLD_FRAME
-                )
-                capi.submit(client, cmd)
-                cmd = capi.external_force_command(client)
-                capi.external_torque(cmd, body, feet[fi], torque.ctypes.data, capi.EF_WORLD_FRAME)
-                capi.submit(client, cmd)
+                send_wrench(client, body, feet[fi], force, point, torque)
         push = push_at[k]
         if push >= 0:
             for i in range(3):
@@ -727,6 +720,19 @@ def run_steps(
         k += 1
     iacc[IA_LAST_STEP] = k if k < k1 else k1 - 1
     return iacc[IA_LAST_STEP]
+
+
+@njit(cache=True, nogil=True)
+def send_wrench(client, body, link, force, point, torque):
+    """Apply ``force`` [N] at ``point`` [m] and ``torque`` [N·m] (world frame) to ``link`` for
+    the next step: two commands, as ``pybullet.applyExternalForce`` and
+    ``applyExternalTorque`` send them."""
+    cmd = capi.external_force_command(client)
+    capi.external_force(cmd, body, link, force.ctypes.data, point.ctypes.data, capi.EF_WORLD_FRAME)
+    capi.submit(client, cmd)
+    cmd = capi.external_force_command(client)
+    capi.external_torque(cmd, body, link, torque.ctypes.data, capi.EF_WORLD_FRAME)
+    capi.submit(client, cmd)
 
 
 @njit(cache=True)

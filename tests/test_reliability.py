@@ -62,12 +62,16 @@ def run_cli(*args, cwd=None, timeout=300):
     )
 
 
-@pytest.fixture
-def longer_toml(tmp_path):
-    """The tiny run with 16 trials: long enough to be killed in the middle."""
-    path = tmp_path / "longer.toml"
+@pytest.fixture(scope="module")
+def longer_run(tmp_path_factory):
+    """The tiny run with 16 trials (long enough to be killed in the middle) and its
+    uninterrupted store."""
+    tmp = tmp_path_factory.mktemp("longer")
+    path = tmp / "longer.toml"
     path.write_text(TINY_RUN_TOML.replace("trials = 4", "trials = 16"))
-    return path
+    reference = tmp / "reference"
+    assert run_cli("learn", "--config", path, "--out", reference, "--quiet").returncode == 0
+    return path, read_trials(reference)
 
 
 def _start(toml, out):
@@ -105,9 +109,8 @@ def _gone_within(pids, seconds):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM])
-def test_no_process_of_a_killed_run_remains_and_resume_is_exact(sig, longer_toml, tmp_path):
-    reference = tmp_path / "reference"
-    assert run_cli("learn", "--config", longer_toml, "--out", reference, "--quiet").returncode == 0
+def test_no_process_of_a_killed_run_remains_and_resume_is_exact(sig, longer_run, tmp_path):
+    longer_toml, reference = longer_run
     out = tmp_path / "killed"
     proc = _start(longer_toml, out)
     try:
@@ -127,7 +130,7 @@ def test_no_process_of_a_killed_run_remains_and_resume_is_exact(sig, longer_toml
         assert len(lines) == 1 and "terminated (SIGTERM)" in lines[0] and "--resume" in lines[0]
     r = run_cli("learn", "--resume", "--out", out, "--quiet")
     assert r.returncode == 0, r.stderr
-    a, b = read_trials(out), read_trials(reference)
+    a, b = read_trials(out), reference
     cols = [c for c in a.columns if c != "wall_time_s"]
     assert a[cols].equals(b[cols])
 
@@ -341,3 +344,21 @@ def test_speed_term_does_not_overflow():
     assert speed_term(-1e300, 1e300, RewardConfig(c3_s2_per_m2=1e-3)) == 0.0
     assert speed_term(0.05, 0.05) == 1.0
     assert np.isclose(speed_term(0.0, 0.05), np.exp(-100 * 0.05**2))
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["grid", "--speed", "0.05", "--n-step", "2", "--n-sway", "2"],
+        ["compare", "--config", "{toml}", "--seeds", "1", "--methods", "rlpf"],
+        ["sweep", "--config", "{toml}", "--speeds", "0.05"],
+    ],
+)
+def test_an_unwritable_out_is_one_line_saying_nothing_was_stored(args, tmp_path):
+    (tmp_path / "f").write_text("")  # --out under a file: no directory can be made there
+    toml = tmp_path / "tiny.toml"
+    toml.write_text(TINY_RUN_TOML)
+    r = run_cli(*[a.replace("{toml}", str(toml)) for a in args], "--out", tmp_path / "f" / "x")
+    errors = [ln for ln in r.stderr.splitlines() if ln.startswith("comanwalk: error")]
+    assert r.returncode == 1 and len(errors) == 1, r.stderr
+    assert "nothing was stored" in errors[0] and "Traceback" not in r.stderr
