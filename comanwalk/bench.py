@@ -87,6 +87,7 @@ def trial_length_table(n_steps=(2, 4, 8, 16), repeats: int = 3) -> list[dict]:
                 "sim_steps": steps,
                 "wall_s": w,
                 "us_per_step": 1e6 * w / steps,
+                "plan_s": statistics.median(plans),
                 "fell": fell,
             }
         )
@@ -110,7 +111,7 @@ def plot(sim_figures: dict, profile: dict, lengths: list[dict], path) -> None:
         ax1.bar(1, profile[name], bottom=bottom, color=color, label=name)
         bottom += profile[name]
     ax1.bar(0, sim_figures["reference_us_per_step"], color="#999999", label="Python loop (all)")
-    ax1.bar(2, sim_figures["raw_us_per_step"], color="#8172b3")
+    ax1.bar(2, sim_figures["raw_us_per_step"], color=colors[0])
     ax1.set_xticks(
         [0, 1, 2], ["Python loop\n(before)", "compiled loop\n(after)", "raw\nstepSimulation"]
     )
