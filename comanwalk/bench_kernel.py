@@ -45,6 +45,11 @@ class Gait:
     overrides: dict = field(default_factory=dict)
     note: str = ""
 
+    def config(self) -> cfgmod.Config:
+        """The default configuration with this gait's overrides."""
+        cfg = cfgmod.Config()
+        return cfgmod.with_overrides(cfg, self.overrides) if self.overrides else cfg
+
     @property
     def label(self) -> str:
         extra = f" {self.note}" if self.note else ""
@@ -99,8 +104,7 @@ def _same(a, b) -> bool:
 def compare(gait: Gait, traces: bool = False) -> dict:
     """Simulate ``gait`` with both loops; the outcome, the fields that differ and, for
     numbers, the largest absolute difference, and both loops' µs per step."""
-    cfg = cfgmod.with_overrides(cfgmod.Config(), gait.overrides) if gait.overrides else None
-    cfg = cfg or cfgmod.Config()
+    cfg = gait.config()
     try:
         traj = plan_for(gait.step_size_m, gait.sway_m, gait.speed_mps, cfg).trajectory
     except GaitInfeasible:

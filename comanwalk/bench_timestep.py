@@ -28,7 +28,6 @@ import math
 
 import numpy as np
 
-from comanwalk import config as cfgmod
 from comanwalk import model
 from comanwalk.bench_kernel import gait_set, outcome
 from comanwalk.gait import GaitInfeasible, standing_trajectory
@@ -88,8 +87,7 @@ def gait_outcomes(dt: float, gaits) -> list[tuple[str, float]]:
     """(outcome, achieved speed) of each gait at timestep ``dt``."""
     out = []
     for g in gaits:
-        cfg = cfgmod.with_overrides(cfgmod.Config(), g.overrides) if g.overrides else None
-        cfg = cfg or cfgmod.Config()
+        cfg = g.config()
         cfg = dataclasses.replace(cfg, sim=dataclasses.replace(cfg.sim, timestep_s=dt))
         try:
             traj = plan_for(g.step_size_m, g.sway_m, g.speed_mps, cfg).trajectory

@@ -768,13 +768,9 @@ def _fall_check(y, qbuf, link_buf, non_foot, inv_pos, inv_orn, falls, lpos, lorn
             return FALL_BLOWUP
     multiply_base(qbuf, inv_pos, inv_orn, lpos, lorn)
     euler_from_quat(lorn, rpy)
-    q = lorn
-    d = q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]
-    sc = 2.0 / d
-    xx = q[0] * (q[0] * sc)
-    yy = q[1] * (q[1] * sc)
-    rz = 1.0 - (xx + yy)
-    tilt = math.acos(max(-1.0, min(1.0, rz)))
+    rot = np.empty(9)
+    quat_matrix(lorn, rot)
+    tilt = math.acos(max(-1.0, min(1.0, rot[8])))  # the Waist z axis against the vertical
     acc[A_FALL_VALUE] = tilt
     if lpos[2] < falls[0]:
         acc[A_FALL_VALUE] = lpos[2]

@@ -53,6 +53,7 @@ from comanwalk.store import (
     TRIALS_FILE,
     RunStore,
     StoreError,
+    being_written,
     empty_frame,
     is_empty_dir,
     read_meta,
@@ -582,17 +583,11 @@ def prepare(
     opt = make_optimizer(cfg)
     meta = None
     fresh = not directory.exists() or is_empty_dir(directory)
-    if not fresh and not resume and (directory / META_FILE).exists():
-        probe = RunStore(directory, {}, empty_frame())
-        try:
-            probe.lock()
-        except StoreError:
-            raise LearnError(
-                f"--out {directory} is being written by another comanwalk process; wait for it "
-                "or choose another directory"
-            ) from None
-        finally:
-            probe.unlock()
+    if not fresh and not resume and (directory / META_FILE).exists() and being_written(directory):
+        raise LearnError(
+            f"--out {directory} is being written by another comanwalk process; wait for it "
+            "or choose another directory"
+        )
     if not fresh and not resume:
         raise LearnError(
             f"--out {directory} is not empty; pass --resume to continue the run stored there, "
@@ -607,13 +602,8 @@ def prepare(
         trials = read_trials(directory)
         check_same_run(cfg, meta["config"], directory)
         replay(opt, trials, cfg)
-        probe = RunStore(directory, meta, trials)
-        try:
-            probe.lock()  # a run still writing there is refused now, not after the start
-        except StoreError as exc:
-            raise LearnError(str(exc)) from None
-        finally:
-            probe.unlock()
+        if being_written(directory):  # refused now, not after the start
+            raise LearnError(f"{directory} is being written by another process")
     owns = False
     if cfg.run.backend == "dask" and client is None and not (len(trials) >= cfg.run.trials):
         _check_scheduler(cfg.run.scheduler)

@@ -505,6 +505,19 @@ class RunStore:
         self.unlock()
 
 
+def being_written(directory: str | Path) -> bool:
+    """Whether another process holds the writer's lock on ``directory``
+    (:meth:`RunStore.lock`); probes the lock and releases it at once."""
+    probe = RunStore(Path(directory), {}, empty_frame())
+    try:
+        probe.lock()
+    except StoreError:
+        return True
+    finally:
+        probe.unlock()
+    return False
+
+
 def is_leftover_temp(name: str) -> bool:
     """A temporary file of :func:`atomic_write_bytes` (``.<name>.tmp-<pid>``): what a writer
     killed mid-write leaves behind."""
