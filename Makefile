@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: install test learn bench lint reproduce clean
+.PHONY: install test learn bench lint reproduce beyond clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -25,6 +25,9 @@ bench: $(STAMP)
 
 reproduce: $(STAMP)
 	$(BIN)/python -m comanwalk.reproduce
+
+beyond: $(STAMP)
+	$(BIN)/python -m comanwalk.beyond
 
 lint: $(STAMP)
 	$(BIN)/ruff check comanwalk tests

@@ -24,10 +24,23 @@ second line is integrated here (semi-implicit Euler at the simulator's timestep)
 * **Decentralized PID** on each motor position (the paper's "decentralized PID"):
   τ_m = sat(K_p (q_m,ref − q_m) + K_d (q̇_m,ref − q̇_m) + K_i ∫(q_m,ref − q_m) dt + τ_ff),
   saturated at ±50 N·m (an assumption: the URDF's value, marked fake by its authors).
-* **Gravity feed-forward** (selectable): τ_ff, the quasi-static torque the joint must carry
-  in the current support, is added to the motor torque and the motor reference is
-  pre-deflected, q_m,ref = q_ref + τ_ff / K_s, so that the spring, not a position error,
-  carries the load and the link settles on its reference.
+* **Servo** (``ActuatorConfig.servo``, one of :data:`SERVOS`):
+
+  - ``"paper"`` — the paper's servo (§3, §5): a decentralized PID on the *motor* positions
+    with q_m,ref = q_ref and q̇_m,ref = q̇_ref, no torque feed-forward and no compensation of
+    the springs. The paper says its joint controller "does not include the dynamic effect
+    of the springs" and names link-position control as future work (§5); under load the
+    springs deflect by τ/K_s and the links sag below their references. Default.
+  - ``"compensated"`` — an extension, not the paper's: τ_ff, the quasi-static torque the
+    joint must carry in the planned support, is added to the motor torque and the motor
+    reference is pre-deflected, q_m,ref = q_ref + τ_ff / K_s, so that the spring, not a
+    position error, carries the load and the link settles on its reference. Its D term
+    tracks the derivative of that reference, q̇_m,ref = q̇_ref + τ̇_ff / K_s; without it the
+    D term resists every change of pre-deflection with time constant ≈ K_d / K_p.
+
+  K_i (``ki_nm_per_rad_s``): the paper says PID and prints no gains; the value used is
+  chosen by a standing-drift and tracking study (``python -m comanwalk.bench_servo``,
+  README "The servo").
 
 Energy (:meth:`SeriesElasticActuators.energy`): the positive motor mechanical work
 ∫ Σ max(0, τ_m q̇_m) dt and the copper losses ∫ Σ R (τ_m / (N K_t))² dt of the RBE 1211
@@ -41,6 +54,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from comanwalk import model
+
+#: Servo laws: the paper's motor-position PID and comanwalk's spring-compensating extension.
+SERVOS = ("paper", "compensated")
+#: Help text of every command's ``--servo`` option.
+SERVO_HELP = (
+    "Joint servo: 'paper' (the paper's motor-position PID, the default) or 'compensated' "
+    "(an extension: gravity feed-forward and spring pre-deflection). Sets sim.actuators.servo."
+)
 
 
 @dataclass(frozen=True)
@@ -56,13 +77,18 @@ class ActuatorConfig:
         motor_damping_nms_per_rad: B_m, reflected viscous friction.
         kp_nm_per_rad: motor-position proportional gain.
         kd_nms_per_rad: motor-velocity gain.
-        ki_nm_per_rad_s: integral gain (0: a prototype's standing went unstable with it).
+        ki_nm_per_rad_s: integral gain on the motor position error. 1000 N·m/(rad·s), chosen
+            by ``python -m comanwalk.bench_servo`` for the paper servo (the largest K_i of
+            its scan that stands 5 s without drift or oscillation and lowers the walking
+            motor tracking error by ≥ 10 %; 3000 oscillates standing). The same gain is used
+            with the compensated servo, where it changes nothing measurable.
         link_damping_nms_per_rad: K_l, a velocity gain on the link side,
             τ_m += K_l (q̇_ref − q̇) on the series-elastic joints: damps the link's
             oscillation on its spring, which a motor-position servo alone damps weakly
             (B_s is tiny).
         torque_limit_nm: motor torque saturation |τ_m| ≤ limit.
-        gravity_feedforward: add τ_ff and pre-deflect the motor reference.
+        servo: ``"paper"`` (motor-position PID, q_m,ref = q_ref) or ``"compensated"``
+            (τ_ff added and the motor reference pre-deflected by τ_ff / K_s: an extension).
     """
 
     spring_stiffness_nm_per_rad: float = model.SPRING_STIFFNESS_NM_PER_RAD
@@ -73,12 +99,21 @@ class ActuatorConfig:
     motor_damping_nms_per_rad: float = model.MOTOR_DAMPING_NMS_PER_RAD
     kp_nm_per_rad: float = 1000.0
     kd_nms_per_rad: float = 150.0
-    ki_nm_per_rad_s: float = 0.0
+    ki_nm_per_rad_s: float = 1000.0
     link_damping_nms_per_rad: float = 0.0
     torque_limit_nm: float = model.MOTOR_TORQUE_LIMIT_NM
-    gravity_feedforward: bool = True
+    servo: str = "paper"
+
+    @property
+    def compensated(self) -> bool:
+        """Whether the servo compensates the springs (the extension, not the paper's)."""
+        return self.servo == "compensated"
 
     def __post_init__(self):
+        if self.servo not in SERVOS:
+            raise ValueError(
+                f"actuators.servo must be one of {', '.join(SERVOS)}; got {self.servo!r}"
+            )
         for name in (
             "spring_stiffness_nm_per_rad",
             "drive_stiffness_nm_per_rad",
@@ -178,30 +213,37 @@ class SeriesElasticActuators:
         """Motor velocities (joint side) [rad/s]."""
         return self.s[self.n :]
 
-    def servo_input(self, q_ref, dq_ref, tau_ff) -> np.ndarray:
-        """The reference part of the servo law, u = K_p q_m,ref + K_d q̇_ref (+ τ_ff), for one
-        sample (n,) or a whole trajectory (N, n); q_m,ref = q_ref (+ τ_ff / K_s)."""
+    def servo_input(self, q_ref, dq_ref, tau_ff, dtau_ff=None) -> np.ndarray:
+        """The reference part of the servo law for one sample (n,) or a whole trajectory
+        (N, n): u = K_p q_m,ref + K_d q̇_m,ref + K_l q̇_ref (+ τ_ff with the compensated servo).
+
+        Paper servo: q_m,ref = q_ref, q̇_m,ref = q̇_ref (``tau_ff`` and ``dtau_ff`` unused).
+        Compensated servo: q_m,ref = q_ref + τ_ff / K_s and q̇_m,ref = q̇_ref + τ̇_ff / K_s,
+        with ``dtau_ff`` = τ̇_ff [N·m/s] (None: zero, a constant feed-forward)."""
         cfg = self.cfg
         q_ref = np.asarray(q_ref, dtype=float)
         u = (cfg.kd_nms_per_rad + self._kl) * np.asarray(dq_ref, dtype=float)
-        if cfg.gravity_feedforward:
+        if cfg.compensated:
             tau_ff = np.asarray(tau_ff, dtype=float)
+            if dtau_ff is not None:
+                u = u + cfg.kd_nms_per_rad * (np.asarray(dtau_ff, dtype=float) / self.k)
             return u + cfg.kp_nm_per_rad * (q_ref + tau_ff / self.k) + tau_ff
         return u + cfg.kp_nm_per_rad * q_ref
 
     def motor_reference(self, q_ref, tau_ff) -> np.ndarray:
-        """q_m,ref = q_ref (+ τ_ff / K_s with the feed-forward on) [rad]."""
+        """q_m,ref [rad]: q_ref with the paper servo, q_ref + τ_ff / K_s compensated."""
         q_ref = np.asarray(q_ref, dtype=float)
-        if self.cfg.gravity_feedforward:
+        if self.cfg.compensated:
             return q_ref + np.asarray(tau_ff, dtype=float) / self.k
         return q_ref
 
     def reset(self, q: np.ndarray, tau_ff: np.ndarray | None = None, log_steps: int = 0) -> None:
-        """Motors at rest, deflected so that the springs already carry ``tau_ff`` [N·m] when
-        the feed-forward is on; ``log_steps`` preallocates the energy log."""
+        """Motors at rest on their reference: at ``q`` (paper servo), or deflected so that the
+        springs already carry ``tau_ff`` [N·m] (compensated servo); ``log_steps``
+        preallocates the energy log."""
         q = np.asarray(q, dtype=float)
         pre = 0.0
-        if tau_ff is not None and self.cfg.gravity_feedforward:
+        if tau_ff is not None and self.cfg.compensated:
             pre = np.asarray(tau_ff, dtype=float) / self.k
         self.s = np.concatenate([q + pre, np.zeros(self.n)])
         self.integral = np.zeros(self.n)
@@ -238,19 +280,21 @@ class SeriesElasticActuators:
         self._k += 1
         return tau_s
 
-    def step(self, q, dq, q_ref, dq_ref, tau_ff) -> np.ndarray:
+    def step(self, q, dq, q_ref, dq_ref, tau_ff, dtau_ff=None) -> np.ndarray:
         """Convenience form of :meth:`step_link` taking the reference directly."""
         y = np.concatenate([np.asarray(q, dtype=float), np.asarray(dq, dtype=float)])
         qm_ref = self.motor_reference(q_ref, tau_ff) if self.cfg.ki_nm_per_rad_s else None
-        return self.step_link(y, self.servo_input(q_ref, dq_ref, tau_ff), qm_ref)
+        return self.step_link(y, self.servo_input(q_ref, dq_ref, tau_ff, dtau_ff), qm_ref)
 
-    def energy(self) -> dict[str, float]:
-        """Energy over the logged steps [J]: positive motor mechanical work, copper losses,
-        and the fraction of steps with a saturated motor."""
-        if self._log_tau is None or self._k == 0:
+    def energy(self, start: int = 0, stop: int | None = None) -> dict[str, float]:
+        """Energy over the logged steps ``start … stop-1`` (default: all) [J]: positive motor
+        mechanical work, copper losses, and the fraction of steps with a saturated motor."""
+        k = 0 if self._log_tau is None else min(self._k, self._log_tau.shape[0])
+        if stop is not None:
+            k = min(k, stop)
+        if k <= start:
             return {"positive_work_j": 0.0, "copper_loss_j": 0.0, "saturation_fraction": 0.0}
-        k = min(self._k, self._log_tau.shape[0])
-        tau, dqm = self._log_tau[:k], self._log_dqm[:k]
+        tau, dqm = self._log_tau[start:k], self._log_dqm[start:k]
         power = tau * dqm
         sat = (np.abs(tau) >= self.limit * (1 - 1e-12)).any(axis=1)
         return {

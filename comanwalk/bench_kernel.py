@@ -26,7 +26,7 @@ import sys
 from dataclasses import dataclass, field
 
 from comanwalk import config as cfgmod
-from comanwalk.criteria import WALKING_FOOTHOLD_ERROR_M, WALKING_SWING_LOAD_N
+from comanwalk.criteria import outcome_of
 from comanwalk.gait import GaitInfeasible
 from comanwalk.sim import TrialResult, get_world
 from comanwalk.trial import plan_for
@@ -56,9 +56,12 @@ class Gait:
         return f"V={self.speed_mps:.2f} L={self.step_size_m:.3f} A={self.sway_m:.3f}{extra}"
 
 
+_COMPENSATED = {"sim": {"actuators": {"servo": "compensated"}}}
+
+
 def gait_set() -> list[Gait]:
-    """The fixed set: 8 step sizes × 2 sways at each of the paper's two speeds (32 gaits),
-    then 4 gaits with options that exercise the rest of the loop."""
+    """The fixed set: 8 step sizes × 2 sways at each of the paper's two speeds (32 gaits,
+    the paper's servo), then 6 gaits with options that exercise the rest of the loop."""
     gaits = [
         Gait(v, step, sway)
         for v in (0.05, 0.15)
@@ -77,6 +80,8 @@ def gait_set() -> list[Gait]:
             "K_l 100",
         ),
         Gait(0.05, 0.08, 0.05, {"sim": {"camera_staff": True}}, "camera staff"),
+        Gait(0.05, 0.10, 0.06, _COMPENSATED, "compensated servo"),
+        Gait(0.15, 0.10, 0.05, _COMPENSATED, "compensated servo"),
     ]
     return gaits
 
@@ -84,15 +89,7 @@ def gait_set() -> list[Gait]:
 def outcome(res: TrialResult) -> str:
     """walk / creep / shuffle / fall / infeasible of one result (see
     :mod:`comanwalk.criteria`)."""
-    if res.status != "ok":
-        return res.status
-    if res.fell:
-        return "fall"
-    if not res.foothold_error_m <= WALKING_FOOTHOLD_ERROR_M:
-        return "creep"
-    if not res.max_swing_load_n < WALKING_SWING_LOAD_N:
-        return "shuffle"
-    return "walk"
+    return outcome_of(res.to_dict())
 
 
 def _same(a, b) -> bool:

@@ -12,6 +12,8 @@ from pathlib import Path
 
 import typer
 
+from comanwalk.config import SERVO_HELP
+
 app = typer.Typer(
     add_completion=False,
     no_args_is_help=True,
@@ -69,6 +71,7 @@ def simulate(
         None, "--run", help="Re-simulate a logged trial of this run directory (with --trial)."
     ),
     trial: int | None = typer.Option(None, "--trial", help="Trial number in --run."),
+    servo: str | None = typer.Option(None, "--servo", help=SERVO_HELP),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object on the last line."),
     gui: bool = typer.Option(
         False, "--gui", help="Watch the walking trial in PyBullet's GUI in real time (a display)."
@@ -90,11 +93,12 @@ def simulate(
             _fail(str(exc))
 
     if run is not None or trial is not None:
-        _resimulate(run, trial, as_json, [stand, speed, step_size, sway, steps, config])
+        _resimulate(run, trial, as_json, [stand, speed, step_size, sway, steps, config, servo])
         return
     traces = None
     try:
         cfg = cfgmod.load(config) if config else cfgmod.Config()
+        cfg = cfgmod.with_servo(cfg, servo)
         if steps is not None:
             cfg = cfgmod.with_overrides(cfg, {"gait": {"n_steps": steps}})
         if stand is not None:

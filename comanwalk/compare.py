@@ -22,7 +22,7 @@ Then the searches are summarized (:func:`run_summary`, one row per method in :fu
 ``clusters``            distinct clusters of the stable trials (:func:`find_clusters`,
                         default ``eps``), median
 ``walking_share``       fraction of the trials that walk (:mod:`comanwalk.criteria`: stable,
-                        footholds within 1 cm, swing feet unloaded), median
+                        outcome ``walk``), median
 ``walking_clusters``    distinct clusters of the walking trials, median
 ``best_walking_cot``    lowest cost of transport of a walking trial, median (None if none)
 ``sim_time_s``          simulated time of a search [s], median: its cost independent of the
@@ -779,6 +779,7 @@ def compare_command(
         None, "--config", help="TOML configuration, e.g. experiments/coman_0.05mps.toml."
     ),
     quiet: bool = typer.Option(False, "--quiet", help="Print only the table."),
+    servo: str | None = typer.Option(None, "--servo", help=cfgmod.SERVO_HELP),
 ):
     """Compare RLPF with baselines on the same budget, seeds and farm; rerun to continue."""
     with lm.rerun_to_continue(out):
@@ -798,6 +799,7 @@ def compare_command(
             cfg = cfgmod.with_overrides(
                 base, {"run": {k: v for k, v in run_over.items() if v is not None}}
             )
+            cfg = cfgmod.with_servo(cfg, servo)
             chosen = parse_methods(methods)
             if seeds < 1:
                 raise CompareError(f"--seeds must be >= 1, got {seeds}")

@@ -16,6 +16,7 @@ import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from comanwalk.actuators import SERVO_HELP as _SERVO_HELP
 from comanwalk.gait import GaitConfig
 from comanwalk.reward import RewardConfig
 from comanwalk.sim import SimConfig
@@ -191,8 +192,25 @@ def _coerce(value, hint, key):
     return value
 
 
+def _migrate(data: dict) -> dict:
+    """Older stores' settings in today's names. ``sim.actuators.gravity_feedforward``
+    (before the servo modes) becomes ``servo``: true → "compensated", false → "paper". The
+    compensated servo's D term has since been fixed (it now tracks the rate of the
+    pre-deflection), so such a store's compensated trials no longer re-simulate exactly."""
+    act = data.get("sim", {}).get("actuators") if isinstance(data.get("sim"), dict) else None
+    if isinstance(act, dict) and "gravity_feedforward" in act:
+        act = dict(act)
+        old = act.pop("gravity_feedforward")
+        if "servo" not in act and isinstance(old, bool):
+            act["servo"] = "compensated" if old else "paper"
+        data = {**data, "sim": {**data["sim"], "actuators": act}}
+    return data
+
+
 def from_dict(data: dict) -> Config:
     """Config from a (possibly partial) nested dict; missing values take their defaults."""
+    if isinstance(data, dict):
+        data = _migrate(data)
     return _build(Config, data, "")
 
 
@@ -250,3 +268,18 @@ def load(path: str | Path) -> Config:
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise ConfigError(f"config file {path} is not valid TOML: {exc}") from exc
     return from_dict(data)
+
+
+#: Help text of every command's ``--servo`` option.
+SERVO_HELP = _SERVO_HELP
+
+
+def with_servo(cfg: Config, servo: str | None) -> Config:
+    """``cfg`` with ``sim.actuators.servo`` set to ``servo`` (None: unchanged).
+
+    Raises:
+        ConfigError: an unknown servo (the message lists the known ones).
+    """
+    if servo is None:
+        return cfg
+    return with_overrides(cfg, {"sim": {"actuators": {"servo": servo}}})

@@ -1,29 +1,129 @@
-"""What a stored trial is: stable, walking, or neither (one definition for every command).
+"""What a trial's outcome is: one definition for every command and every file.
 
-``stable``
-    did not fall and status ``ok`` (infeasible, failed and timed-out trials count as fallen);
-``walking``
-    stable, every landed foot within :data:`WALKING_FOOTHOLD_ERROR_M` of its planned foothold
-    and the swing feet carrying less than :data:`WALKING_SWING_LOAD_N` over the middle 60 %
-    of each swing: a walk, not a creep (the foot lands off the plan) or a shuffle (the swing
-    foot drags). The thresholds are comanwalk's (README, "What walks"); the paper judges
-    stability only.
+Every trial gets exactly one outcome (:data:`OUTCOMES`, the ``outcome`` column of
+``trials.parquet`` and the ``outcome`` field of ``simulate --json``):
 
-Used by ``learn`` (summary), ``report --walking-only``, ``sensitivity --criterion walking``,
-``robustness``, ``sweep`` and ``compare``. Light on purpose: numpy and pandas only.
+``infeasible`` / ``failed`` / ``timeout``
+    the trial's status: no plan (the planner refused θ), an exception, the watchdog. The
+    robot was never simulated to the end; such a trial is *not* a physical fall.
+``fall``
+    simulated and fell (a fall threshold, or not balanced at the end).
+``stand``
+    a trial without steps (``simulate --stand``) that did not fall.
+``shuffle``
+    stood, but a swing foot stayed on the ground: over the middle 60 % of some swing it
+    touched the ground in more than :data:`SHUFFLE_CONTACT_FRACTION` of the steps.
+``creep``
+    stood and the swing feet lifted, but a landed foot lies more than
+    :data:`WALKING_FOOTHOLD_ERROR_M` from its planned foothold (the feet slide or land short).
+``walk``
+    stood, the swing feet lifted and every landed foot is on its planned foothold.
+
+``fell`` stays the paper's bit for the reward (eq. 4): it is true for every outcome of the
+first two lines. The paper judges stability only; the walk / creep / shuffle split is
+comanwalk's (README, "What walks"). A single short toe strike late in a swing (the foot
+clears the ground at mid-swing, one corner touches before the planned touchdown) is a walk:
+the contact fraction measures how long a foot drags, not the peak force of one touch, which
+``max_swing_load_n`` keeps.
+
+The contact-fraction threshold sits in a gap of the measured distribution. On a set of 54
+gaits (V_d 0.05 and 0.15 m/s × steps 1–12 cm × sways 3, 5, 7 cm, the paper's servo), the 27
+that stood split into 21 whose swing feet touched the ground in 3.4–15 % of the
+mid-swing steps (toe or heel touches, up to a few hundred newtons for a few milliseconds;
+mean load 0.6–33 N) and 6 whose swing feet stayed down for 35–57 % (mean load 44–76 N);
+nothing lay between 15 % and 35 %. The threshold 25 % is the middle of the gap. With the
+compensated servo the same set had 42 standing gaits: 39 at 0–21 % (24 of them never touched)
+and 3 at 43 % (1 cm steps at 0.15 m/s). The mean load is stored (``swing_mean_load_n``) but
+not used: its groups overlap (compensated: 42 N in a 21 % gait, 35–38 N in the 43 % ones).
+
+Stores written before the swing measures existed (no ``swing_contact_fraction``) are
+classified by the rule of their time: a shuffle when ``max_swing_load_n`` ≥ 1 N.
+
+Light on purpose: numpy and pandas only.
 """
 
 from __future__ import annotations
 
+import math
+from collections.abc import Mapping
+
 import numpy as np
 import pandas as pd
 
-__all__ = ["WALKING_FOOTHOLD_ERROR_M", "WALKING_SWING_LOAD_N", "stable_mask", "walking_mask"]
+__all__ = [
+    "OUTCOMES",
+    "SHUFFLE_CONTACT_FRACTION",
+    "STABLE_OUTCOMES",
+    "WALKING_FOOTHOLD_ERROR_M",
+    "WALKING_RULE",
+    "WALKING_THRESHOLDS",
+    "outcome_of",
+    "outcomes",
+    "physical_fall_mask",
+    "stable_mask",
+    "walking_mask",
+]
 
+#: Every outcome, in the order summaries list them.
+OUTCOMES = ("walk", "creep", "shuffle", "stand", "fall", "infeasible", "failed", "timeout")
+#: Outcomes of a trial the robot survived.
+STABLE_OUTCOMES = ("walk", "creep", "shuffle", "stand")
 #: Walking: largest landed-foot distance to the planned foothold [m].
 WALKING_FOOTHOLD_ERROR_M = 0.01
-#: Walking: swing feet must carry less than this [N] (middle 60 % of the swing).
-WALKING_SWING_LOAD_N = 1.0
+#: Shuffle: a swing foot touching the ground in more than this fraction of the steps of a
+#: swing's middle 60 % (the middle of the measured gap, module docstring).
+SHUFFLE_CONTACT_FRACTION = 0.25
+#: The walking rule in words, for figure labels and summaries.
+WALKING_RULE = (
+    f"foothold ≤ {WALKING_FOOTHOLD_ERROR_M * 1e3:g} mm, swing foot on the ground ≤ "
+    f"{SHUFFLE_CONTACT_FRACTION:.0%} of mid-swing"
+)
+#: The thresholds, for JSON documents.
+WALKING_THRESHOLDS = {
+    "foothold_error_m_max": WALKING_FOOTHOLD_ERROR_M,
+    "swing_contact_fraction_max": SHUFFLE_CONTACT_FRACTION,
+}
+#: The rule of older stores (no contact fraction): swing load at or above this [N].
+LEGACY_SWING_LOAD_N = 1.0
+
+
+def _num(value) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        return math.nan
+    return v
+
+
+def outcome_of(row: Mapping) -> str:
+    """The outcome (:data:`OUTCOMES`) of one trial record or stored row."""
+    status = row.get("status", "ok")
+    if status != "ok":
+        return str(status)
+    if bool(row.get("fell", False)):
+        return "fall"
+    frac = _num(row.get("swing_contact_fraction"))
+    peak = _num(row.get("max_swing_load_n"))
+    foot = _num(row.get("foothold_error_m"))
+    if math.isnan(peak) and math.isnan(foot):
+        return "stand"  # no swing and no foothold: a trial without steps
+    if math.isnan(frac):  # an older store: the rule of its time
+        if not peak < LEGACY_SWING_LOAD_N:
+            return "shuffle"
+    elif frac > SHUFFLE_CONTACT_FRACTION:
+        return "shuffle"
+    if not foot <= WALKING_FOOTHOLD_ERROR_M:
+        return "creep"
+    return "walk"
+
+
+def outcomes(trials: pd.DataFrame) -> np.ndarray:
+    """The outcome of every row of a trials table (the stored column when it has one)."""
+    if "outcome" in trials.columns:
+        stored = trials["outcome"].astype(str).to_numpy()
+        if len(stored) == 0 or (stored != "").all():
+            return stored
+    return np.array([outcome_of(r) for r in trials.to_dict("records")], dtype=object).astype(str)
 
 
 def stable_mask(trials: pd.DataFrame) -> np.ndarray:
@@ -31,13 +131,12 @@ def stable_mask(trials: pd.DataFrame) -> np.ndarray:
     return (~trials["fell"].to_numpy(dtype=bool)) & (trials["status"].to_numpy() == "ok")
 
 
+def physical_fall_mask(trials: pd.DataFrame) -> np.ndarray:
+    """Trials simulated that fell (outcome ``fall``): infeasible plans, failures and
+    time-outs are not falls."""
+    return outcomes(trials) == "fall"
+
+
 def walking_mask(trials: pd.DataFrame) -> np.ndarray:
-    """Walking trials (see the module docstring); a missing measurement (NaN) is not walking."""
-    foot = pd.to_numeric(trials["foothold_error_m"], errors="coerce").to_numpy(dtype=float)
-    swing = pd.to_numeric(trials["max_swing_load_n"], errors="coerce").to_numpy(dtype=float)
-    with np.errstate(invalid="ignore"):
-        return (
-            stable_mask(trials)
-            & (foot <= WALKING_FOOTHOLD_ERROR_M)
-            & (swing < WALKING_SWING_LOAD_N)
-        )
+    """Walking trials: outcome ``walk``."""
+    return outcomes(trials) == "walk"

@@ -260,7 +260,7 @@ def export_trial(
         "t_walk_start_s": float(traj.t_walk_start_s),
         "travel_time_s": float(traj.travel_time_s),
         "settle_s": float(cfg.sim.settle_s),
-        "gravity_feedforward": bool(cfg.sim.actuators.gravity_feedforward),
+        "servo": cfg.sim.actuators.servo,
         "joint_names": list(JOINT_NAMES),
         "frame": "world: x forward, y left, z up; origin on the ground between the initial feet",
         "columns": list(frame.columns),
@@ -283,9 +283,9 @@ def export_trial(
             "q_ref is the link-side joint reference in the generated URDF's joint conventions "
             "(comanwalk/urdf, from iit-coman-ros-pkg); the simulator interpolates linearly "
             "between rows, holds row 0 for settle_s before t = 0, tracks q_ref with a "
-            "motor-position PD and, with the gravity "
-            "feed-forward, adds tau_ff to the motor torque and pre-deflects the motor "
-            "reference by tau_ff / K_s on the series-elastic joints"
+            "motor-position PID (servo 'paper', the paper's) or, with servo 'compensated' "
+            "(an extension), adds tau_ff to the motor torque and pre-deflects the motor "
+            "reference by tau_ff / K_s (and its rate by d/dt tau_ff / K_s)"
         ),
         "config": cfgmod.to_dict(cfg),
     }

@@ -109,6 +109,7 @@ def grid_command(
     workers: int = typer.Option(2, "--workers", help="Worker processes."),
     chunk: int = typer.Option(10, "--chunk", help="Trials stored per write."),
     resume: bool = typer.Option(False, "--resume", help="Complete a stored grid."),
+    servo: str | None = typer.Option(None, "--servo", help=cfgmod.SERVO_HELP),
 ):
     """Simulate a dense grid over the gait box (the ground truth for the RLPF runs)."""
 
@@ -127,6 +128,7 @@ def grid_command(
     try:
         cfg = cfgmod.load(config) if config else cfgmod.Config()
         cfg = cfgmod.with_overrides(cfg, {"run": {"speed_mps": speed, "workers": workers}})
+        cfg = cfgmod.with_servo(cfg, servo)
         run_grid(cfg, out, n_step, n_sway, chunk, resume)
     except (ValueError, StoreError, json.JSONDecodeError) as exc:
         fail(str(exc))

@@ -352,6 +352,7 @@ def run_steps(
     qm_ref,
     log_tau,
     log_dqm,
+    log_fz,
     # bookkeeping
     swing_code,
     push_at,
@@ -394,6 +395,7 @@ def run_steps(
         s, integral: (30,) motor state (q_m, q̇_m) and (15,) integral of the motor error.
         servo_u, qm_ref: (N, 15) servo input and motor reference per step.
         log_tau, log_dqm: (N, 15) logs of τ_m and q̇_m for the energy.
+        log_fz: (N, 2) log of the feet's normal forces (L, R) [N], for the swing measures.
         swing_code, push_at: per step: 0/1/2 (no swing / L / R in its middle) and the index
             of the active push or −1.
         push_forces: (P, 3) push forces [N], world frame.
@@ -625,6 +627,8 @@ def run_steps(
         capi.submit(client, cmd)
 
         # 4. bookkeeping.
+        log_fz[k, 0] = fz_feet[0]
+        log_fz[k, 1] = fz_feet[1]
         code = swing_code[k]
         if code:
             f = fz_feet[0] if code == 1 else fz_feet[1]

@@ -259,9 +259,11 @@ def summary(trials: pd.DataFrame, cfg: Config, directory: Path | str | None = No
     lines = []
     head = f"run {directory}: " if directory is not None else ""
     gens = int(trials["generation"].max()) if n else 0
+    servo = cfg.sim.actuators.servo
+    servo_note = "" if servo == "paper" else f", {servo} servo (an extension)"
     lines.append(
         f"{head}{n}/{cfg.run.trials} trials in {gens} generations at V_d = "
-        f"{cfg.run.speed_mps:g} m/s (seed {cfg.run.seed}, batch {cfg.run.batch})"
+        f"{cfg.run.speed_mps:g} m/s (seed {cfg.run.seed}, batch {cfg.run.batch}{servo_note})"
     )
     if n == 0:
         lines.append("no trial stored yet")
@@ -269,8 +271,11 @@ def summary(trials: pd.DataFrame, cfg: Config, directory: Path | str | None = No
     rewards = trials["reward"].to_numpy(dtype=float)
     b = int(np.argmax(rewards))  # first maximum: the earliest trial on ties
     best = trials.iloc[b]
+    kinds = criteria.outcomes(trials)
     verdict = (
-        "stable" if stable_mask(trials)[b] else f"fell: {best['fall_reason'] or best['status']}"
+        f"stable, {kinds[b]}"
+        if stable_mask(trials)[b]
+        else f"fell: {best['fall_reason'] or best['status']}"
     )
     extras = "".join(f", {n} {float(best[n]):.4g}" for n in cfg.gait.extra_parameters)
     lines.append(
@@ -286,6 +291,12 @@ def summary(trials: pd.DataFrame, cfg: Config, directory: Path | str | None = No
     fell = int((trials["fell"].to_numpy(dtype=bool) & (trials["status"] == "ok").to_numpy()).sum())
     lines.append(
         f"stable trials: {int(stable.sum())} of {n} (fell {fell}{', ' + others if others else ''})"
+    )
+    lines.append(
+        "outcomes: "
+        + ", ".join(
+            f"{int((kinds == k).sum())} {k}" for k in criteria.OUTCOMES if (kinds == k).any()
+        )
     )
     st = trials[stable]
     clusters = find_clusters(
@@ -763,12 +774,22 @@ def learn(
 
 # ----------------------------------------------------------------------------- experiments
 
-#: The paper's two experiments (§5) and their files in ``experiments/``.
-EXPERIMENTS = {"0.05": "coman_0.05mps.toml", "0.15": "coman_0.15mps.toml"}
+#: The paper's two experiments (§5) with the paper's servo, the same two with the
+#: compensated servo (an extension), and their files in ``experiments/``.
+EXPERIMENTS = {
+    "0.05": "coman_0.05mps.toml",
+    "0.15": "coman_0.15mps.toml",
+    "0.05-compensated": "coman_0.05mps_compensated.toml",
+    "0.15-compensated": "coman_0.15mps_compensated.toml",
+}
 
 _EXPERIMENT_TEXT = {
     "0.05": "the first experiment of the paper (§5, Figs. 7-8): V_d = 0.05 m/s, 120 trials",
     "0.15": "the second experiment of the paper (§5, Figs. 9-10): V_d = 0.15 m/s, 400 trials",
+    "0.05-compensated": "EXTENSION, not the paper's: the first experiment (V_d = 0.05 m/s, "
+    "120 trials) with the compensated servo",
+    "0.15-compensated": "EXTENSION, not the paper's: the second experiment (V_d = 0.15 m/s, "
+    "400 trials) with the compensated servo",
 }
 
 _HEADER = """\
@@ -791,14 +812,24 @@ _HEADER = """\
 #              per trial (Fig. 6); [gait.pattern]: §3 (ZMP preview control), values in pattern.py.
 #   [sim]      0.25 ms physics step (README "Timestep"), fall thresholds and step budget from
 #              sim.py; [sim.ground]: Table 1 (eqs. 2-3); [sim.actuators]: eq. (1) with the gains
-#              of DESIGN.md's walking prototype.
+#              of DESIGN.md's walking prototype, K_i from python -m comanwalk.bench_servo.
+#              servo = {servo_note}
 """
+
+_SERVO_NOTE = {
+    "paper": '"paper": the paper\'s decentralized PID on the motor positions (§3, §5).',
+    "compensated": '"compensated": gravity feed-forward and spring pre-deflection, an\n#'
+    '              extension of comanwalk (README "The servo"), NOT the paper\'s servo.',
+}
 
 
 def experiment_config(key: str) -> Config:
-    """The configuration of the paper's experiment ``key`` (``"0.05"`` or ``"0.15"``)."""
-    p = PAPER_EXPERIMENT_DEFAULTS[key]
+    """The configuration of experiment ``key`` (:data:`EXPERIMENTS`): the paper's ``"0.05"``
+    or ``"0.15"``, with ``-compensated`` the same with the compensated servo."""
+    speed, _, servo = key.partition("-")
+    p = PAPER_EXPERIMENT_DEFAULTS[speed]
     over = {
+        "sim": {"actuators": {"servo": servo or "paper"}},
         "run": {"speed_mps": p["desired_speed_mps"], "trials": p["n_trials"]},
         "rlpf": {
             k: p[k] for k in ("n_init", "noise0", "decay", "max_particles", "transform", "niching")
@@ -842,8 +873,15 @@ def _toml_table(d: dict, prefix: str, out: list[str]) -> None:
 
 def experiment_toml(key: str) -> str:
     """The text of ``experiments/coman_<key>mps.toml``."""
-    out = [_HEADER.format(what=_EXPERIMENT_TEXT[key], file=EXPERIMENTS[key], key=key).rstrip()]
-    _toml_table(cfgmod.to_dict(experiment_config(key)), "", out)
+    cfg = experiment_config(key)
+    text = _HEADER.format(
+        what=_EXPERIMENT_TEXT[key],
+        file=EXPERIMENTS[key],
+        key=key.partition("-")[0],
+        servo_note=_SERVO_NOTE[cfg.sim.actuators.servo],
+    )
+    out = [text.rstrip()]
+    _toml_table(cfgmod.to_dict(cfg), "", out)
     return "\n".join(out) + "\n"
 
 
@@ -898,6 +936,7 @@ def learn_command(
         None, "--trial-timeout", help="Wall-clock watchdog per trial in s (default 300)."
     ),
     quiet: bool = typer.Option(False, "--quiet", help="Print only the final summary."),
+    servo: str | None = typer.Option(None, "--servo", help=cfgmod.SERVO_HELP),
     search: str | None = typer.Option(
         None,
         "--search",
@@ -954,7 +993,7 @@ def learn_command(
         if search is not None:
             names = [n.strip() for n in search.split(",") if n.strip() and n.strip() != "none"]
             over["gait"] = {"extra_parameters": names}
-        cfg = cfgmod.with_overrides(base, over)
+        cfg = cfgmod.with_servo(cfgmod.with_overrides(base, over), servo)
         plan = prepare(cfg, out, resume=resume)
     except (LearnError, StoreError, ConfigError) as exc:
         fail(str(exc))

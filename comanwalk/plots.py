@@ -4,15 +4,21 @@
 file                       paper        what
 =========================  ===========  =====================================================
 ``reward_vs_trial.<fmt>``  Figs. 7, 9   reward R(θ) (eq. 4) against the trial number, the
-                                        "did not fall" line R = c₁, the running best; fallen
-                                        trials (``fell`` or ``status`` not ``ok``) as red ×
+                                        "did not fall" line R = c₁, the running best; the
+                                        trials that stood as blue dots, physical falls as
+                                        red ×, infeasible plans (never simulated) as small
+                                        grey open diamonds, failures / time-outs as grey +
 ``reward_landscape.<fmt>`` Figs. 8, 10  the trials in the gait box: step size [m] horizontal,
-                                        lateral sway [m] vertical, colour = reward (colour
-                                        bar from the smallest to the largest reward), fallen
-                                        trials as ×, the clusters of stable trials
-                                        (:func:`comanwalk.clusters.find_clusters`) as dashed
-                                        rectangles of their step/sway range, the best trial
-                                        as a star
+                                        lateral sway [m] vertical; one marker per outcome
+                                        (:mod:`comanwalk.criteria`): walk ●, creep ■,
+                                        shuffle ▲ coloured by reward (colour bar from the
+                                        smallest to the largest reward of those trials),
+                                        falls as red ×, infeasible plans as faint grey
+                                        open diamonds (not falls); the clusters of ≥ 3 stable
+                                        trials (:func:`comanwalk.clusters.find_clusters`)
+                                        as dashed convex hulls, split so that no fall lies
+                                        inside; smaller clusters as black rings (isolated
+                                        gaits); the best trial as a star
 ``speed_vs_step.<fmt>``    —            achieved speed V against step size for the stable
                                         trials, desired speed V_d as a horizontal line
 (:func:`plot_pattern`)     Fig. 4       planned CoM, ZMP reference and cart-table ZMP against
@@ -26,6 +32,25 @@ json; no re-simulation) and tolerates a table without the optional columns: only
 ``step_size_m``, ``lateral_sway_m`` and ``reward`` are required. Without ``fell`` a trial counts
 as fallen when its reward is at most c₁ (eq. 4: a stable trial scores above c₁); without
 ``status`` every row is ``ok``; without ``trial`` the rows are numbered 1, 2, …
+
+Each trial's outcome is the store's ``outcome`` column, or for a store written before it (or a
+table without it) the one :func:`comanwalk.criteria.outcomes` derives from the other columns. An
+``infeasible`` trial is a plan the planner refused: the robot was never simulated, so the figures
+draw it apart (faint, its own legend entry) and never count it as a fall: it is neither in the
+``fall`` series nor considered when a cluster's hull is checked for falls. ``fell`` keeps the
+paper's reward bit (an infeasible plan scores as fallen with V = 0), so its reward is drawn as
+stored.
+
+A cluster of the reward landscape is drawn as the convex hull of its members in the step × sway
+plane (range-normalised, so both axes count alike). When a physical fall (outcome ``fall``)
+lies inside that hull, the hull would claim a region the robot did not survive, so the cluster
+is drawn as several convex parts instead, none holding a fall and none crossing another: a part
+grows from the best member left, nearest members first, as long as its hull stays clean
+(:func:`_grow_clean`). The parts are drawn in the cluster's style and the cluster is labelled
+once, on its largest part; ``Box.falls_inside`` lists the falls that caused the split and the
+panel notes say so. The outlines are drawn a little outside the members (at most
+:data:`HULL_PAD`, never as far as a fall). Clusters of fewer than :data:`MIN_HULL_CLUSTER`
+trials are not labelled clusters but isolated gaits (ringed).
 
 Every figure function returns a :class:`FigureData` holding what was drawn, read back from the
 matplotlib artists (scatter offsets and colour values, line data, colour limits, rectangles),
@@ -49,13 +74,17 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 from matplotlib.colors import Normalize  # noqa: E402
-from matplotlib.patches import Rectangle  # noqa: E402
+from matplotlib.patches import Polygon, Rectangle  # noqa: E402
 from matplotlib.ticker import MaxNLocator, ScalarFormatter  # noqa: E402
+from scipy.spatial import ConvexHull, QhullError  # noqa: E402
 
 from comanwalk.clusters import find_clusters  # noqa: E402
+from comanwalk.criteria import OUTCOMES, STABLE_OUTCOMES, outcomes  # noqa: E402
 
 __all__ = [
     "FORMATS",
+    "MIN_HULL_CLUSTER",
+    "OUTCOME_STYLE",
     "STYLE",
     "Box",
     "FigureData",
@@ -97,10 +126,27 @@ C_FALLEN = "#d62728"
 C_BEST = "#2ca02c"
 C_REF = "#444444"
 C_CLUSTER = "black"
+C_INFEASIBLE = "#a8a8a8"
+C_NOT_RUN = "#555555"
 CMAP = "viridis"
 M_STABLE = "o"
 M_FALLEN = "x"
 M_BEST = "*"
+M_INFEASIBLE = "D"
+M_NOT_RUN = "+"
+
+#: Marker and legend words of each outcome (:data:`comanwalk.criteria.OUTCOMES`) in the run
+#: figures. The reward landscape colours the outcomes of a trial that stood by its reward.
+OUTCOME_STYLE: dict[str, tuple[str, str]] = {
+    "walk": ("o", "walk"),
+    "creep": ("s", "creep (foot off its foothold)"),
+    "shuffle": ("^", "shuffle (swing foot dragged)"),
+    "stand": ("p", "stood (no step measures)"),
+    "fall": (M_FALLEN, "fell"),
+    "infeasible": (M_INFEASIBLE, "infeasible plan, not simulated"),
+    "failed": (M_NOT_RUN, "failed (an exception)"),
+    "timeout": ("1", "timed out"),
+}
 
 # Defaults of the run configuration (comanwalk.config), used when run.json does not say.
 _DEFAULT_C1 = 1000.0
@@ -145,16 +191,26 @@ class Series:
 
 @dataclass
 class Box:
-    """A cluster rectangle in the reward landscape.
+    """A cluster of stable trials in the reward landscape.
 
     Attributes:
-        label: the cluster's label (0 = best cluster).
+        label: the cluster's label (0 = best cluster), as :func:`find_clusters` and
+            ``comanwalk report`` number it.
         lows, highs: smallest / largest member (step size, sway) [m].
-        x0, x1, y0, y1: the drawn rectangle [m] (the range padded by 1 % of the gait box, so
-            that a one-member cluster is visible).
+        x0, x1, y0, y1: the members' range padded by 1 % of the gait box [m] (a bounding box;
+            what is drawn is :attr:`hulls`).
         size: number of members; members: their trial numbers.
         best_trial, best_reward: the cluster's best member.
-        text: the drawn label.
+        text: the drawn label (``""`` for an isolated gait: no label).
+        isolated: fewer than :data:`MIN_HULL_CLUSTER` members: drawn as rings around the
+            members, not as a labelled hull.
+        hulls: the drawn outlines, one (k, 2) array of (step size, sway) vertices [m] per part,
+            counter-clockwise in range-normalised coordinates: the convex hull of the part's
+            members widened by up to 1.6 % of the gait box, never as far as a fall (empty for
+            an isolated gait).
+        parts: the members of each hull, trial numbers (one part unless the hull was split).
+        falls_inside: physical falls (outcome ``fall``) inside the hull of all the members
+            in the step × sway plane, the reason for a split; ``()`` for a clean hull.
     """
 
     label: int
@@ -169,6 +225,10 @@ class Box:
     best_trial: int | None
     best_reward: float | None
     text: str
+    isolated: bool = False
+    hulls: tuple[np.ndarray, ...] = ()
+    parts: tuple[tuple[int, ...], ...] = ()
+    falls_inside: tuple[int, ...] = ()
 
 
 @dataclass
@@ -184,7 +244,7 @@ class Panel:
     hlines: dict[str, float] = field(default_factory=dict)
     spans: list[tuple[float, float]] = field(default_factory=list)
     boxes: list[Box] = field(default_factory=list)
-    drawn_boxes: list[Box] = field(default_factory=list)  # the boxes drawn (at most 12)
+    drawn_boxes: list[Box] = field(default_factory=list)  # hulls drawn (at most 12)
     clim: tuple[float, float] | None = None
     colorbar_label: str | None = None
     notes: list[str] = field(default_factory=list)
@@ -285,7 +345,8 @@ class RunData:
     Attributes:
         run_dir: the run directory.
         trial: trial numbers; step, sway: θ [m]; reward: eq. (4) [points].
-        fallen: fell, or status not ``ok`` (counted as fallen, DESIGN.md).
+        fallen: fell, or status not ``ok`` (counted as fallen, DESIGN.md): "not stable", the
+            paper's bit, true for infeasible plans too (use :attr:`physical_fall` for falls).
         status: the ``status`` column (``"ok"`` where absent).
         speed: achieved speed V [m/s] (NaN where the column is absent).
         speed_mps: the desired speed V_d [m/s] (NaN if unknown).
@@ -298,6 +359,9 @@ class RunData:
             plotted trial; the landscapes are then projections onto step × sway, and the
             clusters are found in all dimensions (as ``learn`` and ``report`` find them).
         extra_bounds: their search boxes, name → (low, high).
+        outcome: the outcome of each trial (:data:`comanwalk.criteria.OUTCOMES`); when not
+            given, derived from :attr:`status` and :attr:`fallen` alone (a trial that did not
+            fall is then a ``stand``).
     """
 
     run_dir: Path
@@ -317,6 +381,27 @@ class RunData:
     missing: tuple[str, ...] = ()
     extra: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
     extra_bounds: dict[str, tuple[float, float]] = dataclasses.field(default_factory=dict)
+    outcome: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if self.outcome is None:
+            self.outcome = _fallback_outcome(np.asarray(self.fallen), np.asarray(self.status))
+        self.outcome = np.asarray(self.outcome).astype(str)
+
+    @property
+    def physical_fall(self) -> np.ndarray:
+        """Trials simulated that fell (outcome ``fall``; not infeasible plans, failures or
+        time-outs)."""
+        return self.outcome == "fall"
+
+    @property
+    def infeasible(self) -> np.ndarray:
+        """Plans the planner refused (outcome ``infeasible``): never simulated."""
+        return self.outcome == "infeasible"
+
+    def outcome_counts(self) -> dict[str, int]:
+        """Number of plotted trials per outcome, every outcome of :data:`OUTCOMES` in order."""
+        return {k: int((self.outcome == k).sum()) for k in OUTCOMES}
 
     @property
     def points(self) -> np.ndarray:
@@ -343,6 +428,24 @@ class RunData:
         seed = "?" if self.seed is None else str(self.seed)
         extra = f", {2 + len(self.extra)}-D search" if self.extra else ""
         return f"{speed}, {self.n_rows} trial{'s' if self.n_rows != 1 else ''}, seed {seed}{extra}"
+
+
+def _fallback_outcome(fallen: np.ndarray, status: np.ndarray) -> np.ndarray:
+    """Outcomes from the reward bit and the status alone: the status when not ``ok`` (an
+    unknown one as ``failed``), else ``fall`` or ``stand``."""
+    status = status.astype(str)
+    not_ok = np.where(np.isin(status, OUTCOMES), status, "failed")
+    return np.where(status != "ok", not_ok, np.where(fallen, "fall", "stand")).astype(str)
+
+
+def _outcome_column(df: pd.DataFrame, fell: np.ndarray, status: np.ndarray) -> np.ndarray:
+    """The outcome per row: the stored column, or :func:`comanwalk.criteria.outcomes` of the
+    row with the ``fell`` and ``status`` the figures read (a table may lack both); a value
+    that is not an outcome (a hand-edited or foreign store) falls back to the status and
+    ``fell`` alone."""
+    out = outcomes(df.assign(fell=fell, status=status)).astype(str)
+    fallback = _fallback_outcome(fell | (status != "ok"), status)
+    return np.where(np.isin(out, OUTCOMES), out, fallback).astype(str)
 
 
 def _get(d: Mapping, *keys, default=None):
@@ -448,6 +551,7 @@ def load_run_data(run_dir: str | Path) -> RunData:
     else:
         fell = ~(reward > c1)  # eq. (4): a stable trial scores above c1
     fallen = fell | (status != "ok")
+    outcome = _outcome_column(df, fell, status)
     speed = num("speed_mps") if "speed_mps" in df.columns else np.full(n_rows, np.nan)
 
     speed_mps = _get(cfg, "run", "speed_mps", default=meta.get("desired_speed_mps"))
@@ -497,6 +601,7 @@ def load_run_data(run_dir: str | Path) -> RunData:
         missing=missing,
         extra={k: v[keep] for k, v in extra.items()},
         extra_bounds=extra_bounds,
+        outcome=outcome[keep],
     )
 
 
@@ -513,40 +618,65 @@ def reward_clim(reward: np.ndarray) -> tuple[float, float]:
     return (lo - 0.5, hi + 0.5) if lo == hi else (lo, hi)
 
 
+def _count_label(words: str, n: int) -> str:
+    return f"{words} ({n})"
+
+
 def plot_reward_vs_trial(run: RunData, out: str | Path | None = None) -> FigureData:
-    """Figs. 7/9: reward per trial, the c₁ "did not fall" line and the running best."""
+    """Figs. 7/9: reward per trial, the c₁ "did not fall" line and the running best.
+
+    Series (x the trial number, y the reward R(θ) [points], ``ids`` the trials): ``stable``
+    (every outcome of a trial that stood: walk, creep, shuffle, stand), ``fall`` (physical
+    falls), ``infeasible`` (plans the planner refused, never simulated: drawn apart, not as
+    falls, at their stored reward, which eq. 4 scores as a fall at V = 0), ``failed`` and
+    ``timeout`` (trials not simulated to the end), ``running_best`` (a line); ``hlines["c1"]``.
+    Each legend entry gives its count; empty series are not in the legend.
+    """
     with plt.rc_context(STYLE):
         fig, ax = plt.subplots(figsize=(7.5, 4.2))
         panel = Panel()
         order = np.argsort(run.trial, kind="stable")
-        t, r, f = run.trial[order], run.reward[order], run.fallen[order]
+        t, r, oc = run.trial[order], run.reward[order], run.outcome[order]
+        st = np.isin(oc, STABLE_OUTCOMES)
         scatter_series(
             ax,
             panel,
             "stable",
-            t[~f],
-            r[~f],
-            label="did not fall",
+            t[st],
+            r[st],
+            label=_count_label("did not fall", int(st.sum())),
             marker=M_STABLE,
-            ids=t[~f],
+            ids=t[st],
             s=22,
             color=C_STABLE,
             zorder=3,
         )
-        scatter_series(
-            ax,
-            panel,
-            "fallen",
-            t[f],
-            r[f],
-            label="fell (or not ok)",
-            marker=M_FALLEN,
-            ids=t[f],
-            s=30,
-            color=C_FALLEN,
-            linewidths=1.3,
-            zorder=3,
-        )
+        styles = {
+            "fall": {"s": 30, "color": C_FALLEN, "linewidths": 1.3, "zorder": 3},
+            "infeasible": {
+                "s": 18,
+                "facecolors": "none",
+                "edgecolors": C_INFEASIBLE,
+                "linewidths": 0.9,
+                "zorder": 2,
+            },
+            "failed": {"s": 40, "color": C_NOT_RUN, "linewidths": 1.2, "zorder": 3},
+            "timeout": {"s": 40, "color": C_NOT_RUN, "linewidths": 1.2, "zorder": 3},
+        }
+        for key, kw in styles.items():
+            sel = oc == key
+            marker, words = OUTCOME_STYLE[key]
+            scatter_series(
+                ax,
+                panel,
+                key,
+                t[sel],
+                r[sel],
+                label=_count_label(words, int(sel.sum())),
+                marker=marker,
+                ids=t[sel],
+                **kw,
+            )
         line_series(
             ax,
             panel,
@@ -580,18 +710,178 @@ def plot_reward_vs_trial(run: RunData, out: str | Path | None = None) -> FigureD
         ax.set_ylim(lo - 0.04 * (hi - lo), hi + 0.1 * (hi - lo))
         title = f"Reward per trial (Fig. 7/9) \u2014 {run.title_suffix()}"
         ax.set_title(title)
-        ax.legend(loc="lower right", ncols=2)
+        # Below the axes: inside, the legend would hide the falls of the early trials.
+        ax.legend(
+            loc="upper center",
+            bbox_to_anchor=(0.5, -0.15),
+            ncols=3,
+            frameon=False,
+            handletextpad=0.3,
+            columnspacing=1.2,
+        )
         finish_panel(ax, panel)
         path = save_figure(fig, out)
         plt.close(fig)
     return FigureData("reward_vs_trial", title, path, {"main": panel})
 
 
-#: The reward landscape draws the boxes of at most this many clusters (the largest).
+#: The reward landscape draws the hulls of at most this many clusters (the largest).
 MAX_DRAWN_CLUSTERS = 12
+#: Clusters of fewer stable trials are isolated gaits: ringed, not drawn as labelled hulls.
+MIN_HULL_CLUSTER = 3
+#: How far a hull outline is drawn outside its members, range-normalised (a fraction of each
+#: side of the gait box), so that the markers on the hull lie inside the line.
+HULL_PAD = 0.016
+_TOL = 1e-9  # normalised units
+
+
+def _hull_vertices(pts: np.ndarray) -> np.ndarray:
+    """Vertices of the convex hull of 2-D points: counter-clockwise (k ≥ 3), the two ends of
+    a segment when the points are collinear, or one point when they coincide."""
+    pts = np.unique(np.asarray(pts, dtype=float).reshape(-1, 2), axis=0)
+    if len(pts) >= 3:
+        try:
+            return pts[ConvexHull(pts).vertices]  # 2-D: counter-clockwise
+        except QhullError:
+            pass  # collinear: the segment below
+    centre = pts.mean(axis=0)
+    d = pts - centre
+    if len(pts) == 1 or np.abs(d).max() < _TOL:
+        return pts[:1]
+    axis = np.linalg.svd(d)[2][0]
+    along = d @ axis
+    return pts[[int(np.argmin(along)), int(np.argmax(along))]]
+
+
+def _boundary_distance(verts: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Distance of each point of ``q`` (m, 2) to the boundary of a hull given by
+    :func:`_hull_vertices` (its edges, its segment or its point)."""
+    q = np.asarray(q, dtype=float).reshape(-1, 2)
+    if len(verts) == 1:
+        return np.linalg.norm(q - verts[0], axis=1)
+    a = verts if len(verts) >= 3 else verts[:1]
+    b = np.roll(verts, -1, axis=0) if len(verts) >= 3 else verts[1:]
+    ab = b - a
+    aq = q[:, None, :] - a[None, :, :]
+    f = np.clip((aq * ab).sum(-1) / (ab * ab).sum(-1), 0.0, 1.0)
+    return np.linalg.norm(aq - f[..., None] * ab, axis=-1).min(axis=1)
+
+
+def _inside(verts: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Which points of ``q`` (m, 2) lie in the closed hull given by :func:`_hull_vertices`."""
+    q = np.asarray(q, dtype=float).reshape(-1, 2)
+    if len(q) == 0:
+        return np.zeros(0, dtype=bool)
+    if len(verts) >= 3:
+        e = np.roll(verts, -1, axis=0) - verts
+        w = q[:, None, :] - verts[None, :, :]
+        cross = e[None, :, 0] * w[..., 1] - e[None, :, 1] * w[..., 0]
+        return (cross >= -_TOL).all(axis=1)
+    return _boundary_distance(verts, q) <= _TOL
+
+
+def _overlap(a: np.ndarray, b: np.ndarray) -> bool:
+    """Whether two hulls given by :func:`_hull_vertices` share a point (touching counts as
+    apart): no separating axis among their edge normals and segment directions."""
+    axes = []
+    for v in (a, b):
+        if len(v) >= 2:
+            e = (np.roll(v, -1, axis=0) - v) if len(v) >= 3 else (v[1:] - v[:1])
+            axes.append(np.column_stack([-e[:, 1], e[:, 0]]))
+            if len(v) == 2:
+                axes.append(e)
+    if not axes:
+        return bool(np.linalg.norm(a[0] - b[0]) <= _TOL)
+    for n in np.vstack(axes):
+        pa, pb = a @ n, b @ n
+        tol = _TOL * max(1.0, float(np.linalg.norm(n)))
+        if pa.max() <= pb.min() + tol or pb.max() <= pa.min() + tol:
+            return False
+    return True
+
+
+def _grow_clean(
+    u: np.ndarray,
+    rows: np.ndarray,
+    falls: np.ndarray,
+    reward: np.ndarray,
+    trial: np.ndarray,
+    eps: float,
+) -> list[np.ndarray]:
+    """Parts of the cluster rows ``rows`` (of the normalised points ``u``) whose convex hulls
+    hold no point of ``falls`` (normalised falls) and do not cross each other.
+
+    A part grows from a seed, its best member left (largest reward, then smallest trial),
+    nearest to the seed first, through members within ``eps`` of the part (the cluster's
+    own radius, so that a part stays connected); a member whose addition would put a fall
+    inside the hull, or make it cross an earlier part's hull, is left out of the part.
+    Adding members only widens a hull, so a member left out stays out and each part is found
+    in one pass. When the part can grow no more, the members left that lie inside its hull
+    join it (the hull stays as it is) and the next part starts from the best member left.
+    """
+    import heapq
+
+    left = {int(r) for r in rows}
+    seeds = sorted(left, key=lambda r: (-reward[r], trial[r]))
+    parts: list[np.ndarray] = []
+    hulls: list[np.ndarray] = []
+    for seed in seeds:
+        if seed not in left:
+            continue
+        part, out = {seed}, set()
+        verts = _hull_vertices(u[[seed]])
+        near = sorted(
+            (float(np.hypot(*(u[q] - u[seed]))), int(trial[q]), q) for q in left if q != seed
+        )
+        heap: list[tuple[float, int, int]] = []
+        reach = {seed}  # rows within eps of the part
+        for item in near:
+            if item[0] <= eps:
+                reach.add(item[2])
+                heapq.heappush(heap, item)
+        while heap:
+            _, _, q = heapq.heappop(heap)
+            if q in part or q in out:
+                continue
+            grown = _hull_vertices(np.vstack([verts, u[q]]))
+            if _inside(grown, falls).any() or any(_overlap(grown, h) for h in hulls):
+                out.add(q)
+                continue
+            part.add(q)
+            verts = grown
+            for d, t, r in near:  # members now within eps of the part, by seed distance
+                if r not in reach and np.hypot(*(u[r] - u[q])) <= eps:
+                    reach.add(r)
+                    heapq.heappush(heap, (d, t, r))
+        rest = np.array(sorted(left - part), dtype=int)
+        if rest.size:
+            part |= {int(r) for r in rest[_inside(verts, u[rest])]}
+        left -= part
+        parts.append(np.array(sorted(part, key=lambda r: trial[r]), dtype=int))
+        hulls.append(verts)
+    return parts
+
+
+def _outline(pts: np.ndarray, falls: np.ndarray, pad: float = HULL_PAD) -> np.ndarray:
+    """The drawn outline (k, 2) of the normalised points ``pts``: their convex hull widened
+    by ``pad`` (a Minkowski sum with a 24-gon), or by less, 45 % of the way to the nearest
+    fall outside the hull, so that the line never encloses a fall. Counter-clockwise."""
+    verts = _hull_vertices(pts)
+    if len(falls):
+        dist = _boundary_distance(verts, falls)
+        outside = dist[~_inside(verts, falls)]
+        if outside.size:
+            pad = min(pad, 0.45 * float(outside.min()))
+    a = np.linspace(0.0, 2.0 * math.pi, 24, endpoint=False)
+    ring = np.column_stack([np.cos(a), np.sin(a)]) * max(pad, 1e-4)
+    cloud = (verts[:, None, :] + ring[None, :, :]).reshape(-1, 2)
+    return cloud[ConvexHull(cloud).vertices]
 
 
 def _cluster_boxes(run: RunData, eps: float, min_samples: int) -> list[Box]:
+    """The clusters of the stable trials (all of them, the numbering of ``comanwalk report``)
+    with their drawn hulls: found in every searched dimension, drawn in the step × sway plane
+    [m]; a hull holding a physical fall is split (module docstring)."""
     st = run.stable
     if not st.any():
         return []
@@ -603,10 +893,32 @@ def _cluster_boxes(run: RunData, eps: float, min_samples: int) -> list[Box]:
         eps=eps,
         min_samples=min_samples,
     )
-    px = 0.01 * (run.step_bounds[1] - run.step_bounds[0])
-    py = 0.01 * (run.sway_bounds[1] - run.sway_bounds[0])
+    low = np.array([run.step_bounds[0], run.sway_bounds[0]])
+    span = np.array([run.step_bounds[1], run.sway_bounds[1]]) - low
+    u = (np.column_stack([run.step, run.sway]) - low) / span
+    row_of = {int(t): i for i, t in enumerate(run.trial)}
+    fall_rows = np.flatnonzero(run.physical_fall)
+    fall_rows = fall_rows[np.argsort(run.trial[fall_rows], kind="stable")]
+    falls = u[fall_rows]
+    px, py = 0.01 * span
     boxes = []
     for c in clusters:
+        rows = np.array([row_of[t] for t in c.members], dtype=int)
+        isolated = c.size < MIN_HULL_CLUSTER
+        hulls: tuple[np.ndarray, ...] = ()
+        parts: tuple[tuple[int, ...], ...] = ()
+        inside_ids: tuple[int, ...] = ()
+        if not isolated:
+            inside = _inside(_hull_vertices(u[rows]), falls)
+            inside_ids = tuple(int(t) for t in run.trial[fall_rows[inside]])
+            pieces = (
+                _grow_clean(u, rows, falls[inside], run.reward, run.trial, eps)
+                if inside.any()
+                else [rows]
+            )
+            pieces.sort(key=lambda p: (-len(p), int(run.trial[p].min())))
+            parts = tuple(tuple(sorted(int(t) for t in run.trial[p])) for p in pieces)
+            hulls = tuple(_outline(u[p], falls) * span + low for p in pieces)
         boxes.append(
             Box(
                 label=c.label,
@@ -620,28 +932,39 @@ def _cluster_boxes(run: RunData, eps: float, min_samples: int) -> list[Box]:
                 members=c.members,
                 best_trial=c.best_trial,
                 best_reward=c.best_reward,
-                text=f"C{c.label} ({c.size})",
+                text="" if isolated else f"C{c.label} ({c.size})",
+                isolated=isolated,
+                hulls=hulls,
+                parts=parts,
+                falls_inside=inside_ids,
             )
         )
     return boxes
 
 
-def _landscape_legend(ax, panel: Panel) -> list:
-    """Legend entries in neutral colours (the points themselves are coloured by reward)."""
+#: The outcomes of a trial that stood, coloured by reward in the landscape.
+_COLOURED = tuple(k for k in OUTCOMES if k in STABLE_OUTCOMES)
+
+
+def _landscape_legend(panel: Panel) -> list:
+    """Legend entries, each with its count; the outcomes coloured by reward in neutral grey."""
     from matplotlib.lines import Line2D
 
     grey = "#777777"
     handles = []
-    if len(panel.series["stable"]):
-        handles.append(
-            Line2D(
-                [], [], marker=M_STABLE, ls="", mfc=grey, mec="black", mew=0.4, label="did not fall"
-            )
-        )
-    if len(panel.series["fallen"]):
-        handles.append(
-            Line2D([], [], marker=M_FALLEN, ls="", mec=grey, mew=1.4, label="fell (or not ok)")
-        )
+    for key in OUTCOMES:
+        s = panel.series[key]
+        if not len(s):
+            continue
+        if key in _COLOURED:
+            kw = {"mfc": grey, "mec": "black", "mew": 0.4}
+        elif key == "fall":
+            kw = {"mec": C_FALLEN, "mew": 1.3}
+        elif key == "infeasible":
+            kw = {"mfc": "none", "mec": C_INFEASIBLE, "mew": 0.9, "ms": 4.5}
+        else:
+            kw = {"mec": C_NOT_RUN, "mew": 1.2}
+        handles.append(Line2D([], [], marker=s.marker, ls="", label=s.label, **kw))
     if "best" in panel.series:
         handles.append(
             Line2D(
@@ -656,7 +979,9 @@ def _landscape_legend(ax, panel: Panel) -> list:
                 label=panel.series["best"].label,
             )
         )
-    if panel.boxes:
+    hulls = [b for b in panel.boxes if not b.isolated]
+    if hulls:
+        split = any(len(b.parts) > 1 for b in panel.drawn_boxes)
         handles.append(
             Rectangle(
                 (0, 0),
@@ -665,16 +990,67 @@ def _landscape_legend(ax, panel: Panel) -> list:
                 fill=False,
                 ec=C_CLUSTER,
                 ls="--",
-                lw=1.2,
-                label="stable cluster Ck (n trials)"
+                lw=1.1,
+                label="cluster Ck (n trials), hull"
+                + (" (split round falls)" if split else "")
                 + (
-                    f", the {len(panel.drawn_boxes)} largest of {len(panel.boxes)}"
-                    if len(panel.drawn_boxes) < len(panel.boxes)
+                    f"; the {len(panel.drawn_boxes)} largest of {len(hulls)}"
+                    if len(panel.drawn_boxes) < len(hulls)
                     else ""
                 ),
             )
         )
+    if len(panel.series.get("isolated", ())):
+        handles.append(
+            Line2D(
+                [],
+                [],
+                marker="o",
+                ls="",
+                ms=10,
+                mfc="none",
+                mec=C_CLUSTER,
+                mew=0.9,
+                label=f"isolated gait (cluster < {MIN_HULL_CLUSTER} trials)",
+            )
+        )
     return handles
+
+
+def _label_hull(ax, run: RunData, box: Box) -> None:
+    """Write the cluster's label centred above its largest part's highest vertex; when the
+    part reaches the top of the gait box, beside it instead, at its top, on the left (on the
+    right when it also reaches the left side)."""
+    hull = box.hulls[0]
+    (x_lo, x_hi), (y_lo, y_hi) = run.step_bounds, run.sway_bounds
+    top = hull[np.lexsort((hull[:, 0], -hull[:, 1]))[0]]  # highest vertex, leftmost on ties
+    x, y = float(top[0]), float(top[1])
+    if y > y_hi - 0.08 * (y_hi - y_lo):
+        y = min(y, y_hi)
+        band = hull[hull[:, 1] >= y - 0.05 * (y_hi - y_lo), 0]  # the part's upper edge
+        if band.min() > x_lo + 0.12 * (x_hi - x_lo):
+            x, ha, dx = float(band.min()), "right", -3
+        else:
+            x, ha, dx = float(band.max()), "left", 3
+        xytext, va = (dx, 0), "top"
+    else:
+        ha, xytext, va = "center", (0, 2), "bottom"
+        if x < x_lo + 0.06 * (x_hi - x_lo):
+            x, ha = max(float(hull[:, 0].min()), x_lo), "left"
+        elif x > x_hi - 0.06 * (x_hi - x_lo):
+            x, ha = min(float(hull[:, 0].max()), x_hi), "right"
+    ax.annotate(
+        box.text,
+        (x, y),
+        xytext=xytext,
+        textcoords="offset points",
+        fontsize=8.5,
+        ha=ha,
+        va=va,
+        zorder=6,
+        annotation_clip=False,
+        bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": "none", "alpha": 0.8},
+    )
 
 
 def plot_reward_landscape(
@@ -684,7 +1060,25 @@ def plot_reward_landscape(
     eps: float = 0.08,
     min_samples: int = 1,
 ) -> FigureData:
-    """Figs. 8/10: the trials in the gait box coloured by reward, falls as ×, the clusters.
+    """Figs. 8/10: the trials in the gait box, one marker per outcome, and the clusters.
+
+    Panel ``main``, step size L [m] horizontal, lateral sway A [m] vertical. Series (``ids``
+    the trials), one per outcome of :data:`comanwalk.criteria.OUTCOMES`, always present
+    (possibly empty): ``walk`` ●, ``creep`` ■, ``shuffle`` ▲, ``stand`` ⬟ coloured by reward
+    (``c``; the colour bar, ``Panel.clim``, spans the smallest to the largest reward of those
+    trials; no colour bar when there are none), ``fall`` red × (physical falls), ``infeasible``
+    faint grey open ◇ (plans the planner refused: drawn, so that the refused region shows, but
+    apart and never as, nor counted with, the falls), ``failed`` and ``timeout`` grey; then
+    ``best`` (the trial of the largest reward, a star) and ``isolated`` (rings around the
+    members of the clusters of fewer than :data:`MIN_HULL_CLUSTER` trials). The legend lists
+    each outcome present with its count.
+
+    ``Panel.boxes`` holds every cluster of the stable trials (:class:`Box`); the clusters of
+    at least :data:`MIN_HULL_CLUSTER` trials are drawn (the :data:`MAX_DRAWN_CLUSTERS`
+    largest, ``Panel.drawn_boxes``) as the dashed convex hulls of their members, split where
+    a physical fall lies inside (module docstring), and labelled ``Ck (n)``. With extra
+    searched parameters the figure is the projection onto step × sway: the clusters are found
+    in all dimensions, the hulls and the falls inside them in the projection.
 
     Args:
         run: the loaded run.
@@ -692,46 +1086,52 @@ def plot_reward_landscape(
         eps, min_samples: clustering of the stable trials (see :mod:`comanwalk.clusters`).
     """
     with plt.rc_context(STYLE):
-        fig, ax = plt.subplots(figsize=(7.5, 5.2))
+        fig, ax = plt.subplots(figsize=(7.5, 5.4))
         panel = Panel()
-        clim = reward_clim(run.reward)
+        oc = run.outcome
+        coloured = np.isin(oc, _COLOURED)
+        clim = reward_clim(run.reward[coloured])
         norm = Normalize(vmin=clim[0], vmax=clim[1])
-        st, fa = run.stable, run.fallen
-        art = scatter_series(
-            ax,
-            panel,
-            "stable",
-            run.step[st],
-            run.sway[st],
-            label="did not fall",
-            marker=M_STABLE,
-            ids=run.trial[st],
-            c=run.reward[st],
-            cmap=CMAP,
-            norm=norm,
-            s=36,
-            edgecolors="black",
-            linewidths=0.4,
-            zorder=3,
-            clip_on=False,
-        )
-        art_f = scatter_series(
-            ax,
-            panel,
-            "fallen",
-            run.step[fa],
-            run.sway[fa],
-            label="fell (or not ok)",
-            marker=M_FALLEN,
-            ids=run.trial[fa],
-            c=run.reward[fa],
-            cmap=CMAP,
-            norm=norm,
-            s=38,
-            linewidths=1.4,
-            zorder=3,
-            clip_on=False,
-        )
+        mappable = None
+        for key in OUTCOMES:
+            sel = oc == key
+            marker, words = OUTCOME_STYLE[key]
+            if key in _COLOURED:
+                kw = {
+                    "c": run.reward[sel],
+                    "cmap": CMAP,
+                    "norm": norm,
+                    "s": 34 if key == "walk" else 30,
+                    "edgecolors": "black",
+                    "linewidths": 0.4,
+                    "zorder": 3,
+                }
+            elif key == "fall":
+                kw = {"color": C_FALLEN, "s": 30, "linewidths": 1.2, "zorder": 3}
+            elif key == "infeasible":
+                kw = {
+                    "s": 14,
+                    "facecolors": "none",
+                    "edgecolors": C_INFEASIBLE,
+                    "linewidths": 0.8,
+                    "zorder": 2,
+                }
+            else:
+                kw = {"color": C_NOT_RUN, "s": 40, "linewidths": 1.2, "zorder": 3}
+            art = scatter_series(
+                ax,
+                panel,
+                key,
+                run.step[sel],
+                run.sway[sel],
+                label=_count_label(words, int(sel.sum())),
+                marker=marker,
+                ids=run.trial[sel],
+                clip_on=False,
+                **kw,
+            )
+            if key in _COLOURED and sel.any() and mappable is None:
+                mappable = art
         if run.n:
             b = int(np.argmax(run.reward))  # first maximum
             scatter_series(
@@ -751,44 +1151,61 @@ def plot_reward_landscape(
                 clip_on=False,
             )
         panel.boxes = _cluster_boxes(run, eps, min_samples)
-        # Draw at most MAX_DRAWN_CLUSTERS boxes, the largest clusters first (a 5-D search
-        # can have dozens of single-trial clusters, which would bury the figure).
-        drawn = sorted(panel.boxes, key=lambda b: (-len(b.members), b.label))
-        drawn = sorted(drawn[:MAX_DRAWN_CLUSTERS], key=lambda b: b.label)
+        # Draw at most MAX_DRAWN_CLUSTERS hulls, the largest clusters first (a 5-D search can
+        # have dozens of small clusters, which would bury the figure).
+        hulled = sorted(
+            (b for b in panel.boxes if not b.isolated), key=lambda b: (-b.size, b.label)
+        )
+        drawn = sorted(hulled[:MAX_DRAWN_CLUSTERS], key=lambda b: b.label)
         panel.drawn_boxes = drawn
-        for i, box in enumerate(drawn):
-            ax.add_patch(
-                Rectangle(
-                    (box.x0, box.y0),
-                    box.x1 - box.x0,
-                    box.y1 - box.y0,
-                    fill=False,
-                    edgecolor=C_CLUSTER,
-                    linestyle="--",
-                    linewidth=1.2,
-                    zorder=5,
-                    label="clusters of stable trials" if i == 0 else None,
+        for box in drawn:
+            for hull in box.hulls:
+                ax.add_patch(
+                    Polygon(
+                        hull,
+                        closed=True,
+                        fill=False,
+                        edgecolor=C_CLUSTER,
+                        linestyle="--",
+                        linewidth=1.1,
+                        zorder=5,
+                        clip_on=False,
+                    )
                 )
-            )
-            ax.annotate(
-                box.text,
-                (box.x0, box.y1),
-                xytext=(0, 2),
-                textcoords="offset points",
-                fontsize=8.5,
-                ha="left",
-                va="bottom",
-                zorder=6,
-                bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": "none", "alpha": 0.8},
-            )
-        mappable = art if st.any() else art_f
-        mappable.set_clim(*clim)
-        panel.clim = tuple(float(v) for v in mappable.get_clim())
-        cbar = fig.colorbar(mappable, ax=ax, pad=0.02)
-        panel.colorbar_label = "reward R(\u03b8) [points]"
-        cbar.set_label(panel.colorbar_label)
-        cbar.formatter = ScalarFormatter(useOffset=False)
-        cbar.update_ticks()
+            _label_hull(ax, run, box)
+            if box.falls_inside:
+                panel.notes.append(
+                    f"C{box.label}: {len(box.falls_inside)} fall(s) inside the hull of its "
+                    f"members (trials {', '.join(map(str, box.falls_inside))}); drawn as "
+                    f"{len(box.hulls)} fall-free hulls"
+                )
+        lone = [t for b in panel.boxes if b.isolated for t in b.members]
+        row_of = {int(t): i for i, t in enumerate(run.trial)}
+        rows = np.array(sorted(row_of[t] for t in lone), dtype=int)
+        scatter_series(
+            ax,
+            panel,
+            "isolated",
+            run.step[rows],
+            run.sway[rows],
+            label=f"isolated gait (cluster < {MIN_HULL_CLUSTER} trials)",
+            marker="o",
+            ids=run.trial[rows],
+            s=110,
+            facecolors="none",
+            edgecolors=C_CLUSTER,
+            linewidths=0.9,
+            zorder=4,
+            clip_on=False,
+        )
+        if mappable is not None:
+            mappable.set_clim(*clim)
+            panel.clim = tuple(float(v) for v in mappable.get_clim())
+            cbar = fig.colorbar(mappable, ax=ax, pad=0.02)
+            panel.colorbar_label = "reward R(\u03b8) [points] of the trials that stood"
+            cbar.set_label(panel.colorbar_label)
+            cbar.formatter = ScalarFormatter(useOffset=False)
+            cbar.update_ticks()
         ax.set_xlim(*run.step_bounds)
         ax.set_ylim(*run.sway_bounds)
         ax.set_xlabel("step size L [m]")
@@ -798,15 +1215,15 @@ def plot_reward_landscape(
             title += "\n(projected on step \u00d7 sway; clusters found in all dimensions)"
         ax.set_title(title, fontsize=10.5)
         ax.legend(
-            handles=_landscape_legend(ax, panel),
+            handles=_landscape_legend(panel),
             loc="upper center",
             bbox_to_anchor=(0.5, -0.11),
-            ncols=4,
+            ncols=3,
             frameon=False,
             handletextpad=0.3,
             columnspacing=1.2,
         )
-        if not st.any():
+        if not run.stable.any():
             panel.notes.append("no stable trial: no cluster")
         finish_panel(ax, panel)
         path = save_figure(fig, out)

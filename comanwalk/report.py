@@ -5,9 +5,9 @@ trials in three steps:
 
 1. **stable**: did not fall and status ``ok`` (the definition of every other command);
 2. optionally **walking** (``--walking-only``): every landed foot within 1 cm of its planned
-   foothold (``foothold_error_m ≤ 0.01``) and the swing feet unloaded
-   (``max_swing_load_n < 1``) — what tells a walk from a creep or a shuffle (README,
-   "What walks");
+   foothold (``foothold_error_m ≤ 0.01``) and no swing foot on the ground for more than a
+   quarter of mid-swing (outcome ``walk`` of :mod:`comanwalk.criteria`) — what tells a walk
+   from a creep or a shuffle (README, "What walks");
 3. optionally **on speed** (``--max-speed-error F``): ``|V − V_d| ≤ F`` [m/s].
 
 The remaining gaits with a cost of transport (it is NaN when the CoM advanced less than
@@ -17,8 +17,9 @@ The remaining gaits with a cost of transport (it is NaN when the CoM advanced le
 
 Cluster labels are those of the reward landscape (``comanwalk plot``): the clusters of *all*
 the stable trials of the run (:func:`comanwalk.clusters.find_clusters` with the same
-``eps``, ``min_samples``, rewards and gait box), so ``C0`` here is the ``C0`` box of that
-figure whatever filter is applied.
+``eps``, ``min_samples``, rewards and gait box), so ``C0`` here is the hull labelled ``C0``
+in that figure whatever filter is applied (the figure labels clusters of 3 or more trials
+only; smaller ones are ringed there as isolated gaits).
 """
 
 from __future__ import annotations
@@ -34,8 +35,7 @@ import typer
 
 from comanwalk.clusters import find_clusters
 from comanwalk.criteria import (
-    WALKING_FOOTHOLD_ERROR_M,
-    WALKING_SWING_LOAD_N,
+    WALKING_RULE,
     stable_mask,
     walking_mask,
 )
@@ -44,8 +44,6 @@ if TYPE_CHECKING:  # matplotlib is imported only when a figure is drawn (a fast 
     from comanwalk import plots
 
 __all__ = [
-    "WALKING_FOOTHOLD_ERROR_M",
-    "WALKING_SWING_LOAD_N",
     "ClusterSummary",
     "Report",
     "ReportError",
@@ -57,8 +55,7 @@ __all__ = [
     "report_command",
 ]
 
-# ``--walking-only`` keeps the walking gaits of comanwalk.criteria (its thresholds are
-# re-exported here: WALKING_FOOTHOLD_ERROR_M, WALKING_SWING_LOAD_N).
+# ``--walking-only`` keeps the gaits whose outcome is ``walk`` (comanwalk.criteria).
 
 
 class ReportError(ValueError):
@@ -259,8 +256,7 @@ def build_report(
     if walking_only:
         notes.append(
             f"--walking-only: {int(walking.sum())} of {int(stable.sum())} stable gaits walk "
-            f"(foothold error ≤ {WALKING_FOOTHOLD_ERROR_M * 1e3:g} mm, "
-            f"swing load < {WALKING_SWING_LOAD_N:g} N)"
+            f"({WALKING_RULE})"
         )
     if max_speed_error_mps is not None:
         before = int(keep.sum())
@@ -563,7 +559,7 @@ def report_command(
     walking_only: bool = typer.Option(
         False,
         "--walking-only",
-        help="Keep gaits that walk: footholds within 1 cm and swing feet unloaded (< 1 N).",
+        help="Keep gaits whose outcome is walk (footholds within 1 cm, swing feet off the ground).",
     ),
 ):
     """Rank a run's stable gaits by cost of transport: a table of the top N, the best gait of

@@ -6,10 +6,11 @@ stable gaits first, best cluster first, then the next best stable trials) — un
 *variant* of the run's stored configuration and prints a table gait × variant:
 
 ``walks``
-    stable, every landed foot within 1 cm of its planned foothold and the swing feet unloaded
-    (< 1 N): the definition of ``comanwalk report --walking-only``;
+    outcome ``walk`` of :mod:`comanwalk.criteria` (every landed foot within 1 cm of its
+    planned foothold, swing feet off the ground): the gaits of ``report --walking-only``;
 ``creeps``
-    stable but not walking: a foothold more than 1 cm off, or a loaded swing foot (a shuffle);
+    stable but not walking: the criteria's ``creep`` or ``shuffle`` (a foothold more than
+    1 cm off, or a swing foot that stays down);
 ``falls``
     fell (``infeasible`` and ``failed`` are shown as such),
 
@@ -635,6 +636,7 @@ def evaluate_robustness(
     min_samples: int = 1,
     progress: TextIO | None = None,
     figure: bool = True,
+    servo: str | None = None,
 ) -> RobustnessResult:
     """Re-simulate the chosen gaits under every variant and write ``robustness.json``.
 
@@ -652,6 +654,7 @@ def evaluate_robustness(
         eps, min_samples: the clustering of the stable trials (as ``comanwalk plot``).
         progress: a stream for progress lines.
         figure: draw ``robustness.png``.
+        servo: re-simulate with this servo instead of the run's (``sim.actuators.servo``).
 
     Raises:
         RobustnessError: no such run or trial, no stable trial, duplicate variant names.
@@ -674,6 +677,10 @@ def evaluate_robustness(
     if out.exists() and not out.is_dir():
         raise RobustnessError(f"output {out} exists and is not a directory")
     base, df = _load(run_dir)
+    try:
+        base = cfgmod.with_servo(base, servo)
+    except ConfigError as exc:
+        raise RobustnessError(str(exc)) from None
     gaits = select_gaits(
         df,
         base.gait.bounds,
@@ -805,8 +812,8 @@ def format_table(result: RobustnessResult) -> str:
     lines += ["  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)).rstrip() for r in rows]
     lines.append("")
     lines.append(
-        "walks: stable, footholds within 1 cm, swing feet unloaded; creeps: stable but a "
-        "foothold > 1 cm off or a loaded swing foot; falls: fell (V up to the fall); V in m/s"
+        "walks: outcome walk (footholds within 1 cm, swing feet off the ground); creeps: "
+        "stable but a creep or a shuffle; falls: fell (V up to the fall); V in m/s"
     )
     for v in result.variants:
         extra = ""
@@ -909,6 +916,7 @@ def robustness_command(
     out: Path | None = typer.Option(
         None, "--out", help="Directory for robustness.json/.png (default: the run directory)."
     ),
+    servo: str | None = typer.Option(None, "--servo", help=cfgmod.SERVO_HELP),
 ):
     """Re-simulate stable gaits of a run under model changes (spring stiffness, camera staff,
     ground stiffness and friction, sole height, a 20-step walk, pushes) and print which
@@ -931,7 +939,13 @@ def robustness_command(
         chosen = [known[w] for w in dict.fromkeys(want)]
     try:
         res = evaluate_robustness(
-            run_dir, trial=trial, top=top, variants=chosen, out_dir=out, progress=sys.stderr
+            run_dir,
+            trial=trial,
+            top=top,
+            variants=chosen,
+            out_dir=out,
+            progress=sys.stderr,
+            servo=servo,
         )
     except (RobustnessError, FarmError, OSError) as exc:
         _fail(str(exc))

@@ -26,9 +26,9 @@ Criteria (:func:`passes`):
 ``stable``
     did not fall and status ``ok`` (the definition of every other command);
 ``walking``
-    stable, every landed foot within 1 cm of its planned foothold (``foothold_error_m ≤
-    0.01``) and the swing feet unloaded (``max_swing_load_n < 1``): a walk, not a creep or a
-    shuffle (README, "What walks"; the thresholds of ``comanwalk report --walking-only``).
+    outcome ``walk`` of :mod:`comanwalk.criteria`: every landed foot within 1 cm of its
+    planned foothold and the swing feet off the ground (README, "What walks"; the gaits of
+    ``comanwalk report --walking-only``).
 
 Result per cluster and axis: the *stable interval* ``[lo, hi]`` spanned by the passing probes
 (conservative: the true edge lies between it and the first failing probe, within ``resolution
@@ -65,8 +65,9 @@ from typing import TYPE_CHECKING, TextIO
 import numpy as np
 import typer
 
+from comanwalk.actuators import SERVO_HELP
 from comanwalk.clusters import find_clusters
-from comanwalk.criteria import WALKING_FOOTHOLD_ERROR_M, WALKING_SWING_LOAD_N
+from comanwalk.criteria import WALKING_THRESHOLDS, outcome_of
 from comanwalk.store import json_safe
 
 if TYPE_CHECKING:  # matplotlib and the simulator are imported only when needed
@@ -76,8 +77,6 @@ if TYPE_CHECKING:  # matplotlib and the simulator are imported only when needed
 __all__ = [
     "AXES",
     "CRITERIA",
-    "WALKING_FOOTHOLD_ERROR_M",
-    "WALKING_SWING_LOAD_N",
     "AxisInterval",
     "ClusterSensitivity",
     "SensitivityError",
@@ -97,8 +96,7 @@ __all__ = [
 AXES: tuple[str, str] = ("step_size_m", "lateral_sway_m")
 #: Criteria a probe can be asked to pass (see the module docstring).
 CRITERIA: tuple[str, ...] = ("stable", "walking")
-# ``walking``: the thresholds of comanwalk.criteria (re-exported here:
-# WALKING_FOOTHOLD_ERROR_M, WALKING_SWING_LOAD_N).
+# ``walking``: outcome ``walk`` of comanwalk.criteria.
 
 #: Output files.
 JSON_FILE = "sensitivity.json"
@@ -167,8 +165,7 @@ def passes(rec: Mapping, criterion: str = "stable") -> bool:
         return False
     if criterion == "stable":
         return True
-    foot, swing = _num(rec, "foothold_error_m"), _num(rec, "max_swing_load_n")
-    return foot <= WALKING_FOOTHOLD_ERROR_M and swing < WALKING_SWING_LOAD_N
+    return outcome_of(rec) == "walk"
 
 
 def outcome(rec: Mapping) -> str:
@@ -184,12 +181,17 @@ def outcome(rec: Mapping) -> str:
     if bool(rec.get("fell", True)):
         why = rec.get("fall_reason") or ""
         return f"falls ({why})" if why else "falls"
-    foot, swing = _num(rec, "foothold_error_m"), _num(rec, "max_swing_load_n")
-    if not foot <= WALKING_FOOTHOLD_ERROR_M:
+    what = outcome_of(rec)
+    foot, frac = _num(rec, "foothold_error_m"), _num(rec, "swing_contact_fraction")
+    if what == "shuffle":
+        return (
+            f"shuffles (swing foot down {frac:.0%} of mid-swing)"
+            if math.isfinite(frac)
+            else "shuffles"
+        )
+    if what == "creep":
         return f"creeps (foothold {foot * 1e3:.0f} mm)" if math.isfinite(foot) else "creeps"
-    if not swing < WALKING_SWING_LOAD_N:
-        return f"shuffles (swing load {swing:.0f} N)" if math.isfinite(swing) else "shuffles"
-    return "walks"
+    return {"walk": "walks", "stand": "stands"}.get(what, what)
 
 
 # --------------------------------------------------------------------------------------------
@@ -560,12 +562,7 @@ class SensitivityResult:
         doc = {
             "run_dir": str(self.run_dir),
             "criterion": self.criterion,
-            "criterion_thresholds": {
-                "foothold_error_m": WALKING_FOOTHOLD_ERROR_M,
-                "max_swing_load_n": WALKING_SWING_LOAD_N,
-            }
-            if self.criterion == "walking"
-            else {},
+            "criterion_thresholds": dict(WALKING_THRESHOLDS) if self.criterion == "walking" else {},
             "resolution": self.resolution,
             "bisections": self.bisections,
             "parameters": list(self.names),
@@ -646,6 +643,7 @@ def scan_sensitivity(
     min_samples: int = 1,
     progress: TextIO | None = None,
     figure: bool = True,
+    servo: str | None = None,
 ) -> SensitivityResult:
     """Scan the clusters of stable gaits of a run and write ``sensitivity.json`` (+ figure).
 
@@ -663,6 +661,7 @@ def scan_sensitivity(
         eps, min_samples: the clustering of the stable trials (as ``comanwalk plot``).
         progress: a stream for a progress line (None: quiet).
         figure: draw ``sensitivity.png``.
+        servo: re-simulate with this servo instead of the run's (``sim.actuators.servo``).
 
     Raises:
         SensitivityError: no such run or cluster, no stable trial, a bad argument.
@@ -689,6 +688,13 @@ def scan_sensitivity(
     if out.exists() and not out.is_dir():
         raise SensitivityError(f"output {out} exists and is not a directory")
     cfg, df = _load(run_dir)
+    if servo is not None:
+        from comanwalk import config as cfgmod
+
+        try:
+            cfg = cfgmod.with_servo(cfg, servo)
+        except cfgmod.ConfigError as exc:
+            raise SensitivityError(str(exc)) from None
     names = tuple(cfg.gait.parameter_names)
     bounds = tuple(tuple(float(v) for v in b) for b in cfg.gait.bounds)
     absent = [n for n in names if n not in df.columns]
@@ -1223,12 +1229,14 @@ def sensitivity_command(
     criterion: str = typer.Option(
         "stable",
         "--criterion",
-        help="stable (did not fall) or walking (also footholds within 1 cm, swing feet unloaded).",
+        help="stable (did not fall) or walking (outcome 'walk': footholds within 1 cm, swing "
+        "feet off the ground).",
     ),
     out: Path | None = typer.Option(
         None, "--out", help="Directory for sensitivity.json/.png (default: the run directory)."
     ),
     quiet: bool = typer.Option(False, "--quiet", help="No progress line."),
+    servo: str | None = typer.Option(None, "--servo", help=SERVO_HELP),
 ):
     """How far can each gait parameter move before the robot falls? Scans every searched
     parameter (step size, lateral sway and any gait.extra_parameters of the run) from the best
@@ -1248,6 +1256,7 @@ def sensitivity_command(
             criterion=criterion,
             out_dir=out,
             progress=None if quiet else sys.stderr,
+            servo=servo,
         )
     except (SensitivityError, FarmError, OSError) as exc:
         _fail(str(exc))

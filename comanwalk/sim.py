@@ -169,6 +169,18 @@ class TrialResult:
 
     ``status`` is ``ok`` for a simulated trial; the planner and the farm use ``infeasible``,
     ``failed`` and ``timeout`` (those rows count as fallen with V = 0).
+
+    Energy [J] is the positive motor work plus the copper losses
+    (:meth:`SeriesElasticActuators.energy`): ``energy_j`` over the whole trial (settle and
+    holds included), ``energy_walk_j`` from the walk start to the last touchdown, over
+    which ``distance_walk_m`` (CoM travel, world x) and ``cost_of_transport_walk`` are
+    measured (NaN when the robot fell).
+
+    The swing measures look at the middle 60 % of every swing (the foot must be off the
+    ground there): ``max_swing_load_n`` the largest normal force on a swing foot,
+    ``swing_contact_fraction`` the largest fraction, over the swings, of those steps with
+    the swing foot touching the ground, ``swing_mean_load_n`` the largest mean normal force
+    of a swing foot over one swing's middle [N].
     """
 
     status: str = "ok"
@@ -179,8 +191,13 @@ class TrialResult:
     distance_m: float = 0.0
     energy_j: float = 0.0
     cost_of_transport: float = float("nan")
+    energy_walk_j: float = 0.0
+    distance_walk_m: float = float("nan")
+    cost_of_transport_walk: float = float("nan")
     foothold_error_m: float = float("nan")
     max_swing_load_n: float = float("nan")
+    swing_contact_fraction: float = float("nan")
+    swing_mean_load_n: float = float("nan")
     max_lateral_drift_m: float = 0.0
     max_yaw_rad: float = 0.0
     max_trunk_tilt_rad: float = 0.0
@@ -359,6 +376,10 @@ class World:
         dq_plan = np.gradient(traj.q_ref, traj.dt_s, axis=0)
         dq_ref = _interp_rows(t_plan, grid, dq_plan)
         dq_ref[:n_settle] = 0.0
+        dtau_ff = None
+        if cfg.actuators.compensated:  # the rate of the pre-deflection, for the D term
+            dtau_ff = _interp_rows(t_plan, grid, np.gradient(traj.tau_ff, traj.dt_s, axis=0))
+            dtau_ff[:n_settle] = 0.0
 
         # Initial state: the first reference, soles at their standing penetration.
         sink = self.mass_kg * model.GRAVITY_MPS2 / (8 * gcfg.normal_stiffness_n_per_m)
@@ -367,12 +388,16 @@ class World:
         self.set_state(base0, traj.base_rot0, q_ref[0])
         act = SeriesElasticActuators(cfg.actuators, dt)
         act.reset(q_ref[0], tau_ff[0], log_steps=n_total)
-        servo_u = act.servo_input(q_ref, dq_ref, tau_ff)
+        servo_u = act.servo_input(q_ref, dq_ref, tau_ff, dtau_ff)
         qm_ref = act.motor_reference(q_ref, tau_ff) if cfg.actuators.ki_nm_per_rad_s else None
 
         # Bookkeeping for measurements, indexed by physics step.
         step_of = lambda t_s: n_settle + int(round(t_s / dt))  # noqa: E731
         k_walk = min(step_of(traj.t_walk_start_s), n_total - 1)
+        # The walking phase ends at the last touchdown (the end of the last swing).
+        t_td = max((t1 for _, _, t1 in traj.swing_intervals), default=traj.t_walk_start_s)
+        k_td = min(max(step_of(t_td), k_walk), n_total - 1)
+        log_fz = np.zeros((n_total, 2))  # normal force of each foot (L, R) per step [N]
         swing_code = np.zeros(n_total, dtype=np.int8)
         for side, t0, t1 in traj.swing_intervals:
             span = t1 - t0  # central 60 % of the swing: the foot must be fully unloaded
@@ -412,6 +437,7 @@ class World:
                 reason,
                 k_fall,
                 com_start,
+                com_td,
                 max_drift,
                 max_yaw,
                 max_tilt,
@@ -430,6 +456,8 @@ class World:
                 traces,
                 n_total,
                 k_walk,
+                k_td,
+                log_fz,
                 q_ref,
                 servo_u,
                 qm_ref,
@@ -463,7 +491,7 @@ class World:
                 ):
                     rec[key] = []
 
-            com_start = None
+            com_start = com_td = None
             fell, reason, k_fall = False, "", -1
             max_drift = max_yaw = max_tilt = 0.0
             fz_feet = [0.0, 0.0]
@@ -476,6 +504,8 @@ class World:
             for k in range(n_total):
                 if k == k_walk:
                     com_start = self.com()
+                if k == k_td:
+                    com_td = self.com()
                 js = get_js(b, joint_ids, physicsClientId=c)
                 yl = [s[0] for s in js]
                 yl += [s[1] for s in js]
@@ -540,6 +570,8 @@ class World:
                     apply_f(b, -1, push_forces[push_at[k]], bcom, world, physicsClientId=c)
                 tau = act.step_link(y, servo_u[k], None if qm_ref is None else qm_ref[k])
                 set_motors(b, joint_ids, torques, forces=tau.tolist(), physicsClientId=c)
+                log_fz[k, 0] = fz_feet[0]
+                log_fz[k, 1] = fz_feet[1]
                 code = swing_code[k]
                 if code:
                     f = fz_feet[0] if code == 1 else fz_feet[1]
@@ -595,7 +627,12 @@ class World:
         en = act.energy()
         result.saturation_fraction = en["saturation_fraction"]
         result.energy_j = en["positive_work_j"] + en["copper_loss_j"]
+        walk_en = act.energy(k_walk, k_td)
+        result.energy_walk_j = walk_en["positive_work_j"] + walk_en["copper_loss_j"]
         result.max_swing_load_n = max_swing
+        frac, mean_load = swing_contact(log_fz, traj.swing_intervals, step_of, steps_done)
+        result.swing_contact_fraction = frac
+        result.swing_mean_load_n = mean_load
         result.foothold_error_m = foot_err
         com_end = self.com() if np.isfinite(y).all() else None
         if com_start is None:
@@ -626,6 +663,12 @@ class World:
             result.cost_of_transport = result.energy_j / (
                 self.mass_kg * model.GRAVITY_MPS2 * result.distance_m
             )
+        if not fell and com_td is not None and com_start is not None:
+            result.distance_walk_m = float(com_td[0] - com_start[0])
+            if result.distance_walk_m > 1e-3:
+                result.cost_of_transport_walk = result.energy_walk_j / (
+                    self.mass_kg * model.GRAVITY_MPS2 * result.distance_walk_m
+                )
         if not math.isfinite(result.speed_mps):
             result.speed_mps = 0.0
         if traces:
@@ -667,6 +710,8 @@ class World:
         traces: bool,
         n_total: int,
         k_walk: int,
+        k_td: int,
+        log_fz: np.ndarray,
         q_ref: np.ndarray,
         servo_u: np.ndarray,
         qm_ref: np.ndarray | None,
@@ -754,6 +799,7 @@ class World:
             qm_ref=np.zeros((0, n)) if qm_ref is None else np.ascontiguousarray(qm_ref, float),
             log_tau=act._log_tau,
             log_dqm=act._log_dqm,
+            log_fz=log_fz,
             swing_code=swing_code,
             push_at=push_at,
             push_forces=pushes,
@@ -773,11 +819,13 @@ class World:
             iacc=iacc,
             trace=trace,
         )
-        com_start = None
+        com_start = com_td = None
         k = 0
-        for k0, k1 in ((0, k_walk), (k_walk, n_total)):
-            if k0 == k_walk:
+        for k0, k1 in ((0, k_walk), (k_walk, k_td), (k_td, n_total)):
+            if k0 == k_walk and com_start is None:
                 com_start = self.com()
+            if k0 == k_td and com_td is None:
+                com_td = self.com()
             if k1 > k0:
                 k = kernel.run_steps(handle, self.body, ok_state, ok_step, k0, k1, **args)
             if iacc[kernel.IA_ERROR]:
@@ -813,6 +861,7 @@ class World:
             reason,
             k if fell else -1,
             com_start,
+            com_td,
             float(acc[kernel.A_MAX_DRIFT]),
             float(acc[kernel.A_MAX_YAW]),
             float(acc[kernel.A_MAX_TILT]),
@@ -913,6 +962,24 @@ def _dist_to_segment(x, y, a, b) -> float:
     L2 = dx * dx + dy * dy
     t = 0.0 if L2 == 0 else max(0.0, min(1.0, ((x - ax) * dx + (y - ay) * dy) / L2))
     return math.hypot(x - (ax + t * dx), y - (ay + t * dy))
+
+
+def swing_contact(log_fz, swing_intervals, step_of, steps_done: int) -> tuple[float, float]:
+    """(largest contact fraction, largest mean normal force [N]) of a swing foot over the
+    middle 60 % of one swing, from the per-step foot forces ``log_fz`` (N, 2) (L, R);
+    swings not reached by step ``steps_done`` are skipped. NaN without any swing."""
+    frac = load = math.nan
+    for side, t0, t1 in swing_intervals:
+        span = t1 - t0
+        a = max(step_of(t0 + 0.2 * span), 0)
+        e = min(step_of(t1 - 0.2 * span), steps_done)
+        if e <= a:
+            continue
+        f = log_fz[a:e, 0 if side == "L" else 1]
+        fr, ld = float(np.count_nonzero(f > 0.0)) / f.size, float(f.mean())
+        frac = fr if math.isnan(frac) else max(frac, fr)
+        load = ld if math.isnan(load) else max(load, ld)
+    return frac, load
 
 
 def _interp_rows(t: np.ndarray, grid: np.ndarray, values: np.ndarray) -> np.ndarray:

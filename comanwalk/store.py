@@ -40,10 +40,14 @@ noise             float64      ε_n, std as a fraction of each range; NaN for un
 seed              int64        the trial's seed (SeedSequence child of the run seed)
 ================  ===========  ==============================================================
 
-followed by the extra measurements of the trial record (:data:`EXTRA_COLUMNS`), ending with
+followed by the extra measurements of the trial record (:data:`EXTRA_COLUMNS`), then
 the gait's extra parameters ``com_height_m``, ``double_support_fraction`` and
-``swing_height_m`` (the values the trial used, searched or not; NaN in stores written before
-they were recorded, :data:`ADDED_COLUMNS`). Text columns are never null ("" means none);
+``swing_height_m`` (the values the trial used, searched or not), then ``outcome`` (one of
+:data:`comanwalk.criteria.OUTCOMES`), ``energy_walk_j``, ``distance_walk_m``,
+``cost_of_transport_walk`` (walk start to last touchdown) and the swing measures
+``swing_contact_fraction`` and ``swing_mean_load_n`` (:class:`comanwalk.sim.TrialResult`).
+Stores written before a group of these existed are read with NaN there
+(:data:`ADDED_GROUPS`). Text columns are never null ("" means none);
 float columns use NaN for "not measured".
 """
 
@@ -131,10 +135,30 @@ _EXTRA = [
     ("com_height_m", _F),
     ("double_support_fraction", _F),
     ("swing_height_m", _F),
+    ("outcome", _S),
+    ("energy_walk_j", _F),
+    ("distance_walk_m", _F),
+    ("cost_of_transport_walk", _F),
+    ("swing_contact_fraction", _F),
+    ("swing_mean_load_n", _F),
 ]
-#: Columns added after the first stores were written (the gait's extra parameters, always
-#: recorded with the value the trial used): a store without them is read with NaN there.
-ADDED_COLUMNS: tuple[str, ...] = ("com_height_m", "double_support_fraction", "swing_height_m")
+#: Groups of columns added after the first stores were written, oldest first: a store
+#: without a group is read with NaN there (and, for ``outcome``, the outcome that
+#: :func:`comanwalk.criteria.outcome_of` gives its row by the rule of its time).
+ADDED_GROUPS: tuple[tuple[str, ...], ...] = (
+    # the gait's extra parameters, always recorded with the value the trial used
+    ("com_height_m", "double_support_fraction", "swing_height_m"),
+    # the outcome, the walking-phase energy and the swing contact measures
+    (
+        "outcome",
+        "energy_walk_j",
+        "distance_walk_m",
+        "cost_of_transport_walk",
+        "swing_contact_fraction",
+        "swing_mean_load_n",
+    ),
+)
+ADDED_COLUMNS: tuple[str, ...] = tuple(c for g in ADDED_GROUPS for c in g)
 
 #: Column names in order: DESIGN.md's contract, then :data:`EXTRA_COLUMNS`.
 COLUMNS: tuple[str, ...] = tuple(name for name, _ in _CONTRACT + _EXTRA)
@@ -205,6 +229,11 @@ def to_frame(rows: Iterable[Mapping]) -> pd.DataFrame:
             raise StoreError(f"row {k}: status must be one of {STATUSES}, got {row['status']!r}")
         for c in COLUMNS:
             default = 0 if c == "sim_steps" else None
+            if c == "outcome" and not row.get(c):
+                from comanwalk.criteria import outcome_of
+
+                data[c].append(outcome_of(row))
+                continue
             data[c].append(_cell(c, row.get(c, default)))
     return pd.DataFrame({c: pd.array(v, dtype=_DTYPES[c]) for c, v in data.items()})
 
@@ -344,11 +373,20 @@ def read_trials(directory: str | Path) -> pd.DataFrame:
     except Exception as exc:
         raise StoreError(f"{path} is corrupt: {' '.join(str(exc).split())}") from None
     expected = arrow_schema()
-    older = [c for c in ADDED_COLUMNS if c not in schema.names]
-    if len(older) == len(ADDED_COLUMNS):  # written before these columns existed
-        for c in older:
-            df[c] = math.nan
-        expected = pa.schema([f for f in expected if f.name not in older])
+    older: list[str] = []
+    for group in ADDED_GROUPS:
+        missing = [c for c in group if c not in schema.names]
+        if len(missing) == len(group):  # written before these columns existed
+            older += missing
+    for c in older:
+        df[c] = "" if _DTYPES[c] == "string" else math.nan
+    expected = pa.schema([f for f in expected if f.name not in older])
+    if set(df.columns) == set(COLUMNS):
+        df = df[list(COLUMNS)]
+    if "outcome" in older and len(df):
+        from comanwalk.criteria import outcome_of
+
+        df["outcome"] = [outcome_of(r) for r in df.to_dict("records")]
     df = _conform(df)
     if not _same_types(schema, expected):
         raise StoreError(f"{path} has other column types than this version writes")

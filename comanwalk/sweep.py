@@ -66,7 +66,7 @@ import typer
 from comanwalk import config as cfgmod
 from comanwalk import learn as lm
 from comanwalk.config import EXECUTION_KEYS, Config, ConfigError
-from comanwalk.criteria import WALKING_FOOTHOLD_ERROR_M, WALKING_SWING_LOAD_N, walking_mask
+from comanwalk.criteria import WALKING_RULE, WALKING_THRESHOLDS, walking_mask
 from comanwalk.farm import TrialFn
 from comanwalk.store import (
     META_FILE,
@@ -385,10 +385,7 @@ class GaitMap:
             "format": MAP_FORMAT,
             "format_version": MAP_VERSION,
             "created": lm.now_iso(),
-            "walking": {
-                "foothold_error_m_max": WALKING_FOOTHOLD_ERROR_M,
-                "max_swing_load_n_below": WALKING_SWING_LOAD_N,
-            },
+            "walking": dict(WALKING_THRESHOLDS),
             "step_bounds_m": list(self.step_bounds_m),
             "speeds": [e.to_dict() for e in self.entries],
             "fits": {k: f.to_dict() for k, f in self.fits.items()},
@@ -734,10 +731,7 @@ def plot_gait_map(
             "walking_range",
             x,
             y,
-            label=(
-                f"walking step range (foothold \u2264 {WALKING_FOOTHOLD_ERROR_M * 1e3:g} mm, "
-                f"swing load < {WALKING_SWING_LOAD_N:g} N)"
-            ),
+            label=f"walking step range ({WALKING_RULE})",
             color=_C_WALKING_BAR,
             linewidth=4,
             solid_capstyle="butt",
@@ -1014,6 +1008,7 @@ def sweep_command(
     ),
     workers: int | None = typer.Option(None, "--workers", help="Worker processes (default 2)."),
     quiet: bool = typer.Option(False, "--quiet", help="Print only the gait map."),
+    servo: str | None = typer.Option(None, "--servo", help=cfgmod.SERVO_HELP),
     no_run: bool = typer.Option(
         False, "--no-run", help="Only redraw the gait map from the runs stored in --out."
     ),
@@ -1032,6 +1027,7 @@ def sweep_command(
                         ("--seed", seed),
                         ("--config", config),
                         ("--workers", workers),
+                        ("--servo", servo),
                     )
                     if value is not None
                 ]
@@ -1049,6 +1045,7 @@ def sweep_command(
                 base = cfgmod.with_overrides(
                     base, {"run": {k: v for k, v in over.items() if v is not None}}
                 )
+                base = cfgmod.with_servo(base, servo)
                 gm = sweep(base, speed_list, out, quiet=quiet, progress=sys.stderr).gait_map
         except (SweepError, ConfigError, lm.LearnError) as exc:
             _fail(str(exc))

@@ -13,6 +13,7 @@ import time
 from collections.abc import Mapping
 
 from comanwalk.config import Config
+from comanwalk.criteria import outcome_of
 from comanwalk.gait import GaitInfeasible, GaitPlan, plan, standing_trajectory
 from comanwalk.reward import reward
 from comanwalk.sim import TrialResult, simulate
@@ -46,6 +47,7 @@ def _finish(res: TrialResult, speed_mps: float, cfg: Config) -> dict:
     v = res.speed_mps if ok else 0.0
     rec["speed_mps"] = v
     rec["reward"] = reward(res.fell or not ok, v, speed_mps, cfg.reward)
+    rec["outcome"] = outcome_of(rec)
     return rec
 
 
@@ -117,10 +119,10 @@ def row_extra(row: Mapping, cfg: Config) -> dict[str, float]:
     return out
 
 
-def run_standing(duration_s: float, cfg: Config) -> dict:
-    """Hold the initial posture for ``duration_s`` and return the record (V_d = 0)."""
+def standing_for(duration_s: float, cfg: Config):
+    """The trajectory that holds ``cfg``'s initial posture for ``duration_s`` [s]."""
     p = cfg.gait.pattern
-    traj = standing_trajectory(
+    return standing_trajectory(
         duration_s,
         com_height_m=p.com_height_m,
         zmp_offset_x_m=p.zmp_offset_x_m,
@@ -129,7 +131,11 @@ def run_standing(duration_s: float, cfg: Config) -> dict:
         camera_staff=cfg.sim.camera_staff,
         sole_height_m=planned_sole_height_m(cfg),
     )
-    res = simulate(traj, cfg.sim)
+
+
+def run_standing(duration_s: float, cfg: Config) -> dict:
+    """Hold the initial posture for ``duration_s`` and return the record (V_d = 0)."""
+    res = simulate(standing_for(duration_s, cfg), cfg.sim)
     rec = _finish(res, 0.0, cfg)
     rec["desired_speed_mps"] = 0.0
     return rec
@@ -147,6 +153,10 @@ REPRODUCED_COLUMNS = (
     "cost_of_transport",
     "foothold_error_m",
     "sim_time_s",
+    "outcome",
+    "energy_walk_j",
+    "swing_contact_fraction",
+    "swing_mean_load_n",
 )
 
 

@@ -93,3 +93,33 @@ def store_run(path: Path, cfg: cfgmod.Config, records: list[dict]) -> Path:
         store.append([row])
     store.unlock()
     return path
+
+
+def trial_row(trial: int = 1, **over) -> dict:
+    """A complete stored row of a stable 2 cm / 3 cm trial at 0.05 m/s, with ``over`` applied."""
+    row = dict(
+        trial=trial,
+        generation=trial,
+        step_size_m=0.02,
+        lateral_sway_m=0.03,
+        desired_speed_mps=0.05,
+        speed_mps=0.05,
+        distance_m=0.2,
+        fell=False,
+        fall_reason="",
+        reward=2000.0,
+        energy_j=1.0,
+        cost_of_transport=1.0,
+        foothold_error_m=0.004,
+        sim_time_s=1.0,
+        wall_time_s=1.0,
+        status="ok",
+        error="",
+        parent=None,
+        noise=math.nan,
+        seed=trial,
+        max_swing_load_n=0.0,
+        swing_contact_fraction=0.0,
+    )
+    row.update(over)
+    return row

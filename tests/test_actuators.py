@@ -10,8 +10,9 @@ LINK_INERTIA = 0.05  # [kg m^2] about the joint axis
 CFG = ActuatorConfig(
     kp_nm_per_rad=0.0,
     kd_nms_per_rad=0.0,
+    ki_nm_per_rad_s=0.0,
     motor_damping_nms_per_rad=0.0,
-    gravity_feedforward=False,
+    servo="paper",
     spring_damping_nms_per_rad=1.0,
 )
 DT = 2.5e-4
@@ -100,7 +101,7 @@ def test_free_response_in_pybullet_matches_the_two_inertia_model():
 
 
 def test_pid_tracks_a_step_and_saturates():
-    cfg = ActuatorConfig(gravity_feedforward=False)
+    cfg = ActuatorConfig(servo="paper")
     act = SeriesElasticActuators(cfg, DT, series_elastic=np.array([True]))
     act.reset(np.zeros(1))
     q = dq = 0.0
@@ -117,7 +118,7 @@ def test_pid_tracks_a_step_and_saturates():
 
 
 def test_feedforward_predeflects_the_motor():
-    cfg = ActuatorConfig()
+    cfg = ActuatorConfig(servo="compensated")
     act = SeriesElasticActuators(cfg, DT, series_elastic=np.array([True]))
     act.reset(np.array([0.3]), np.array([8.0]))
     assert act.qm[0] - 0.3 == pytest.approx(8.0 / cfg.spring_stiffness_nm_per_rad)
@@ -138,7 +139,7 @@ def test_link_damping_gain_damps_the_link_mode():
     6 % with K_l = 20 N m s/rad (measured)."""
 
     def decay(kl):
-        cfg = ActuatorConfig(gravity_feedforward=False, link_damping_nms_per_rad=kl)
+        cfg = ActuatorConfig(servo="paper", ki_nm_per_rad_s=0.0, link_damping_nms_per_rad=kl)
         act = SeriesElasticActuators(cfg, DT, series_elastic=np.array([True]))
         act.reset(np.zeros(1))
         q, dq = 0.05, 0.0

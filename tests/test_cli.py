@@ -11,6 +11,11 @@ CASES = [
     ["learn", "--speed", "-1"],
     ["learn", "--speed", "0.05", "--backend", "spark"],
     ["plot", "/nonexistent/run"],
+    ["simulate", "--stand", "1", "--servo", "link"],
+    ["learn", "--speed", "0.05", "--servo", "link"],
+    ["grid", "--out", "g", "--servo", "link"],
+    ["sweep", "--speeds", "0.05", "--out", "s", "--servo", "link"],
+    ["compare", "--speed", "0.05", "--out", "c", "--servo", "link"],
 ]
 
 
@@ -38,3 +43,33 @@ def test_simulate_json_is_the_last_stdout_line():
     rec = json.loads(res.stdout.strip().splitlines()[-1])
     assert rec["status"] == "ok" and rec["fell"] is False
     assert res.stderr.strip() == ""
+
+
+def test_simulate_servo_flag_and_json_fields():
+    """--servo picks the servo; the JSON carries the outcome and the new measures."""
+    import json
+
+    out = {}
+    for servo in ("paper", "compensated"):
+        res = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "comanwalk",
+                "simulate",
+                "--stand",
+                "0.5",
+                "--json",
+                "--servo",
+                servo,
+            ],
+            capture_output=True,
+            text=True,
+        )
+        assert res.returncode == 0, res.stderr
+        out[servo] = json.loads(res.stdout.strip().splitlines()[-1])
+    for rec in out.values():
+        assert rec["outcome"] == "stand" and "energy_walk_j" in rec
+        assert "swing_contact_fraction" in rec
+    # The springs sag with the paper servo and are pre-deflected with the compensated one.
+    assert out["paper"]["max_trunk_tilt_rad"] > 10 * out["compensated"]["max_trunk_tilt_rad"]

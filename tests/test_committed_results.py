@@ -21,26 +21,35 @@ RESULTS = Path(__file__).resolve().parent.parent / "results" / "reproduction"
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("run", ["v0.05-seed1", "v0.15-seed1"])
-def test_best_gait_of_a_committed_run_reproduces_exactly(run):
-    summary = RESULTS / "summary.json"
-    if not (RESULTS / run / "trials.parquet").exists():
+@pytest.mark.parametrize(
+    ("root", "run"),
+    [
+        (RESULTS, "v0.05-seed1"),
+        (RESULTS, "v0.15-seed1"),
+        (RESULTS, "v0.05-literal"),
+        (RESULTS.parent / "beyond" / "compensated", "v0.15-seed1"),
+    ],
+)
+def test_best_gait_of_a_committed_run_reproduces_exactly(root, run):
+    summary = root / "summary.json"
+    if not (root / run / "trials.parquet").exists() or not summary.exists():
         pytest.skip(f"{run} is not committed")
-    best = json.loads(summary.read_text())["runs"][run]["best_trial"]
-    rec, row, diffs = resimulate(RESULTS / run, best)
-    reproduced, note = reproduction_verdict(load_run(RESULTS / run)[1], rec, row, diffs)
+    best = json.loads(summary.read_text())["runs"][run]["best"]
+    rec, row, diffs = resimulate(root / run, best["trial"])
+    reproduced, note = reproduction_verdict(load_run(root / run)[1], rec, row, diffs)
     assert reproduced, note
     assert not row["fell"] and not rec["fell"]
+    assert rec["outcome"] == row["outcome"] == best["outcome"]
 
 
 BEYOND = RESULTS.parent / "beyond"
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("run", "trial"), [("v0.05-5d-seed1", 161), ("sweep-seed1/v0.08", 118)])
+@pytest.mark.parametrize(("run", "trial"), [("v0.05-5d-seed1", 62), ("sweep-seed1/v0.1", 89)])
 def test_quoted_gaits_of_the_beyond_the_paper_runs_reproduce_exactly(run, trial):
-    """The cheapest walking gait of the 5-D search (docs/beyond_the_paper.md) and the most
-    efficient 0.08 m/s gait of the gait map re-simulate to their logged rows."""
+    """The only walking gait of the 5-D search (docs/beyond_the_paper.md) and the most
+    efficient walking gait of the gait map at 0.10 m/s re-simulate to their logged rows."""
     if not (BEYOND / run / "trials.parquet").exists():
         pytest.skip(f"{run} is not committed")
     rec, row, diffs = resimulate(BEYOND / run, trial)

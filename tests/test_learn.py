@@ -383,7 +383,7 @@ def test_dask_local_cluster_runs_the_same_trials_as_loky(reference, short_toml, 
 # ----------------------------------------------------------------------------- experiments
 
 
-@pytest.mark.parametrize("key", ["0.05", "0.15"])
+@pytest.mark.parametrize("key", list(lm.EXPERIMENTS))
 def test_experiment_files_write_out_every_setting(key):
     path = REPO / "experiments" / lm.EXPERIMENTS[key]
     text = path.read_text()
@@ -392,7 +392,9 @@ def test_experiment_files_write_out_every_setting(key):
         "python -c \"import comanwalk.learn as m; m.write_experiment_files('experiments')\""
     )
     cfg = cfgmod.load(path)
-    p = PAPER_EXPERIMENT_DEFAULTS[key]
+    speed, _, servo = key.partition("-")
+    assert cfg.sim.actuators.servo == (servo or "paper")  # the paper's servo unless marked
+    p = PAPER_EXPERIMENT_DEFAULTS[speed]
     assert cfg.run.speed_mps == p["desired_speed_mps"] and cfg.run.trials == p["n_trials"]
     assert (cfg.run.seed, cfg.run.batch, cfg.run.workers, cfg.run.backend) == (0, 2, 2, "loky")
     for k in ("n_init", "noise0", "decay", "max_particles", "transform", "niching"):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -53,6 +54,7 @@ def synthetic_rows(n: int = 40, seed: int = 0) -> pd.DataFrame:
             "energy_j": 40.0,
             "cost_of_transport": 2.0,
             "foothold_error_m": 0.01,
+            "max_swing_load_n": 0.0,  # with the foothold error: the stable trials walk
             "sim_time_s": 10.0,
             "wall_time_s": 3.0,
             "status": status,
@@ -115,13 +117,17 @@ def test_reward_vs_trial_has_one_point_per_trial_the_c1_line_and_the_running_bes
     fd = by_name(plots.plot_run(run_dir))["reward_vs_trial"]
     s = fd.series
     fallen = df["fell"].to_numpy() | (df["status"] != "ok").to_numpy()
-    assert len(s["stable"]) + len(s["fallen"]) == len(df)
-    np.testing.assert_array_equal(s["fallen"].ids, df["trial"][fallen])
+    infeasible = (df["status"] == "infeasible").to_numpy()
+    assert len(s["stable"]) + len(s["fall"]) + len(s["infeasible"]) == len(df)
+    np.testing.assert_array_equal(s["fall"].ids, df["trial"][fallen & ~infeasible])
     np.testing.assert_array_equal(s["stable"].ids, df["trial"][~fallen])
-    np.testing.assert_allclose(s["fallen"].y, df["reward"][fallen])
+    np.testing.assert_allclose(s["fall"].y, df["reward"][fallen & ~infeasible])
     np.testing.assert_allclose(s["stable"].x, df["trial"][~fallen])
-    assert s["fallen"].marker == "x" and s["stable"].marker != "x"
-    assert 4 in s["fallen"].ids  # trial 4 is 'infeasible': counted as fallen
+    assert s["fall"].marker == "x" and s["stable"].marker != "x"
+    # Trial 4 is an infeasible plan: drawn apart at its reward, not as a fall.
+    assert s["infeasible"].ids.tolist() == [4] and 4 not in s["fall"].ids
+    assert s["infeasible"].y.tolist() == [df["reward"][3]]
+    assert s["infeasible"].marker not in ("x", s["stable"].marker)
     assert fd.panel.hlines["c1"] == 1000.0
     np.testing.assert_allclose(s["running_best"].y, np.maximum.accumulate(df["reward"]))
 
@@ -136,15 +142,19 @@ def test_landscape_colours_limits_markers_bounds_and_clusters(run_dir):
     df = synthetic_rows()
     fd = by_name(plots.plot_run(run_dir))["reward_landscape"]
     p, s = fd.panel, fd.series
-    assert len(s["stable"]) + len(s["fallen"]) == len(df)
-    assert p.clim == pytest.approx((df["reward"].min(), df["reward"].max()))
+    assert len(s["walk"]) + len(s["fall"]) + len(s["infeasible"]) == len(df)
+    assert (len(s["walk"]), len(s["fall"]), len(s["infeasible"])) == (20, 19, 1)
+    stood = ~df["fell"]
+    # The colour bar spans the rewards of the trials coloured: those that stood.
+    assert p.clim == pytest.approx((df["reward"][stood].min(), df["reward"][stood].max()))
     # Colours are the rewards of the very points drawn.
     rewards = dict(zip(df["trial"], df["reward"], strict=True))
-    for key in ("stable", "fallen"):
-        np.testing.assert_allclose(s[key].c, [rewards[t] for t in s[key].ids])
-        steps = dict(zip(df["trial"], df["step_size_m"], strict=True))
+    steps = dict(zip(df["trial"], df["step_size_m"], strict=True))
+    np.testing.assert_allclose(s["walk"].c, [rewards[t] for t in s["walk"].ids])
+    for key in ("walk", "fall", "infeasible"):
         np.testing.assert_allclose(s[key].x, [steps[t] for t in s[key].ids])
-    assert s["fallen"].marker == "x" and s["stable"].marker == "o"
+    assert s["fall"].c is None and s["infeasible"].c is None  # not colour-mapped
+    assert s["fall"].marker == "x" and s["walk"].marker == "o"
     assert p.xlim == pytest.approx((0.005, 0.15)) and p.ylim == pytest.approx((0.0, 0.10))
     assert "step size" in p.xlabel and "sway" in p.ylabel and "[m]" in p.ylabel
     assert p.colorbar_label and "reward" in p.colorbar_label
@@ -200,10 +210,12 @@ def test_a_run_without_stable_trials_still_plots(tmp_path):
     d = write_store(tmp_path / "run", df)
     figs = by_name(plots.plot_run(d))
     assert len(figs["reward_vs_trial"].series["stable"]) == 0
-    assert len(figs["reward_vs_trial"].series["fallen"]) == len(df)
+    assert len(figs["reward_vs_trial"].series["fall"]) == len(df) - 1  # trial 4: infeasible
+    assert len(figs["reward_vs_trial"].series["infeasible"]) == 1
     land = figs["reward_landscape"]
-    assert land.panel.boxes == [] and len(land.series["fallen"]) == len(df)
-    assert land.panel.clim == pytest.approx((df["reward"].min(), df["reward"].max()))
+    assert land.panel.boxes == [] and len(land.series["fall"]) == len(df) - 1
+    assert land.panel.clim is None  # nothing coloured by reward: no colour bar
+    assert "no stable trial: no cluster" in land.panel.notes
     assert len(figs["speed_vs_step"].series["stable"]) == 0
     assert all(fd.path.is_file() for fd in figs.values())
 
@@ -213,10 +225,12 @@ def test_a_run_with_one_trial_plots(tmp_path):
     figs = by_name(plots.plot_run(d))
     assert "1 trial," in figs["reward_vs_trial"].title
     land = figs["reward_landscape"]
-    assert len(land.series["stable"]) == 1 and len(land.panel.boxes) == 1
+    assert len(land.series["walk"]) == 1 and len(land.panel.boxes) == 1
     lo, hi = land.panel.clim
-    assert lo < land.series["stable"].c[0] < hi  # a single value: limits widened around it
-    assert land.panel.boxes[0].x1 > land.panel.boxes[0].x0  # a visible rectangle
+    assert lo < land.series["walk"].c[0] < hi  # a single value: limits widened around it
+    box = land.panel.boxes[0]
+    assert box.x1 > box.x0 and box.isolated and box.text == ""  # one trial: not a cluster
+    assert land.series["isolated"].ids.tolist() == [1] and land.panel.drawn_boxes == []
 
 
 def test_a_table_without_optional_columns_and_no_run_json_plots(tmp_path):
@@ -225,8 +239,11 @@ def test_a_table_without_optional_columns_and_no_run_json_plots(tmp_path):
     figs = by_name(plots.plot_run(d))
     s = figs["reward_vs_trial"].series
     # Without 'fell' a trial is fallen when its reward is at most c1 = 1000 (eq. 4).
-    assert set(s["fallen"].ids) == {i + 1 for i in np.flatnonzero(df["reward"] <= 1000.0)}
-    np.testing.assert_array_equal(np.sort(np.r_[s["stable"].ids, s["fallen"].ids]), range(1, 41))
+    assert set(s["fall"].ids) == {i + 1 for i in np.flatnonzero(df["reward"] <= 1000.0)}
+    np.testing.assert_array_equal(np.sort(np.r_[s["stable"].ids, s["fall"].ids]), range(1, 41))
+    # Without step measures a trial that stood has the outcome 'stand'.
+    land = figs["reward_landscape"].series
+    assert set(land["stand"].ids) == set(s["stable"].ids) and len(land["walk"]) == 0
     land = figs["reward_landscape"].panel
     assert land.xlim == pytest.approx((0.005, 0.15)) and land.ylim == pytest.approx((0.0, 0.10))
     sp = figs["speed_vs_step"]
@@ -400,13 +417,15 @@ def test_plots_read_a_run_written_by_the_run_store(tmp_path):
         "12 trials" in figs["reward_vs_trial"].title and "seed 5" in figs["reward_vs_trial"].title
     )
     s_ = figs["reward_landscape"].series
-    assert len(s_["stable"]) + len(s_["fallen"]) == 12
+    assert sum(len(s_[k]) for k in ("walk", "fall", "infeasible")) == 12
+    assert s_["infeasible"].ids.tolist() == [4]  # the store keeps the outcome of trial 4
 
 
-def test_a_5d_run_is_clustered_in_all_dimensions_and_draws_the_largest_clusters(tmp_path):
+def test_a_5d_run_is_clustered_in_all_dimensions_and_rings_the_isolated_gaits(tmp_path):
     """20 stable trials at one (step, sway): 6 share every coordinate (one cluster), the other
     14 each sit alone in CoM height × double support × swing height — 15 clusters in 5-D, one
-    in the step × sway projection. The landscape keeps all 15 and draws the 12 largest."""
+    in the step × sway projection. The landscape keeps all 15, draws the hull of the 6 and
+    rings the 14 isolated gaits."""
     df = synthetic_rows(n=20).iloc[:20].copy()
     n = len(df)
     df["step_size_m"], df["lateral_sway_m"] = 0.10, 0.05
@@ -436,6 +455,252 @@ def test_a_5d_run_is_clustered_in_all_dimensions_and_draws_the_largest_clusters(
     boxes = land.panel.boxes
     sizes = sorted((len(b.members) for b in boxes), reverse=True)
     assert sizes[0] == 6 and sum(sizes) == n  # the 6 identical trials are one cluster
-    assert len(boxes) == n - 5 and len(land.panel.drawn_boxes) == plots.MAX_DRAWN_CLUSTERS
-    assert max(len(b.members) for b in land.panel.drawn_boxes) == 6
+    assert len(boxes) == n - 5
+    (drawn,) = land.panel.drawn_boxes
+    assert drawn.members == tuple(range(1, 7)) and drawn.text == f"C{drawn.label} (6)"
+    assert len(drawn.hulls) == 1  # six trials at one point: a small ring-shaped hull
+    assert sorted(land.series["isolated"].ids) == list(range(7, 21))
     assert "5-D search" in land.title and "projected" in land.title
+
+
+# --------------------------------------------------------------------------------------------
+# Outcomes, hulls and isolated gaits
+# --------------------------------------------------------------------------------------------
+
+#: Per outcome: fell, status, swing contact fraction, foothold error [m], reward [points].
+OUTCOME_ROW = {
+    "walk": (False, "ok", 0.05, 0.004, 1900.0),
+    "creep": (False, "ok", 0.05, 0.03, 1700.0),
+    "shuffle": (False, "ok", 0.5, 0.004, 1500.0),
+    "fall": (True, "ok", 0.05, 0.004, 600.0),
+    "infeasible": (True, "infeasible", np.nan, np.nan, 778.8),
+    "failed": (True, "failed", np.nan, np.nan, 0.0),
+}
+
+
+def outcome_rows(points) -> pd.DataFrame:
+    """A run of the given (outcome, step size [m], sway [m]) trials, numbered from 1, with the
+    columns :mod:`comanwalk.criteria` derives the outcome from (no ``outcome`` column)."""
+    rows = []
+    for i, (kind, step, sway) in enumerate(points, start=1):
+        fell, status, frac, foot, reward = OUTCOME_ROW[kind]
+        rows.append(
+            {
+                "trial": i,
+                "step_size_m": step,
+                "lateral_sway_m": sway,
+                "reward": reward + 0.01 * i,  # distinct rewards: a unique best
+                "fell": fell,
+                "status": status,
+                "swing_contact_fraction": frac,
+                "max_swing_load_n": 30.0 if frac == frac else np.nan,
+                "foothold_error_m": foot,
+                "speed_mps": 0.0 if fell else 0.05,
+                "desired_speed_mps": 0.05,
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+def trials_of(df: pd.DataFrame, kind: str) -> list[int]:
+    return [t for t, k in zip(df["trial"], df["kind"], strict=True) if k == kind]
+
+
+@pytest.fixture
+def mixed():
+    """22 trials spread in the box with known outcomes."""
+    kinds = ["walk"] * 6 + ["creep"] * 4 + ["shuffle"] * 3 + ["fall"] * 5
+    kinds += ["infeasible"] * 3 + ["failed"]
+    rng = np.random.default_rng(3)
+    step = rng.uniform(0.01, 0.14, len(kinds))
+    sway = rng.uniform(0.005, 0.095, len(kinds))
+    df = outcome_rows(zip(kinds, step, sway, strict=True))
+    return df.assign(kind=kinds)
+
+
+@pytest.mark.parametrize("stored", [False, True])
+def test_each_outcome_is_its_own_series_with_its_count_and_infeasible_plans_are_not_falls(
+    tmp_path, mixed, stored
+):
+    df = mixed.drop(columns="kind")
+    if stored:  # the stored column wins over the measures (made useless here)
+        df = df.assign(outcome=mixed["kind"], swing_contact_fraction=np.nan, foothold_error_m=0.5)
+    figs = by_name(plots.plot_run(write_store(tmp_path / "run", df)))
+    land, per_trial = figs["reward_landscape"].series, figs["reward_vs_trial"].series
+    expected = {k: trials_of(mixed, k) for k in plots.OUTCOME_STYLE}
+    counts = {k: len(v) for k, v in expected.items()}
+    assert counts == {
+        "walk": 6,
+        "creep": 4,
+        "shuffle": 3,
+        "stand": 0,
+        "fall": 5,
+        "infeasible": 3,
+        "failed": 1,
+        "timeout": 0,
+    }
+    for kind, ids in expected.items():
+        assert sorted(land[kind].ids) == ids, kind
+        assert land[kind].label.endswith(f"({len(ids)})")  # the legend's count
+    assert len({land[k].marker for k in plots.OUTCOME_STYLE}) == len(plots.OUTCOME_STYLE)
+    assert not set(land["infeasible"].ids) & set(land["fall"].ids)
+    # The trials that stood are coloured by their rewards; the colour bar spans them.
+    stood = mixed["kind"].isin(["walk", "creep", "shuffle"])
+    for kind in ("walk", "creep", "shuffle"):
+        rew = df.set_index("trial").loc[land[kind].ids, "reward"]
+        np.testing.assert_allclose(land[kind].c, rew)
+    assert figs["reward_landscape"].panel.clim == pytest.approx(
+        (df["reward"][stood].min(), df["reward"][stood].max())
+    )
+    # Reward per trial: stood / fell / infeasible / failed, each apart.
+    assert sorted(per_trial["stable"].ids) == sorted(
+        expected["walk"] + expected["creep"] + expected["shuffle"]
+    )
+    for kind in ("fall", "infeasible", "failed"):
+        assert sorted(per_trial[kind].ids) == expected[kind]
+        assert per_trial[kind].label.endswith(f"({counts[kind]})")
+    assert per_trial["infeasible"].marker not in (per_trial["fall"].marker, plots.M_STABLE)
+    assert len(per_trial["timeout"]) == 0
+
+
+def block(kind_at, steps, sways):
+    """(outcome, step, sway) on a grid; ``kind_at(i, j)`` gives the outcome of node (i, j)."""
+    return [
+        (kind_at(i, j), float(x), float(y))
+        for i, x in enumerate(steps)
+        for j, y in enumerate(sways)
+    ]
+
+
+def hull_path(h):
+    from matplotlib.path import Path as MPath
+
+    return MPath(np.asarray(h))
+
+
+def xy(df, ids):
+    d = df.set_index("trial")
+    return d.loc[list(ids), ["step_size_m", "lateral_sway_m"]].to_numpy(dtype=float)
+
+
+def test_a_fall_inside_a_cluster_splits_its_hull_and_an_infeasible_plan_does_not(tmp_path):
+    # A: 5 × 5 walks, 0.062 × 0.06 of the box apart (linked at eps = 0.08), a fall at the
+    # centre. B: 3 × 3 walks elsewhere, an infeasible plan at the centre.
+    steps_a, sways_a = 0.03 + 0.009 * np.arange(5), 0.03 + 0.006 * np.arange(5)
+    pts = block(lambda i, j: "fall" if (i, j) == (2, 2) else "walk", steps_a, sways_a)
+    steps_b, sways_b = 0.11 + 0.009 * np.arange(3), 0.07 + 0.006 * np.arange(3)
+    pts += block(lambda i, j: "infeasible" if (i, j) == (1, 1) else "walk", steps_b, sways_b)
+    pts += [("fall", 0.10, 0.01), ("fall", 0.02, 0.09)]  # falls outside every cluster
+    df = outcome_rows(pts).assign(kind=[k for k, _, _ in pts])
+    land = by_name(plots.plot_run(write_store(tmp_path / "run", df.drop(columns="kind"))))
+    panel = land["reward_landscape"].panel
+    fall_ids = trials_of(df, "fall")
+    centre_fall, infeasible = fall_ids[0], trials_of(df, "infeasible")[0]
+    a = next(b for b in panel.boxes if centre_fall - 1 in b.members)
+    b = next(b for b in panel.boxes if infeasible - 1 in b.members)
+    assert (a.size, b.size) == (24, 8)
+    assert panel.drawn_boxes == sorted([a, b], key=lambda x: x.label)
+    # A's hull held the fall: split into parts that partition its members.
+    assert a.falls_inside == (centre_fall,)
+    assert len(a.parts) >= 2 and sorted(t for p in a.parts for t in p) == list(a.members)
+    assert len(a.hulls) == len(a.parts) and a.text == f"C{a.label} (24)"
+    assert any(f"C{a.label}: 1 fall(s) inside" in n for n in panel.notes)
+    # No fall of the run inside any drawn outline; each outline holds its part's members
+    # and no member of another part.
+    for box in (a, b):
+        for k, (h, part) in enumerate(zip(box.hulls, box.parts, strict=True)):
+            path = hull_path(h)
+            assert path.contains_points(xy(df, part)).all()
+            assert not path.contains_points(xy(df, fall_ids)).any()
+            others = [t for j, p in enumerate(box.parts) if j != k for t in p]
+            if others:
+                assert not path.contains_points(xy(df, others)).any()
+    # B: an infeasible plan is not a fall, so B stays one hull, with the plan inside it.
+    assert b.falls_inside == () and b.parts == (b.members,) and len(b.hulls) == 1
+    assert hull_path(b.hulls[0]).contains_points(xy(df, [infeasible])).all()
+
+
+def test_hulls_of_a_messy_run_hold_their_members_and_no_fall(tmp_path):
+    """A blob of 120 walks with 30 falls sprinkled through it (seeded)."""
+    rng = np.random.default_rng(11)
+    walk = rng.normal([0.08, 0.05], [0.012, 0.008], (120, 2))
+    fall = rng.normal([0.08, 0.05], [0.012, 0.008], (30, 2))
+    pts = [("walk", x, y) for x, y in walk] + [("fall", x, y) for x, y in fall]
+    df = outcome_rows(pts)
+    fig = by_name(plots.plot_run(write_store(tmp_path / "run", df)))["reward_landscape"]
+    falls = xy(df, range(121, 151))
+    hulled = [b for b in fig.panel.boxes if not b.isolated]
+    assert hulled and any(b.falls_inside for b in hulled)
+    for box in hulled:
+        assert sorted(t for p in box.parts for t in p) == list(box.members)
+        for h, part in zip(box.hulls, box.parts, strict=True):
+            path = hull_path(h)
+            assert path.contains_points(xy(df, part)).all()
+            assert not path.contains_points(falls).any()
+    lone = sorted(t for b in fig.panel.boxes if b.isolated for t in b.members)
+    assert sorted(fig.series["isolated"].ids) == lone
+
+
+def test_clusters_of_fewer_than_three_trials_are_isolated_gaits_without_a_label(tmp_path):
+    pts = [("walk", 0.03, 0.02), ("walk", 0.035, 0.022)]  # a cluster of 2
+    pts += [("walk", 0.10, 0.08), ("walk", 0.105, 0.08), ("walk", 0.10, 0.085)]  # of 3
+    pts += [("walk", 0.14, 0.01), ("fall", 0.06, 0.05)]  # a lone gait, a fall
+    df = outcome_rows(pts)
+    fig = by_name(plots.plot_run(write_store(tmp_path / "run", df)))["reward_landscape"]
+    boxes = {b.members: b for b in fig.panel.boxes}
+    assert set(boxes) == {(1, 2), (3, 4, 5), (6,)}
+    for members in ((1, 2), (6,)):
+        b = boxes[members]
+        assert b.isolated and b.text == "" and b.hulls == () and b.parts == ()
+    three = boxes[(3, 4, 5)]
+    assert not three.isolated and three.text == f"C{three.label} (3)"
+    assert fig.panel.drawn_boxes == [three]
+    assert sorted(fig.series["isolated"].ids) == [1, 2, 6]
+    assert hull_path(three.hulls[0]).contains_points(xy(df, three.members)).all()
+
+
+def test_a_collinear_cluster_is_drawn_as_a_thin_hull(tmp_path):
+    pts = [("walk", 0.03 + 0.005 * k, 0.05) for k in range(4)]
+    df = outcome_rows(pts)
+    fig = by_name(plots.plot_run(write_store(tmp_path / "run", df)))["reward_landscape"]
+    (box,) = fig.panel.boxes
+    (h,) = box.hulls
+    height = h[:, 1].max() - h[:, 1].min()
+    width = h[:, 0].max() - h[:, 0].min()
+    assert 0.0 < height <= 2 * plots.HULL_PAD * 0.10 + 1e-12  # the pad of the sway range
+    assert width == pytest.approx(0.015 + 2 * plots.HULL_PAD * 0.145, rel=1e-3)
+    assert hull_path(h).contains_points(xy(df, box.members)).all()
+
+
+def test_the_landscape_draws_the_hulls_of_the_largest_clusters_only(tmp_path):
+    # 15 clusters of 3 walks on a 4 × 4 grid of centres (one of them of 4 walks), far apart.
+    centres = [(a, b) for a in (0.1, 0.37, 0.63, 0.9) for b in (0.1, 0.37, 0.63, 0.9)][:15]
+    pts = []
+    for k, (a, b) in enumerate(centres):
+        offsets = [(0, 0), (0.02, 0), (0, 0.02)] + ([(0.02, 0.02)] if k == 7 else [])
+        for da, db in offsets:
+            pts.append(("walk", 0.005 + (a + da) * 0.145, (b + db) * 0.10))
+    df = outcome_rows(pts)
+    fig = by_name(plots.plot_run(write_store(tmp_path / "run", df)))["reward_landscape"]
+    assert len(fig.panel.boxes) == 15 and not any(b.isolated for b in fig.panel.boxes)
+    drawn = fig.panel.drawn_boxes
+    assert len(drawn) == plots.MAX_DRAWN_CLUSTERS and max(b.size for b in drawn) == 4
+    assert [b.label for b in drawn] == sorted(b.label for b in drawn)
+
+
+def test_run_data_without_outcomes_derives_them_from_fallen_and_status(run_dir):
+    run = plots.load_run_data(run_dir)
+    assert run.outcome_counts() == {
+        "walk": 20,
+        "creep": 0,
+        "shuffle": 0,
+        "stand": 0,
+        "fall": 19,
+        "infeasible": 1,
+        "failed": 0,
+        "timeout": 0,
+    }
+    assert run.physical_fall.sum() == 19 and run.infeasible.tolist().index(True) == 3
+    assert (run.fallen == ~run.stable).all() and run.fallen.sum() == 20  # the reward bit
+    bare = dataclasses.replace(run, outcome=None)
+    assert bare.outcome.tolist().count("stand") == 20 and bare.outcome[3] == "infeasible"

@@ -308,7 +308,7 @@ def test_real_short_trials_for_a_couple_of_variants(tmp_path):
 @pytest.mark.slow
 def test_real_push_changes_the_trial():
     assert rb.push_available()
-    cfg = cfgmod.from_dict(SHORT)
+    cfg = cfgmod.with_servo(cfgmod.from_dict(SHORT), "compensated")  # 10 cm / 6 cm walks
     push = rb.Variant("shove", {}, "400 N", push=(0.0, 400.0, 0.0, 0.1), push_at_swing=1)
     vcfg, _ = rb.resolve_variant(cfg, push)
     trial = rb.VariantTrial((cfg, vcfg), (None, (1, push.push)))

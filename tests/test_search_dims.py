@@ -20,11 +20,14 @@ import support
 from comanwalk import config as cfgmod
 from comanwalk import learn as lm
 from comanwalk import model
+from comanwalk.actuators import ActuatorConfig
 from comanwalk.farm import Farm, TrialJob
 from comanwalk.gait import EXTRA_PARAMETERS, GaitConfig, standing_trajectory
 from comanwalk.sim import SimConfig, simulate
-from comanwalk.store import ADDED_COLUMNS, COLUMNS, TRIALS_FILE, read_trials
+from comanwalk.store import ADDED_GROUPS, COLUMNS, TRIALS_FILE, read_trials
 from comanwalk.trial import REPRODUCED_COLUMNS, resimulate, row_extra, run_trial
+
+ADDED_COLUMNS = ADDED_GROUPS[0]  # the gait's extra parameters
 
 SHORT = support.short(
     {
@@ -209,7 +212,11 @@ def test_a_store_written_before_the_parameter_columns_reads_with_nan(three_d_run
 
 
 def _stand(sim_over: dict, planned_sole_m: float) -> dict:
-    cfg = SimConfig(timestep_s=0.00025, settle_s=0.1, **sim_over)
+    # The compensated servo holds the posture: with the paper's the springs sag ~3 mm
+    # under the weight, which would hide a drop at the start.
+    cfg = SimConfig(
+        timestep_s=0.00025, settle_s=0.1, actuators=ActuatorConfig(servo="compensated"), **sim_over
+    )
     traj = standing_trajectory(1.0, sole_height_m=planned_sole_m)
     return simulate(traj, cfg, traces=True).traces
 

@@ -579,8 +579,9 @@ def test_command_usage_errors(box_run, tmp_path):
 
 @pytest.mark.slow
 def test_tiny_real_run(tmp_path):
-    """Two real shortened trials stored as a run; a coarse scan of its best cluster."""
-    cfg = cfgmod.from_dict(SHORT)
+    """Two real shortened trials stored as a run; a coarse scan of its best cluster (the
+    compensated servo, with which the 10 cm / 6 cm gait walks)."""
+    cfg = cfgmod.with_servo(cfgmod.from_dict(SHORT), "compensated")
     recs = [run_trial(s, a, 0.05, cfg) for s, a in ((0.10, 0.06), (0.10, 0.0))]
     assert not recs[0]["fell"] and recs[1]["fell"]
     run = store_run(tmp_path / "run", cfg, recs)

@@ -18,9 +18,13 @@ SIZE = (160, 200)  # width, height [px]: small keeps the tests fast
 
 @pytest.fixture(scope="module")
 def walk():
-    """A real 4-step walk at 0.05 m/s with traces (about 3 s of compute)."""
+    """A real 4-step walk at 0.05 m/s with traces (about 3 s of compute; the compensated
+    servo, with which 10 cm / 6 cm walks)."""
+    from comanwalk.actuators import ActuatorConfig
+
     gp = gait.plan(0.10, 0.06, 0.05)
-    res = sim.simulate(gp.trajectory, sim.SimConfig(), traces=True)
+    cfg = sim.SimConfig(actuators=ActuatorConfig(servo="compensated"))
+    res = sim.simulate(gp.trajectory, cfg, traces=True)
     assert not res.fell
     return gp, res.traces
 

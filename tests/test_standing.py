@@ -6,9 +6,16 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from comanwalk import gait, kinematics, model, sim
+from comanwalk.actuators import ActuatorConfig
 
 MG = model.total_mass_kg() * model.GRAVITY_MPS2
 SEA = ["RKneeSag", "LKneeSag", "RAnkSag", "LAnkSag"]
+
+
+#: The standing tests hold the planned posture with the compensated servo (the springs
+#: pre-deflected, the links on their references), so that the ground's statics are measured
+#: at a known posture; the paper servo's standing is tested in test_servo.py.
+COMPENSATED = ActuatorConfig(servo="compensated")
 
 
 @pytest.fixture(scope="module")
@@ -16,7 +23,7 @@ def stand():
     """5 s holding the initial posture with the CoM over the ankles (x = 0 in the ankle
     frame), so that heel and toe carry unequal loads (the heel at -0.07 m carries 65 %)."""
     traj = gait.standing_trajectory(5.0, zmp_offset_x_m=0.0)
-    res = sim.simulate(traj, sim.SimConfig(trace_every=1), traces=True)
+    res = sim.simulate(traj, sim.SimConfig(trace_every=1, actuators=COMPENSATED), traces=True)
     return traj, res
 
 
@@ -25,7 +32,7 @@ def stand_default():
     """5 s in the default initial posture (CoM over the sole centre, 3 cm ahead of the
     ankles), where the ankle springs carry a clear load."""
     traj = gait.standing_trajectory(5.0)
-    res = sim.simulate(traj, sim.SimConfig(trace_every=50), traces=True)
+    res = sim.simulate(traj, sim.SimConfig(trace_every=50, actuators=COMPENSATED), traces=True)
     return traj, res
 
 
