@@ -622,6 +622,20 @@ def _count_label(words: str, n: int) -> str:
     return f"{words} ({n})"
 
 
+def _legend_below(ax, y: float, handles=None) -> None:
+    """A three-column legend centred under the axes, its top at ``y`` (axes fraction)."""
+    kw = {} if handles is None else {"handles": handles}
+    ax.legend(
+        loc="upper center",
+        bbox_to_anchor=(0.5, y),
+        ncols=3,
+        frameon=False,
+        handletextpad=0.3,
+        columnspacing=1.2,
+        **kw,
+    )
+
+
 def plot_reward_vs_trial(run: RunData, out: str | Path | None = None) -> FigureData:
     """Figs. 7/9: reward per trial, the c₁ "did not fall" line and the running best.
 
@@ -711,14 +725,7 @@ def plot_reward_vs_trial(run: RunData, out: str | Path | None = None) -> FigureD
         title = f"Reward per trial (Fig. 7/9) \u2014 {run.title_suffix()}"
         ax.set_title(title)
         # Below the axes: inside, the legend would hide the falls of the early trials.
-        ax.legend(
-            loc="upper center",
-            bbox_to_anchor=(0.5, -0.15),
-            ncols=3,
-            frameon=False,
-            handletextpad=0.3,
-            columnspacing=1.2,
-        )
+        _legend_below(ax, -0.15)
         finish_panel(ax, panel)
         path = save_figure(fig, out)
         plt.close(fig)
@@ -1214,15 +1221,7 @@ def plot_reward_landscape(
         if run.extra:
             title += "\n(projected on step \u00d7 sway; clusters found in all dimensions)"
         ax.set_title(title, fontsize=10.5)
-        ax.legend(
-            handles=_landscape_legend(panel),
-            loc="upper center",
-            bbox_to_anchor=(0.5, -0.11),
-            ncols=3,
-            frameon=False,
-            handletextpad=0.3,
-            columnspacing=1.2,
-        )
+        _legend_below(ax, -0.11, _landscape_legend(panel))
         if not run.stable.any():
             panel.notes.append("no stable trial: no cluster")
         finish_panel(ax, panel)
