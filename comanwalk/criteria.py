@@ -59,7 +59,6 @@ __all__ = [
     "WALKING_THRESHOLDS",
     "outcome_of",
     "outcomes",
-    "physical_fall_mask",
     "stable_mask",
     "walking_mask",
 ]
@@ -129,12 +128,6 @@ def outcomes(trials: pd.DataFrame) -> np.ndarray:
 def stable_mask(trials: pd.DataFrame) -> np.ndarray:
     """Stable trials: did not fall and status ``ok``."""
     return (~trials["fell"].to_numpy(dtype=bool)) & (trials["status"].to_numpy() == "ok")
-
-
-def physical_fall_mask(trials: pd.DataFrame) -> np.ndarray:
-    """Trials simulated that fell (outcome ``fall``): infeasible plans, failures and
-    time-outs are not falls."""
-    return outcomes(trials) == "fall"
 
 
 def walking_mask(trials: pd.DataFrame) -> np.ndarray:

@@ -35,7 +35,7 @@ import pandas as pd
 
 from comanwalk import config as cfgmod
 from comanwalk.clusters import find_clusters
-from comanwalk.criteria import OUTCOMES, outcomes, physical_fall_mask, stable_mask, walking_mask
+from comanwalk.criteria import OUTCOMES, outcomes, stable_mask, walking_mask
 from comanwalk.model import PROJECT_DIR
 from comanwalk.store import atomic_write_bytes, is_empty_dir, read_trials
 
@@ -256,8 +256,8 @@ def summarize_run(df: pd.DataFrame, bounds, grid_df: pd.DataFrame | None = None)
     every outcome the robot survived (walk, creep, shuffle)."""
     out_of = outcomes(df)
     stable = stable_mask(df)
-    walking = walking_mask(df)
-    falls = physical_fall_mask(df)
+    walking = out_of == "walk"
+    falls = out_of == "fall"
     infeasible = out_of == "infeasible"
     n = len(df)
     half = n // 2

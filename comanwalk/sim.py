@@ -398,11 +398,10 @@ class World:
         t_td = max((t1 for _, _, t1 in traj.swing_intervals), default=traj.t_walk_start_s)
         k_td = min(max(step_of(t_td), k_walk), n_total - 1)
         log_fz = np.zeros((n_total, 2))  # normal force of each foot (L, R) per step [N]
+        windows = swing_windows(traj.swing_intervals, step_of)
         swing_code = np.zeros(n_total, dtype=np.int8)
-        for side, t0, t1 in traj.swing_intervals:
-            span = t1 - t0  # central 60 % of the swing: the foot must be fully unloaded
-            a, e = step_of(t0 + 0.2 * span), step_of(t1 - 0.2 * span)
-            swing_code[max(a, 0) : min(e, n_total)] = 1 if side == "L" else 2
+        for foot, a, e in windows:
+            swing_code[max(a, 0) : min(e, n_total)] = foot + 1
         push_at = np.full(n_total, -1, dtype=np.int32)
         for i, (t_push, _, _, _, dur) in enumerate(cfg.pushes):
             a, e = step_of(t_push), step_of(t_push + dur)
@@ -630,7 +629,7 @@ class World:
         walk_en = act.energy(k_walk, k_td)
         result.energy_walk_j = walk_en["positive_work_j"] + walk_en["copper_loss_j"]
         result.max_swing_load_n = max_swing
-        frac, mean_load = swing_contact(log_fz, traj.swing_intervals, step_of, steps_done)
+        frac, mean_load = swing_contact(log_fz, windows, steps_done)
         result.swing_contact_fraction = frac
         result.swing_mean_load_n = mean_load
         result.foothold_error_m = foot_err
@@ -964,18 +963,28 @@ def _dist_to_segment(x, y, a, b) -> float:
     return math.hypot(x - (ax + t * dx), y - (ay + t * dy))
 
 
-def swing_contact(log_fz, swing_intervals, step_of, steps_done: int) -> tuple[float, float]:
-    """(largest contact fraction, largest mean normal force [N]) of a swing foot over the
-    middle 60 % of one swing, from the per-step foot forces ``log_fz`` (N, 2) (L, R);
-    swings not reached by step ``steps_done`` are skipped. NaN without any swing."""
-    frac = load = math.nan
+def swing_windows(swing_intervals, step_of) -> list[tuple[int, int, int]]:
+    """(foot, first step, end step) of the middle 60 % of every swing, where the swing foot
+    must be off the ground; foot 0 is L, 1 is R, steps from ``step_of`` (plan time [s] →
+    physics step), not clipped to the trial."""
+    out = []
     for side, t0, t1 in swing_intervals:
         span = t1 - t0
-        a = max(step_of(t0 + 0.2 * span), 0)
-        e = min(step_of(t1 - 0.2 * span), steps_done)
+        out.append((0 if side == "L" else 1, step_of(t0 + 0.2 * span), step_of(t1 - 0.2 * span)))
+    return out
+
+
+def swing_contact(log_fz, windows, steps_done: int) -> tuple[float, float]:
+    """(largest contact fraction, largest mean normal force [N]) of a swing foot over one
+    swing's middle (``windows``, from :func:`swing_windows`), from the per-step foot forces
+    ``log_fz`` (N, 2) (L, R); swings not reached by step ``steps_done`` are skipped. NaN
+    without any swing."""
+    frac = load = math.nan
+    for foot, a, e in windows:
+        a, e = max(a, 0), min(e, steps_done)
         if e <= a:
             continue
-        f = log_fz[a:e, 0 if side == "L" else 1]
+        f = log_fz[a:e, foot]
         fr, ld = float(np.count_nonzero(f > 0.0)) / f.size, float(f.mean())
         frac = fr if math.isnan(frac) else max(frac, fr)
         load = ld if math.isnan(load) else max(load, ld)

@@ -67,6 +67,8 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from comanwalk.criteria import outcome_of
+
 __all__ = [
     "ADDED_COLUMNS",
     "COLUMNS",
@@ -230,8 +232,6 @@ def to_frame(rows: Iterable[Mapping]) -> pd.DataFrame:
         for c in COLUMNS:
             default = 0 if c == "sim_steps" else None
             if c == "outcome" and not row.get(c):
-                from comanwalk.criteria import outcome_of
-
                 data[c].append(outcome_of(row))
                 continue
             data[c].append(_cell(c, row.get(c, default)))
@@ -384,8 +384,6 @@ def read_trials(directory: str | Path) -> pd.DataFrame:
     if set(df.columns) == set(COLUMNS):
         df = df[list(COLUMNS)]
     if "outcome" in older and len(df):
-        from comanwalk.criteria import outcome_of
-
         df["outcome"] = [outcome_of(r) for r in df.to_dict("records")]
     df = _conform(df)
     if not _same_types(schema, expected):

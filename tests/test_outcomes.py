@@ -9,7 +9,7 @@ from support import trial_row
 
 from comanwalk import config as cfgmod
 from comanwalk.criteria import OUTCOMES, SHUFFLE_CONTACT_FRACTION, outcome_of, outcomes
-from comanwalk.sim import swing_contact
+from comanwalk.sim import swing_contact, swing_windows
 from comanwalk.store import to_frame
 from comanwalk.trial import run_trial
 
@@ -59,13 +59,15 @@ def test_swing_contact_measures_each_swing_middle():
     log[500:530, 0] = 200.0  # left swing 0.1–1.1 s, middle 0.3–0.9 s
     log[1500:1800, 1] = 40.0  # right swing 1.1–2.1 s, middle 1.3–1.9 s
     swings = (("L", 0.1, 1.1), ("R", 1.1, 2.1))
-    frac, load = swing_contact(log, swings, step_of, 3000)
+    windows = swing_windows(swings, step_of)
+    assert windows == [(0, 300, 900), (1, 1300, 1900)]  # steps of 0.3–0.9 s, 1.3–1.9 s
+    frac, load = swing_contact(log, windows, 3000)
     assert frac == pytest.approx(0.5) and load == pytest.approx(40.0 * 300 / 600)
-    frac, load = swing_contact(log, swings[:1], step_of, 3000)
+    frac, load = swing_contact(log, swing_windows(swings[:1], step_of), 3000)
     assert frac == pytest.approx(0.05) and load == pytest.approx(200.0 * 30 / 600)
-    frac, _ = swing_contact(log, swings, step_of, 1000)  # a fall at 1 s: the first swing only
+    frac, _ = swing_contact(log, windows, 1000)  # a fall at 1 s: the first swing only
     assert frac == pytest.approx(0.05)
-    assert math.isnan(swing_contact(log, (), step_of, 3000)[0])
+    assert math.isnan(swing_contact(log, [], 3000)[0])
 
 
 def test_a_walking_trial_logs_its_walking_phase_energy_and_outcome():
