@@ -21,13 +21,13 @@ learn: $(STAMP)
 	$(BIN)/comanwalk learn --speed 0.05
 
 bench: $(STAMP)
-	$(BIN)/python -m comanwalk.bench
+	$(BIN)/python -m comanwalk.tools.bench
 
 reproduce: $(STAMP)
-	$(BIN)/python -m comanwalk.reproduce
+	$(BIN)/python -m comanwalk.tools.reproduce
 
 beyond: $(STAMP)
-	$(BIN)/python -m comanwalk.beyond
+	$(BIN)/python -m comanwalk.tools.beyond
 
 lint: $(STAMP)
 	$(BIN)/ruff check comanwalk tests

@@ -16,10 +16,10 @@ import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from comanwalk.actuators import SERVO_HELP as _SERVO_HELP
-from comanwalk.gait import GaitConfig
-from comanwalk.reward import RewardConfig
-from comanwalk.sim import SimConfig
+from comanwalk.gait.planner import GaitConfig
+from comanwalk.outcome.reward import RewardConfig
+from comanwalk.physics.actuators import SERVO_HELP as _SERVO_HELP
+from comanwalk.sim.world import SimConfig
 
 
 class ConfigError(ValueError):
@@ -28,9 +28,9 @@ class ConfigError(ValueError):
 
 @dataclass(frozen=True)
 class RLPFConfig:
-    """RLPF settings (Algorithm 1; see :class:`comanwalk.rlpf.RLPF`).
+    """RLPF settings (Algorithm 1; see :class:`comanwalk.search.rlpf.RLPF`).
 
-    Defaults are the 0.05 m/s experiment's (``comanwalk.rlpf.PAPER_EXPERIMENT_DEFAULTS``;
+    Defaults are the 0.05 m/s experiment's (``comanwalk.search.rlpf.PAPER_EXPERIMENT_DEFAULTS``;
     the paper prints none): L = 20 uniform trials, ε₀ = 10 % of each range, λ = 0.977 so
     that the last of 120 trials has ε₀/10, σ = 30 particles, rank transform.
 
@@ -39,7 +39,7 @@ class RLPFConfig:
         noise0: ε₀, the initial perturbation std as a fraction of each parameter's range.
         decay: λ, the per-trial noise decay factor.
         max_particles: σ, the particle set's cap.
-        transform: the reward transformation g (a name known to :mod:`comanwalk.rlpf`).
+        transform: the reward transformation g (a name known to :mod:`comanwalk.search.rlpf`).
         niching: None for the faithful Algorithm 1, or a mode-preserving rule's name.
     """
 
@@ -237,7 +237,7 @@ def load_run(run_dir: str | Path, *, need_trials: bool = False):
         ConfigError: one line naming what is wrong — no such directory, not a run, a corrupt
             store, a configuration this version cannot read, or (``need_trials``) no trial.
     """
-    from comanwalk import store
+    from comanwalk.runs import store
 
     run_dir = Path(run_dir)
     if not run_dir.exists():

@@ -11,7 +11,7 @@ import math
 from pathlib import Path
 
 from comanwalk import config as cfgmod
-from comanwalk.store import RunStore
+from comanwalk.runs.store import RunStore
 
 #: The shortened trial as config overrides (the ``gait`` and ``sim`` layers only).
 SHORT_TRIAL: dict = {

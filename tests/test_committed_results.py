@@ -4,10 +4,10 @@ against a silent change of the physics: if this fails after an intended model ch
 `make reproduce` and commit the new results).
 
 "Exactly" holds in the float environment that logged the run
-(:func:`comanwalk.trial.float_environment`); on another machine the planner's BLAS products
+(:func:`comanwalk.runs.trial.float_environment`); on another machine the planner's BLAS products
 and numpy's SIMD functions round differently in the last bit and the numbers agree to
-:data:`comanwalk.trial.CROSS_MACHINE_RTOL` with the same outcome
-(:func:`comanwalk.trial.reproduction_verdict`)."""
+:data:`comanwalk.runs.trial.CROSS_MACHINE_RTOL` with the same outcome
+(:func:`comanwalk.runs.trial.reproduction_verdict`)."""
 
 import json
 from pathlib import Path
@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from comanwalk.config import load_run
-from comanwalk.trial import reproduction_verdict, resimulate
+from comanwalk.runs.trial import reproduction_verdict, resimulate
 
 RESULTS = Path(__file__).resolve().parent.parent / "results" / "reproduction"
 
@@ -57,3 +57,33 @@ def test_quoted_gaits_of_the_beyond_the_paper_runs_reproduce_exactly(run, trial)
     assert reproduced, note
     assert not row["fell"] and row["foothold_error_m"] <= 0.01
     assert not rec["fell"] and rec["foothold_error_m"] <= 0.01
+
+
+def _run_dirs() -> list[Path]:
+    root = RESULTS.parent
+    return sorted(p.parent for p in root.rglob("trials.parquet"))
+
+
+def _sample_trial(run_dir: Path) -> int:
+    """One simulated trial of a run, picked without looking at its outcome: the middle one
+    (by trial number) of the trials that reached the simulator."""
+    import pandas as pd
+
+    df = pd.read_parquet(run_dir / "trials.parquet", columns=["trial", "status"])
+    simulated = df[df["status"] == "ok"].sort_values("trial")
+    if simulated.empty:
+        simulated = df.sort_values("trial")
+    return int(simulated["trial"].iloc[len(simulated) // 2])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("run_dir", _run_dirs(), ids=lambda p: str(p.relative_to(RESULTS.parent)))
+def test_a_sample_trial_of_every_committed_run_reproduces(run_dir):
+    """Every committed run directory still loads, and one of its trials re-simulates to its
+    logged row (a guard for moves of code: the physics, the planner and the readers of old
+    stores stay as they were)."""
+    trial = _sample_trial(run_dir)
+    rec, row, diffs = resimulate(run_dir, trial)
+    reproduced, note = reproduction_verdict(load_run(run_dir)[1], rec, row, diffs)
+    assert reproduced, f"trial {trial}: {note}"
+    assert rec["outcome"] == row["outcome"]

@@ -1,0 +1,401 @@
+"""Gait parameters → timed joint references for the simulator (paper §3, Fig. 5).
+
+``plan(θ, speed, cfg)`` chains the footstep plan and ZMP preview control of
+:mod:`comanwalk.gait.pattern` with the leg IK of :mod:`comanwalk.robot.ik`:
+
+1. the pattern gives the planned CoM, ZMP and sole trajectories (world frame);
+2. the pelvis is placed so that the **whole-body** kinematic CoM — not the pelvis — follows
+   the planned CoM: starting from "CoM minus the standing offset", a few fixed-point
+   iterations of (leg IK → forward kinematics → whole-body CoM → shift the pelvis by the
+   CoM error) converge to well under a millimetre (the residual is returned and checked);
+   the pelvis stays upright with zero yaw and the waist joints at zero;
+3. the feed-forward torques are the quasi-static joint torques of that posture with the
+   weight split between the feet as planned and the ground reaction acting at the planned
+   (cart-table) ZMP (:func:`comanwalk.robot.kinematics.static_joint_torques`).
+
+Parameters that make the plan impossible to build (a leg cannot reach, a joint limit would
+be exceeded, a phase shorter than a sample) raise :class:`GaitInfeasible` with the reason;
+the trial runner turns it into a trial with status ``infeasible``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from comanwalk.gait.pattern import Pattern, PatternConfig, PatternError, make_pattern
+from comanwalk.robot import model
+from comanwalk.robot.ik import leg_ik, limit_violations
+from comanwalk.robot.kinematics import (
+    center_of_mass,
+    forward_kinematics,
+    joint_torques,
+    link_motion,
+)
+from comanwalk.sim.world import JointTrajectory
+
+
+class GaitInfeasible(ValueError):
+    """The gait cannot be built (the reason is the message)."""
+
+
+def whole_body_posture(
+    com_target: np.ndarray,
+    ankle: dict[str, np.ndarray],
+    iterations: int = 12,
+    tol_m: float = 1e-5,
+    camera_staff: bool = False,
+):
+    """Pelvis positions and joint angles that put the whole-body CoM on a target.
+
+    Args:
+        com_target: (N, 3) planned CoM, world frame [m].
+        ankle: {"L": (N, 3), "R": (N, 3)} ankle centres, world frame [m]; feet kept flat
+            with zero yaw.
+        iterations: maximum fixed-point iterations.
+        tol_m: stop once the largest CoM error is below this.
+
+    Returns:
+        (pelvis_pos (N, 3), q (N, 15), frames, com_error_m (float), reachable (N,) bool)
+    """
+    com_target = np.atleast_2d(com_target)
+    n = com_target.shape[0]
+    eye = np.broadcast_to(np.eye(3), (n, 3, 3))
+    q = np.zeros((n, model.N_JOINTS))
+    # The Waist sits about 3 cm below the CoM in a bent-knee stance.
+    pelvis = com_target - np.array([0.0, 0.0, 0.03])
+    err = np.inf
+    frames = None
+    for it in range(iterations):
+        reachable = np.ones(n, dtype=bool)
+        for side in ("L", "R"):
+            res = leg_ik(side, pelvis, eye, ankle[side], eye)
+            q[:, model.LEG_SLICES[side]] = res.q
+            reachable &= res.reachable
+        frames = forward_kinematics(pelvis, eye, q, camera_staff)
+        delta = com_target - center_of_mass(frames, camera_staff)
+        err = float(np.abs(delta).max())
+        if err < tol_m or it == iterations - 1:
+            break  # keep the pelvis that the joint angles were solved for
+        pelvis = pelvis + delta
+    return pelvis, q, frames, err, reachable
+
+
+def feedforward_torques(
+    frames,
+    left_load: np.ndarray,
+    cop: np.ndarray,
+    sole_point: dict[str, np.ndarray],
+    camera_staff: bool = False,
+    dt_s: float | None = None,
+) -> np.ndarray:
+    """Feed-forward joint torques (N, 15) [N·m] for a planned support.
+
+    The ground reaction is split between the feet by ``left_load`` (fraction on the left
+    foot) and acts at ``cop`` (N, 2) (the planned ZMP); in double support each foot's centre
+    of pressure is its ``sole_point`` shifted by the same offset so that the two together
+    act at ``cop``. Quasi-static by default: the reaction is the weight m·g and the links
+    are at rest. With ``dt_s`` (the samples form a trajectory) the torques are the inverse
+    dynamics of the planned motion: link accelerations by finite differences and a ground
+    reaction m·(g + a_CoM) with the planned horizontal CoM acceleration.
+    """
+    m = model.total_mass_kg(camera_staff)
+    mg = m * model.GRAVITY_MPS2
+    n = left_load.shape[0]
+    motion = None
+    horizontal = np.zeros((n, 2))
+    if dt_s is not None:
+        motion = link_motion(frames, dt_s)
+        horizontal = m * np.gradient(
+            np.gradient(center_of_mass(frames, camera_staff)[:, :2], dt_s, axis=0), dt_s, axis=0
+        )
+    w = {"L": left_load, "R": 1.0 - left_load}
+    mean = w["L"][:, None] * sole_point["L"][:, :2] + w["R"][:, None] * sole_point["R"][:, :2]
+    shift = cop - mean
+    force, point = {}, {}
+    for side in ("L", "R"):
+        f = np.zeros((n, 3))
+        f[:, 2] = w[side] * mg
+        f[:, :2] = w[side][:, None] * horizontal
+        force[side] = f
+        p = np.zeros((n, 3))
+        p[:, :2] = sole_point[side][:, :2] + shift
+        point[side] = p
+    return joint_torques(frames, force, point, motion, camera_staff=camera_staff)
+
+
+def standing_trajectory(
+    duration_s: float,
+    com_height_m: float = 0.51,
+    zmp_offset_x_m: float = 0.03,
+    foot_separation_m: float = model.HIP_WIDTH_M,
+    dt_s: float = 0.005,
+    camera_staff: bool = False,
+    sole_height_m: float = model.ANKLE_HEIGHT_M,
+) -> JointTrajectory:
+    """Hold the initial double-support posture: feet side by side at x = 0, the whole-body
+    CoM at (zmp_offset_x_m, 0, com_height_m) over the middle of the support polygon
+    (``sole_height_m``: the ankle-to-sole height assumed [m])."""
+    n = max(2, int(round(duration_s / dt_s)) + 1)
+    half = foot_separation_m / 2.0
+    ankle = {
+        "L": np.tile([0.0, half, sole_height_m], (n, 1)),
+        "R": np.tile([0.0, -half, sole_height_m], (n, 1)),
+    }
+    com = np.tile([zmp_offset_x_m, 0.0, com_height_m], (n, 1))
+    pelvis, q, frames, err, reachable = whole_body_posture(com, ankle, camera_staff=camera_staff)
+    if not reachable.all():
+        raise GaitInfeasible(f"CoM height {com_height_m} m is out of the legs' reach")
+    bad = limit_violations(q)
+    if bad:
+        raise GaitInfeasible(f"joint limits exceeded: {', '.join(bad)}")
+    sole = {s: ankle[s] - [0.0, 0.0, sole_height_m] for s in ankle}
+    tau = feedforward_torques(frames, np.full(n, 0.5), com[:, :2], sole, camera_staff)
+    return JointTrajectory(
+        dt_s=dt_s,
+        q_ref=q,
+        tau_ff=tau,
+        base_pos=pelvis,
+        base_rot0=np.eye(3),
+        label=f"stand {duration_s:g} s",
+        sole_height_m=float(sole_height_m),
+    )
+
+
+#: The two parameters the paper searches, θ = (step size, lateral sway), as stored (column names).
+BASE_PARAMETERS: tuple[str, str] = ("step_size_m", "lateral_sway_m")
+
+#: Gait parameters that may be searched besides θ (``gait.extra_parameters``): each is the
+#: :class:`~comanwalk.gait.pattern.PatternConfig` field of the same name, and its search box is the
+#: :class:`GaitConfig` attribute named here. Not in the paper (it fixes them); comanwalk's
+#: extension.
+EXTRA_PARAMETERS: dict[str, str] = {
+    "com_height_m": "com_height_bounds_m",
+    "double_support_fraction": "double_support_fraction_bounds",
+    "swing_height_m": "swing_height_bounds_m",
+}
+
+
+@dataclass(frozen=True)
+class GaitConfig:
+    """Gait generation settings (paper §3).
+
+    Attributes:
+        pattern: footstep plan, ZMP reference and preview-control settings.
+        n_steps: steps per trial (4, as in the paper's Fig. 6).
+        step_size_bounds_m: the search box for the step size [m].
+        sway_bounds_m: the search box for the lateral sway [m].
+        feedforward_cop: where the planned ground reaction acts for the gravity
+            feed-forward: "zmp" (the cart-table ZMP of the planned CoM, so the ankle
+            feed-forward includes the planned dynamic ankle torque) or "com" (under the CoM:
+            purely static).
+        feedforward: "static" (quasi-static torques of the planned support, the
+            simulator issue's gravity feed-forward) or "dynamic" (inverse dynamics of the
+            planned motion, which also pre-tensions the springs for the swing leg's and the
+            body's accelerations).
+        joint_limit_margin_rad: refuse plans that come closer than this to a joint limit.
+        sole_height_m: the ankle-to-sole height the planner assumes [m]; ``None`` (default):
+            the simulated robot's, ``sim.sole_height_m``. Set it to plan for one foot and
+            simulate another (a model-mismatch test, ``comanwalk robustness``).
+        extra_parameters: pattern settings searched as extra dimensions after θ, in this
+            order (names from :data:`EXTRA_PARAMETERS`); empty (the paper's 2-D search) by
+            default. A searched value replaces the ``pattern`` value for that trial.
+        com_height_bounds_m: search box of the cart-table CoM height z_c [m]. Measured with
+            :func:`plan` at 0.05 m/s, sway 5 cm: 0.44 m still plans, above 0.53 m the legs
+            cannot reach the initial stance, and 10–12 cm steps become unreachable from
+            0.52 m (those trials are ``infeasible``, not refused).
+        double_support_fraction_bounds: search box of the double-support fraction of the
+            step period [-].
+        swing_height_bounds_m: search box of the swing-foot apex height above the ground [m].
+    """
+
+    pattern: PatternConfig = field(default_factory=PatternConfig)
+    n_steps: int = 4
+    step_size_bounds_m: tuple[float, float] = (0.005, 0.15)
+    sway_bounds_m: tuple[float, float] = (0.0, 0.10)
+    feedforward_cop: str = "zmp"
+    feedforward: str = "static"
+    joint_limit_margin_rad: float = 0.0
+    sole_height_m: float | None = None
+    extra_parameters: tuple[str, ...] = ()
+    com_height_bounds_m: tuple[float, float] = (0.44, 0.53)
+    double_support_fraction_bounds: tuple[float, float] = (0.10, 0.60)
+    swing_height_bounds_m: tuple[float, float] = (0.01, 0.06)
+
+    def __post_init__(self):
+        if int(self.n_steps) != self.n_steps or not 1 <= self.n_steps <= 100:
+            raise ValueError(f"gait.n_steps must be an integer in [1, 100], got {self.n_steps!r}")
+        for name in ("step_size_bounds_m", "sway_bounds_m", *EXTRA_PARAMETERS.values()):
+            box = getattr(self, name)
+            if len(box) != 2:
+                raise ValueError(f"gait.{name} must be [low, high], got {box!r}")
+            lo, hi = box
+            if not (np.isfinite(lo) and np.isfinite(hi) and 0 <= lo < hi):
+                raise ValueError(f"gait.{name} must be 0 ≤ low < high, got {(lo, hi)!r}")
+        h = self.sole_height_m
+        if h is not None and not (math.isfinite(h) and 0.05 <= h <= 0.12):
+            raise ValueError(f"gait.sole_height_m must be in [0.05, 0.12] m or unset, got {h!r}")
+        lo, hi = self.double_support_fraction_bounds
+        if hi >= 1.0 or lo <= 0.0:
+            raise ValueError(
+                f"gait.double_support_fraction_bounds must lie inside (0, 1), got {(lo, hi)!r}"
+            )
+        for name in self.extra_parameters:
+            if name not in EXTRA_PARAMETERS:
+                raise ValueError(
+                    f"gait.extra_parameters: unknown parameter {name!r}; choose from "
+                    f"{', '.join(EXTRA_PARAMETERS)}"
+                )
+        if len(set(self.extra_parameters)) != len(self.extra_parameters):
+            raise ValueError(
+                f"gait.extra_parameters names a parameter twice: {list(self.extra_parameters)}"
+            )
+        if self.feedforward not in ("static", "dynamic"):
+            raise ValueError(
+                f"gait.feedforward must be 'static' or 'dynamic', got {self.feedforward!r}"
+            )
+        if self.feedforward_cop not in ("zmp", "com"):
+            raise ValueError(
+                f"gait.feedforward_cop must be 'zmp' or 'com', got {self.feedforward_cop!r}"
+            )
+
+    @property
+    def parameter_names(self) -> tuple[str, ...]:
+        """The searched parameters in order: step size, lateral sway, then the extras (the
+        store's column names)."""
+        return BASE_PARAMETERS + tuple(self.extra_parameters)
+
+    @property
+    def bounds(self) -> tuple[tuple[float, float], ...]:
+        """The search box, ``(low, high)`` per parameter of :attr:`parameter_names`
+        (θ = (step size [m], lateral sway [m]) unless extras are searched)."""
+        boxes = [tuple(self.step_size_bounds_m), tuple(self.sway_bounds_m)]
+        boxes += [tuple(getattr(self, EXTRA_PARAMETERS[n])) for n in self.extra_parameters]
+        return tuple(boxes)
+
+    def pattern_values(self) -> dict[str, float]:
+        """The value every extra parameter takes in :attr:`pattern` (searched or not)."""
+        return {n: float(getattr(self.pattern, n)) for n in EXTRA_PARAMETERS}
+
+    def with_values(self, extra: Mapping[str, float] | None) -> GaitConfig:
+        """This configuration with searched extra parameters set in its pattern.
+
+        Raises:
+            ValueError: a name that is not searched, a value that is not finite or lies
+                outside its box (a usage error).
+        """
+        if not extra:
+            return self
+        changes = {}
+        for name, value in extra.items():
+            if name not in self.extra_parameters:
+                raise ValueError(
+                    f"{name} is not a searched gait parameter (gait.extra_parameters = "
+                    f"{list(self.extra_parameters)})"
+                )
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)):
+                raise ValueError(f"{name} must be a finite number, got {value!r}")
+            if not math.isfinite(value):
+                raise ValueError(f"{name} must be a finite number, got {value!r}")
+            lo, hi = getattr(self, EXTRA_PARAMETERS[name])
+            if not lo <= value <= hi:
+                raise ValueError(f"{name} = {value} is outside the box [{lo}, {hi}]")
+            changes[name] = float(value)
+        return dataclasses.replace(self, pattern=dataclasses.replace(self.pattern, **changes))
+
+
+@dataclass(frozen=True, eq=False)
+class GaitPlan:
+    """A planned walk: the pattern (CoM, ZMP, feet) and the joint trajectory to track."""
+
+    pattern: Pattern
+    trajectory: JointTrajectory
+    com_placement_error_m: float
+
+
+def check_parameters(step_size_m: float, sway_m: float, speed_mps: float, cfg: GaitConfig) -> None:
+    """Raise ValueError (a usage error) for parameters outside the box or not finite."""
+    for name, v in (("step_size_m", step_size_m), ("sway_m", sway_m), ("speed_mps", speed_mps)):
+        if not (isinstance(v, (int, float, np.floating)) and math.isfinite(v)):
+            raise ValueError(f"{name} must be a finite number, got {v!r}")
+    from comanwalk.limits import MAX_SPEED_MPS, check_range
+
+    check_range("speed_mps", speed_mps, 0.0, MAX_SPEED_MPS, "m/s")
+    (slo, shi), (alo, ahi) = cfg.bounds[:2]
+    if not slo <= step_size_m <= shi:
+        raise ValueError(f"step_size_m = {step_size_m} is outside the box [{slo}, {shi}] m")
+    if not alo <= sway_m <= ahi:
+        raise ValueError(f"sway_m = {sway_m} is outside the box [{alo}, {ahi}] m")
+
+
+def plan(
+    step_size_m: float,
+    sway_m: float,
+    speed_mps: float,
+    cfg: GaitConfig = GaitConfig(),
+    camera_staff: bool = False,
+    sole_height_m: float | None = None,
+) -> GaitPlan:
+    """θ = (step size, lateral sway) at a desired speed → the joint references of a walk.
+
+    The model assumed is the robot without (or with) the camera staff and an ankle-to-sole
+    height of ``sole_height_m`` (default ``cfg.sole_height_m``, else the URDF's 0.090 m);
+    :func:`comanwalk.runs.trial.plan_for` fills both from a run's configuration.
+
+    Raises:
+        ValueError: parameters outside the box or not finite (a usage error).
+        GaitInfeasible: the plan cannot be built (unreachable, joint limits, too short a
+            phase); the reason is the message.
+    """
+    check_parameters(step_size_m, sway_m, speed_mps, cfg)
+    pcfg = cfg.pattern
+    try:
+        pat = make_pattern(step_size_m, sway_m, speed_mps, n_steps=cfg.n_steps, cfg=pcfg)
+    except PatternError as exc:
+        raise GaitInfeasible(str(exc)) from exc
+    if sole_height_m is None:
+        sole_height_m = model.ANKLE_HEIGHT_M if cfg.sole_height_m is None else cfg.sole_height_m
+    lift = np.array([0.0, 0.0, sole_height_m])
+    sole = {"L": pat.left_foot, "R": pat.right_foot}
+    ankle = {s: sole[s] + lift for s in sole}
+    pelvis, q, frames, err, reachable = whole_body_posture(
+        pat.com, ankle, camera_staff=camera_staff
+    )
+    if not reachable.all():
+        t_bad = pat.t[np.flatnonzero(~reachable)[0]]
+        raise GaitInfeasible(f"a leg cannot reach its foot at t = {t_bad:.2f} s")
+    if err > 1e-3:
+        raise GaitInfeasible(f"whole-body CoM placement did not converge ({err * 1e3:.1f} mm)")
+    bad = limit_violations(q, cfg.joint_limit_margin_rad)
+    if bad:
+        raise GaitInfeasible(f"joint limits exceeded: {', '.join(bad)}")
+    cop = pat.zmp if cfg.feedforward_cop == "zmp" else pat.com[:, :2]
+    dyn = pcfg.dt_s if cfg.feedforward == "dynamic" else None
+    tau = feedforward_torques(frames, pat.left_load, cop, sole, camera_staff, dt_s=dyn)
+    f = pcfg.double_support_fraction
+    checks = []
+    for step in pat.footholds:
+        t_check = min(step.t_touchdown_s + 0.5 * f * pat.step_period_s, pat.duration_s)
+        checks.append((_SIDE[step.side], t_check, step.x_m, step.y_m))
+    traj = JointTrajectory(
+        dt_s=pcfg.dt_s,
+        q_ref=q,
+        tau_ff=tau,
+        base_pos=pelvis,
+        base_rot0=np.eye(3),
+        desired_speed_mps=float(speed_mps),
+        travel_time_s=pat.travel_time_s,
+        t_walk_start_s=pat.t_walk_start_s,
+        swing_intervals=tuple((_SIDE[s], t0, t1) for s, t0, t1 in pat.swings),
+        foothold_checks=tuple(checks),
+        label=f"step {step_size_m:.4f} m, sway {sway_m:.4f} m, {speed_mps:g} m/s",
+        sole_height_m=float(sole_height_m),
+    )
+    return GaitPlan(pattern=pat, trajectory=traj, com_placement_error_m=err)
+
+
+_SIDE = {"left": "L", "right": "R"}

@@ -1,0 +1,217 @@
+"""Forward kinematics, whole-body CoM and quasi-static joint torques of COMAN (pure numpy).
+
+All functions are vectorised over a leading batch axis of N configurations (time samples
+of a gait, say). Frames: the world frame has z up; a configuration is the Waist (base)
+link-frame pose in the world frame plus the 15 joint angles in
+:data:`comanwalk.robot.model.JOINT_NAMES` order.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from comanwalk.robot import model
+
+
+@dataclass(frozen=True)
+class _Tree:
+    parent: np.ndarray  # (16,) parent link index, −1 for the base
+    origin: np.ndarray  # (16, 3) child origin in the parent frame [m]
+    axis: np.ndarray  # (16, 3) joint axis in the link frame (zeros for the base)
+    mass: np.ndarray  # (16,) [kg]
+    com: np.ndarray  # (16, 3) CoM in the link frame [m]
+    subtree: np.ndarray  # (15, 16) subtree[j, l] = link l is moved by joint j
+
+
+@lru_cache(maxsize=2)
+def _tree(camera_staff: bool = False) -> _Tree:
+    lks = model.links(camera_staff)
+    n = len(lks)
+    parent = np.array([lk.parent for lk in lks])
+    subtree = np.zeros((n - 1, n), dtype=bool)
+    for j in range(n - 1):
+        child = j + 1
+        for lidx in range(n):
+            k = lidx
+            while k >= 0:
+                if k == child:
+                    subtree[j, lidx] = True
+                    break
+                k = parent[k]
+    return _Tree(
+        parent=parent,
+        origin=np.array([lk.origin_m for lk in lks]),
+        axis=np.array([lk.axis for lk in lks]),
+        mass=np.array([lk.mass_kg for lk in lks]),
+        com=np.array([lk.com_m for lk in lks]),
+        subtree=subtree,
+    )
+
+
+def axis_angle_matrix(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """Rotation matrices (N, 3, 3) about a fixed unit ``axis`` by ``angle`` (N,) [rad]."""
+    a = np.asarray(axis, dtype=float)
+    angle = np.asarray(angle, dtype=float)
+    k = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+    s = np.sin(angle)[..., None, None]
+    c = np.cos(angle)[..., None, None]
+    return np.eye(3) + s * k + (1.0 - c) * (k @ k)
+
+
+def rot_x(a):
+    """Rotation about x by ``a`` [rad] (array-valued, shape (..., 3, 3))."""
+    return axis_angle_matrix((1.0, 0.0, 0.0), a)
+
+
+def rot_y(a):
+    """Rotation about y by ``a`` [rad]."""
+    return axis_angle_matrix((0.0, 1.0, 0.0), a)
+
+
+def rot_z(a):
+    """Rotation about z by ``a`` [rad]."""
+    return axis_angle_matrix((0.0, 0.0, 1.0), a)
+
+
+@dataclass(frozen=True)
+class Frames:
+    """Link frames of a batch of configurations, in the world frame.
+
+    Attributes:
+        rot: (N, 16, 3, 3) link-frame orientations (link frame → world frame).
+        pos: (N, 16, 3) link-frame origins [m]; for link i ≥ 1 this is also the position of
+            joint i − 1 (every joint sits at its child's frame origin).
+        com: (N, 16, 3) link CoM positions [m].
+    """
+
+    rot: np.ndarray
+    pos: np.ndarray
+    com: np.ndarray
+
+    def joint_axes(self, camera_staff: bool = False) -> np.ndarray:
+        """(N, 15, 3) joint axes in the world frame."""
+        t = _tree(camera_staff)
+        return np.einsum("nlij,lj->nli", self.rot[:, 1:], t.axis[1:])
+
+
+def forward_kinematics(
+    base_pos: np.ndarray, base_rot: np.ndarray, q: np.ndarray, camera_staff: bool = False
+) -> Frames:
+    """Link frames for base poses and joint angles.
+
+    Args:
+        base_pos: (N, 3) Waist link-frame origin in the world frame [m].
+        base_rot: (N, 3, 3) Waist orientation (Waist frame → world frame).
+        q: (N, 15) joint angles [rad].
+    """
+    t = _tree(camera_staff)
+    base_pos = np.atleast_2d(np.asarray(base_pos, dtype=float))
+    q = np.atleast_2d(np.asarray(q, dtype=float))
+    base_rot = np.asarray(base_rot, dtype=float).reshape(-1, 3, 3)
+    n = q.shape[0]
+    rot = np.empty((n, 16, 3, 3))
+    pos = np.empty((n, 16, 3))
+    rot[:, 0] = base_rot
+    pos[:, 0] = base_pos
+    for i in range(1, 16):
+        p = t.parent[i]
+        pos[:, i] = pos[:, p] + rot[:, p] @ t.origin[i]
+        rot[:, i] = rot[:, p] @ axis_angle_matrix(t.axis[i], q[:, i - 1])
+    com = pos + np.einsum("nlij,lj->nli", rot, t.com)
+    return Frames(rot=rot, pos=pos, com=com)
+
+
+def center_of_mass(frames: Frames, camera_staff: bool = False) -> np.ndarray:
+    """(N, 3) whole-body CoM in the world frame [m]."""
+    m = _tree(camera_staff).mass
+    return np.einsum("l,nli->ni", m, frames.com) / m.sum()
+
+
+def link_motion(frames: Frames, dt_s: float) -> dict[str, np.ndarray]:
+    """Link CoM accelerations, angular velocities and accelerations of a sampled trajectory,
+    by central finite differences over its time axis (world frame).
+
+    Returns:
+        {"acc": (N, 16, 3) [m/s²], "omega": (N, 16, 3) [rad/s], "alpha": (N, 16, 3) [rad/s²]}
+    """
+    vel = np.gradient(frames.com, dt_s, axis=0)
+    acc = np.gradient(vel, dt_s, axis=0)
+    rdot = np.gradient(frames.rot, dt_s, axis=0)
+    w = rdot @ np.transpose(frames.rot, (0, 1, 3, 2))  # skew(ω) = Ṙ Rᵀ
+    omega = 0.5 * np.stack(
+        [w[..., 2, 1] - w[..., 1, 2], w[..., 0, 2] - w[..., 2, 0], w[..., 1, 0] - w[..., 0, 1]],
+        axis=-1,
+    )
+    alpha = np.gradient(omega, dt_s, axis=0)
+    return {"acc": acc, "omega": omega, "alpha": alpha}
+
+
+def joint_torques(
+    frames: Frames,
+    foot_force: dict[str, np.ndarray],
+    foot_point: dict[str, np.ndarray],
+    motion: dict[str, np.ndarray] | None = None,
+    g: float = model.GRAVITY_MPS2,
+    camera_staff: bool = False,
+) -> np.ndarray:
+    """Joint torques that produce a configuration's motion (or hold it, quasi-statically).
+
+    For joint j the subtree it moves (the links on the side away from the Waist) obeys
+    Newton–Euler about the joint: τ_j a_j plus the moments of gravity, of the ground forces
+    on any foot in the subtree and of the joint's constraint (⊥ a_j) equal the rate of change
+    of the subtree's angular momentum, Σ (c_l − p_j) × m_l a_l + I_l α_l + ω_l × I_l ω_l.
+    Hence τ_j = −a_j · M_j with M_j the moment about p_j of gravity, the ground forces and
+    the d'Alembert forces −m_l a_l and moments −(I_l α_l + ω_l × I_l ω_l). Without
+    ``motion`` the accelerations are zero: the quasi-static torques the springs must carry.
+
+    Args:
+        frames: link frames of N configurations.
+        foot_force: {"L": (N, 3), "R": (N, 3)} ground force on each foot, world frame [N].
+        foot_point: {"L": (N, 3), "R": (N, 3)} its point of application, world frame [m].
+        motion: optional :func:`link_motion` of the same samples.
+
+    Returns:
+        (N, 15) joint torques [N·m], positive about the joint axis acting on the child.
+    """
+    t = _tree(camera_staff)
+    n = frames.pos.shape[0]
+    link_force = np.zeros((n, 16, 3))
+    link_force[:, :, 2] = -g * t.mass
+    if motion is not None:
+        link_force -= t.mass[None, :, None] * motion["acc"]
+    foot_links = [model.LINK_NAMES.index(model.FOOT_LINKS[s]) for s in ("L", "R")]
+    points = np.concatenate(
+        [frames.com, np.stack([foot_point["L"], foot_point["R"]], axis=1)], axis=1
+    )
+    forces = np.concatenate(
+        [link_force, np.stack([foot_force["L"], foot_force["R"]], axis=1)], axis=1
+    )
+    member = np.concatenate([t.subtree, t.subtree[:, foot_links]], axis=1).astype(float)
+    moment_origin = np.einsum("jp,npi->nji", member, np.cross(points, forces))
+    if motion is not None:
+        inertia = np.array([lk.inertia_kgm2 for lk in model.links(camera_staff)])
+        i_world = frames.rot @ inertia[None] @ np.transpose(frames.rot, (0, 1, 3, 2))
+        w, a = motion["omega"], motion["alpha"]
+        spin = np.einsum("nlij,nlj->nli", i_world, a) + np.cross(
+            w, np.einsum("nlij,nlj->nli", i_world, w)
+        )
+        moment_origin -= np.einsum("jl,nli->nji", t.subtree.astype(float), spin)
+    force_sum = np.einsum("jp,npi->nji", member, forces)
+    joint_pos = frames.pos[:, 1:]
+    moment = moment_origin - np.cross(joint_pos, force_sum)
+    return -np.einsum("nji,nji->nj", frames.joint_axes(camera_staff), moment)
+
+
+def static_joint_torques(
+    frames: Frames,
+    foot_force: dict[str, np.ndarray],
+    foot_point: dict[str, np.ndarray],
+    g: float = model.GRAVITY_MPS2,
+    camera_staff: bool = False,
+) -> np.ndarray:
+    """Quasi-static joint torques (N, 15) [N·m] holding a configuration against gravity and
+    the given ground forces: :func:`joint_torques` without motion."""
+    return joint_torques(frames, foot_force, foot_point, None, g, camera_staff)

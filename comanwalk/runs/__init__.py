@@ -1,0 +1,1 @@
+"""comanwalk.runs."""

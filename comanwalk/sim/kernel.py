@@ -1,0 +1,789 @@
+"""The compiled trial loop: everything between two engine steps in one numba function.
+
+:meth:`comanwalk.sim.world.World.run` simulates a trial as a sequence of physics steps. Per step
+this kernel
+
+1. reads the whole state of the robot with **one** actual-state request to PyBullet's
+   server (joint positions and velocities, every link's pose, the feet's velocities),
+2. computes the 8 sole-corner contacts of eqs. (2)–(3) with their stick-slip anchors and
+   sums them into one force and one torque per foot (:mod:`comanwalk.physics.ground`),
+3. advances the motor states of eq. (1) with the decentralized motor PID and its
+   saturation (:mod:`comanwalk.physics.actuators`) and logs τ_m and q̇_m for the energy,
+4. does the bookkeeping: swing-foot load, foothold errors, and every ``fall_check_every``
+   steps the fall checks and the centre-of-pressure margin,
+5. sends the foot wrenches (and a push), the 15 spring torques as **one** command, and
+   steps the world.
+
+The engine calls go straight to PyBullet's C API (:mod:`comanwalk.sim.capi`); the Python
+API issues the same commands with the same numbers, so the engine computes the same motion.
+
+**Same arithmetic as the Python loop.** The Python loop of :mod:`comanwalk.sim.world`
+(``loop="reference"``) is the specification; this kernel repeats its floating-point
+operations in the same order, so a trial gives bit-identical results (tested on a gait
+set in ``tests/test_kernel.py``). Three details make that hold:
+
+* the actuator products of :class:`comanwalk.physics.actuators.SeriesElasticActuators` are
+  matrix-vector products with two non-zero terms per row; written out as ``a·x + b·y`` they
+  round exactly as the BLAS products do (tested);
+* ``math.hypot`` in CPython is not the C library's ``hypot`` (it differs in the last bit in
+  about 0.2 % of cases), so :func:`py_hypot` is CPython's algorithm (``vector_norm`` of
+  ``Modules/mathmodule.c``, the 3.10–3.11 form with Veltkamp splitting, and the 3.12+ form
+  with an exact product);
+* quaternion → matrix and → roll-pitch-yaw are PyBullet's own formulas (``pybullet.c``),
+  and link-frame poses come from PyBullet's own ``b3MultiplyTransforms``.
+
+Energy and the whole-body CoM at the walk start and end stay in Python (numpy), in
+:meth:`comanwalk.sim.world.World.run`, as before.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+
+import numpy as np
+from numba import njit, types
+
+from comanwalk.sim import capi
+
+_memcpy = types.ExternalFunction("memcpy", types.int64(types.int64, types.int64, types.int64))
+
+_T27 = 134217729.0  # 2**27 + 1, Veltkamp's splitting constant
+_PY312 = sys.version_info >= (3, 12)
+_PYBULLET_PI = 3.1415926535897932384626433832795029  # pybullet.c's PYBULLET_PI
+
+# Fall codes returned in ``iacc[IA_FALL]``.
+FALL_NONE, FALL_BLOWUP, FALL_PELVIS, FALL_TILT, FALL_LINK = 0, 1, 2, 3, 4
+# Error codes in ``iacc[IA_ERROR]``: an engine command answered with an unexpected status.
+ERR_NONE, ERR_STATE, ERR_STEP = 0, 1, 2
+
+# Layout of the float accumulator ``acc`` (carried across calls of :func:`run_steps`).
+A_MAX_SWING, A_FOOT_ERR, A_MAX_YAW, A_MAX_DRIFT, A_MAX_TILT, A_MIN_MARGIN, A_FALL_VALUE = range(7)
+N_ACC = 7
+# Layout of the integer accumulator ``iacc``.
+IA_CHECK, IA_FALL, IA_FALL_LINK, IA_LAST_STEP, IA_ERROR, IA_TRACE = range(6)
+N_IACC = 6
+
+# Columns of one trace sample (see :func:`run_steps`).
+TRACE_COLUMNS = {
+    "t": (0, 1),
+    "base_pos": (1, 4),
+    "base_rpy": (4, 7),
+    "base_quat": (7, 11),
+    "com": (11, 14),
+    "cop": (14, 16),
+    "q": (16, 31),
+    "qm": (31, 46),
+    "foot_fz": (46, 48),
+    "corner_fz": (48, 56),
+    "foot_pos": (56, 62),
+    "tau_m": (62, 77),
+}
+N_TRACE = 77
+
+
+# -- scalar helpers that round exactly as the Python loop ----------------------------------
+@njit(cache=True, inline="always")
+def _split(x):
+    t = x * _T27
+    hi = t - (t - x)
+    return hi, x - hi
+
+
+@njit(cache=True)
+def py_hypot(a, b):
+    """``math.hypot(a, b)`` with CPython's rounding (its ``vector_norm`` for two values)."""
+    x0 = abs(a)
+    x1 = abs(b)
+    mx = 0.0
+    if x0 > mx:
+        mx = x0
+    if x1 > mx:
+        mx = x1
+    if math.isinf(mx):
+        return mx
+    if math.isnan(x0) or math.isnan(x1):
+        return math.nan
+    if mx == 0.0:
+        return mx
+    _, max_e = math.frexp(mx)
+    csum = 1.0
+    frac1 = 0.0
+    frac2 = 0.0
+    frac3 = 0.0
+    if max_e < -1023:
+        if _PY312:  # 3.12+: rescale the subnormals and recurse
+            return 2.2250738585072014e-308 * py_hypot(
+                x0 / 2.2250738585072014e-308, x1 / 2.2250738585072014e-308
+            )
+        for i in range(2):  # 3.10-3.11: divide by the largest
+            x = (x0 if i == 0 else x1) / mx
+            x = x * x
+            old = csum
+            csum += x
+            frac1 += (old - csum) + x
+        return mx * math.sqrt(csum - 1.0 + frac1)
+    scale = math.ldexp(1.0, -max_e)
+    if _PY312:
+        # dl_mul(x, x) = (x*x, fma(x, x, -x*x)); the error term is exact, so Dekker's
+        # product gives the same pair without an fma instruction.
+        for i in range(2):
+            x = (x0 if i == 0 else x1) * scale
+            hi = x * x
+            xh, xl = _split(x)
+            lo = ((xh * xh - hi) + 2.0 * xh * xl) + xl * xl
+            s = csum + hi
+            frac1 += lo
+            frac2 += (csum - s) + hi
+            csum = s
+        h = math.sqrt(csum - 1.0 + (frac1 + frac2))
+        hi = -h * h
+        hh, hl = _split(h)
+        lo = ((-hh * hh - hi) - 2.0 * hh * hl) - hl * hl
+        s = csum + hi
+        frac1 += lo
+        frac2 += (csum - s) + hi
+        csum = s
+        x = csum - 1.0 + (frac1 + frac2)
+        h += x / (2.0 * h)
+        return h / scale
+    for i in range(2):
+        x = (x0 if i == 0 else x1) * scale
+        hi, lo = _split(x)
+        x = hi * hi
+        old = csum
+        csum += x
+        frac1 += (old - csum) + x
+        x = 2.0 * hi * lo
+        old = csum
+        csum += x
+        frac2 += (old - csum) + x
+        frac3 += lo * lo
+    h = math.sqrt(csum - 1.0 + (frac1 + frac2 + frac3))
+    hi, lo = _split(h)
+    x = -hi * hi
+    old = csum
+    csum += x
+    frac1 += (old - csum) + x
+    x = -2.0 * hi * lo
+    old = csum
+    csum += x
+    frac2 += (old - csum) + x
+    x = -lo * lo
+    old = csum
+    csum += x
+    frac3 += (old - csum) + x
+    x = csum - 1.0 + (frac1 + frac2 + frac3)
+    return (h + x / (2.0 * h)) / scale
+
+
+@njit(cache=True)
+def quat_matrix(q, out):
+    """``pybullet.getMatrixFromQuaternion(q)`` into ``out`` (9,), row-major."""
+    d = q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]
+    s = 2.0 / d
+    xs = q[0] * s
+    ys = q[1] * s
+    zs = q[2] * s
+    wx = q[3] * xs
+    wy = q[3] * ys
+    wz = q[3] * zs
+    xx = q[0] * xs
+    xy = q[0] * ys
+    xz = q[0] * zs
+    yy = q[1] * ys
+    yz = q[1] * zs
+    zz = q[2] * zs
+    out[0] = 1.0 - (yy + zz)
+    out[1] = xy - wz
+    out[2] = xz + wy
+    out[3] = xy + wz
+    out[4] = 1.0 - (xx + zz)
+    out[5] = yz - wx
+    out[6] = xz - wy
+    out[7] = yz + wx
+    out[8] = 1.0 - (xx + yy)
+
+
+@njit(cache=True)
+def euler_from_quat(q, out):
+    """``pybullet.getEulerFromQuaternion(q)`` (roll, pitch, yaw) into ``out`` (3,)."""
+    sqx = q[0] * q[0]
+    sqy = q[1] * q[1]
+    sqz = q[2] * q[2]
+    squ = q[3] * q[3]
+    sarg = -2 * (q[0] * q[2] - q[3] * q[1])
+    if sarg <= -0.99999:
+        out[0] = 0.0
+        out[1] = -0.5 * _PYBULLET_PI
+        out[2] = 2 * math.atan2(q[0], -q[1])
+    elif sarg >= 0.99999:
+        out[0] = 0.0
+        out[1] = 0.5 * _PYBULLET_PI
+        out[2] = 2 * math.atan2(-q[0], q[1])
+    else:
+        out[0] = math.atan2(2 * (q[1] * q[2] + q[3] * q[0]), squ - sqx - sqy + sqz)
+        out[1] = math.asin(sarg)
+        out[2] = math.atan2(2 * (q[0] * q[1] + q[3] * q[2]), squ + sqx - sqy - sqz)
+
+
+@njit(cache=True)
+def _dist_to_segment(x, y, ax, ay, bx, by):
+    dx = bx - ax
+    dy = by - ay
+    L2 = dx * dx + dy * dy
+    if L2 == 0:
+        t = 0.0
+    else:
+        t = max(0.0, min(1.0, ((x - ax) * dx + (y - ay) * dy) / L2))
+    return py_hypot(x - (ax + t * dx), y - (ay + t * dy))
+
+
+@njit(cache=True)
+def _cross(ox, oy, ax, ay, bx, by):
+    return (ax - ox) * (by - oy) - (ay - oy) * (bx - ox)
+
+
+@njit(cache=True)
+def support_margin(x, y, px, py, n):
+    """:func:`comanwalk.sim.world.support_margin` of the point (x, y) and the first ``n`` points
+    (px, py) [m]: the signed distance to the edge of their convex hull, positive inside.
+    ``px`` and ``py`` are reordered in place."""
+    # sorted(set(points)): insertion sort on (x, y), then drop exact duplicates.
+    for i in range(1, n):
+        kx = px[i]
+        ky = py[i]
+        j = i - 1
+        while j >= 0 and (px[j] > kx or (px[j] == kx and py[j] > ky)):
+            px[j + 1] = px[j]
+            py[j + 1] = py[j]
+            j -= 1
+        px[j + 1] = kx
+        py[j + 1] = ky
+    m = 0
+    for i in range(n):
+        if m > 0 and px[i] == px[m - 1] and py[i] == py[m - 1]:
+            continue
+        px[m] = px[i]
+        py[m] = py[i]
+        m += 1
+    if m == 0:
+        return math.nan
+    if m <= 2:
+        return -_dist_to_segment(x, y, px[0], py[0], px[m - 1], py[m - 1])
+    hx = np.empty(2 * m + 2)
+    hy = np.empty(2 * m + 2)
+    lo = 0
+    for i in range(m):  # Andrew's monotone chain, lower hull
+        while lo >= 2 and _cross(hx[lo - 2], hy[lo - 2], hx[lo - 1], hy[lo - 1], px[i], py[i]) <= 0:
+            lo -= 1
+        hx[lo] = px[i]
+        hy[lo] = py[i]
+        lo += 1
+    ux = np.empty(m + 1)
+    uy = np.empty(m + 1)
+    up = 0
+    for i in range(m - 1, -1, -1):  # upper hull
+        while up >= 2 and _cross(ux[up - 2], uy[up - 2], ux[up - 1], uy[up - 1], px[i], py[i]) <= 0:
+            up -= 1
+        ux[up] = px[i]
+        uy[up] = py[i]
+        up += 1
+    nh = 0
+    for i in range(lo - 1):
+        hx[nh] = hx[i]
+        hy[nh] = hy[i]
+        nh += 1
+    for i in range(up - 1):
+        hx[nh] = ux[i]
+        hy[nh] = uy[i]
+        nh += 1
+    if nh < 3:
+        return -_dist_to_segment(x, y, hx[0], hy[0], hx[nh - 1], hy[nh - 1])
+    inside = True
+    for i in range(nh):
+        j = (i + 1) % nh
+        if not _cross(hx[i], hy[i], hx[j], hy[j], x, y) >= 0:
+            inside = False
+            break
+    d = math.inf
+    for i in range(nh):
+        j = (i + 1) % nh
+        e = _dist_to_segment(x, y, hx[i], hy[i], hx[j], hy[j])
+        if e < d:
+            d = e
+    return d if inside else -d
+
+
+# -- the step loop ------------------------------------------------------------------------
+@njit(cache=True, nogil=True)  # no Python object is touched: other threads may run meanwhile
+def run_steps(
+    client,
+    body,
+    ok_state,
+    ok_step,
+    k0,
+    k1,
+    # robot
+    q_index,
+    u_index,
+    feet,
+    non_foot,
+    inv_inertial_pos,
+    inv_inertial_orn,
+    masses,
+    # ground
+    corners,
+    ground,
+    anchors,
+    anchored,
+    slip,
+    corner_fz,
+    corner_xy,
+    fz_feet,
+    # actuators
+    act_par,
+    kl,
+    k_s,
+    b_s,
+    s,
+    integral,
+    servo_u,
+    qm_ref,
+    log_tau,
+    log_dqm,
+    log_fz,
+    # bookkeeping
+    swing_code,
+    push_at,
+    push_forces,
+    check_step,
+    check_foot,
+    check_x,
+    check_y,
+    plan_base_y,
+    falls,
+    fall_check_every,
+    trace_every,
+    dt,
+    y,
+    acc,
+    iacc,
+    trace,
+):
+    """Simulate physics steps ``k0 … k1-1`` of a trial (or up to a fall).
+
+    Every array is preallocated by the caller and the state arrays (``anchors``, ``s``,
+    ``acc``, …) carry over between calls, so a trial may be simulated in several calls.
+
+    Args:
+        client, body: the C client handle and the robot's body id.
+        ok_state, ok_step: the server's status codes of a completed state request and step.
+        q_index, u_index: (15,) position and velocity indices of the joints in the state.
+        feet, non_foot: link indices of the two feet (L, R) and of the other 13 links.
+        inv_inertial_pos, inv_inertial_orn: the Waist's CoM frame → link frame transform.
+        masses: (16,) link masses [kg], base first (for the traced CoM).
+        corners: (4, 3) sole corners in the ankle frame [m].
+        ground: (K_G, D_G, K_F, D_F, μ) in SI units (Table 1).
+        anchors, anchored: (8, 2) stick points [m] and (8,) whether each corner has one.
+        slip: (8,) sliding distance of each corner so far [m].
+        corner_fz, corner_xy, fz_feet: last normal force and position of each corner, and
+            the normal force of each foot [N, m].
+        act_par: (K_p, K_d, K_i, dt·(1 − dt·B_m/J), 1 − dt·B_m/J, dt²/J, dt/J, τ_limit,
+            link damping on) — the coefficients of the actuator update.
+        kl, k_s, b_s: (15,) link damping, spring stiffness and spring damping per joint.
+        s, integral: (30,) motor state (q_m, q̇_m) and (15,) integral of the motor error.
+        servo_u, qm_ref: (N, 15) servo input and motor reference per step.
+        log_tau, log_dqm: (N, 15) logs of τ_m and q̇_m for the energy.
+        log_fz: (N, 2) log of the feet's normal forces (L, R) [N], for the swing measures.
+        swing_code, push_at: per step: 0/1/2 (no swing / L / R in its middle) and the index
+            of the active push or −1.
+        push_forces: (P, 3) push forces [N], world frame.
+        check_step, check_foot, check_x, check_y: the planned footholds, sorted.
+        plan_base_y: per step, the planned lateral Waist position [m].
+        falls: (min pelvis height, max trunk tilt, min link height) [m, rad, m].
+        fall_check_every, trace_every: check falls / record a trace sample every so many
+            steps (``trace_every`` 0: no traces).
+        dt: timestep [s].
+        y: (30,) the link state (q, q̇) of the last step read.
+        acc, iacc: accumulators (layouts ``A_*`` and ``IA_*`` above).
+        trace: (samples, N_TRACE) trace buffer.
+
+    Returns:
+        The index of the last step simulated (its checks done). ``iacc[IA_FALL]`` says
+        whether it fell and ``iacc[IA_ERROR]`` whether the engine failed.
+    """
+    n = 15
+    kp = act_par[0]
+    kd = act_par[1]
+    ki = act_par[2]
+    phi_c = act_par[3]
+    decay = act_par[4]
+    gam0 = act_par[5]
+    gam1 = act_par[6]
+    limit = act_par[7]
+    use_kl = act_par[8] != 0.0
+    kg = ground[0]
+    dg = ground[1]
+    kf = ground[2]
+    df = ground[3]
+    mu = ground[4]
+
+    ptrs = np.zeros(4, dtype=np.int64)
+    qbuf = np.empty(7 + n)
+    ubuf = np.empty(6 + n)
+    link_buf = np.empty((n, capi.LINK_STATE_DOUBLES))
+    foot_buf = np.empty((2, capi.LINK_STATE_DOUBLES))
+    force = np.empty(3)
+    torque = np.empty(3)
+    point = np.empty(3)
+    rot = np.empty(9)
+    tau = np.empty(n)
+    tau_s = np.empty(n)
+    lpos = np.empty(3)
+    lorn = np.empty(4)
+    rpy = np.empty(3)
+    hull_x = np.empty(8)
+    hull_y = np.empty(8)
+    wrench = np.zeros((2, 6))
+    has_wrench = np.zeros(2, dtype=np.bool_)
+    cop = np.zeros(3)
+    n_checks = check_step.size
+
+    k = k0
+    while k < k1:
+        trace_now = trace_every > 0 and k % trace_every == 0
+        check_now = k % fall_check_every == 0
+        # 1. one state request: joints, base, link poses (forward kinematics), velocities.
+        cmd = capi.request_state(client, body)
+        capi.request_link_velocity(cmd, 1)
+        capi.request_forward_kinematics(cmd, 1)
+        st = capi.submit(client, cmd)
+        if capi.status_type(st) != ok_state:
+            iacc[IA_ERROR] = ERR_STATE
+            break
+        capi.status_actual_state(st, 0, 0, 0, 0, ptrs.ctypes.data + 8, ptrs.ctypes.data + 16, 0)
+        _memcpy(qbuf.ctypes.data, ptrs[1], 8 * (7 + n))
+        _memcpy(ubuf.ctypes.data, ptrs[2], 8 * (6 + n))
+        for j in range(n):
+            y[j] = qbuf[q_index[j]]
+            y[n + j] = ubuf[u_index[j]]
+        for fi in range(2):
+            capi.link_state(client, st, feet[fi], foot_buf[fi].ctypes.data)
+        if check_now or trace_now:
+            for li in range(n):
+                capi.link_state(client, st, li, link_buf[li].ctypes.data)
+
+        # 2. the corner contacts, eqs. (2)-(3), summed per foot.
+        cop[0] = 0.0
+        cop[1] = 0.0
+        cop[2] = 0.0
+        for fi in range(2):
+            fb = foot_buf[fi]
+            pcx = fb[0]
+            pcy = fb[1]
+            pcz = fb[2]
+            lpx = fb[capi.LS_LINK_POS]
+            lpy = fb[capi.LS_LINK_POS + 1]
+            lpz = fb[capi.LS_LINK_POS + 2]
+            quat_matrix(fb[capi.LS_LINK_ORN : capi.LS_LINK_ORN + 4], rot)
+            vx = fb[capi.LS_LIN_VEL]
+            vy = fb[capi.LS_LIN_VEL + 1]
+            vz = fb[capi.LS_LIN_VEL + 2]
+            wx = fb[capi.LS_ANG_VEL]
+            wy = fb[capi.LS_ANG_VEL + 1]
+            wz = fb[capi.LS_ANG_VEL + 2]
+            fx_t = 0.0
+            fy_t = 0.0
+            fz_t = 0.0
+            tx = 0.0
+            ty = 0.0
+            tz = 0.0
+            for ci in range(4):
+                cx = corners[ci, 0]
+                cy = corners[ci, 1]
+                cz = corners[ci, 2]
+                px = lpx + rot[0] * cx + rot[1] * cy + rot[2] * cz
+                py = lpy + rot[3] * cx + rot[4] * cy + rot[5] * cz
+                pz = lpz + rot[6] * cx + rot[7] * cy + rot[8] * cz
+                ai = 4 * fi + ci
+                if pz >= 0.0:
+                    anchored[ai] = False
+                    corner_fz[ai] = 0.0
+                    continue
+                rx = px - pcx
+                ry = py - pcy
+                rz = pz - pcz
+                cvx = vx + wy * rz - wz * ry
+                cvy = vy + wz * rx - wx * rz
+                cvz = vz + wx * ry - wy * rx
+                # ground.corner_force
+                fz = kg * (-pz) - dg * cvz
+                if fz < 0.0:
+                    fz = 0.0
+                had = anchored[ai]
+                if had:
+                    ax = anchors[ai, 0]
+                    ay = anchors[ai, 1]
+                else:
+                    ax = px
+                    ay = py
+                fx = -kf * (px - ax) - df * cvx
+                fy = -kf * (py - ay) - df * cvy
+                ft = py_hypot(fx, fy)
+                fmax = mu * fz
+                if ft > fmax:
+                    if ft > 0.0:
+                        sc = fmax / ft
+                        fx *= sc
+                        fy *= sc
+                        nax = px + fx / kf
+                        nay = py + fy / kf
+                    else:
+                        nax = px
+                        nay = py
+                    if had:
+                        slip[ai] += py_hypot(nax - ax, nay - ay)
+                    ax = nax
+                    ay = nay
+                anchors[ai, 0] = ax
+                anchors[ai, 1] = ay
+                anchored[ai] = True
+                corner_fz[ai] = fz
+                corner_xy[ai, 0] = px
+                corner_xy[ai, 1] = py
+                fx_t += fx
+                fy_t += fy
+                fz_t += fz
+                tx += ry * fz - rz * fy
+                ty += rz * fx - rx * fz
+                tz += rx * fy - ry * fx
+                cop[0] += px * fz
+                cop[1] += py * fz
+                cop[2] += fz
+            fz_feet[fi] = fz_t
+            has_wrench[fi] = fz_t > 0.0 or fx_t != 0.0 or fy_t != 0.0
+            wrench[fi, 0] = fx_t
+            wrench[fi, 1] = fy_t
+            wrench[fi, 2] = fz_t
+            wrench[fi, 3] = tx
+            wrench[fi, 4] = ty
+            wrench[fi, 5] = tz
+        # One command per force and per torque, as the Python API sends them: PyBullet's
+        # b3ApplyExternalForce stores the n-th entry of a command at offset n instead of 3n,
+        # so a command holds one entry correctly.
+        for fi in range(2):
+            if has_wrench[fi]:
+                fb = foot_buf[fi]
+                for i in range(3):
+                    force[i] = wrench[fi, i]
+                    torque[i] = wrench[fi, 3 + i]
+                    point[i] = fb[i]
+                send_wrench(client, body, feet[fi], force, point, torque)
+        push = push_at[k]
+        if push >= 0:
+            for i in range(3):
+                force[i] = push_forces[push, i]
+                point[i] = qbuf[i]  # the Waist's CoM, world frame
+            cmd = capi.external_force_command(client)
+            capi.external_force(
+                cmd, body, -1, force.ctypes.data, point.ctypes.data, capi.EF_WORLD_FRAME
+            )
+            capi.submit(client, cmd)
+
+        # 3. actuators, eq. (1): SeriesElasticActuators.step_link, term by term.
+        for i in range(n):
+            tau[i] = servo_u[k, i] - (kp * s[i] + kd * s[n + i])
+        if use_kl:
+            for i in range(n):
+                tau[i] -= kl[i] * y[n + i]
+        if ki != 0.0 and qm_ref.shape[0] > 0:
+            for i in range(n):
+                integral[i] += (qm_ref[k, i] - s[i]) * dt
+            for i in range(n):
+                tau[i] = tau[i] + ki * integral[i]
+        for i in range(n):
+            t = tau[i]
+            if t < -limit:
+                t = -limit
+            elif t > limit:
+                t = limit
+            tau[i] = t
+        for i in range(n):
+            tau_s[i] = k_s[i] * (s[i] - y[i]) + b_s[i] * (s[n + i] - y[n + i])
+        for i in range(n):
+            v = tau[i] - tau_s[i]
+            qm_new = (s[i] + phi_c * s[n + i]) + gam0 * v
+            dqm_new = decay * s[n + i] + gam1 * v
+            s[i] = qm_new
+            s[n + i] = dqm_new
+        if k < log_tau.shape[0]:
+            for i in range(n):
+                log_tau[k, i] = tau[i]
+                log_dqm[k, i] = s[n + i]
+        cmd = capi.joint_control_command(client, body, capi.CONTROL_MODE_TORQUE)
+        for j in range(n):
+            capi.set_joint_torque(cmd, u_index[j], tau_s[j])
+        capi.submit(client, cmd)
+
+        # 4. bookkeeping.
+        log_fz[k, 0] = fz_feet[0]
+        log_fz[k, 1] = fz_feet[1]
+        code = swing_code[k]
+        if code:
+            f = fz_feet[0] if code == 1 else fz_feet[1]
+            if f > acc[A_MAX_SWING]:
+                acc[A_MAX_SWING] = f
+        ic = iacc[IA_CHECK]
+        while ic < n_checks and check_step[ic] <= k:
+            fb = foot_buf[check_foot[ic]]
+            e = py_hypot(fb[capi.LS_LINK_POS] - check_x[ic], fb[capi.LS_LINK_POS + 1] - check_y[ic])
+            if e > acc[A_FOOT_ERR]:
+                acc[A_FOOT_ERR] = e
+            ic += 1
+        iacc[IA_CHECK] = ic
+        if trace_now:
+            r = iacc[IA_TRACE]
+            if r < trace.shape[0]:
+                multiply_base(qbuf, inv_inertial_pos, inv_inertial_orn, lpos, lorn)
+                euler_from_quat(lorn, rpy)
+                trace[r, 0] = k * dt
+                for i in range(3):
+                    trace[r, 1 + i] = lpos[i]
+                    trace[r, 4 + i] = rpy[i]
+                for i in range(4):
+                    trace[r, 7 + i] = lorn[i]
+                msum = 0.0
+                for i in range(masses.size):
+                    msum += masses[i]
+                for c in range(3):
+                    acc_c = masses[0] * qbuf[c]
+                    for li in range(n):
+                        acc_c += masses[li + 1] * link_buf[li, c]
+                    trace[r, 11 + c] = acc_c / msum
+                if cop[2] > 0:
+                    trace[r, 14] = cop[0] / cop[2]
+                    trace[r, 15] = cop[1] / cop[2]
+                else:
+                    trace[r, 14] = math.nan
+                    trace[r, 15] = math.nan
+                for i in range(n):
+                    trace[r, 16 + i] = y[i]
+                    trace[r, 31 + i] = s[i]
+                    trace[r, 62 + i] = tau[i]
+                trace[r, 46] = fz_feet[0]
+                trace[r, 47] = fz_feet[1]
+                for i in range(8):
+                    trace[r, 48 + i] = corner_fz[i]
+                for fi in range(2):
+                    for i in range(3):
+                        trace[r, 56 + 3 * fi + i] = foot_buf[fi, capi.LS_LINK_POS + i]
+                iacc[IA_TRACE] = r + 1
+        if check_now:
+            code = _fall_check(
+                y,
+                qbuf,
+                link_buf,
+                non_foot,
+                inv_inertial_pos,
+                inv_inertial_orn,
+                falls,
+                lpos,
+                lorn,
+                rpy,
+                acc,
+                iacc,
+            )
+            if code != FALL_NONE:
+                iacc[IA_FALL] = code
+                iacc[IA_LAST_STEP] = k
+                return k
+            yaw = abs(rpy[2])
+            if yaw > acc[A_MAX_YAW]:
+                acc[A_MAX_YAW] = yaw
+            drift = abs(lpos[1] - plan_base_y[k])
+            if drift > acc[A_MAX_DRIFT]:
+                acc[A_MAX_DRIFT] = drift
+            if acc[A_FALL_VALUE] > acc[A_MAX_TILT]:
+                acc[A_MAX_TILT] = acc[A_FALL_VALUE]
+            if cop[2] > 0.0:
+                m = 0
+                for i in range(8):
+                    if corner_fz[i] > 0.0:
+                        hull_x[m] = corner_xy[i, 0]
+                        hull_y[m] = corner_xy[i, 1]
+                        m += 1
+                mg = support_margin(cop[0] / cop[2], cop[1] / cop[2], hull_x, hull_y, m)
+                if mg < acc[A_MIN_MARGIN]:
+                    acc[A_MIN_MARGIN] = mg
+        # 5. step the world.
+        st = capi.submit(client, capi.step_command(client))
+        if capi.status_type(st) != ok_step:
+            iacc[IA_ERROR] = ERR_STEP
+            break
+        k += 1
+    iacc[IA_LAST_STEP] = k if k < k1 else k1 - 1
+    return iacc[IA_LAST_STEP]
+
+
+@njit(cache=True, nogil=True)
+def send_wrench(client, body, link, force, point, torque):
+    """Apply ``force`` [N] at ``point`` [m] and ``torque`` [N·m] (world frame) to ``link`` for
+    the next step: two commands, as ``pybullet.applyExternalForce`` and
+    ``applyExternalTorque`` send them."""
+    cmd = capi.external_force_command(client)
+    capi.external_force(cmd, body, link, force.ctypes.data, point.ctypes.data, capi.EF_WORLD_FRAME)
+    capi.submit(client, cmd)
+    cmd = capi.external_force_command(client)
+    capi.external_torque(cmd, body, link, torque.ctypes.data, capi.EF_WORLD_FRAME)
+    capi.submit(client, cmd)
+
+
+@njit(cache=True)
+def multiply_base(qbuf, inv_pos, inv_orn, out_pos, out_orn):
+    """The Waist's link-frame pose from its CoM pose ``qbuf[0:7]`` (PyBullet's own
+    ``b3MultiplyTransforms``, as ``pybullet.multiplyTransforms``)."""
+    capi.multiply_transforms(
+        qbuf.ctypes.data,
+        qbuf.ctypes.data + 24,
+        inv_pos.ctypes.data,
+        inv_orn.ctypes.data,
+        out_pos.ctypes.data,
+        out_orn.ctypes.data,
+    )
+
+
+@njit(cache=True)
+def _fall_check(y, qbuf, link_buf, non_foot, inv_pos, inv_orn, falls, lpos, lorn, rpy, acc, iacc):
+    """``World._check``: the fall code; fills the Waist pose ``lpos``/``lorn``, ``rpy`` and
+    puts the tilt (or the pelvis height of a too-low pelvis) in ``acc[A_FALL_VALUE]``."""
+    n = y.size
+    big = 0.0
+    for i in range(n):
+        if not math.isfinite(y[i]):
+            return FALL_BLOWUP
+        a = abs(y[i])
+        if a > big:
+            big = a
+    if big > 1e3:
+        return FALL_BLOWUP
+    for i in range(7):
+        if not math.isfinite(qbuf[i]):
+            return FALL_BLOWUP
+    multiply_base(qbuf, inv_pos, inv_orn, lpos, lorn)
+    euler_from_quat(lorn, rpy)
+    rot = np.empty(9)
+    quat_matrix(lorn, rot)
+    tilt = math.acos(max(-1.0, min(1.0, rot[8])))  # the Waist z axis against the vertical
+    acc[A_FALL_VALUE] = tilt
+    if lpos[2] < falls[0]:
+        acc[A_FALL_VALUE] = lpos[2]
+        return FALL_PELVIS
+    if tilt > falls[1]:
+        return FALL_TILT
+    for i in range(non_foot.size):
+        j = non_foot[i]
+        if link_buf[j, capi.LS_LINK_POS + 2] < falls[2]:
+            iacc[IA_FALL_LINK] = j
+            return FALL_LINK
+    return FALL_NONE

@@ -1,0 +1,1048 @@
+"""The PyBullet world: COMAN on the paper's compliant ground, tracking timed joint references
+(paper §2.2).
+
+One :class:`World` holds one PyBullet DIRECT client, created in the process that uses it
+(never shared or pickled); :func:`get_world` keeps one per process and it is reused across
+trials. Before every trial the world is rebuilt (``resetSimulation`` + reload), so a
+trial's result never depends on what the client simulated before.
+
+Per simulation step the loop
+1. reads the joint states and the two feet (one batched call each),
+2. computes the corner contact forces of eqs. (2)–(3) (:mod:`comanwalk.physics.ground`) and applies
+   them as one force and one torque per foot at the foot's CoM,
+3. advances the motor states of eq. (1) (:mod:`comanwalk.physics.actuators`) and applies the spring
+   torques to the joints,
+4. steps PyBullet.
+PyBullet's own contact is disabled for every link (no ground body is loaded and collision
+filtering is off), its default link damping and joint damping are zeroed and its velocity
+motors are switched off, so they add nothing to eq. (1).
+
+Falls (checked every ``fall_check_every`` steps, and a fall ends the trial at once):
+pelvis below ``min_pelvis_height_m``; pelvis tilted more than ``max_trunk_tilt_rad`` from
+vertical; a non-foot link frame below ``min_link_height_m``; a non-finite state
+("numerical blow-up"); and, at the end of the trial, a whole-body CoM outside the support
+polygon of the loaded corners (the robot is still falling when the plan ends). The trial
+length is bounded by ``max_steps``.
+
+Stability margins logged per trial: the smallest signed distance of the centre of pressure
+to the edge of the loaded corners' support polygon (``min_cop_margin_m``, sampled with the
+fall checks), the peak pelvis tilt, the largest total sliding distance of a sole corner
+(``max_foot_slip_m``), the fraction of steps with a saturated motor and the fall time.
+
+Achieved speed: V = (x_CoM at the end of the plan − x_CoM at the walk start) /
+``travel_time_s``, where the travel time is the planned CoM travel divided by the desired
+speed — a perfect tracker achieves exactly V_d (:mod:`comanwalk.gait.pattern`). If the robot
+falls, V is the CoM advance up to the fall divided by the time walked until then.
+
+Energy: ``energy_j`` = positive mechanical motor work + copper losses of the windings
+(:mod:`comanwalk.physics.actuators`); cost of transport = E / (m g d) with d the CoM advance.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from comanwalk.physics.actuators import ActuatorConfig, SeriesElasticActuators
+from comanwalk.physics.ground import GroundConfig, corner_force
+from comanwalk.robot import model
+from comanwalk.sim._pybullet import pb
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Simulator settings.
+
+    Attributes:
+        timestep_s: physics step [s]. 0.25 ms: the explicit Table-1 contact on this model
+            chattered at 0.5 ms and was steady at 0.25 ms (see README, "Timestep").
+        settle_s: time holding the first reference before the plan's clock starts [s].
+        camera_staff: mount the Xtion staff (32.05 kg model instead of 31.46 kg).
+        min_pelvis_height_m: fall if the Waist frame goes lower [m] (stance ≈ 0.47 m).
+        max_trunk_tilt_rad: fall if the Waist z axis tilts more from vertical [rad].
+        min_link_height_m: fall if a non-foot link frame goes lower [m].
+        end_com_tolerance_m: at the end of the trial the whole-body CoM must project inside
+            the support polygon of the loaded sole corners (to this tolerance [m]); otherwise
+            the robot is falling and the trial counts as a fall.
+        pushes: external pushes on the pelvis, each (t_s, fx_n, fy_n, fz_n, duration_s): a
+            constant force [N] in the world frame applied at the Waist's CoM from plan time
+            t_s [s] for duration_s [s] (for robustness tests; none by default).
+        fall_check_every: fall checks every this many steps.
+        max_steps: simulation-step budget of one trial.
+        trace_every: with traces on, record every this many steps.
+        sole_height_m: ankle-to-sole height of the simulated robot [m]: the contact corners
+            lie at z = −sole_height_m in the ankle frame. 0.090 m is the URDF's sole box and
+            sole frame; the reference data also lists 0.0793 m (Robotran contact points) and
+            0.0932 m (CAD mesh). Only the corner ground model can change it (PyBullet's own
+            contact uses the URDF's sole box).
+    """
+
+    timestep_s: float = 0.00025
+    settle_s: float = 0.3
+    camera_staff: bool = False
+    min_pelvis_height_m: float = 0.30
+    max_trunk_tilt_rad: float = 0.6
+    min_link_height_m: float = 0.03
+    end_com_tolerance_m: float = 0.0
+    pushes: tuple[tuple[float, float, float, float, float], ...] = ()
+    fall_check_every: int = 16
+    max_steps: int = 160_000
+    trace_every: int = 4
+    sole_height_m: float = model.ANKLE_HEIGHT_M
+    ground: GroundConfig = field(default_factory=GroundConfig)
+    actuators: ActuatorConfig = field(default_factory=ActuatorConfig)
+
+    def __post_init__(self):
+        if not (math.isfinite(self.timestep_s) and 0 < self.timestep_s <= 0.01):
+            raise ValueError(f"sim.timestep_s must be in (0, 0.01] s, got {self.timestep_s!r}")
+        if not (math.isfinite(self.settle_s) and self.settle_s >= 0):
+            raise ValueError(f"sim.settle_s must be ≥ 0, got {self.settle_s!r}")
+        for p in self.pushes:
+            if len(p) != 5 or not all(math.isfinite(float(v)) for v in p) or p[4] <= 0:
+                raise ValueError(
+                    f"sim.pushes entries must be (t_s, fx_n, fy_n, fz_n, duration_s > 0), got {p!r}"
+                )
+        for name in ("fall_check_every", "max_steps", "trace_every"):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"sim.{name} must be ≥ 1")
+        if not (math.isfinite(self.sole_height_m) and 0.05 <= self.sole_height_m <= 0.12):
+            raise ValueError(
+                f"sim.sole_height_m must be in [0.05, 0.12] m, got {self.sole_height_m!r}"
+            )
+        if self.ground.model == "pybullet" and self.sole_height_m != model.ANKLE_HEIGHT_M:
+            raise ValueError(
+                f"sim.sole_height_m = {self.sole_height_m} needs ground.model = 'corners' (the "
+                f"'pybullet' ground contacts the URDF's sole box at {model.ANKLE_HEIGHT_M} m)"
+            )
+
+
+@dataclass(frozen=True)
+class JointTrajectory:
+    """What the simulator tracks: timed joint references and what to measure against.
+
+    All arrays are sampled every ``dt_s`` on the plan's clock (t = 0 at the first sample).
+
+    Attributes:
+        dt_s: sample period [s].
+        q_ref: (N, 15) joint references [rad].
+        tau_ff: (N, 15) quasi-static joint torques for the gravity feed-forward [N·m].
+        base_pos: (N, 3) planned Waist position, world frame [m] (row 0 is the start pose).
+        base_rot0: (3, 3) initial Waist orientation (Waist → world).
+        desired_speed_mps: V_d (0 for standing).
+        travel_time_s: planned CoM travel / V_d [s] (0 for standing: no speed measured).
+        t_walk_start_s: plan time at which the walk starts [s].
+        swing_intervals: (side, t_start, t_end) of every swing, plan time [s].
+        foothold_checks: (side, t_check, x, y): planned ankle position of a landed foot,
+            checked at t_check [s] in the world frame [m].
+        label: free text for logs.
+        sole_height_m: the ankle-to-sole height the plan assumed [m]. If the simulated robot's
+            (``SimConfig.sole_height_m``) differs, the robot starts lowered by the difference
+            so that its soles rest on the ground.
+    """
+
+    dt_s: float
+    q_ref: np.ndarray
+    tau_ff: np.ndarray
+    base_pos: np.ndarray
+    base_rot0: np.ndarray
+    desired_speed_mps: float = 0.0
+    travel_time_s: float = 0.0
+    t_walk_start_s: float = 0.0
+    swing_intervals: tuple = ()
+    foothold_checks: tuple = ()
+    label: str = ""
+    sole_height_m: float = model.ANKLE_HEIGHT_M
+
+    @property
+    def duration_s(self) -> float:
+        return (self.q_ref.shape[0] - 1) * self.dt_s
+
+
+@dataclass
+class TrialResult:
+    """Outcome of one simulated trial (SI units; world frame).
+
+    ``status`` is ``ok`` for a simulated trial; the planner and the farm use ``infeasible``,
+    ``failed`` and ``timeout`` (those rows count as fallen with V = 0).
+
+    Energy [J] is the positive motor work plus the copper losses
+    (:meth:`SeriesElasticActuators.energy`): ``energy_j`` over the whole trial (settle and
+    holds included), ``energy_walk_j`` from the walk start to the last touchdown, over
+    which ``distance_walk_m`` (CoM travel, world x) and ``cost_of_transport_walk`` are
+    measured (NaN when the robot fell).
+
+    The swing measures look at the middle 60 % of every swing (the foot must be off the
+    ground there): ``max_swing_load_n`` the largest normal force on a swing foot,
+    ``swing_contact_fraction`` the largest fraction, over the swings, of those steps with
+    the swing foot touching the ground, ``swing_mean_load_n`` the largest mean normal force
+    of a swing foot over one swing's middle [N].
+    """
+
+    status: str = "ok"
+    fell: bool = False
+    fall_reason: str = ""
+    fall_time_s: float = float("nan")
+    speed_mps: float = 0.0
+    distance_m: float = 0.0
+    energy_j: float = 0.0
+    cost_of_transport: float = float("nan")
+    energy_walk_j: float = 0.0
+    distance_walk_m: float = float("nan")
+    cost_of_transport_walk: float = float("nan")
+    foothold_error_m: float = float("nan")
+    max_swing_load_n: float = float("nan")
+    swing_contact_fraction: float = float("nan")
+    swing_mean_load_n: float = float("nan")
+    max_lateral_drift_m: float = 0.0
+    max_yaw_rad: float = 0.0
+    max_trunk_tilt_rad: float = 0.0
+    min_cop_margin_m: float = float("nan")
+    max_foot_slip_m: float = 0.0
+    saturation_fraction: float = 0.0
+    sim_time_s: float = 0.0
+    sim_steps: int = 0
+    wall_time_s: float = 0.0
+    error: str = ""
+    traces: dict | None = None
+
+    def to_dict(self, traces: bool = False) -> dict:
+        """Plain-data record; non-finite floats become None (JSON ``null``)."""
+        d = asdict(self)
+        if not traces:
+            d.pop("traces")
+        for k, v in d.items():
+            if isinstance(v, float) and not math.isfinite(v):
+                d[k] = None
+        return d
+
+
+#: Implementations of the step loop (:meth:`World.run`).
+LOOPS = ("kernel", "reference")
+
+
+def default_loop() -> str:
+    """The step loop used when :meth:`World.run` is not told: ``$COMANWALK_LOOP`` or
+    ``"kernel"``."""
+    return os.environ.get("COMANWALK_LOOP", "kernel") or "kernel"
+
+
+def _inv_tf(pos, orn):
+    return pb.invertTransform(pos, orn)
+
+
+class World:
+    """One PyBullet DIRECT client with COMAN loaded (one per process)."""
+
+    def __init__(self, camera_staff: bool = False):
+        self.camera_staff = camera_staff
+        self.cid = pb.connect(pb.DIRECT)
+        self.pid = os.getpid()
+        self.body = -1
+        self.mass_kg = model.total_mass_kg(camera_staff)
+        self.masses = np.array([lk.mass_kg for lk in model.links(camera_staff)])
+        self._capi = None  # (C handle, status codes, q indices, u indices) once found
+        self._capi_error = ""  # why the compiled loop cannot run on this world
+
+    def close(self) -> None:
+        if self.cid >= 0 and pb.isConnected(self.cid):
+            pb.disconnect(self.cid)
+        self.cid = -1
+
+    # -- world construction -------------------------------------------------------------
+    def rebuild(self, timestep_s: float, ground: GroundConfig | None = None) -> None:
+        """Fresh world: reset, reload the robot, zero PyBullet's own damping and motors.
+
+        With ``ground.model == "pybullet"`` a ground plane is added and PyBullet's compliant
+        contact acts between it and the two sole boxes only."""
+        c = self.cid
+        pb.resetSimulation(physicsClientId=c)
+        pb.setPhysicsEngineParameter(
+            fixedTimeStep=timestep_s, deterministicOverlappingPairs=1, physicsClientId=c
+        )
+        pb.setGravity(0, 0, -model.GRAVITY_MPS2, physicsClientId=c)
+        self.body = pb.loadURDF(
+            str(model.urdf_path(self.camera_staff)),
+            flags=pb.URDF_USE_INERTIA_FROM_FILE,
+            physicsClientId=c,
+        )
+        b = self.body
+        for link in range(-1, model.N_JOINTS):
+            pb.changeDynamics(
+                b,
+                link,
+                linearDamping=0.0,
+                angularDamping=0.0,
+                jointDamping=0.0,
+                physicsClientId=c,
+            )
+            pb.setCollisionFilterGroupMask(b, link, 0, 0, physicsClientId=c)
+        self.joint_ids = list(range(model.N_JOINTS))
+        pb.setJointMotorControlArray(
+            b,
+            self.joint_ids,
+            pb.VELOCITY_CONTROL,
+            forces=[0.0] * model.N_JOINTS,
+            physicsClientId=c,
+        )
+        self.plane = -1
+        if ground is not None and ground.model == "pybullet":
+            col = pb.createCollisionShape(pb.GEOM_PLANE, physicsClientId=c)
+            self.plane = pb.createMultiBody(0, col, physicsClientId=c)
+            contact = dict(
+                lateralFriction=ground.friction_coefficient,
+                spinningFriction=0.0,
+                rollingFriction=0.0,
+                contactStiffness=ground.normal_stiffness_n_per_m,
+                contactDamping=ground.normal_damping_ns_per_m,
+                physicsClientId=c,
+            )
+            pb.changeDynamics(self.plane, -1, **contact)
+            for side in ("L", "R"):
+                foot = model.FOOT_LINK_INDEX[side]
+                pb.setCollisionFilterGroupMask(b, foot, 1, 1, physicsClientId=c)
+                pb.changeDynamics(b, foot, **contact)
+        info = pb.getDynamicsInfo(b, -1, physicsClientId=c)
+        self.base_inertial = (info[3], info[4])  # CoM frame in the Waist link frame
+
+    def set_state(self, base_pos, base_rot, q) -> None:
+        """Place the Waist link frame and the joints; all velocities zero."""
+        orn = Rotation.from_matrix(np.asarray(base_rot)).as_quat()
+        com_pos, com_orn = pb.multiplyTransforms(list(base_pos), list(orn), *self.base_inertial)
+        pb.resetBasePositionAndOrientation(self.body, com_pos, com_orn, physicsClientId=self.cid)
+        pb.resetBaseVelocity(self.body, [0, 0, 0], [0, 0, 0], physicsClientId=self.cid)
+        for j in self.joint_ids:
+            pb.resetJointState(self.body, j, float(q[j]), 0.0, physicsClientId=self.cid)
+
+    def base_link_pose(self):
+        """Waist link-frame pose (position, quaternion) in the world frame."""
+        pos, orn = pb.getBasePositionAndOrientation(self.body, physicsClientId=self.cid)
+        return pb.multiplyTransforms(pos, orn, *_inv_tf(*self.base_inertial))
+
+    def com(self) -> np.ndarray:
+        """Whole-body CoM, world frame [m]."""
+        c = self.cid
+        pos, _ = pb.getBasePositionAndOrientation(self.body, physicsClientId=c)
+        ls = pb.getLinkStates(self.body, self.joint_ids, physicsClientId=c)
+        pts = np.array([pos] + [s[0] for s in ls])
+        return self.masses @ pts / self.masses.sum()
+
+    # -- one trial ----------------------------------------------------------------------
+    def run(
+        self,
+        traj: JointTrajectory,
+        cfg: SimConfig = SimConfig(),
+        traces: bool = False,
+        loop: str | None = None,
+    ) -> TrialResult:
+        """Simulate one trial; never raises for physical failures (they become falls).
+
+        ``loop`` picks the implementation of the step loop: ``"kernel"`` (the compiled loop
+        of :mod:`comanwalk.sim.kernel`, the default for the corner ground) or ``"reference"``
+        (the Python loop below, which the kernel reproduces bit for bit; also used for the
+        ``pybullet`` ground model and when the C API is unavailable). ``None``: the
+        ``COMANWALK_LOOP`` environment variable, else ``"kernel"``."""
+        t_wall = time.perf_counter()
+        dt = cfg.timestep_s
+        loop = default_loop() if loop is None else loop
+        if loop not in LOOPS:
+            raise ValueError(f"loop must be one of {LOOPS}, got {loop!r}")
+        if loop == "kernel" and cfg.ground.model == "corners":
+            self._setup_kernel()
+        self.rebuild(dt, cfg.ground)
+        engine_ground = self.plane >= 0
+        c, b = self.cid, self.body
+        gcfg = cfg.ground
+
+        # Reference trajectories resampled at the physics rate (settle phase first).
+        n_settle = int(round(cfg.settle_s / dt))
+        n_plan = int(math.floor(traj.duration_s / dt + 1e-9)) + 1
+        n_total = n_settle + n_plan
+        result = TrialResult()
+        if n_total > cfg.max_steps:
+            result.status = "infeasible"
+            result.fell = True
+            result.fall_reason = "trial longer than the simulation-step budget"
+            result.error = f"needs {n_total} steps, budget is sim.max_steps = {cfg.max_steps}"
+            return result
+        t_plan = np.clip((np.arange(n_total) - n_settle) * dt, 0.0, traj.duration_s)
+        grid = np.arange(traj.q_ref.shape[0]) * traj.dt_s
+        q_ref = _interp_rows(t_plan, grid, traj.q_ref)
+        tau_ff = _interp_rows(t_plan, grid, traj.tau_ff)
+        dq_plan = np.gradient(traj.q_ref, traj.dt_s, axis=0)
+        dq_ref = _interp_rows(t_plan, grid, dq_plan)
+        dq_ref[:n_settle] = 0.0
+        dtau_ff = None
+        if cfg.actuators.compensated:  # the rate of the pre-deflection, for the D term
+            dtau_ff = _interp_rows(t_plan, grid, np.gradient(traj.tau_ff, traj.dt_s, axis=0))
+            dtau_ff[:n_settle] = 0.0
+
+        # Initial state: the first reference, soles at their standing penetration.
+        sink = self.mass_kg * model.GRAVITY_MPS2 / (8 * gcfg.normal_stiffness_n_per_m)
+        sink += traj.sole_height_m - cfg.sole_height_m  # soles on the ground if plan ≠ robot
+        base0 = np.array(traj.base_pos[0], dtype=float) - [0.0, 0.0, sink]
+        self.set_state(base0, traj.base_rot0, q_ref[0])
+        act = SeriesElasticActuators(cfg.actuators, dt)
+        act.reset(q_ref[0], tau_ff[0], log_steps=n_total)
+        servo_u = act.servo_input(q_ref, dq_ref, tau_ff, dtau_ff)
+        qm_ref = act.motor_reference(q_ref, tau_ff) if cfg.actuators.ki_nm_per_rad_s else None
+
+        # Bookkeeping for measurements, indexed by physics step.
+        step_of = lambda t_s: n_settle + int(round(t_s / dt))  # noqa: E731
+        k_walk = min(step_of(traj.t_walk_start_s), n_total - 1)
+        # The walking phase ends at the last touchdown (the end of the last swing).
+        t_td = max((t1 for _, _, t1 in traj.swing_intervals), default=traj.t_walk_start_s)
+        k_td = min(max(step_of(t_td), k_walk), n_total - 1)
+        log_fz = np.zeros((n_total, 2))  # normal force of each foot (L, R) per step [N]
+        windows = swing_windows(traj.swing_intervals, step_of)
+        swing_code = np.zeros(n_total, dtype=np.int8)
+        for foot, a, e in windows:
+            swing_code[max(a, 0) : min(e, n_total)] = foot + 1
+        push_at = np.full(n_total, -1, dtype=np.int32)
+        for i, (t_push, _, _, _, dur) in enumerate(cfg.pushes):
+            a, e = step_of(t_push), step_of(t_push + dur)
+            push_at[max(a, 0) : max(min(e, n_total), 0)] = i
+        push_forces = [tuple(map(float, p[1:4])) for p in cfg.pushes]
+        checks = sorted((step_of(t), side, x, y) for side, t, x, y in traj.foothold_checks)
+        check_i = 0
+        foot_err = 0.0 if checks else float("nan")
+        max_swing = 0.0 if traj.swing_intervals else float("nan")
+        plan_base_y = _interp_rows(t_plan, grid, traj.base_pos[:, 1:2])[:, 0]
+
+        feet = [model.FOOT_LINK_INDEX["L"], model.FOOT_LINK_INDEX["R"]]
+        corners = [(float(x), float(y), -cfg.sole_height_m) for x, y, _ in model.SOLE_CORNERS_M]
+        anchors: list = [None] * 8
+        non_foot = [j for j in self.joint_ids if j not in feet]
+        torques = pb.TORQUE_CONTROL
+        get_js = pb.getJointStates
+        get_ls = pb.getLinkStates
+        apply_f = pb.applyExternalForce
+        apply_t = pb.applyExternalTorque
+        set_motors = pb.setJointMotorControlArray
+        step_sim = pb.stepSimulation
+        quat_mat = pb.getMatrixFromQuaternion
+        world = pb.WORLD_FRAME
+        joint_ids = self.joint_ids
+        inv_inertial = _inv_tf(*self.base_inertial)
+
+        if self._use_kernel(loop, engine_ground):
+            (
+                k,
+                fell,
+                reason,
+                k_fall,
+                com_start,
+                com_td,
+                max_drift,
+                max_yaw,
+                max_tilt,
+                min_margin,
+                slip,
+                corner_fz,
+                corner_xy,
+                y,
+                foot_err,
+                max_swing,
+                check_i,
+                rec,
+            ) = self._loop_kernel(
+                cfg,
+                act,
+                traces,
+                n_total,
+                k_walk,
+                k_td,
+                log_fz,
+                q_ref,
+                servo_u,
+                qm_ref,
+                swing_code,
+                push_at,
+                checks,
+                plan_base_y,
+                corners,
+                feet,
+                non_foot,
+                foot_err,
+                max_swing,
+            )
+        else:
+            rec: dict[str, list] = {} if traces else None
+            if traces:
+                for key in (
+                    "t",
+                    "base_pos",
+                    "base_rpy",
+                    "base_quat",
+                    "com",
+                    "cop",
+                    "q",
+                    "qm",
+                    "q_ref",
+                    "foot_fz",
+                    "corner_fz",
+                    "foot_pos",
+                    "tau_m",
+                ):
+                    rec[key] = []
+
+            com_start = com_td = None
+            fell, reason, k_fall = False, "", -1
+            max_drift = max_yaw = max_tilt = 0.0
+            fz_feet = [0.0, 0.0]
+            corner_fz = [0.0] * 8
+            corner_xy = [(0.0, 0.0)] * 8
+            slip = [0.0] * 8
+            min_margin = math.inf
+            cop_acc = [0.0, 0.0, 0.0]
+            k = 0
+            for k in range(n_total):
+                if k == k_walk:
+                    com_start = self.com()
+                if k == k_td:
+                    com_td = self.com()
+                js = get_js(b, joint_ids, physicsClientId=c)
+                yl = [s[0] for s in js]
+                yl += [s[1] for s in js]
+                y = np.array(yl)
+                ls = get_ls(
+                    b, feet, computeLinkVelocity=1, computeForwardKinematics=1, physicsClientId=c
+                )
+                cop_acc[0] = cop_acc[1] = cop_acc[2] = 0.0
+                if engine_ground:
+                    self._engine_contacts(feet, fz_feet, corner_fz, cop_acc, ls if traces else None)
+                for fi in (0, 1) if not engine_ground else ():
+                    st = ls[fi]
+                    pcx, pcy, pcz = st[0]
+                    lpx, lpy, lpz = st[4]
+                    r = quat_mat(st[5])
+                    vx, vy, vz = st[6]
+                    wx, wy, wz = st[7]
+                    fx_t = fy_t = fz_t = tx = ty = tz = 0.0
+                    for ci in range(4):
+                        cx, cy, cz = corners[ci]
+                        px = lpx + r[0] * cx + r[1] * cy + r[2] * cz
+                        py = lpy + r[3] * cx + r[4] * cy + r[5] * cz
+                        pz = lpz + r[6] * cx + r[7] * cy + r[8] * cz
+                        ai = 4 * fi + ci
+                        if pz >= 0.0:
+                            anchors[ai] = None
+                            corner_fz[ai] = 0.0
+                            continue
+                        rx, ry, rz = px - pcx, py - pcy, pz - pcz
+                        cvx = vx + wy * rz - wz * ry
+                        cvy = vy + wz * rx - wx * rz
+                        cvz = vz + wx * ry - wy * rx
+                        old = anchors[ai]
+                        fx, fy, fz, new = corner_force(px, py, pz, cvx, cvy, cvz, old, gcfg)
+                        anchors[ai] = new
+                        if new is not old and old is not None:  # the corner slid
+                            slip[ai] += math.hypot(new[0] - old[0], new[1] - old[1])
+                        corner_fz[ai] = fz
+                        corner_xy[ai] = (px, py)
+                        fx_t += fx
+                        fy_t += fy
+                        fz_t += fz
+                        tx += ry * fz - rz * fy
+                        ty += rz * fx - rx * fz
+                        tz += rx * fy - ry * fx
+                        cop_acc[0] += px * fz
+                        cop_acc[1] += py * fz
+                        cop_acc[2] += fz
+                    fz_feet[fi] = fz_t
+                    if fz_t > 0.0 or fx_t != 0.0 or fy_t != 0.0:
+                        apply_f(
+                            b,
+                            feet[fi],
+                            (fx_t, fy_t, fz_t),
+                            (pcx, pcy, pcz),
+                            world,
+                            physicsClientId=c,
+                        )
+                        apply_t(b, feet[fi], (tx, ty, tz), world, physicsClientId=c)
+                if cfg.pushes and push_at[k] >= 0:
+                    bcom = pb.getBasePositionAndOrientation(b, physicsClientId=c)[0]
+                    apply_f(b, -1, push_forces[push_at[k]], bcom, world, physicsClientId=c)
+                tau = act.step_link(y, servo_u[k], None if qm_ref is None else qm_ref[k])
+                set_motors(b, joint_ids, torques, forces=tau.tolist(), physicsClientId=c)
+                log_fz[k, 0] = fz_feet[0]
+                log_fz[k, 1] = fz_feet[1]
+                code = swing_code[k]
+                if code:
+                    f = fz_feet[0] if code == 1 else fz_feet[1]
+                    if f > max_swing:
+                        max_swing = f
+                while check_i < len(checks) and checks[check_i][0] <= k:
+                    _, side, x_plan, y_plan = checks[check_i]
+                    lp = ls[0 if side == "L" else 1][4]
+                    foot_err = max(foot_err, math.hypot(lp[0] - x_plan, lp[1] - y_plan))
+                    check_i += 1
+                if traces and k % cfg.trace_every == 0:
+                    bp, bo = pb.getBasePositionAndOrientation(b, physicsClientId=c)
+                    lpos, lorn = pb.multiplyTransforms(bp, bo, *inv_inertial)
+                    rec["t"].append(k * dt)
+                    rec["base_pos"].append(lpos)
+                    rec["base_rpy"].append(pb.getEulerFromQuaternion(lorn))
+                    rec["base_quat"].append(lorn)
+                    rec["com"].append(self.com())
+                    fzs = cop_acc[2]
+                    rec["cop"].append(
+                        (cop_acc[0] / fzs, cop_acc[1] / fzs) if fzs > 0 else (math.nan, math.nan)
+                    )
+                    rec["q"].append(y[:15])
+                    rec["qm"].append(act.qm.copy())
+                    rec["q_ref"].append(q_ref[k])
+                    rec["foot_fz"].append(tuple(fz_feet))
+                    rec["corner_fz"].append(tuple(corner_fz))
+                    rec["foot_pos"].append((ls[0][4], ls[1][4]))
+                    rec["tau_m"].append(act.tau_m.copy())
+                if k % cfg.fall_check_every == 0:
+                    reason, lpos, rpy, tilt = self._check(y, non_foot, inv_inertial, cfg)
+                    if reason:
+                        fell, k_fall = True, k
+                        break
+                    max_yaw = max(max_yaw, abs(rpy[2]))
+                    max_drift = max(max_drift, abs(lpos[1] - plan_base_y[k]))
+                    max_tilt = max(max_tilt, tilt)
+                    if not engine_ground and cop_acc[2] > 0.0:
+                        pts = [corner_xy[i] for i in range(8) if corner_fz[i] > 0.0]
+                        m = support_margin(cop_acc[0] / cop_acc[2], cop_acc[1] / cop_acc[2], pts)
+                        if m < min_margin:
+                            min_margin = m
+                step_sim(physicsClientId=c)
+
+        steps_done = k + 1
+        result.sim_steps = steps_done
+        result.sim_time_s = steps_done * dt
+        result.max_lateral_drift_m = float(max_drift)
+        result.max_yaw_rad = max_yaw
+        result.max_trunk_tilt_rad = max_tilt
+        result.min_cop_margin_m = min_margin if math.isfinite(min_margin) else math.nan
+        result.max_foot_slip_m = max(slip)
+        en = act.energy()
+        result.saturation_fraction = en["saturation_fraction"]
+        result.energy_j = en["positive_work_j"] + en["copper_loss_j"]
+        walk_en = act.energy(k_walk, k_td)
+        result.energy_walk_j = walk_en["positive_work_j"] + walk_en["copper_loss_j"]
+        result.max_swing_load_n = max_swing
+        frac, mean_load = swing_contact(log_fz, windows, steps_done)
+        result.swing_contact_fraction = frac
+        result.swing_mean_load_n = mean_load
+        result.foothold_error_m = foot_err
+        com_end = self.com() if np.isfinite(y).all() else None
+        if com_start is None:
+            com_start = com_end if com_end is not None else np.zeros(3)
+        if not fell and com_end is not None and not engine_ground:
+            # The trial ends standing: a robot whose CoM has left its support polygon is
+            # falling even if it has not hit a threshold yet (it would, given time).
+            pts = [corner_xy[i] for i in range(8) if corner_fz[i] > 0.0]
+            margin = support_margin(float(com_end[0]), float(com_end[1]), pts)
+            if not margin >= -cfg.end_com_tolerance_m:
+                fell, k_fall = True, k
+                reason = "not balanced at the end (CoM outside the support polygon)"
+        if fell:
+            result.fell = True
+            result.fall_reason = reason
+            result.fall_time_s = k_fall * dt
+            if check_i < len(checks):
+                result.foothold_error_m = float("nan")
+        if com_end is not None:
+            result.distance_m = float(com_end[0] - com_start[0])
+        if traj.travel_time_s > 0:
+            if fell:
+                walked = (k_fall - k_walk) * dt
+                result.speed_mps = result.distance_m / walked if walked > 0 else 0.0
+            else:
+                result.speed_mps = result.distance_m / traj.travel_time_s
+        if result.distance_m > 1e-3:
+            result.cost_of_transport = result.energy_j / (
+                self.mass_kg * model.GRAVITY_MPS2 * result.distance_m
+            )
+        if not fell and com_td is not None and com_start is not None:
+            result.distance_walk_m = float(com_td[0] - com_start[0])
+            if result.distance_walk_m > 1e-3:
+                result.cost_of_transport_walk = result.energy_walk_j / (
+                    self.mass_kg * model.GRAVITY_MPS2 * result.distance_walk_m
+                )
+        if not math.isfinite(result.speed_mps):
+            result.speed_mps = 0.0
+        if traces:
+            result.traces = {key: np.asarray(v) for key, v in rec.items()}
+        result.wall_time_s = time.perf_counter() - t_wall
+        return result
+
+    # -- the compiled loop ----------------------------------------------------------------
+    def _setup_kernel(self) -> None:
+        """Find this client's C handle, the server's status codes and the joints' state
+        indices, once per world (see :mod:`comanwalk.sim.capi`). On failure the world
+        remembers why and runs the reference loop."""
+        if self._capi is not None or self._capi_error:
+            return
+        from comanwalk.sim import capi as bullet_capi
+
+        try:
+            self.rebuild(SimConfig.timestep_s)
+            handle = bullet_capi.client_handle(self.cid, self.body)
+            codes = bullet_capi.status_codes(handle, self.body)
+        except bullet_capi.CapiUnavailable as exc:
+            self._capi_error = str(exc)
+            return
+        info = [pb.getJointInfo(self.body, j, physicsClientId=self.cid) for j in self.joint_ids]
+        self._capi = (
+            handle,
+            codes,
+            np.array([i[3] for i in info], dtype=np.int64),  # qIndex
+            np.array([i[4] for i in info], dtype=np.int64),  # uIndex
+        )
+
+    def _use_kernel(self, loop: str, engine_ground: bool) -> bool:
+        return loop == "kernel" and not engine_ground and self._capi is not None
+
+    def _loop_kernel(
+        self,
+        cfg: SimConfig,
+        act: SeriesElasticActuators,
+        traces: bool,
+        n_total: int,
+        k_walk: int,
+        k_td: int,
+        log_fz: np.ndarray,
+        q_ref: np.ndarray,
+        servo_u: np.ndarray,
+        qm_ref: np.ndarray | None,
+        swing_code: np.ndarray,
+        push_at: np.ndarray,
+        checks: list,
+        plan_base_y: np.ndarray,
+        corners: list,
+        feet: list,
+        non_foot: list,
+        foot_err: float,
+        max_swing: float,
+    ):
+        """The step loop in compiled code (:func:`comanwalk.sim.kernel.run_steps`); returns what
+        the reference loop leaves behind, in the same form."""
+        from comanwalk.sim import kernel
+
+        handle, (ok_state, ok_step), q_index, u_index = self._capi
+        n = model.N_JOINTS
+        anchors = np.zeros((8, 2))
+        anchored = np.zeros(8, dtype=np.bool_)
+        slip = np.zeros(8)
+        corner_fz = np.zeros(8)
+        corner_xy = np.zeros((8, 2))
+        fz_feet = np.zeros(2)
+        acfg = act.cfg
+        act_par = np.array(
+            [
+                acfg.kp_nm_per_rad,
+                acfg.kd_nms_per_rad,
+                acfg.ki_nm_per_rad_s,
+                act._phi[0, n],
+                act._phi[n, n],
+                act._gamma[0, 0],
+                act._gamma[n, 0],
+                act.limit,
+                1.0 if acfg.link_damping_nms_per_rad else 0.0,
+            ]
+        )
+        g = cfg.ground
+        ground = np.array(
+            [
+                g.normal_stiffness_n_per_m,
+                g.normal_damping_ns_per_m,
+                g.tangential_stiffness_n_per_m,
+                g.tangential_damping_ns_per_m,
+                g.friction_coefficient,
+            ]
+        )
+        pushes = np.array([p[1:4] for p in cfg.pushes], dtype=float).reshape(-1, 3)
+        if pushes.shape[0] == 0:
+            pushes = np.zeros((1, 3))
+        inv_pos, inv_orn = (np.array(v, dtype=float) for v in _inv_tf(*self.base_inertial))
+        acc = np.zeros(kernel.N_ACC)
+        acc[kernel.A_MAX_SWING] = max_swing
+        acc[kernel.A_FOOT_ERR] = foot_err
+        acc[kernel.A_MIN_MARGIN] = math.inf
+        iacc = np.zeros(kernel.N_IACC, dtype=np.int64)
+        trace_every = cfg.trace_every if traces else 0
+        trace = np.empty((n_total // trace_every + 1 if traces else 0, kernel.N_TRACE))
+        y = np.zeros(2 * n)
+        args = dict(
+            q_index=q_index,
+            u_index=u_index,
+            feet=np.array(feet, dtype=np.int64),
+            non_foot=np.array(non_foot, dtype=np.int64),
+            inv_inertial_pos=inv_pos,
+            inv_inertial_orn=inv_orn,
+            masses=self.masses.astype(float),
+            corners=np.array(corners, dtype=float),
+            ground=ground,
+            anchors=anchors,
+            anchored=anchored,
+            slip=slip,
+            corner_fz=corner_fz,
+            corner_xy=corner_xy,
+            fz_feet=fz_feet,
+            act_par=act_par,
+            kl=np.ascontiguousarray(act._kl, dtype=float),
+            k_s=np.ascontiguousarray(act.k, dtype=float),
+            b_s=np.ascontiguousarray(act.b, dtype=float),
+            s=act.s,
+            integral=act.integral,
+            servo_u=np.ascontiguousarray(servo_u, dtype=float),
+            qm_ref=np.zeros((0, n)) if qm_ref is None else np.ascontiguousarray(qm_ref, float),
+            log_tau=act._log_tau,
+            log_dqm=act._log_dqm,
+            log_fz=log_fz,
+            swing_code=swing_code,
+            push_at=push_at,
+            push_forces=pushes,
+            check_step=np.array([c[0] for c in checks], dtype=np.int64),
+            check_foot=np.array([0 if c[1] == "L" else 1 for c in checks], dtype=np.int64),
+            check_x=np.array([c[2] for c in checks], dtype=float),
+            check_y=np.array([c[3] for c in checks], dtype=float),
+            plan_base_y=np.ascontiguousarray(plan_base_y, dtype=float),
+            falls=np.array(
+                [cfg.min_pelvis_height_m, cfg.max_trunk_tilt_rad, cfg.min_link_height_m]
+            ),
+            fall_check_every=int(cfg.fall_check_every),
+            trace_every=int(trace_every),
+            dt=float(cfg.timestep_s),
+            y=y,
+            acc=acc,
+            iacc=iacc,
+            trace=trace,
+        )
+        com_start = com_td = None
+        k = 0
+        for k0, k1 in ((0, k_walk), (k_walk, k_td), (k_td, n_total)):
+            if k0 == k_walk and com_start is None:
+                com_start = self.com()
+            if k0 == k_td and com_td is None:
+                com_td = self.com()
+            if k1 > k0:
+                k = kernel.run_steps(handle, self.body, ok_state, ok_step, k0, k1, **args)
+            if iacc[kernel.IA_ERROR]:
+                raise RuntimeError(
+                    "PyBullet answered a command of the compiled loop with an unexpected "
+                    f"status (code {int(iacc[kernel.IA_ERROR])}) at step {k}"
+                )
+            if iacc[kernel.IA_FALL]:
+                break
+        act._k = k + 1
+        act.tau_m = act._log_tau[k].copy() if act._log_tau is not None else act.tau_m
+        code = int(iacc[kernel.IA_FALL])
+        value = float(acc[kernel.A_FALL_VALUE])
+        link = model.LINK_NAMES[int(iacc[kernel.IA_FALL_LINK]) + 1]
+        reason = {
+            kernel.FALL_NONE: "",
+            kernel.FALL_BLOWUP: "numerical blow-up",
+            kernel.FALL_PELVIS: f"pelvis too low ({value:.3f} m)",
+            kernel.FALL_TILT: f"trunk tilted {value:.2f} rad",
+            kernel.FALL_LINK: f"{link} below ground",
+        }[code]
+        fell = code != kernel.FALL_NONE
+        rec = None
+        if traces:
+            r = int(iacc[kernel.IA_TRACE])
+            rec = {key: trace[:r, a:b] for key, (a, b) in kernel.TRACE_COLUMNS.items()}
+            rec["t"] = rec["t"][:, 0]
+            rec["foot_pos"] = rec["foot_pos"].reshape(r, 2, 3)
+            rec["q_ref"] = q_ref[np.arange(r) * trace_every]
+        return (
+            k,
+            fell,
+            reason,
+            k if fell else -1,
+            com_start,
+            com_td,
+            float(acc[kernel.A_MAX_DRIFT]),
+            float(acc[kernel.A_MAX_YAW]),
+            float(acc[kernel.A_MAX_TILT]),
+            float(acc[kernel.A_MIN_MARGIN]),
+            slip.tolist(),
+            corner_fz.tolist(),
+            [(float(a), float(b)) for a, b in corner_xy],
+            y,
+            float(acc[kernel.A_FOOT_ERR]),
+            float(acc[kernel.A_MAX_SWING]),
+            int(iacc[kernel.IA_CHECK]),
+            rec,
+        )
+
+    def _engine_contacts(self, feet, fz_feet, corner_fz, cop_acc, link_states) -> None:
+        """Per-foot normal forces (and CoP sums) of PyBullet's own contact, from the last
+        step's contact points; with ``link_states`` (traces on) each point is also credited
+        to the sole corner of its quadrant."""
+        fz_feet[0] = fz_feet[1] = 0.0
+        for i in range(8):
+            corner_fz[i] = 0.0
+        for cp in pb.getContactPoints(self.body, self.plane, physicsClientId=self.cid):
+            link, pos, fn = cp[3], cp[5], cp[9]
+            fi = 0 if link == feet[0] else 1
+            fz_feet[fi] += fn
+            cop_acc[0] += pos[0] * fn
+            cop_acc[1] += pos[1] * fn
+            cop_acc[2] += fn
+            if link_states is None:
+                continue
+            st = link_states[fi]
+            local = pb.multiplyTransforms(*pb.invertTransform(st[4], st[5]), pos, (0, 0, 0, 1))[0]
+            ci = (0 if local[0] > 0.03 else 3) if local[1] > 0 else (1 if local[0] > 0.03 else 2)
+            corner_fz[4 * fi + ci] += fn
+
+    def _check(self, y, non_foot, inv_inertial, cfg: SimConfig):
+        """Fall test: (reason or "", Waist position, Waist roll-pitch-yaw, Waist tilt)."""
+        c, b = self.cid, self.body
+        nan3 = (math.nan,) * 3
+        if not np.isfinite(y).all() or np.abs(y).max() > 1e3:
+            return "numerical blow-up", nan3, nan3, math.nan
+        bp, bo = pb.getBasePositionAndOrientation(b, physicsClientId=c)
+        if not all(math.isfinite(x) for x in bp + bo):
+            return "numerical blow-up", nan3, nan3, math.nan
+        lpos, lorn = pb.multiplyTransforms(bp, bo, *inv_inertial)
+        rpy = pb.getEulerFromQuaternion(lorn)
+        rz = pb.getMatrixFromQuaternion(lorn)[8]
+        tilt = math.acos(max(-1.0, min(1.0, rz)))
+        if lpos[2] < cfg.min_pelvis_height_m:
+            return f"pelvis too low ({lpos[2]:.3f} m)", lpos, rpy, tilt
+        if tilt > cfg.max_trunk_tilt_rad:
+            return f"trunk tilted {tilt:.2f} rad", lpos, rpy, tilt
+        for j, st in zip(
+            non_foot,
+            pb.getLinkStates(b, non_foot, computeForwardKinematics=1, physicsClientId=c),
+            strict=True,
+        ):
+            if st[4][2] < cfg.min_link_height_m:
+                return f"{model.LINK_NAMES[j + 1]} below ground", lpos, rpy, tilt
+        return "", lpos, rpy, tilt
+
+
+def support_margin(x: float, y: float, points: list[tuple[float, float]]) -> float:
+    """Signed distance [m] of the point (x, y) to the edge of the convex hull of ``points``
+    (the support polygon of the loaded corners, world frame): positive inside, negative
+    outside. With one or two points the "polygon" is a point or a segment, and the margin
+    is minus the distance to it."""
+    pts = sorted(set(points))
+    if not pts:
+        return math.nan
+    if len(pts) <= 2:
+        return -_dist_to_segment(x, y, pts[0], pts[-1])
+
+    def cross(o, a, b):
+        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+    lower, upper = [], []
+    for p in pts:  # Andrew's monotone chain
+        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0:
+            lower.pop()
+        lower.append(p)
+    for p in reversed(pts):
+        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
+            upper.pop()
+        upper.append(p)
+    hull = lower[:-1] + upper[:-1]  # counter-clockwise
+    if len(hull) < 3:
+        return -_dist_to_segment(x, y, hull[0], hull[-1])
+    inside = all(cross(hull[i], hull[(i + 1) % len(hull)], (x, y)) >= 0 for i in range(len(hull)))
+    d = min(_dist_to_segment(x, y, hull[i], hull[(i + 1) % len(hull)]) for i in range(len(hull)))
+    return d if inside else -d
+
+
+def _dist_to_segment(x, y, a, b) -> float:
+    ax, ay = a
+    bx, by = b
+    dx, dy = bx - ax, by - ay
+    L2 = dx * dx + dy * dy
+    t = 0.0 if L2 == 0 else max(0.0, min(1.0, ((x - ax) * dx + (y - ay) * dy) / L2))
+    return math.hypot(x - (ax + t * dx), y - (ay + t * dy))
+
+
+def swing_windows(swing_intervals, step_of) -> list[tuple[int, int, int]]:
+    """(foot, first step, end step) of the middle 60 % of every swing, where the swing foot
+    must be off the ground; foot 0 is L, 1 is R, steps from ``step_of`` (plan time [s] →
+    physics step), not clipped to the trial."""
+    out = []
+    for side, t0, t1 in swing_intervals:
+        span = t1 - t0
+        out.append((0 if side == "L" else 1, step_of(t0 + 0.2 * span), step_of(t1 - 0.2 * span)))
+    return out
+
+
+def swing_contact(log_fz, windows, steps_done: int) -> tuple[float, float]:
+    """(largest contact fraction, largest mean normal force [N]) of a swing foot over one
+    swing's middle (``windows``, from :func:`swing_windows`), from the per-step foot forces
+    ``log_fz`` (N, 2) (L, R); swings not reached by step ``steps_done`` are skipped. NaN
+    without any swing."""
+    frac = load = math.nan
+    for foot, a, e in windows:
+        a, e = max(a, 0), min(e, steps_done)
+        if e <= a:
+            continue
+        f = log_fz[a:e, foot]
+        fr, ld = float(np.count_nonzero(f > 0.0)) / f.size, float(f.mean())
+        frac = fr if math.isnan(frac) else max(frac, fr)
+        load = ld if math.isnan(load) else max(load, ld)
+    return frac, load
+
+
+def _interp_rows(t: np.ndarray, grid: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """Linear interpolation of each column of ``values`` (sampled on ``grid``) at times ``t``."""
+    idx = np.clip(np.searchsorted(grid, t, side="right") - 1, 0, len(grid) - 2)
+    w = ((t - grid[idx]) / (grid[idx + 1] - grid[idx]))[:, None]
+    return values[idx] * (1.0 - w) + values[idx + 1] * w
+
+
+_WORLDS: dict[bool, World] = {}
+
+
+def get_world(camera_staff: bool = False) -> World:
+    """This process's :class:`World` (created on first use, in this process)."""
+    w = _WORLDS.get(camera_staff)
+    if w is None or w.pid != os.getpid():
+        w = World(camera_staff)
+        _WORLDS[camera_staff] = w
+    return w
+
+
+def simulate(
+    traj: JointTrajectory,
+    cfg: SimConfig = SimConfig(),
+    traces: bool = False,
+    loop: str | None = None,
+):
+    """Run one trial in this process's world (``loop``: see :meth:`World.run`)."""
+    return get_world(cfg.camera_staff).run(traj, cfg, traces=traces, loop=loop)
+
+
+def warm_up(camera_staff: bool = False) -> str:
+    """Create this process's world and load (or compile, the first time on a machine) the
+    compiled step loop, so that no trial pays for either: a worker calls it when its pool
+    starts. Simulates 10 ms of standing. Returns the loop that trials will use
+    (``"kernel"``, or ``"reference"`` with the reason the kernel cannot run)."""
+    from comanwalk.gait.planner import standing_trajectory
+
+    world = get_world(camera_staff)
+    if default_loop() != "kernel":
+        return default_loop()
+    traj = standing_trajectory(0.01, camera_staff=camera_staff)
+    world.run(traj, SimConfig(camera_staff=camera_staff, settle_s=0.0))
+    if world._capi is None:
+        return f"reference ({world._capi_error})"
+    return "kernel"
+
+
+__all__ = [
+    "JointTrajectory",
+    "SimConfig",
+    "TrialResult",
+    "World",
+    "get_world",
+    "simulate",
+    "warm_up",
+]

@@ -1,0 +1,512 @@
+"""``make reproduce``: §5 of the paper on three seeds for each servo, the ground-truth grids,
+the literal Algorithm 1, their figures, and the numbers of ``docs/reproduction.md``
+(``python -m comanwalk.tools.reproduce``).
+
+For each servo (``paper``, the paper's, into ``results/reproduction/``; ``compensated``, the
+extension, into ``results/beyond/compensated/``):
+
+* 3 seeds × (0.05 m/s, 120 trials; 0.15 m/s, 400 trials) of ``experiments/coman_*.toml``;
+* a 20 × 20 grid over the gait box at 0.05 m/s and at 0.15 m/s;
+
+and, with the paper's servo only, one run per speed of Algorithm 1 as printed: g = identity
+and batch 1 (every trial sees every earlier one), seed 1 (``v0.05-literal``,
+``v0.15-literal``; the two run side by side, one worker each).
+
+Everything is resumable: a run directory that exists is continued with ``--resume`` (a
+finished one is left as it is), so an interrupted ``make reproduce`` picks up where it
+stopped. Each output directory gets a ``summary.json`` with the measured figures.
+
+Options: ``--servo paper|compensated`` (default both), ``--no-run`` (figures and summaries of
+what is stored), ``--no-figures``; ``--docs`` rewrites the generated tables of
+``docs/reproduction.md`` from the two ``summary.json``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from comanwalk import config as cfgmod
+from comanwalk.outcome.criteria import OUTCOMES, outcomes, stable_mask, walking_mask
+from comanwalk.robot.model import PROJECT_DIR
+from comanwalk.runs.store import atomic_write_bytes, is_empty_dir, read_trials
+from comanwalk.search.clusters import find_clusters
+
+#: Output directory of each servo.
+OUTS = {
+    "paper": PROJECT_DIR / "results" / "reproduction",
+    "compensated": PROJECT_DIR / "results" / "beyond" / "compensated",
+}
+OUT = OUTS["paper"]
+SEEDS = (1, 2, 3)
+GRID = (20, 20)
+SPEEDS = ("0.05", "0.15")
+#: The literal Algorithm 1: the paper's reward fed to RLPF untransformed, one trial at a time.
+LITERAL = {"rlpf": {"transform": "identity"}, "run": {"seed": 1, "batch": 1, "workers": 1}}
+
+
+def experiment_file(speed: str, servo: str) -> Path:
+    from comanwalk.runs.learn import EXPERIMENTS
+
+    key = speed if servo == "paper" else f"{speed}-{servo}"
+    return PROJECT_DIR / "experiments" / EXPERIMENTS[key]
+
+
+def _run_dir(speed: str, seed: int, servo: str = "paper") -> Path:
+    return OUTS[servo] / f"v{speed}-seed{seed}"
+
+
+def _grid_dir(speed: str, servo: str = "paper") -> Path:
+    return OUTS[servo] / f"grid-v{speed}-{GRID[0]}x{GRID[1]}"
+
+
+def _literal_dir(speed: str) -> Path:
+    return OUTS["paper"] / f"v{speed}-literal"
+
+
+def _resume(out: Path) -> bool:
+    return out.exists() and not is_empty_dir(out)
+
+
+def _start_literal(speed: str) -> subprocess.Popen:
+    """Start the literal Algorithm 1 run of ``speed`` as its own process (one worker)."""
+    cmd = [
+        sys.executable,
+        "-m",
+        "comanwalk.tools.reproduce",
+        "--literal-run",
+        speed,
+    ]
+    return subprocess.Popen(cmd, cwd=PROJECT_DIR)
+
+
+def _literal_run(speed: str) -> None:
+    from comanwalk.runs.learn import learn
+
+    base = cfgmod.load(experiment_file(speed, "paper"))
+    cfg = cfgmod.with_overrides(base, LITERAL)
+    out = _literal_dir(speed)
+    res = learn(cfg, out, resume=_resume(out), quiet=True)
+    print(res.summary.splitlines()[0], flush=True)
+
+
+def run_all(servos=tuple(OUTS), workers: int = 2) -> dict[str, float]:
+    """Run (or complete) every experiment and grid; returns wall times [s] by directory."""
+    from comanwalk.runs.grid import run_grid
+    from comanwalk.runs.learn import learn
+
+    times = {}
+    for servo in servos:
+        if servo == "paper":  # the two literal runs, one worker each, side by side
+            t0 = time.perf_counter()
+            procs = [_start_literal(speed) for speed in SPEEDS]
+            for speed, proc in zip(SPEEDS, procs, strict=True):
+                if proc.wait() != 0:
+                    raise RuntimeError(f"the literal Algorithm 1 run at {speed} m/s failed")
+                times[f"{servo}/{_literal_dir(speed).name}"] = time.perf_counter() - t0
+        for speed in SPEEDS:
+            base = cfgmod.load(experiment_file(speed, servo))
+            for seed in SEEDS:
+                cfg = cfgmod.with_overrides(base, {"run": {"seed": seed, "workers": workers}})
+                out = _run_dir(speed, seed, servo)
+                t0 = time.perf_counter()
+                res = learn(cfg, out, resume=_resume(out), quiet=True)
+                times[f"{servo}/{out.name}"] = time.perf_counter() - t0
+                print(
+                    res.summary.splitlines()[0],
+                    f"({times[f'{servo}/{out.name}']:.0f} s)",
+                    flush=True,
+                )
+            cfg = cfgmod.with_overrides(base, {"run": {"workers": workers}})
+            gdir = _grid_dir(speed, servo)
+            t0 = time.perf_counter()
+            run_grid(cfg, gdir, *GRID, resume=_resume(gdir), progress=None)
+            times[f"{servo}/{gdir.name}"] = time.perf_counter() - t0
+            print(f"grid {servo}/{gdir.name} ({times[f'{servo}/{gdir.name}']:.0f} s)", flush=True)
+    return times
+
+
+def figures(servos=tuple(OUTS)) -> None:
+    """Figs. 7-10 for every run and grid, and Fig. 6 snapshots of each run's best gait."""
+    from comanwalk.figures.plots import plot_run
+    from comanwalk.figures.snapshots import snapshots_for_run
+
+    for servo in servos:
+        for d in _dirs(OUTS[servo]):
+            plot_run(d, d)
+            if d.name.startswith("v"):
+                snapshots_for_run(d, out_dir=d)
+
+
+def _dirs(root: Path) -> list[Path]:
+    """The run directories under ``root`` (those with a ``run.json``), sorted."""
+    if not root.is_dir():
+        return []
+    return sorted(p for p in root.iterdir() if (p / "run.json").exists())
+
+
+def _clusters(df: pd.DataFrame, mask, bounds) -> list:
+    mask = np.asarray(mask, dtype=bool)
+    pts = df.loc[mask, ["step_size_m", "lateral_sway_m"]].to_numpy()
+    return find_clusters(
+        pts,
+        bounds,
+        rewards=df.loc[mask, "reward"].to_numpy(),
+        trial_ids=df.loc[mask, "trial"].to_numpy(),
+    )
+
+
+def _last(df: pd.DataFrame, mask) -> int | None:
+    t = df.loc[np.asarray(mask, dtype=bool), "trial"]
+    return int(t.max()) if len(t) else None
+
+
+def _first(df: pd.DataFrame, mask) -> int | None:
+    t = df.loc[np.asarray(mask, dtype=bool), "trial"]
+    return int(t.min()) if len(t) else None
+
+
+def _sensitivity(df: pd.DataFrame, mask) -> dict[str, float]:
+    """How much each parameter alone explains ``mask`` (stable or walking): the spread (std)
+    of the fraction across equal-width bins of one parameter, over the trials simulated
+    (infeasible plans excluded). A parameter that matters shows bins that are all-in and
+    all-out (spread ≈ 0.5); one that does not shows similar fractions (spread ≈ 0)."""
+    out = {}
+    sim = outcomes(df) != "infeasible"
+    hit = pd.Series(np.asarray(mask, dtype=float), index=df.index)[sim]
+    d = df[sim]
+    for col, lo, hi in (("step_size_m", 0.005, 0.15), ("lateral_sway_m", 0.0, 0.10)):
+        bins = np.linspace(lo, hi, 6)
+        idx = np.clip(np.digitize(d[col], bins) - 1, 0, 4)
+        fr = [hit[idx == b].mean() for b in range(5) if (idx == b).sum() >= 3]
+        out[col] = float(np.std(fr)) if fr else math.nan
+    return out
+
+
+def _grid_coverage(grid_df: pd.DataFrame, run_df: pd.DataFrame, bounds, eps=0.08, mask=stable_mask):
+    """Which clusters (of 3 or more points) of the grid's ``mask`` gaits a run found, and
+    when. A grid cluster counts as found once one of the run's ``mask`` trials lies within
+    ``eps`` (range-normalised distance, the cluster function's own radius) of one of its
+    grid points. One entry per grid cluster, largest first."""
+    lo = np.array([b[0] for b in bounds])
+    span = np.array([b[1] - b[0] for b in bounds])
+    grid_cl = [c for c in _clusters(grid_df, mask(grid_df), bounds) if c.size >= 3]
+    pts = grid_df.set_index("trial")[["step_size_m", "lateral_sway_m"]]
+    rs = run_df.loc[np.asarray(mask(run_df), dtype=bool)].sort_values("trial")
+    rpts = (rs[["step_size_m", "lateral_sway_m"]].to_numpy() - lo) / span
+    out = []
+    for c in sorted(grid_cl, key=lambda c: -c.size):
+        g = (pts.loc[list(c.members)].to_numpy() - lo) / span
+        if len(rpts):
+            d = np.sqrt(((rpts[:, None, :] - g[None, :, :]) ** 2).sum(-1)).min(axis=1)
+            hit = np.flatnonzero(d <= eps)
+        else:
+            hit = np.array([], dtype=int)
+        out.append(
+            {
+                "grid_cluster_size": int(c.size),
+                "step_m": [float(c.lows[0]), float(c.highs[0])],
+                "sway_m": [float(c.lows[1]), float(c.highs[1])],
+                "found": bool(len(hit)),
+                "first_trial": int(rs["trial"].iloc[hit[0]]) if len(hit) else None,
+                "run_trials_inside": int(len(hit)),
+            }
+        )
+    return out
+
+
+def _gait(row) -> dict:
+    """The numbers of one trial that the docs quote."""
+    return {
+        "trial": int(row["trial"]),
+        "outcome": str(row["outcome"]),
+        "reward": float(row["reward"]),
+        "step_m": float(row["step_size_m"]),
+        "sway_m": float(row["lateral_sway_m"]),
+        "speed_mps": float(row["speed_mps"]),
+        "foothold_error_m": _f(row["foothold_error_m"]),
+        "max_swing_load_n": _f(row["max_swing_load_n"]),
+        "swing_contact_fraction": _f(row["swing_contact_fraction"]),
+        "energy_walk_j": _f(row["energy_walk_j"]),
+        "cost_of_transport_walk": _f(row["cost_of_transport_walk"]),
+    }
+
+
+def _f(v) -> float | None:
+    v = float(v)
+    return v if math.isfinite(v) else None
+
+
+def _range(df: pd.DataFrame, mask, col: str = "step_size_m"):
+    v = df.loc[np.asarray(mask, dtype=bool), col]
+    return [float(v.min()), float(v.max())] if len(v) else None
+
+
+def summarize_run(df: pd.DataFrame, bounds, grid_df: pd.DataFrame | None = None) -> dict:
+    """The figures of one run (or grid) that ``docs/reproduction.md`` quotes.
+
+    Physical falls (outcome ``fall``) and infeasible plans are counted apart; "stable" is
+    every outcome the robot survived (walk, creep, shuffle)."""
+    out_of = outcomes(df)
+    stable = stable_mask(df)
+    walking = out_of == "walk"
+    falls = out_of == "fall"
+    infeasible = out_of == "infeasible"
+    n = len(df)
+    half = n // 2
+    first, second = slice(0, half), slice(half, n)
+    best = df.sort_values(["reward", "trial"], ascending=[False, True]).iloc[0]
+    doc = {
+        "trials": n,
+        "outcomes": {o: int((out_of == o).sum()) for o in OUTCOMES if (out_of == o).any()},
+        "stable": int(stable.sum()),
+        "walking": int(walking.sum()),
+        "physical_falls": int(falls.sum()),
+        "infeasible": int(infeasible.sum()),
+        "last_physical_fall_trial": _last(df, falls),
+        "last_infeasible_trial": _last(df, infeasible),
+        "first_stable_trial": _first(df, stable),
+        "first_walking_trial": _first(df, walking),
+        "physical_fall_rate_first_half": float(falls[first].mean()) if half else math.nan,
+        "physical_fall_rate_second_half": float(falls[second].mean()) if n else math.nan,
+        "infeasible_rate_first_half": float(infeasible[first].mean()) if half else math.nan,
+        "infeasible_rate_second_half": float(infeasible[second].mean()) if n else math.nan,
+        "best": _gait(best),
+        "stable_step_range_m": _range(df, stable),
+        "walking_step_range_m": _range(df, walking),
+        "sensitivity_spread": _sensitivity(df, stable),
+        "sensitivity_spread_walking": _sensitivity(df, walking),
+    }
+    for name, mask in (("stable", stable), ("walking", walking)):
+        if mask.any():
+            s = df.loc[mask]
+            top = s.sort_values(["speed_mps", "trial"], ascending=[False, True]).iloc[0]
+            doc[f"fastest_{name}"] = _gait(top)
+        else:
+            doc[f"fastest_{name}"] = None
+        cl = _clusters(df, mask, bounds)
+        doc[f"clusters_{name}"] = [_cl(c) for c in cl]
+        doc[f"clusters_{name}_3plus"] = sum(1 for c in cl if c.size >= 3)
+    if grid_df is not None:
+        doc["grid_clusters"] = _grid_coverage(grid_df, df, bounds)
+        doc["grid_clusters_walking"] = _grid_coverage(grid_df, df, bounds, mask=walking_mask)
+    return doc
+
+
+def summarize(root: Path = OUT) -> dict:
+    """The figures of every run and grid under ``root``."""
+    out: dict = {}
+    grids = {}
+    for speed in SPEEDS:
+        g = root / f"grid-v{speed}-{GRID[0]}x{GRID[1]}"
+        grids[speed] = read_trials(g) if (g / "trials.parquet").exists() else None
+    for d in _dirs(root):
+        df = read_trials(d)
+        if not len(df):
+            continue
+        meta = json.loads((d / "run.json").read_text())
+        cfg = cfgmod.from_dict(meta["config"])
+        speed = f"{cfg.run.speed_mps:g}"
+        grid_df = grids.get(speed) if d.name.startswith("v") else None
+        out[d.name] = summarize_run(df, cfg.gait.bounds, grid_df)
+        out[d.name]["servo"] = cfg.sim.actuators.servo
+        out[d.name]["desired_speed_mps"] = cfg.run.speed_mps
+    return out
+
+
+def _cl(c) -> dict:
+    return {
+        "size": int(c.size),
+        "step_m": [float(c.lows[0]), float(c.highs[0])],
+        "sway_m": [float(c.lows[1]), float(c.highs[1])],
+        "best_trial": int(c.best_trial),
+        "best_reward": float(c.best_reward),
+    }
+
+
+def write_summary(root: Path, times: dict[str, float], servo: str) -> Path:
+    """``<root>/summary.json``: the wall times of the runs (kept from the previous summary
+    when nothing ran) and :func:`summarize`."""
+    path = root / "summary.json"
+    mine = {k.split("/", 1)[1]: v for k, v in times.items() if k.startswith(f"{servo}/")}
+    if not mine and path.exists():
+        old = json.loads(path.read_text())
+        summary = {"wall_time_s": old.get("wall_time_s", {})}
+    else:
+        summary = {"wall_time_s": mine}
+    summary["servo"] = servo
+    summary["runs"] = summarize(root)
+    atomic_write_bytes(path, (json.dumps(summary, indent=1) + "\n").encode())
+    return path
+
+
+def main(argv: list[str] | None = None) -> None:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["--literal-run"]:
+        _literal_run(argv[1])
+        return
+    if argv[:1] == ["--docs"]:
+        write_docs()
+        print(f"wrote the generated section of {DOC}")
+        return
+    servos = tuple(OUTS)
+    if "--servo" in argv:
+        servos = (argv[argv.index("--servo") + 1],)
+        if servos[0] not in OUTS:
+            sys.exit(f"comanwalk.tools.reproduce: error: --servo must be one of {', '.join(OUTS)}")
+    for servo in servos:
+        OUTS[servo].mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    times = {} if "--no-run" in argv else run_all(servos)
+    if "--no-figures" not in argv:
+        figures(servos)
+    for servo in servos:
+        path = write_summary(OUTS[servo], times, servo)
+        print(f"wrote {path}")
+    print(f"{time.perf_counter() - t0:.0f} s in all")
+
+
+# ----------------------------------------------------------------------------- the docs' tables
+
+#: Markers of the generated part of docs/reproduction.md.
+DOC = PROJECT_DIR / "docs" / "reproduction.md"
+BEGIN = "<!-- BEGIN generated by python -m comanwalk.tools.reproduce --docs: do not edit -->"
+END = "<!-- END generated -->"
+
+
+def _cm(v) -> str:
+    return "–" if v is None else f"{100 * v:.1f}"
+
+
+def _steps(r) -> str:
+    return "none" if r is None else f"{_cm(r[0])}–{_cm(r[1])} cm"
+
+
+def _gait_cell(g) -> str:
+    if g is None:
+        return "none"
+    return (
+        f"V {g['speed_mps']:.3f} ({g['outcome']}, {_cm(g['step_m'])}/{_cm(g['sway_m'])} cm, "
+        f"trial {g['trial']})"
+    )
+
+
+def _clusters_cell(cl) -> str:
+    big = sorted((c for c in cl if c["size"] >= 3), key=lambda c: -c["size"])
+    if not big:
+        return "none"
+    parts = [f"{c['size']} at {_cm(c['step_m'][0])}–{_cm(c['step_m'][1])}" for c in big[:3]]
+    more = f" (+{len(big) - 3})" if len(big) > 3 else ""
+    return "; ".join(parts) + more + " cm"
+
+
+def _outcomes_cell(o: dict) -> str:
+    return ", ".join(f"{n} {k}" for k, n in o.items())
+
+
+def _rate(a, b) -> str:
+    return f"{100 * a:.1f} → {100 * b:.1f} %"
+
+
+#: (label, cell function of a run's summary) for the claim tables.
+ROWS = (
+    ("outcomes", lambda r: _outcomes_cell(r["outcomes"])),
+    ("last physical fall (trial)", lambda r: str(r["last_physical_fall_trial"] or "none")),
+    ("last infeasible plan (trial)", lambda r: str(r["last_infeasible_trial"] or "none")),
+    (
+        "physical falls, 1st → 2nd half",
+        lambda r: _rate(r["physical_fall_rate_first_half"], r["physical_fall_rate_second_half"]),
+    ),
+    (
+        "infeasible plans, 1st → 2nd half",
+        lambda r: _rate(r["infeasible_rate_first_half"], r["infeasible_rate_second_half"]),
+    ),
+    ("best reward: gait", lambda r: _gait_cell(r["best"])),
+    ("highest stable speed", lambda r: _gait_cell(r["fastest_stable"])),
+    ("highest walking speed", lambda r: _gait_cell(r["fastest_walking"])),
+    ("stable step sizes", lambda r: _steps(r["stable_step_range_m"])),
+    ("walking step sizes", lambda r: _steps(r["walking_step_range_m"])),
+    ("stable clusters ≥ 3 (size at steps)", lambda r: _clusters_cell(r["clusters_stable"])),
+    ("walking clusters ≥ 3 (size at steps)", lambda r: _clusters_cell(r["clusters_walking"])),
+)
+
+
+def claim_table(runs: dict, names: list[str]) -> str:
+    """A markdown table: one column per run of ``names`` (present in ``runs``), one row per
+    entry of :data:`ROWS`."""
+    names = [n for n in names if n in runs]
+    lines = ["| | " + " | ".join(names) + " |", "|---" * (len(names) + 1) + "|"]
+    for label, cell in ROWS:
+        lines.append(f"| {label} | " + " | ".join(cell(runs[n]) for n in names) + " |")
+    return "\n".join(lines)
+
+
+def grid_coverage_table(runs: dict, names: list[str]) -> str:
+    """Which of the grid's clusters (≥ 3 points) each run reached, and at which trial."""
+    names = [n for n in names if n in runs and "grid_clusters" in runs[n]]
+    if not names:
+        return ""
+    lines = ["| run | grid stable clusters found (trial) | grid walking clusters found (trial) |"]
+    lines.append("|---|---|---|")
+    for n in names:
+        cells = []
+        for key in ("grid_clusters", "grid_clusters_walking"):
+            cl = runs[n][key]
+            cells.append(
+                "; ".join(
+                    f"{c['grid_cluster_size']} pts at {_cm(c['step_m'][0])}–{_cm(c['step_m'][1])}"
+                    f" cm: " + (f"yes ({c['first_trial']})" if c["found"] else "no")
+                    for c in cl
+                )
+                or "no cluster in the grid"
+            )
+        lines.append(f"| {n} | {cells[0]} | {cells[1]} |")
+    return "\n".join(lines)
+
+
+def generated_section(paper: dict, compensated: dict | None) -> str:
+    """The generated part of docs/reproduction.md, from the two summaries' ``runs``."""
+    out = [BEGIN, ""]
+    for speed in SPEEDS:
+        names = [f"v{speed}-seed{s}" for s in SEEDS] + [f"v{speed}-literal", f"grid-v{speed}-20x20"]
+        out += [f"### {speed} m/s, the paper's servo (`results/reproduction/`)", ""]
+        out += [claim_table(paper, names), ""]
+        cov = grid_coverage_table(paper, names)
+        if cov:
+            out += [cov, ""]
+        if compensated:
+            cnames = [f"v{speed}-seed{s}" for s in SEEDS] + [f"grid-v{speed}-20x20"]
+            out += [
+                f"### {speed} m/s, the compensated servo — an extension, not the paper's "
+                "(`results/beyond/compensated/`)",
+                "",
+                claim_table(compensated, cnames),
+                "",
+            ]
+    out.append(END)
+    return "\n".join(out)
+
+
+def write_docs(doc: Path = DOC) -> None:
+    """Replace the generated part of ``doc`` with :func:`generated_section` of the
+    committed summaries."""
+    paper = json.loads((OUTS["paper"] / "summary.json").read_text())["runs"]
+    comp_path = OUTS["compensated"] / "summary.json"
+    comp = json.loads(comp_path.read_text())["runs"] if comp_path.exists() else None
+    text = doc.read_text()
+    if BEGIN not in text or END not in text:
+        raise SystemExit(f"{doc} has no generated section ({BEGIN!r} … {END!r})")
+    head, rest = text.split(BEGIN, 1)
+    tail = rest.split(END, 1)[1]
+    atomic_write_bytes(doc, (head + generated_section(paper, comp) + tail).encode())
+
+
+if __name__ == "__main__":
+    main()

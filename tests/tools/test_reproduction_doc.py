@@ -1,0 +1,75 @@
+"""docs/reproduction.md quotes the committed stores: its generated tables are those of the two
+summary.json files, and a sample of those summaries is recomputed from the stores."""
+
+import json
+import math
+
+import pytest
+
+from comanwalk import config as cfgmod
+from comanwalk.runs.store import read_trials
+from comanwalk.tools import reproduce
+
+PAPER = reproduce.OUTS["paper"]
+COMPENSATED = reproduce.OUTS["compensated"]
+
+
+def _summary(root):
+    path = root / "summary.json"
+    if not path.exists():
+        pytest.skip(f"{path} is not committed")
+    return json.loads(path.read_text())
+
+
+def test_the_docs_tables_are_the_summaries():
+    paper = _summary(PAPER)["runs"]
+    comp_path = COMPENSATED / "summary.json"
+    comp = json.loads(comp_path.read_text())["runs"] if comp_path.exists() else None
+    text = reproduce.DOC.read_text()
+    assert reproduce.BEGIN in text and reproduce.END in text
+    section = reproduce.BEGIN + text.split(reproduce.BEGIN, 1)[1].split(reproduce.END, 1)[0]
+    assert section + reproduce.END == reproduce.generated_section(paper, comp), (
+        "docs/reproduction.md is out of date: python -m comanwalk.tools.reproduce --docs"
+    )
+
+
+def _close(a, b, path=""):
+    if isinstance(a, dict):
+        assert set(a) == set(b), path
+        for k in a:
+            _close(a[k], b[k], f"{path}.{k}")
+    elif isinstance(a, list):
+        assert len(a) == len(b), path
+        for i, (x, y) in enumerate(zip(a, b, strict=True)):
+            _close(x, y, f"{path}[{i}]")
+    elif isinstance(a, float) and isinstance(b, float):
+        assert (math.isnan(a) and math.isnan(b)) or a == pytest.approx(b, rel=1e-12), path
+    else:
+        assert a == b, path
+
+
+@pytest.mark.parametrize(
+    ("root", "name"),
+    [
+        (PAPER, "v0.05-seed1"),
+        (PAPER, "v0.15-seed2"),
+        (PAPER, "v0.05-literal"),
+        (PAPER, "grid-v0.15-20x20"),
+        (COMPENSATED, "v0.05-seed3"),
+    ],
+)
+def test_a_summary_entry_is_recomputed_from_its_store(root, name):
+    runs = _summary(root)["runs"]
+    if name not in runs:
+        pytest.skip(f"{name} is not in {root}/summary.json")
+    d = root / name
+    cfg = cfgmod.load_run(d)[0]
+    speed = f"{cfg.run.speed_mps:g}"
+    grid = root / f"grid-v{speed}-20x20"
+    grid_df = (
+        read_trials(grid) if name.startswith("v") and (grid / "trials.parquet").exists() else None
+    )
+    fresh = reproduce.summarize_run(read_trials(d), cfg.gait.bounds, grid_df)
+    fresh.update(servo=cfg.sim.actuators.servo, desired_speed_mps=cfg.run.speed_mps)
+    _close(json.loads(json.dumps(fresh)), runs[name], name)
+    assert fresh["servo"] == ("paper" if root == PAPER else "compensated")
