@@ -16,21 +16,19 @@ import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from comanwalk import limits
+from comanwalk.errors import ConfigError, UsageError
 from comanwalk.gait.planner import GaitConfig
 from comanwalk.outcome.reward import RewardConfig
 from comanwalk.physics.actuators import SERVO_HELP as _SERVO_HELP
-from comanwalk.sim.world import SimConfig
-
-
-class ConfigError(ValueError):
-    """A configuration file or value that cannot be used (the message names it)."""
+from comanwalk.sim.config import SimConfig
 
 
 @dataclass(frozen=True)
 class RLPFConfig:
     """RLPF settings (Algorithm 1; see :class:`comanwalk.search.rlpf.RLPF`).
 
-    Defaults are the 0.05 m/s experiment's (``comanwalk.search.rlpf.PAPER_EXPERIMENT_DEFAULTS``;
+    Defaults are the 0.05 m/s experiment's (``comanwalk.experiments.PAPER_EXPERIMENT_DEFAULTS``;
     the paper prints none): L = 20 uniform trials, ε₀ = 10 % of each range, λ = 0.977 so
     that the last of 120 trials has ε₀/10, σ = 30 particles, rank transform.
 
@@ -49,6 +47,14 @@ class RLPFConfig:
     max_particles: int = 30
     transform: str = "rank"
     niching: str | None = None
+
+    def __post_init__(self):
+        check_count("rlpf.n_init", self.n_init, 1, limits.MAX_TRIALS)
+        check_count("rlpf.max_particles", self.max_particles, 1, limits.MAX_TRIALS)
+        if not (_is_number(self.noise0) and self.noise0 > 0):
+            raise ConfigError(f"rlpf.noise0 must be a finite number > 0, got {self.noise0!r}")
+        if not (_is_number(self.decay) and 0 < self.decay <= 1):
+            raise ConfigError(f"rlpf.decay must be in (0, 1], got {self.decay!r}")
 
 
 @dataclass(frozen=True)
@@ -75,6 +81,20 @@ class RunConfig:
     scheduler: str | None = None
     trial_timeout_s: float = 300.0
 
+    def __post_init__(self):
+        check_range("run.speed_mps", self.speed_mps, 0.0, limits.MAX_SPEED_MPS, "m/s")
+        check_count("run.trials", self.trials, 1, limits.MAX_TRIALS)
+        check_count("run.seed", self.seed, 0, 2**63 - 1)
+        check_count("run.batch", self.batch, 1, limits.MAX_TRIALS)
+        check_count("run.workers", self.workers, 1, limits.MAX_WORKERS)
+        check_range(
+            "run.trial_timeout_s", self.trial_timeout_s, 0.0, limits.MAX_TRIAL_TIMEOUT_S, "s"
+        )
+        if self.backend not in BACKENDS:
+            raise ConfigError(
+                f"run.backend must be one of {', '.join(BACKENDS)}, got {self.backend!r}"
+            )
+
 
 @dataclass(frozen=True)
 class Config:
@@ -90,6 +110,32 @@ class Config:
 #: Keys of ``run`` that only say how trials are executed; they may differ on ``--resume``.
 EXECUTION_KEYS = frozenset({"workers", "backend", "scheduler", "trial_timeout_s"})
 
+#: The same keys, dotted: what :func:`comparable` leaves out by default.
+EXECUTION = tuple(sorted(f"run.{k}" for k in EXECUTION_KEYS))
+
+#: Where trials run: local worker processes (joblib's loky) or a Dask distributed cluster.
+BACKENDS = ("loky", "dask")
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def check_range(key: str, value, low: float, high: float, unit: str = "") -> None:
+    """:func:`comanwalk.limits.check_range` raising :class:`ConfigError` (``key`` dotted)."""
+    try:
+        limits.check_range(key, value, low, high, unit)
+    except UsageError as exc:
+        raise ConfigError(str(exc)) from None
+
+
+def check_count(key: str, value, low: int, high: int) -> None:
+    """:func:`comanwalk.limits.check_count` raising :class:`ConfigError` (``key`` dotted)."""
+    try:
+        limits.check_count(key, value, low, high)
+    except UsageError as exc:
+        raise ConfigError(str(exc)) from None
+
 
 def to_dict(obj) -> dict:
     """Plain nested dict (JSON/TOML friendly) of a config dataclass."""
@@ -101,12 +147,26 @@ def plain(d):
     return json.loads(json.dumps(d))
 
 
-def without_execution(d: dict) -> dict:
-    """:func:`plain` of ``d`` without the ``run`` keys of :data:`EXECUTION_KEYS` (the settings
-    that may change between sessions of one run)."""
-    d = plain(d)
-    for k in EXECUTION_KEYS:
-        d.get("run", {}).pop(k, None)
+def comparable(cfg: Config | dict, ignore: tuple[str, ...] | frozenset = EXECUTION) -> dict:
+    """The plain dict of a configuration (a :class:`Config`, or a dict such as a stored
+    ``run.json["config"]``, read into the current schema first so that settings added later
+    take their defaults), without the dotted keys of ``ignore`` (``"run.workers"``, or a
+    whole section such as ``"run"``): what two runs must share to be the same experiment.
+
+    The default leaves out :data:`EXECUTION`, the settings that may change between sessions
+    of one run.
+
+    Raises:
+        ConfigError: a dict this version cannot read.
+    """
+    d = plain(to_dict(cfg if isinstance(cfg, Config) else from_dict(cfg)))
+    for key in ignore:
+        *path, last = key.split(".")
+        node = d
+        for part in path:
+            node = node.get(part, {}) if isinstance(node, dict) else {}
+        if isinstance(node, dict):
+            node.pop(last, None)
     return d
 
 
@@ -156,7 +216,10 @@ def _build(cls, data: dict, where: str):
     try:
         return cls(**kwargs)
     except (TypeError, ValueError) as exc:
-        raise ConfigError(f"{where or 'config'}: {exc}") from exc
+        message = str(exc)
+        if not (where and message.startswith(f"{where}.")):  # the key is named already
+            message = f"{where or 'config'}: {message}"
+        raise ConfigError(message) from exc
 
 
 def _coerce(value, hint, key):

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import math
 
+from comanwalk.errors import UsageError
+
 #: Desired speed V_d [m/s]: the gait box's largest step (0.15 m) at 2 m/s is a 75 ms period,
 #: far shorter than any step this robot model can take.
 MAX_SPEED_MPS = 2.0
@@ -30,8 +32,9 @@ MAX_STEPS = 100
 def check_range(
     name: str, value, low: float, high: float, unit: str = "", low_open: bool = True
 ) -> None:
-    """Raise ValueError ``"<name> must be in (low, high] unit, got value"`` unless ``value``
-    is a finite number in the range (``low_open``: ``low`` itself excluded)."""
+    """Raise :class:`~comanwalk.errors.UsageError` (``"<name> must be in (low, high] unit,
+    got value"``) unless ``value`` is a finite number in the range (``low_open``: ``low``
+    itself excluded)."""
     try:
         v = float(value)
     except (TypeError, ValueError):
@@ -40,10 +43,10 @@ def check_range(
     if not ok:
         left = "(" if low_open else "["
         u = f" {unit}" if unit else ""
-        raise ValueError(f"{name} must be in {left}{low:g}, {high:g}]{u}, got {value!r}")
+        raise UsageError(f"{name} must be in {left}{low:g}, {high:g}]{u}, got {value!r}")
 
 
 def check_count(name: str, value, low: int, high: int) -> None:
-    """Raise ValueError unless ``value`` is an integer in [low, high]."""
+    """Raise :class:`~comanwalk.errors.UsageError` unless ``value`` is an integer in [low, high]."""
     if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
-        raise ValueError(f"{name} must be an integer in [{low}, {high}], got {value!r}")
+        raise UsageError(f"{name} must be an integer in [{low}, {high}], got {value!r}")

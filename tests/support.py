@@ -123,3 +123,13 @@ def trial_row(trial: int = 1, **over) -> dict:
     )
     row.update(over)
     return row
+
+
+def invoke(*args):
+    """Run the ``comanwalk`` application in-process with ``args`` (the command first, as on
+    the command line) and return Click's result (``exit_code``, ``stdout``, ``stderr``)."""
+    from typer.testing import CliRunner
+
+    from comanwalk.cli import app
+
+    return CliRunner().invoke(app, [str(a) for a in args])

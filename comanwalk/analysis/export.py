@@ -47,11 +47,13 @@ import numpy as np
 import pandas as pd
 import typer
 
+from comanwalk.errors import UsageError
+
 __all__ = [
     "FORMAT",
     "FORMATS",
     "METADATA_KEY",
-    "ExportError",
+    "UsageError",
     "ExportResult",
     "export_command",
     "export_trial",
@@ -68,10 +70,6 @@ FORMAT_VERSION = 1
 #: Key of the metadata in a Parquet file's schema.
 METADATA_KEY = b"comanwalk"
 _SUFFIXES = {".csv": "csv", ".parquet": "parquet", ".pq": "parquet"}
-
-
-class ExportError(ValueError):
-    """A trial that cannot be exported, or a bad request; the message says why."""
 
 
 @dataclass
@@ -104,19 +102,19 @@ def infer_format(path: str | Path, fmt: str | None = None) -> str:
     """The file format: ``fmt`` if given (it must agree with a known suffix), else the suffix's.
 
     Raises:
-        ExportError: unknown format, unknown suffix without ``fmt``, or the two disagree.
+        UsageError: unknown format, unknown suffix without ``fmt``, or the two disagree.
     """
     path = Path(path)
     by_suffix = _SUFFIXES.get(path.suffix.lower())
     if fmt is not None:
         fmt = str(fmt).lower().lstrip(".")
         if fmt not in FORMATS:
-            raise ExportError(f"--format must be csv or parquet, got {fmt!r}")
+            raise UsageError(f"--format must be csv or parquet, got {fmt!r}")
         if by_suffix is not None and by_suffix != fmt:
-            raise ExportError(f"--format {fmt} contradicts the file name {path.name!r}")
+            raise UsageError(f"--format {fmt} contradicts the file name {path.name!r}")
         return fmt
     if by_suffix is None:
-        raise ExportError(
+        raise UsageError(
             f"cannot tell the format of {path.name!r}: name it .csv or .parquet, or give --format"
         )
     return by_suffix
@@ -160,7 +158,7 @@ def _logged_row(df: pd.DataFrame, trial: int, run_dir: Path) -> dict:
     hits = df[df["trial"] == int(trial)]
     if hits.empty:
         span = f"1..{len(df)}" if len(df) else "none stored yet"
-        raise ExportError(f"trial {trial} is not in {run_dir} (trials {span})")
+        raise UsageError(f"trial {trial} is not in {run_dir} (trials {span})")
     return {k: (v.item() if hasattr(v, "item") else v) for k, v in hits.iloc[0].to_dict().items()}
 
 
@@ -196,7 +194,7 @@ def export_trial(
         allow_fallen: export a trial that fell in simulation (status ``ok``); else refused.
 
     Raises:
-        ExportError: no such run or trial, an infeasible or fallen trial, an existing output,
+        UsageError: no such run or trial, an infeasible or fallen trial, an existing output,
             an unknown format.
     """
     import pyarrow as pa
@@ -215,30 +213,30 @@ def export_trial(
     if not force:
         for p in (out, side):
             if p is not None and (p.exists() or p.is_symlink()):
-                raise ExportError(f"{p} exists: pass --force to replace it")
+                raise UsageError(f"{p} exists: pass --force to replace it")
     if out.is_dir():
-        raise ExportError(f"{out} is a directory: give a file name")
+        raise UsageError(f"{out} is a directory: give a file name")
     try:
         cfg, meta, df = cfgmod.load_run(run_dir)
     except cfgmod.ConfigError as exc:
-        raise ExportError(str(exc)) from None
+        raise UsageError(str(exc)) from None
     row = _logged_row(df, trial, run_dir)
     step, sway, speed = row["step_size_m"], row["lateral_sway_m"], row["desired_speed_mps"]
     where = f"trial {trial} (step {step:.4f} m, sway {sway:.4f} m, {speed:g} m/s)"
     if row["status"] == "infeasible":
-        raise ExportError(f"{where} is infeasible: {row['error'] or 'no plan'}")
+        raise UsageError(f"{where} is infeasible: {row['error'] or 'no plan'}")
     if row["fell"] and not allow_fallen:
         why = row["fall_reason"] or row["status"]
-        raise ExportError(
+        raise UsageError(
             f"{where} fell in simulation ({why}); pass --allow-fallen to export it anyway"
         )
     try:
         cfg = dataclasses.replace(cfg, gait=cfg.gait.with_values(row_extra(row, cfg)))
         gp = plan_for(step, sway, speed, cfg)
     except GaitInfeasible as exc:
-        raise ExportError(f"{where} cannot be planned: {exc}") from None
+        raise UsageError(f"{where} cannot be planned: {exc}") from None
     except ValueError as exc:  # outside the run's gait box
-        raise ExportError(f"{where}: {exc}") from None
+        raise UsageError(f"{where}: {exc}") from None
     frame = trajectory_frame(gp, feedforward=feedforward, pattern=pattern)
     traj = gp.trajectory
     git = meta.get("git") if isinstance(meta.get("git"), dict) else None
@@ -316,7 +314,7 @@ def read_metadata(path: str | Path) -> dict:
         return json.loads(sidecar_path(path).read_text())
     md = pq.read_schema(path).metadata or {}
     if METADATA_KEY not in md:
-        raise ExportError(f"{path} has no comanwalk metadata")
+        raise UsageError(f"{path} has no comanwalk metadata")
     return json.loads(md[METADATA_KEY])
 
 
@@ -358,7 +356,7 @@ def export_command(
             force=force,
             allow_fallen=allow_fallen,
         )
-    except (ExportError, OSError) as exc:
+    except (UsageError, OSError) as exc:
         _fail(str(exc))
     typer.echo(str(res.path))
     if res.sidecar is not None:

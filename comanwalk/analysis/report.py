@@ -33,6 +33,7 @@ import numpy as np
 import pandas as pd
 import typer
 
+from comanwalk.errors import UsageError
 from comanwalk.outcome.criteria import (
     WALKING_RULE,
     stable_mask,
@@ -46,7 +47,7 @@ if TYPE_CHECKING:  # matplotlib is imported only when a figure is drawn (a fast 
 __all__ = [
     "ClusterSummary",
     "Report",
-    "ReportError",
+    "UsageError",
     "build_report",
     "format_clusters",
     "format_table",
@@ -56,10 +57,6 @@ __all__ = [
 ]
 
 # ``--walking-only`` keeps the gaits whose outcome is ``walk`` (comanwalk.outcome.criteria).
-
-
-class ReportError(ValueError):
-    """A run that cannot be reported on, or a bad request; the message says why."""
 
 
 # --------------------------------------------------------------------------------------------
@@ -209,19 +206,19 @@ def build_report(
         written.
 
     Raises:
-        ReportError: no such run, a corrupt store, a bad filter value.
+        UsageError: no such run, a corrupt store, a bad filter value.
     """
     from comanwalk import config as cfgmod
 
     if max_speed_error_mps is not None and not (
         math.isfinite(max_speed_error_mps) and max_speed_error_mps >= 0
     ):
-        raise ReportError(f"--max-speed-error must be ≥ 0 m/s, got {max_speed_error_mps}")
+        raise UsageError(f"--max-speed-error must be ≥ 0 m/s, got {max_speed_error_mps}")
     run_dir = Path(run_dir)
     try:
         cfg, meta, df = cfgmod.load_run(run_dir)
     except cfgmod.ConfigError as exc:
-        raise ReportError(str(exc)) from None
+        raise UsageError(str(exc)) from None
     speed_mps = float(cfg.run.speed_mps)
     seed = meta.get("seed", cfg.run.seed)
     n = len(df)
@@ -339,7 +336,7 @@ def build_report(
     if not cand.empty:
         out_dir = run_dir if out_dir is None else Path(out_dir)
         if out_dir.exists() and not out_dir.is_dir():
-            raise ReportError(f"output {out_dir} exists and is not a directory")
+            raise UsageError(f"output {out_dir} exists and is not a directory")
         figure = plot_pareto(
             cand,
             front,
@@ -570,7 +567,7 @@ def report_command(
         rep = build_report(
             run_dir, out, max_speed_error_mps=max_speed_error, walking_only=walking_only
         )
-    except (ReportError, OSError) as exc:
+    except (UsageError, OSError) as exc:
         _fail(str(exc))
     for note in rep.notes:
         typer.echo(note)

@@ -78,6 +78,7 @@ import typer
 from comanwalk import config as cfgmod
 from comanwalk.analysis.sensitivity import passes
 from comanwalk.config import Config, ConfigError
+from comanwalk.errors import UsageError
 from comanwalk.search.clusters import find_clusters
 
 if TYPE_CHECKING:
@@ -89,7 +90,7 @@ __all__ = [
     "OUTCOMES",
     "VARIANTS",
     "Gait",
-    "RobustnessError",
+    "UsageError",
     "RobustnessResult",
     "Variant",
     "VariantTrial",
@@ -112,10 +113,6 @@ FIGURE_FILE = "robustness.png"
 OUTCOMES = ("walks", "creeps", "falls", "infeasible", "failed")
 #: Outcomes in which the gait survives the variant.
 SURVIVES = ("walks", "creeps")
-
-
-class RobustnessError(ValueError):
-    """A run or request that cannot be evaluated; the message says why."""
 
 
 @dataclass(frozen=True)
@@ -246,7 +243,7 @@ NOT_DONE: dict[str, str] = {}
 
 def push_available() -> bool:
     """Whether :class:`comanwalk.sim.world.SimConfig` has the push fields the push variants need."""
-    from comanwalk.sim.world import SimConfig
+    from comanwalk.sim.config import SimConfig
 
     return "pushes" in {f.name for f in dataclasses.fields(SimConfig)}
 
@@ -438,7 +435,7 @@ def select_gaits(
     chosen twice.
 
     Raises:
-        RobustnessError: no such trial, or no stable trial.
+        UsageError: no such trial, or no stable trial.
     """
     stable = (~df["fell"].to_numpy(dtype=bool)) & (df["status"].to_numpy(dtype=object) == "ok")
     trials = df["trial"].to_numpy(dtype=int)
@@ -475,10 +472,10 @@ def select_gaits(
     if trial is not None:
         hits = np.flatnonzero(trials == int(trial))
         if hits.size == 0:
-            raise RobustnessError(f"--trial {trial}: no such trial ({len(df)} trials stored)")
+            raise UsageError(f"--trial {trial}: no such trial ({len(df)} trials stored)")
         return [gait(int(hits[0]))]
     if not stable.any():
-        raise RobustnessError("the run has no stable trial: nothing to re-evaluate")
+        raise UsageError("the run has no stable trial: nothing to re-evaluate")
     row = {t: i for i, t in enumerate(trials)}
     order = [row[c.best_trial] for c in clusters]
     rest = np.flatnonzero(stable)
@@ -619,7 +616,7 @@ def _load(run_dir: Path) -> tuple[Config, pd.DataFrame]:
     try:
         cfg, _, df = cfgmod.load_run(run_dir, need_trials=True)
     except ConfigError as exc:
-        raise RobustnessError(str(exc)) from None
+        raise UsageError(str(exc)) from None
     return cfg, df
 
 
@@ -657,7 +654,7 @@ def evaluate_robustness(
         servo: re-simulate with this servo instead of the run's (``sim.actuators.servo``).
 
     Raises:
-        RobustnessError: no such run or trial, no stable trial, duplicate variant names.
+        UsageError: no such run or trial, no stable trial, duplicate variant names.
     """
     from comanwalk.runs.farm import Farm, TrialJob
     from comanwalk.runs.store import atomic_write_json
@@ -665,22 +662,22 @@ def evaluate_robustness(
     t_start = time.perf_counter()
     run_dir = Path(run_dir)
     if isinstance(top, bool) or not isinstance(top, int) or top < 1:
-        raise RobustnessError(f"--top must be at least 1, got {top!r}")
+        raise UsageError(f"--top must be at least 1, got {top!r}")
     variants = list(variants)
     if not variants:
-        raise RobustnessError("no variant to evaluate")
+        raise UsageError("no variant to evaluate")
     names = [v.name for v in variants]
     dup = sorted({n for n in names if names.count(n) > 1})
     if dup:
-        raise RobustnessError(f"variant names must be unique: {dup[0]!r} appears twice")
+        raise UsageError(f"variant names must be unique: {dup[0]!r} appears twice")
     out = run_dir if out_dir is None else Path(out_dir)
     if out.exists() and not out.is_dir():
-        raise RobustnessError(f"output {out} exists and is not a directory")
+        raise UsageError(f"output {out} exists and is not a directory")
     base, df = _load(run_dir)
     try:
         base = cfgmod.with_servo(base, servo)
     except ConfigError as exc:
-        raise RobustnessError(str(exc)) from None
+        raise UsageError(str(exc)) from None
     gaits = select_gaits(
         df,
         base.gait.bounds,
@@ -947,7 +944,7 @@ def robustness_command(
             progress=sys.stderr,
             servo=servo,
         )
-    except (RobustnessError, FarmError, OSError) as exc:
+    except (UsageError, FarmError, OSError) as exc:
         _fail(str(exc))
     for note in res.notes:
         typer.echo(note)

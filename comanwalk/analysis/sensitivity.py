@@ -65,6 +65,7 @@ from typing import TYPE_CHECKING, TextIO
 import numpy as np
 import typer
 
+from comanwalk.errors import UsageError
 from comanwalk.outcome.criteria import WALKING_THRESHOLDS, outcome_of
 from comanwalk.physics.actuators import SERVO_HELP
 from comanwalk.runs.store import json_safe
@@ -79,7 +80,7 @@ __all__ = [
     "CRITERIA",
     "AxisInterval",
     "ClusterSensitivity",
-    "SensitivityError",
+    "UsageError",
     "SensitivityResult",
     "format_summary",
     "outcome",
@@ -133,10 +134,6 @@ def _display(name: str) -> tuple[float, str, int]:
     return (100.0, "cm", 1) if unit(name) == "m" else (1.0, "[-]", 3)
 
 
-class SensitivityError(ValueError):
-    """A run that cannot be scanned, or a bad request; the message says why."""
-
-
 # --------------------------------------------------------------------------------------------
 # Criteria
 # --------------------------------------------------------------------------------------------
@@ -160,7 +157,7 @@ def passes(rec: Mapping, criterion: str = "stable") -> bool:
     A missing or NaN foothold error or swing load fails ``walking``.
     """
     if criterion not in CRITERIA:
-        raise SensitivityError(f"criterion must be one of {', '.join(CRITERIA)}, got {criterion!r}")
+        raise UsageError(f"criterion must be one of {', '.join(CRITERIA)}, got {criterion!r}")
     if not _is_stable(rec):
         return False
     if criterion == "stable":
@@ -358,23 +355,23 @@ def scan_lines(
         and the record's measurements; the distinct records).
     """
     if criterion not in CRITERIA:
-        raise SensitivityError(f"criterion must be one of {', '.join(CRITERIA)}, got {criterion!r}")
+        raise UsageError(f"criterion must be one of {', '.join(CRITERIA)}, got {criterion!r}")
     if not (isinstance(resolution, int | float) and 0 < resolution <= 1):
-        raise SensitivityError(f"resolution must be in (0, 1], got {resolution!r}")
+        raise UsageError(f"resolution must be in (0, 1], got {resolution!r}")
     if isinstance(bisections, bool) or not isinstance(bisections, int) or bisections < 0:
-        raise SensitivityError(f"bisections must be an integer ≥ 0, got {bisections!r}")
+        raise UsageError(f"bisections must be an integer ≥ 0, got {bisections!r}")
     box = np.asarray(bounds, dtype=float)
     if box.ndim != 2 or box.shape[1] != 2 or box.shape[0] < 1:
-        raise SensitivityError(f"bounds must be (low, high) per parameter, got {bounds!r}")
+        raise UsageError(f"bounds must be (low, high) per parameter, got {bounds!r}")
     dim = box.shape[0]
     names = tuple(AXES if names is None and dim == 2 else names or ())
     if len(names) != dim:
-        raise SensitivityError(
+        raise UsageError(
             f"names must name the {dim} parameter(s) of the bounds, got {list(names)!r}"
         )
     for c in centres:
         if len(c) != dim:
-            raise SensitivityError(f"centre {tuple(c)!r} does not have {dim} coordinates")
+            raise UsageError(f"centre {tuple(c)!r} does not have {dim} coordinates")
     rng = box[:, 1] - box[:, 0]
     cache: dict[tuple[float, ...], dict] = {}
     log: list[dict] = []
@@ -399,7 +396,7 @@ def scan_lines(
         if todo:
             recs = evaluate([tuple(float(v) for v in p) for p in todo])
             if len(recs) != len(todo):
-                raise SensitivityError(f"evaluate returned {len(recs)} records for {len(todo)}")
+                raise UsageError(f"evaluate returned {len(recs)} records for {len(todo)}")
             cache.update(zip(todo, recs, strict=True))
 
     def entry(centre, axis, direction, role, gen, theta) -> dict:
@@ -602,7 +599,7 @@ def _load(run_dir: Path):
     try:
         cfg, _, df = cfgmod.load_run(run_dir, need_trials=True)
     except cfgmod.ConfigError as exc:
-        raise SensitivityError(str(exc)) from None
+        raise UsageError(str(exc)) from None
     return cfg, df
 
 
@@ -664,29 +661,27 @@ def scan_sensitivity(
         servo: re-simulate with this servo instead of the run's (``sim.actuators.servo``).
 
     Raises:
-        SensitivityError: no such run or cluster, no stable trial, a bad argument.
+        UsageError: no such run or cluster, no stable trial, a bad argument.
     """
     from comanwalk.runs.store import atomic_write_json
 
     t0 = time.perf_counter()
     run_dir = Path(run_dir)
     if criterion not in CRITERIA:
-        raise SensitivityError(
-            f"--criterion must be one of {', '.join(CRITERIA)}, got {criterion!r}"
-        )
+        raise UsageError(f"--criterion must be one of {', '.join(CRITERIA)}, got {criterion!r}")
     if not (isinstance(resolution, int | float) and math.isfinite(resolution)):
-        raise SensitivityError(f"--resolution must be a number in (0, 1], got {resolution!r}")
+        raise UsageError(f"--resolution must be a number in (0, 1], got {resolution!r}")
     if not 0 < resolution <= 1:
-        raise SensitivityError(f"--resolution must be in (0, 1], got {resolution:g}")
+        raise UsageError(f"--resolution must be in (0, 1], got {resolution:g}")
     if isinstance(bisections, bool) or not isinstance(bisections, int) or bisections < 0:
-        raise SensitivityError(f"--bisect must be an integer ≥ 0, got {bisections!r}")
+        raise UsageError(f"--bisect must be an integer ≥ 0, got {bisections!r}")
     if cluster is None and max_clusters < 1:
-        raise SensitivityError(f"--max-clusters must be at least 1, got {max_clusters}")
+        raise UsageError(f"--max-clusters must be at least 1, got {max_clusters}")
     if cluster is not None and cluster < 0:
-        raise SensitivityError(f"--cluster must be a label ≥ 0, got {cluster}")
+        raise UsageError(f"--cluster must be a label ≥ 0, got {cluster}")
     out = run_dir if out_dir is None else Path(out_dir)
     if out.exists() and not out.is_dir():
-        raise SensitivityError(f"output {out} exists and is not a directory")
+        raise UsageError(f"output {out} exists and is not a directory")
     cfg, df = _load(run_dir)
     if servo is not None:
         from comanwalk import config as cfgmod
@@ -694,19 +689,19 @@ def scan_sensitivity(
         try:
             cfg = cfgmod.with_servo(cfg, servo)
         except cfgmod.ConfigError as exc:
-            raise SensitivityError(str(exc)) from None
+            raise UsageError(str(exc)) from None
     names = tuple(cfg.gait.parameter_names)
     bounds = tuple(tuple(float(v) for v in b) for b in cfg.gait.bounds)
     absent = [n for n in names if n not in df.columns]
     if absent:
-        raise SensitivityError(
+        raise UsageError(
             f"{run_dir} stores no column {', '.join(absent)} of its searched parameters"
         )
     notes: list[str] = []
 
     stable = (~df["fell"].to_numpy(dtype=bool)) & (df["status"].to_numpy(dtype=object) == "ok")
     if not stable.any():
-        raise SensitivityError(f"{run_dir} has no stable trial: there is nothing to scan")
+        raise UsageError(f"{run_dir} has no stable trial: there is nothing to scan")
     coords = df[list(names)].to_numpy(dtype=float).reshape(-1, len(names))
     unknown = stable & ~np.isfinite(coords).all(axis=1)
     if unknown.any():  # e.g. rows of a store written before the extras were recorded
@@ -716,7 +711,7 @@ def scan_sensitivity(
         )
         stable = stable & ~unknown
         if not stable.any():
-            raise SensitivityError(
+            raise UsageError(
                 f"{run_dir} has no stable trial with a value of every searched parameter"
             )
     reward = df["reward"].to_numpy(dtype=float)
@@ -732,7 +727,7 @@ def scan_sensitivity(
     if cluster is not None:
         chosen = [c for c in clusters if c.label == cluster]
         if not chosen:
-            raise SensitivityError(
+            raise UsageError(
                 f"--cluster {cluster}: {run_dir} has {len(clusters)} cluster(s) of stable gaits "
                 f"(labels 0-{len(clusters) - 1})"
             )
@@ -1258,7 +1253,7 @@ def sensitivity_command(
             progress=None if quiet else sys.stderr,
             servo=servo,
         )
-    except (SensitivityError, FarmError, OSError) as exc:
+    except (UsageError, FarmError, OSError) as exc:
         _fail(str(exc))
     for note in res.notes:
         typer.echo(note)

@@ -16,6 +16,9 @@ from pathlib import Path
 
 import typer
 
+from comanwalk.cli.common import guard
+from comanwalk.errors import UsageError
+
 __all__ = ["pattern_command", "plot_command", "snapshots_command"]
 
 _FORMATS = ("png", "svg", "pdf")
@@ -28,10 +31,8 @@ def _fail(message: str, code: int = 2):
 
 def _user_errors() -> tuple[type[BaseException], ...]:
     from comanwalk.config import ConfigError
-    from comanwalk.figures.plots import PlotError
-    from comanwalk.figures.snapshots import SnapshotError
 
-    return (PlotError, SnapshotError, ConfigError, ValueError, OSError)
+    return (UsageError, UsageError, ConfigError, ValueError, OSError)
 
 
 def _load_config(path: Path | None):
@@ -176,3 +177,10 @@ def pattern_command(
     except _user_errors() as exc:
         _fail(str(exc))
     typer.echo(str(fd.path))
+
+
+COMMANDS = {
+    "plot": guard(plot_command),
+    "snapshots": guard(snapshots_command),
+    "pattern": guard(pattern_command),
+}

@@ -69,6 +69,8 @@ from pathlib import Path
 
 import matplotlib
 
+from comanwalk.errors import UsageError
+
 matplotlib.use("Agg")  # headless: must precede the pyplot import
 
 import matplotlib.pyplot as plt  # noqa: E402
@@ -90,7 +92,7 @@ __all__ = [
     "Box",
     "FigureData",
     "Panel",
-    "PlotError",
+    "UsageError",
     "RunData",
     "Series",
     "plot_pattern",
@@ -154,10 +156,6 @@ _DEFAULT_C1 = 1000.0
 _DEFAULT_STEP_BOUNDS = (0.005, 0.15)
 _DEFAULT_SWAY_BOUNDS = (0.0, 0.10)
 _REQUIRED = ("step_size_m", "lateral_sway_m", "reward")
-
-
-class PlotError(ValueError):
-    """A run directory (or request) that cannot be plotted; the message says why."""
 
 
 # --------------------------------------------------------------------------------------------
@@ -468,19 +466,19 @@ def _pair(value, default: tuple[float, float]) -> tuple[float, float]:
 
 
 def check_run_dir(run_dir: str | Path) -> Path:
-    """``run_dir`` as a Path if it is an existing, non-empty directory, else PlotError."""
+    """``run_dir`` as a Path if it is an existing, non-empty directory, else UsageError."""
     run_dir = Path(run_dir)
     if not run_dir.exists():
-        raise PlotError(f"run directory {run_dir} does not exist")
+        raise UsageError(f"run directory {run_dir} does not exist")
     if not run_dir.is_dir():
-        raise PlotError(f"{run_dir} is not a directory")
+        raise UsageError(f"{run_dir} is not a directory")
     if next(run_dir.iterdir(), None) is None:
-        raise PlotError(f"run directory {run_dir} is empty")
+        raise UsageError(f"run directory {run_dir} is empty")
     return run_dir
 
 
 def read_run_json(run_dir: Path) -> dict:
-    """``run.json`` of a run as a dict ({} if absent); PlotError if it is not a JSON object.
+    """``run.json`` of a run as a dict ({} if absent); UsageError if it is not a JSON object.
     Lenient on purpose (figures of partial or foreign runs), unlike ``store.read_meta``."""
     path = run_dir / "run.json"
     if not path.exists():
@@ -488,9 +486,9 @@ def read_run_json(run_dir: Path) -> dict:
     try:
         meta = json.loads(path.read_text())
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise PlotError(f"{path} is not readable JSON: {' '.join(str(exc).split())}") from None
+        raise UsageError(f"{path} is not readable JSON: {' '.join(str(exc).split())}") from None
     if not isinstance(meta, dict):
-        raise PlotError(f"{path} is not a JSON object")
+        raise UsageError(f"{path} is not a JSON object")
     return meta
 
 
@@ -505,11 +503,11 @@ def read_table(run_dir: Path) -> pd.DataFrame:
     ``store.read_trials``, which insists on the store's schema."""
     path = run_dir / "trials.parquet"
     if not path.exists():
-        raise PlotError(f"{run_dir} has no trials.parquet (not a comanwalk run, or no trial yet)")
+        raise UsageError(f"{run_dir} has no trials.parquet (not a comanwalk run, or no trial yet)")
     try:
         return pd.read_parquet(path)
     except Exception as exc:  # pyarrow raises many kinds
-        raise PlotError(f"{path} is not readable: {' '.join(str(exc).split())}") from None
+        raise UsageError(f"{path} is not readable: {' '.join(str(exc).split())}") from None
 
 
 def load_run_data(run_dir: str | Path) -> RunData:
@@ -520,10 +518,10 @@ def load_run_data(run_dir: str | Path) -> RunData:
     cfg = _config_dict(meta)
     absent = [c for c in _REQUIRED if c not in df.columns]
     if absent:
-        raise PlotError(f"{run_dir / 'trials.parquet'} lacks the column(s) {', '.join(absent)}")
+        raise UsageError(f"{run_dir / 'trials.parquet'} lacks the column(s) {', '.join(absent)}")
     n_rows = len(df)
     if n_rows == 0:
-        raise PlotError(f"{run_dir} has no trials yet")
+        raise UsageError(f"{run_dir} has no trials yet")
     optional = ("trial", "fell", "status", "speed_mps", "desired_speed_mps")
     missing = tuple(c for c in optional if c not in df.columns)
 
@@ -538,7 +536,7 @@ def load_run_data(run_dir: str | Path) -> RunData:
         trial = np.arange(1, n_rows + 1, dtype=float)
     values, counts = np.unique(trial, return_counts=True)
     if (counts > 1).any():  # refuse before any figure is written
-        raise PlotError(
+        raise UsageError(
             f"{run_dir / 'trials.parquet'} holds trial {int(values[counts > 1][0])} "
             f"{int(counts.max())} times (a corrupt or hand-edited store)"
         )
@@ -575,7 +573,7 @@ def load_run_data(run_dir: str | Path) -> RunData:
     extra, extra_bounds = {}, {}
     for name in names:
         if name not in EXTRA_PARAMETERS or name not in df.columns:
-            raise PlotError(f"{run_dir}: the searched parameter {name!r} has no column")
+            raise UsageError(f"{run_dir}: the searched parameter {name!r} has no column")
         box = getattr(GaitConfig(), EXTRA_PARAMETERS[name])
         extra_bounds[name] = _pair(_get(cfg, "gait", EXTRA_PARAMETERS[name]), box)
         extra[name] = num(name)
@@ -583,7 +581,7 @@ def load_run_data(run_dir: str | Path) -> RunData:
     for values in extra.values():
         keep &= np.isfinite(values)
     if not keep.any():
-        raise PlotError(f"{run_dir}: no trial has a finite reward, step size and sway")
+        raise UsageError(f"{run_dir}: no trial has a finite reward, step size and sway")
     return RunData(
         run_dir=run_dir,
         trial=trial[keep].astype(int),
@@ -1317,16 +1315,16 @@ def plot_run(
         ``speed_vs_step``, in that order (``.path`` is the written file).
 
     Raises:
-        PlotError: missing or empty run directory, no ``trials.parquet``, no trial, a required
+        UsageError: missing or empty run directory, no ``trials.parquet``, no trial, a required
             column missing, an unknown format.
     """
     fmt = str(fmt).lower().lstrip(".")
     if fmt not in FORMATS:
-        raise PlotError(f"unknown format {fmt!r}: choose one of {', '.join(FORMATS)}")
+        raise UsageError(f"unknown format {fmt!r}: choose one of {', '.join(FORMATS)}")
     run = load_run_data(run_dir)
     out_dir = run.run_dir if out_dir is None else Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
-        raise PlotError(f"output {out_dir} exists and is not a directory")
+        raise UsageError(f"output {out_dir} exists and is not a directory")
     out_dir.mkdir(parents=True, exist_ok=True)
     return [
         plot_reward_vs_trial(run, out_dir / f"reward_vs_trial.{fmt}"),
@@ -1372,12 +1370,12 @@ def plot_pattern(
     meas = None
     if measured is not None:
         if settle_s is None:
-            from comanwalk.sim.world import SimConfig
+            from comanwalk.sim.config import SimConfig
 
             settle_s = SimConfig().settle_s
         for key in ("t", "com", "cop"):
             if key not in measured:
-                raise PlotError(f"measured traces lack {key!r}")
+                raise UsageError(f"measured traces lack {key!r}")
         tm = np.asarray(measured["t"], dtype=float) - float(settle_s)
         keep = (tm >= -1e-9) & (tm <= t[-1] + 1e-9)
         meas = {

@@ -28,12 +28,13 @@ from pathlib import Path
 
 import numpy as np
 
+from comanwalk.errors import UsageError
 from comanwalk.figures import plots  # sets the Agg backend before pyplot is imported
 from comanwalk.runs.store import atomic_write_bytes, write_figure
 
 __all__ = [
     "Camera",
-    "SnapshotError",
+    "UsageError",
     "SnapshotResult",
     "frame_indices",
     "render_frames",
@@ -46,10 +47,6 @@ __all__ = [
 _GROUND_RGBA = (0.86, 0.86, 0.83, 1.0)
 _LINE_RGBA = (0.58, 0.58, 0.56, 1.0)
 _LINE_SPACING_M = 0.1
-
-
-class SnapshotError(ValueError):
-    """Snapshots that cannot be made (bad request, unknown trial, nothing simulated)."""
 
 
 @dataclass(frozen=True)
@@ -120,10 +117,10 @@ def frame_indices(
     over the whole trace, first and last sample included)."""
     t = np.asarray(traces["t"], dtype=float)
     if t.size == 0:
-        raise SnapshotError("the traces are empty: nothing to render")
+        raise UsageError("the traces are empty: nothing to render")
     if times is None:
         if n_frames < 1:
-            raise SnapshotError(f"n_frames must be >= 1, got {n_frames}")
+            raise UsageError(f"n_frames must be >= 1, got {n_frames}")
         times = np.linspace(t[0], t[-1], n_frames)
     times = np.clip(np.asarray(times, dtype=float), t[0], t[-1])
     idx = np.clip(np.searchsorted(t, times), 0, t.size - 1)
@@ -187,9 +184,9 @@ def render_frames(
 
     for key in ("t", "base_pos", "base_quat", "q"):
         if key not in traces:
-            raise SnapshotError(f"the traces lack {key!r} (simulate with traces=True)")
+            raise UsageError(f"the traces lack {key!r} (simulate with traces=True)")
     if int(width) < 16 or int(height) < 16:
-        raise SnapshotError(f"image size {width}x{height} is too small (min 16x16)")
+        raise UsageError(f"image size {width}x{height} is too small (min 16x16)")
     camera = Camera() if camera is None else camera
     idx = frame_indices(traces, n_frames, times)
     base_pos = np.asarray(traces["base_pos"], dtype=float)
@@ -210,7 +207,7 @@ def render_frames(
         frames = []
         for k in idx:
             if not (np.isfinite(base_pos[k]).all() and np.isfinite(q[k]).all()):
-                raise SnapshotError(f"the state at t = {traces['t'][k]:.3f} s is not finite")
+                raise UsageError(f"the state at t = {traces['t'][k]:.3f} s is not finite")
             rot = Rotation.from_quat(base_quat[k]).as_matrix()
             world.set_state(base_pos[k], rot, q[k])
             tx = float(base_pos[k, 0]) if camera.follow_x else camera.target_x_m
@@ -253,9 +250,9 @@ def snapshot_strip(
     import matplotlib.pyplot as plt
 
     if not frames:
-        raise SnapshotError("no frames to write")
+        raise UsageError("no frames to write")
     if labels is not None and len(labels) != len(frames):
-        raise SnapshotError(f"{len(labels)} labels for {len(frames)} frames")
+        raise UsageError(f"{len(labels)} labels for {len(frames)} frames")
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     h, w = frames[0].shape[:2]
@@ -297,9 +294,9 @@ def write_gif(frames: Sequence[np.ndarray], out: str | Path, fps: float = 10.0) 
     from PIL import Image  # a dependency of matplotlib
 
     if not frames:
-        raise SnapshotError("no frames to write")
+        raise UsageError("no frames to write")
     if not (math.isfinite(fps) and fps > 0):
-        raise SnapshotError(f"fps must be > 0, got {fps}")
+        raise UsageError(f"fps must be > 0, got {fps}")
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     images = [Image.fromarray(np.asarray(f, dtype=np.uint8)) for f in frames]
@@ -331,17 +328,17 @@ def _read_run(run_dir: Path):
     plots.check_run_dir(run_dir)
     meta = plots.read_run_json(run_dir)
     if not meta:
-        raise SnapshotError(f"{run_dir} has no run.json: the run's configuration is unknown")
+        raise UsageError(f"{run_dir} has no run.json: the run's configuration is unknown")
     try:
         cfg = cfgmod.from_dict(_config_of(meta))
     except cfgmod.ConfigError as exc:
-        raise SnapshotError(f"{run_dir / 'run.json'}: {exc}") from None
+        raise UsageError(f"{run_dir / 'run.json'}: {exc}") from None
     df = plots.read_table(run_dir)
     if len(df) == 0:
-        raise SnapshotError(f"{run_dir} has no trials yet")
+        raise UsageError(f"{run_dir} has no trials yet")
     for col in ("step_size_m", "lateral_sway_m"):
         if col not in df.columns:
-            raise SnapshotError(f"{run_dir / 'trials.parquet'} lacks the column {col}")
+            raise UsageError(f"{run_dir / 'trials.parquet'} lacks the column {col}")
     if "trial" not in df.columns:
         df = df.assign(trial=np.arange(1, len(df) + 1))
     df = df.assign(trial=pd.to_numeric(df["trial"], errors="coerce"))
@@ -376,7 +373,7 @@ def _row_extra(logged: dict, cfg) -> dict[str, float]:
     try:
         return row_extra(logged, cfg)
     except ValueError as exc:
-        raise SnapshotError(str(exc)) from None
+        raise UsageError(str(exc)) from None
 
 
 def _walk_times(plan, traces, settle_s: float, n_frames: int, fell: bool) -> np.ndarray:
@@ -413,17 +410,17 @@ def _render_gait(
     from comanwalk.runs.trial import plan_for, run_trial
 
     if int(frames) < 1:
-        raise SnapshotError(f"frames must be >= 1, got {frames}")
+        raise UsageError(f"frames must be >= 1, got {frames}")
     try:
         if extra:  # searched extra gait parameters of a stored trial
             cfg = dataclasses.replace(cfg, gait=cfg.gait.with_values(extra))
         gp = plan_for(step_size_m, sway_m, speed_mps, cfg)
     except GaitInfeasible as exc:
-        raise SnapshotError(f"the gait is infeasible: {exc}") from None
+        raise UsageError(f"the gait is infeasible: {exc}") from None
     rec = run_trial(step_size_m, sway_m, speed_mps, cfg, traces=True, seed=seed)
     traces = rec.pop("traces", None)
     if rec.get("status") != "ok" or not traces or len(traces.get("t", ())) == 0:
-        raise SnapshotError(
+        raise UsageError(
             f"the trial was not simulated (status {rec.get('status')!r}): {rec.get('error', '')}"
         )
     settle = cfg.sim.settle_s
@@ -504,7 +501,7 @@ def snapshots_for_run(
         The :class:`SnapshotResult` (``snapshots_trialNNN.png``, ``walk_trialNNN.gif``).
 
     Raises:
-        SnapshotError: missing or empty run directory, no run.json or trials, an unknown trial,
+        UsageError: missing or empty run directory, no run.json or trials, an unknown trial,
             an infeasible or unsimulated trial.
     """
     import pandas as pd
@@ -512,14 +509,14 @@ def snapshots_for_run(
     run_dir = Path(run_dir)
     try:
         cfg, df = _read_run(run_dir)
-    except plots.PlotError as exc:
-        raise SnapshotError(str(exc)) from None
+    except UsageError as exc:
+        raise UsageError(str(exc)) from None
     if trial is None:
         if "reward" not in df.columns:
-            raise SnapshotError("trials.parquet has no reward column: give the trial number")
+            raise UsageError("trials.parquet has no reward column: give the trial number")
         rewards = pd.to_numeric(df["reward"], errors="coerce")
         if not rewards.notna().any():
-            raise SnapshotError("no trial has a reward: give the trial number")
+            raise UsageError("no trial has a reward: give the trial number")
         ordered = df.assign(_r=rewards).sort_values(["_r", "trial"], ascending=[False, True])
         row = ordered.iloc[0]
         heading_kind = "best"
@@ -527,7 +524,7 @@ def snapshots_for_run(
         hits = df[df["trial"] == int(trial)]
         if hits.empty:
             lo, hi = int(df["trial"].min()), int(df["trial"].max())
-            raise SnapshotError(f"trial {trial} is not in {run_dir} (trials {lo}..{hi})")
+            raise UsageError(f"trial {trial} is not in {run_dir} (trials {lo}..{hi})")
         row = hits.iloc[0]
         heading_kind = ""
     logged = _row_dict(row.drop(labels=["_r"], errors="ignore"))
@@ -594,7 +591,7 @@ def snapshots_for_gait(
         frames, gif, width, height, camera, fps: see :func:`snapshots_for_run`.
 
     Raises:
-        SnapshotError: parameters outside the gait box, an infeasible gait.
+        UsageError: parameters outside the gait box, an infeasible gait.
     """
     from comanwalk.config import Config
     from comanwalk.gait.planner import check_parameters
@@ -603,7 +600,7 @@ def snapshots_for_gait(
     try:
         check_parameters(step, sway, speed, cfg.gait)
     except ValueError as exc:
-        raise SnapshotError(str(exc)) from None
+        raise UsageError(str(exc)) from None
     stem = f"{speed:g}mps_{step * 1000:.1f}mm_{sway * 1000:.1f}mm"
     return _render_gait(
         float(step),

@@ -23,6 +23,8 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from comanwalk.errors import NoDisplay
+
 __all__ = [
     "NO_DISPLAY_MESSAGE",
     "NoDisplay",
@@ -37,10 +39,6 @@ NO_DISPLAY_MESSAGE = (
     "run without --gui or use comanwalk snapshots"
 )
 _FPS = 60.0  # replay frames per second of wall time
-
-
-class NoDisplay(ValueError):
-    """PyBullet's GUI cannot be opened here (the message says why and what to do)."""
 
 
 def gui_available() -> bool:
@@ -159,7 +157,8 @@ def run_gui(traj, sim_cfg=None, *, speed: float = 1.0, hold: bool = True):
     Raises:
         NoDisplay: no display (checked before simulating).
     """
-    from comanwalk.sim.world import SimConfig, simulate
+    from comanwalk.sim.config import SimConfig
+    from comanwalk.sim.world import simulate
 
     require_display()
     sim_cfg = SimConfig() if sim_cfg is None else sim_cfg

@@ -84,6 +84,8 @@ from typing import Literal
 import numpy as np
 import scipy.linalg
 
+from comanwalk.errors import PatternError
+
 __all__ = [
     "PHASE_DOUBLE_SUPPORT",
     "PHASE_LEFT_STANCE",
@@ -106,11 +108,6 @@ PHASE_RIGHT_STANCE = 2  #: right foot stance, left foot swing
 
 _SIDES = ("left", "right")
 _INTERPOLATIONS = ("linear", "spline")
-
-
-class PatternError(ValueError):
-    """A walking pattern (or its configuration) that cannot be built; the message names the
-    offending parameter."""
 
 
 # --------------------------------------------------------------------------------------------

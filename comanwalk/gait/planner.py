@@ -27,7 +27,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from comanwalk.errors import GaitInfeasible, UsageError
 from comanwalk.gait.pattern import Pattern, PatternConfig, PatternError, make_pattern
+from comanwalk.gait.trajectory import JointTrajectory
 from comanwalk.robot import model
 from comanwalk.robot.ik import leg_ik, limit_violations
 from comanwalk.robot.kinematics import (
@@ -36,11 +38,6 @@ from comanwalk.robot.kinematics import (
     joint_torques,
     link_motion,
 )
-from comanwalk.sim.world import JointTrajectory
-
-
-class GaitInfeasible(ValueError):
-    """The gait cannot be built (the reason is the message)."""
 
 
 def whole_body_posture(
@@ -318,18 +315,19 @@ class GaitPlan:
 
 
 def check_parameters(step_size_m: float, sway_m: float, speed_mps: float, cfg: GaitConfig) -> None:
-    """Raise ValueError (a usage error) for parameters outside the box or not finite."""
+    """Raise :class:`~comanwalk.errors.UsageError` for parameters outside the box or not
+    finite (the message names the parameter)."""
     for name, v in (("step_size_m", step_size_m), ("sway_m", sway_m), ("speed_mps", speed_mps)):
         if not (isinstance(v, (int, float, np.floating)) and math.isfinite(v)):
-            raise ValueError(f"{name} must be a finite number, got {v!r}")
+            raise UsageError(f"{name} must be a finite number, got {v!r}")
     from comanwalk.limits import MAX_SPEED_MPS, check_range
 
     check_range("speed_mps", speed_mps, 0.0, MAX_SPEED_MPS, "m/s")
     (slo, shi), (alo, ahi) = cfg.bounds[:2]
     if not slo <= step_size_m <= shi:
-        raise ValueError(f"step_size_m = {step_size_m} is outside the box [{slo}, {shi}] m")
+        raise UsageError(f"step_size_m = {step_size_m} is outside the box [{slo}, {shi}] m")
     if not alo <= sway_m <= ahi:
-        raise ValueError(f"sway_m = {sway_m} is outside the box [{alo}, {ahi}] m")
+        raise UsageError(f"sway_m = {sway_m} is outside the box [{alo}, {ahi}] m")
 
 
 def plan(

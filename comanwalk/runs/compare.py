@@ -63,6 +63,7 @@ import typer
 from comanwalk import config as cfgmod
 from comanwalk import limits
 from comanwalk.config import Config, ConfigError
+from comanwalk.errors import UsageError
 from comanwalk.outcome.criteria import walking_mask
 from comanwalk.runs import learn as lm
 from comanwalk.runs.farm import Farm, TrialFn, TrialJob, trial_seed
@@ -86,7 +87,7 @@ __all__ = [
     "COMPARE_FILE",
     "FIGURE_FILE",
     "TABLE_COLUMNS",
-    "CompareError",
+    "UsageError",
     "CompareResult",
     "compare",
     "compare_command",
@@ -132,10 +133,6 @@ _COLOURS = {
 }
 
 
-class CompareError(ValueError):
-    """A comparison that cannot start as asked (a usage error: the message says what to do)."""
-
-
 @dataclass
 class CompareResult:
     """What :func:`compare` left in its directory."""
@@ -156,10 +153,10 @@ def parse_methods(text: str | Sequence[str]) -> list[str]:
     items = text.split(",") if isinstance(text, str) else list(text)
     names = [str(m).strip().lower() for m in items if str(m).strip()]
     if not names:
-        raise CompareError(f"--methods is empty; choose from {','.join(baselines.METHODS)}")
+        raise UsageError(f"--methods is empty; choose from {','.join(baselines.METHODS)}")
     unknown = [m for m in names if m not in baselines.METHODS]
     if unknown:
-        raise CompareError(
+        raise UsageError(
             f"--methods: unknown method {unknown[0]!r}; choose from {','.join(baselines.METHODS)}"
         )
     return list(dict.fromkeys(names))
@@ -167,40 +164,40 @@ def parse_methods(text: str | Sequence[str]) -> list[str]:
 
 def _seed_list(cfg: Config, seeds: int | Sequence[int]) -> list[int]:
     if isinstance(seeds, bool):
-        raise CompareError(f"--seeds must be an integer >= 1, got {seeds!r}")
+        raise UsageError(f"--seeds must be an integer >= 1, got {seeds!r}")
     if isinstance(seeds, int | np.integer):
         if seeds < 1:
-            raise CompareError(f"--seeds must be >= 1, got {seeds}")
+            raise UsageError(f"--seeds must be >= 1, got {seeds}")
         return [cfg.run.seed + k for k in range(int(seeds))]
     out = [int(s) for s in seeds]
     if not out or any(s < 0 for s in out) or len(set(out)) != len(out):
-        raise CompareError(f"seeds must be distinct integers >= 0, got {list(seeds)}")
+        raise UsageError(f"seeds must be distinct integers >= 0, got {list(seeds)}")
     return out
 
 
 def check_config(cfg: Config) -> None:
-    """Raise :class:`CompareError` for settings no search can run with."""
+    """Raise :class:`UsageError` for settings no search can run with."""
     run, r = cfg.run, cfg.rlpf
     if not (math.isfinite(run.speed_mps) and run.speed_mps > 0):
-        raise CompareError(f"--speed must be a finite speed > 0 m/s, got {run.speed_mps}")
+        raise UsageError(f"--speed must be a finite speed > 0 m/s, got {run.speed_mps}")
     if run.trials < 1:
-        raise CompareError(f"--trials must be >= 1, got {run.trials}")
+        raise UsageError(f"--trials must be >= 1, got {run.trials}")
     if run.trials < r.n_init:
-        raise CompareError(
+        raise UsageError(
             f"--trials ({run.trials}) must be >= rlpf.n_init ({r.n_init}), the initial uniform "
             "trials of RLPF, TPE and MAP-Elites (lower it in a --config file)"
         )
     if run.batch > r.n_init:
-        raise CompareError(
+        raise UsageError(
             f"run.batch ({run.batch}) must not exceed rlpf.n_init ({r.n_init}): the first "
             "generation is drawn uniformly"
         )
     if run.workers < 1:
-        raise CompareError(f"--workers must be >= 1, got {run.workers}")
+        raise UsageError(f"--workers must be >= 1, got {run.workers}")
     try:
         lm.check_config(cfg)
-    except lm.LearnError as exc:
-        raise CompareError(str(exc)) from None
+    except UsageError as exc:
+        raise UsageError(str(exc)) from None
 
 
 def run_dir(out: str | Path, method: str, seed: int) -> Path:
@@ -215,12 +212,6 @@ def default_out_dir(cfg: Config, root: str | Path = "results") -> Path:
 
 def _seed_cfg(cfg: Config, seed: int) -> Config:
     return cfgmod.with_overrides(cfg, {"run": {"seed": seed}})
-
-
-def _without_run(cfg: Config) -> dict:
-    d = cfgmod.plain(cfgmod.to_dict(cfg))
-    d.pop("run", None)
-    return d
 
 
 # ----------------------------------------------------------------------------- one search
@@ -244,26 +235,26 @@ def _inspect(search: _Search) -> None:
     """Validate an existing run directory of ``search`` (fills ``stored``/``meta``)."""
     d = search.directory
     if d.exists() and not d.is_dir():
-        raise CompareError(f"{d} exists and is not a directory")
+        raise UsageError(f"{d} exists and is not a directory")
     if not d.exists() or is_empty_dir(d):
         return
     if not (d / META_FILE).exists():
-        raise CompareError(f"{d} is not empty and holds no comanwalk run; move it away")
+        raise UsageError(f"{d} is not empty and holds no comanwalk run; move it away")
     meta = read_meta(d)
     stored_method = (meta.get("compare") or {}).get("method")
     if stored_method is None:
-        raise CompareError(f"{d} holds a learn run, not a compare search; move it away")
+        raise UsageError(f"{d} holds a learn run, not a compare search; move it away")
     if stored_method != search.method:
-        raise CompareError(f"{d} holds a {stored_method} search, not {search.method}")
+        raise UsageError(f"{d} holds a {stored_method} search, not {search.method}")
     try:  # into the current schema: a setting added later takes its default (as learn does)
-        then = cfgmod.without_execution(cfgmod.to_dict(cfgmod.from_dict(meta["config"])))
+        then = cfgmod.comparable(meta["config"])
     except cfgmod.ConfigError as exc:
-        raise CompareError(f"{d}/{META_FILE}: {exc}") from None
-    now = cfgmod.without_execution(cfgmod.to_dict(search.cfg))
+        raise UsageError(f"{d}/{META_FILE}: {exc}") from None
+    now = cfgmod.comparable(search.cfg)
     diff = cfgmod.first_difference(then, now)
     if diff:
         old, new = (json.dumps(cfgmod.lookup(x, diff)) for x in (then, now))
-        raise CompareError(
+        raise UsageError(
             f"{d} was run with {diff} = {old}, now {new}; use another --out to compare other "
             "settings"
         )
@@ -593,14 +584,14 @@ def plot_compare(
 
 def _check_out(directory: Path) -> None:
     if directory.exists() and not directory.is_dir():
-        raise CompareError(f"--out {directory} exists and is not a directory")
+        raise UsageError(f"--out {directory} exists and is not a directory")
     if not directory.is_dir() or is_empty_dir(directory):
         return
     ours = (directory / COMPARE_FILE).exists() or any(
         p.is_dir() and "-seed" in p.name and (p / META_FILE).exists() for p in directory.iterdir()
     )
     if not ours:
-        raise CompareError(
+        raise UsageError(
             f"--out {directory} is not empty and holds no comparison; choose another directory"
         )
 
@@ -634,7 +625,7 @@ def compare(
         quiet: no progress output (notes about skipped methods are still in the result).
 
     Raises:
-        CompareError: For a usage error (settings, methods, seeds, directories).
+        UsageError: For a usage error (settings, methods, seeds, directories).
         StoreError: For a stored search that does not replay.
         FarmError: If the farm cannot run.
     """
@@ -649,8 +640,10 @@ def compare(
     seed_list = _seed_list(cfg, seeds)
     directory = Path(out_dir) if out_dir is not None else default_out_dir(cfg)
     _check_out(directory)
-    if farm is not None and _without_run(farm.cfg) != _without_run(cfg):
-        raise CompareError("the farm given was built for another configuration")
+    if farm is not None and cfgmod.comparable(farm.cfg, ignore=("run",)) != cfgmod.comparable(
+        cfg, ignore=("run",)
+    ):
+        raise UsageError("the farm given was built for another configuration")
 
     skipped: dict[str, str] = {}
     for m in methods:
@@ -660,7 +653,7 @@ def compare(
             say(f"comanwalk compare: skipping {note}")
     active = [m for m in methods if m not in skipped]
     if not active:
-        raise CompareError(
+        raise UsageError(
             f"no method left to run ({', '.join(skipped)} skipped: optional libraries missing)"
         )
 
@@ -673,7 +666,7 @@ def compare(
         try:
             _inspect(s)
         except StoreError as exc:
-            raise CompareError(str(exc)) from None
+            raise UsageError(str(exc)) from None
     todo = [s for s in searches if not s.finished]
     say(
         f"comanwalk compare: {', '.join(active)} x seeds {seed_list} at V_d = "
@@ -790,11 +783,11 @@ def compare_command(
                 try:
                     limits.check_range("--speed", speed, 0.0, limits.MAX_SPEED_MPS, "m/s")
                 except ValueError as exc:
-                    raise CompareError(str(exc)) from None
+                    raise UsageError(str(exc)) from None
             if config is not None:
                 base = cfgmod.load(config)
             elif speed is None:
-                raise CompareError("--speed is required (or give --config FILE)")
+                raise UsageError("--speed is required (or give --config FILE)")
             else:
                 base = Config()
             run_over = {"speed_mps": speed, "trials": trials, "workers": workers}
@@ -804,10 +797,10 @@ def compare_command(
             cfg = cfgmod.with_servo(cfg, servo)
             chosen = parse_methods(methods)
             if seeds < 1:
-                raise CompareError(f"--seeds must be >= 1, got {seeds}")
+                raise UsageError(f"--seeds must be >= 1, got {seeds}")
             result = compare(cfg, chosen, seeds, out, progress=sys.stderr, quiet=quiet)
-        except (CompareError, ConfigError, lm.LearnError) as exc:
-            lm.fail(str(exc))
+        except (UsageError, ConfigError):
+            raise  # one stderr line, exit 2 (comanwalk.cli.common.guard)
     if quiet:  # otherwise compare() has said it already
         for note in result.skipped.values():
             typer.echo(f"comanwalk compare: skipping {note}", err=True)

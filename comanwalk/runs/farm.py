@@ -62,9 +62,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from comanwalk.config import Config
+from comanwalk.errors import FarmError
+from comanwalk.outcome.result import TrialResult
 from comanwalk.outcome.reward import reward
 from comanwalk.runs.trial import run_trial
-from comanwalk.sim.world import TrialResult
 
 __all__ = [
     "BACKENDS",
@@ -99,10 +100,6 @@ _STATUSES = ("ok", "infeasible", "failed", "timeout")
 
 #: Record keys a trial function must return.
 _REQUIRED_KEYS = ("status", "fell", "reward", "speed_mps")
-
-
-class FarmError(RuntimeError):
-    """The farm itself cannot run (no backend, no workers); never raised for a bad trial."""
 
 
 @dataclass(frozen=True)

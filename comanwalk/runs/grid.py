@@ -25,14 +25,6 @@ from comanwalk.runs.learn import stored_rows
 from comanwalk.runs.store import RunStore, StoreError, is_empty_dir, read_meta, read_trials
 
 
-def _core(config: dict) -> dict:
-    """A config dict without the execution-only keys (they may change on resume)."""
-    d = cfgmod.to_dict(cfgmod.from_dict(config))  # in the current schema (new keys defaulted)
-    for k in cfgmod.EXECUTION_KEYS:
-        d.get("run", {}).pop(k, None)
-    return d
-
-
 def grid_points(cfg: cfgmod.Config, n_step: int, n_sway: int) -> np.ndarray:
     """(n_step · n_sway, 2) grid points (step size [m], sway [m]), step-major order."""
     (slo, shi), (alo, ahi) = cfg.gait.bounds[:2]  # extra parameters stay at their pattern values
@@ -61,7 +53,9 @@ def run_grid(
         if not resume:
             raise ValueError(f"{out} is not empty; pass --resume to complete the grid stored there")
         meta = read_meta(out)
-        if meta.get("grid") != spec or _core(meta.get("config", {})) != _core(cfgmod.to_dict(cfg)):
+        if meta.get("grid") != spec or cfgmod.comparable(
+            meta.get("config", {})
+        ) != cfgmod.comparable(cfg):
             raise ValueError(f"{out} holds another grid or configuration; refusing to mix them")
         store = RunStore.open(out)
     else:

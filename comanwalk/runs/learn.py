@@ -46,7 +46,9 @@ import typer
 from comanwalk import config as cfgmod
 from comanwalk import limits
 from comanwalk.config import EXECUTION_KEYS, Config, ConfigError
+from comanwalk.errors import UsageError
 from comanwalk.outcome import criteria
+from comanwalk.outcome.result import TrialResult
 from comanwalk.runs.farm import (
     BACKENDS,
     Farm,
@@ -68,17 +70,14 @@ from comanwalk.runs.store import (
     read_trials,
 )
 from comanwalk.runs.trial import run_trial
-from comanwalk.search.rlpf import PAPER_EXPERIMENT_DEFAULTS, RLPF
-from comanwalk.sim.world import TrialResult
+from comanwalk.search.rlpf import RLPF
 
 __all__ = [
-    "LearnError",
+    "UsageError",
     "LearnResult",
     "Plan",
     "default_out_dir",
     "execute",
-    "experiment_config",
-    "experiment_toml",
     "learn",
     "learn_command",
     "make_optimizer",
@@ -86,7 +85,6 @@ __all__ = [
     "replay",
     "stable_mask",
     "summary",
-    "write_experiment_files",
 ]
 
 #: Packages whose versions are recorded in ``run.json``.
@@ -110,10 +108,6 @@ _DEFAULT_RECORD = TrialResult().to_dict()
 SCHEDULER_TIMEOUT_S = 5.0
 
 
-class LearnError(ValueError):
-    """A run that cannot start as asked (a usage error: the message says what to change)."""
-
-
 # ----------------------------------------------------------------------------- config
 
 
@@ -134,7 +128,7 @@ def make_optimizer(cfg: Config) -> RLPF:
 
 
 def check_config(cfg: Config) -> None:
-    """Raise :class:`LearnError` for settings a run cannot use (checked before anything runs)."""
+    """Raise :class:`UsageError` for settings a run cannot use (checked before anything runs)."""
     run = cfg.run
     try:
         limits.check_range("--speed", run.speed_mps, 0.0, limits.MAX_SPEED_MPS, "m/s")
@@ -144,39 +138,39 @@ def check_config(cfg: Config) -> None:
             "--trial-timeout", run.trial_timeout_s, 0.0, limits.MAX_TRIAL_TIMEOUT_S, "s"
         )
     except ValueError as exc:
-        raise LearnError(str(exc)) from None
+        raise UsageError(str(exc)) from None
     if cfg.rlpf.n_init < 1:
-        raise LearnError(f"--init must be >= 1, got {cfg.rlpf.n_init}")
+        raise UsageError(f"--init must be >= 1, got {cfg.rlpf.n_init}")
     if run.trials < cfg.rlpf.n_init:
-        raise LearnError(
+        raise UsageError(
             f"--trials ({run.trials}) must be >= --init ({cfg.rlpf.n_init}), "
             "the initial uniform trials"
         )
     if run.batch < 1:
-        raise LearnError(f"--batch must be >= 1, got {run.batch}")
+        raise UsageError(f"--batch must be >= 1, got {run.batch}")
     if run.batch > cfg.rlpf.n_init:
-        raise LearnError(
+        raise UsageError(
             f"--batch ({run.batch}) must not exceed --init ({cfg.rlpf.n_init}): the first "
             "generation is drawn uniformly"
         )
     if run.workers < 1:
-        raise LearnError(f"--workers must be >= 1, got {run.workers}")
+        raise UsageError(f"--workers must be >= 1, got {run.workers}")
     if run.seed < 0:
-        raise LearnError(f"--seed must be >= 0, got {run.seed}")
+        raise UsageError(f"--seed must be >= 0, got {run.seed}")
     if run.backend not in BACKENDS:
-        raise LearnError(f"--backend must be one of {', '.join(BACKENDS)}, got {run.backend!r}")
+        raise UsageError(f"--backend must be one of {', '.join(BACKENDS)}, got {run.backend!r}")
     if run.backend == "dask" and not run.scheduler:
-        raise LearnError("--backend dask needs --scheduler ADDRESS (e.g. tcp://host:8786)")
+        raise UsageError("--backend dask needs --scheduler ADDRESS (e.g. tcp://host:8786)")
     if not (math.isfinite(run.trial_timeout_s) and run.trial_timeout_s > 0):
-        raise LearnError(f"--trial-timeout must be > 0 s, got {run.trial_timeout_s}")
+        raise UsageError(f"--trial-timeout must be > 0 s, got {run.trial_timeout_s}")
     try:
         make_optimizer(cfg)
     except ValueError as exc:
-        raise LearnError(f"rlpf settings: {exc}") from None
+        raise UsageError(f"rlpf settings: {exc}") from None
 
 
 def check_same_run(cfg: Config, stored: dict, directory: Path) -> None:
-    """Refuse (LearnError) if ``cfg`` differs from the stored configuration beyond execution.
+    """Refuse (UsageError) if ``cfg`` differs from the stored configuration beyond execution.
 
     The stored configuration is first read into the current schema, so a setting added to
     comanwalk after the run was stored takes its default (which keeps the old behaviour)
@@ -184,12 +178,12 @@ def check_same_run(cfg: Config, stored: dict, directory: Path) -> None:
     try:
         stored = cfgmod.to_dict(cfgmod.from_dict(stored))
     except ConfigError as exc:
-        raise LearnError(f"--resume: {directory}/run.json: {exc}") from None
-    now, then = cfgmod.without_execution(cfgmod.to_dict(cfg)), cfgmod.without_execution(stored)
+        raise UsageError(f"--resume: {directory}/run.json: {exc}") from None
+    now, then = cfgmod.comparable(cfg), cfgmod.comparable(stored)
     diff = cfgmod.first_difference(then, now)
     if diff:
         allowed = ", ".join(sorted(EXECUTION_KEYS))
-        raise LearnError(
+        raise UsageError(
             f"--resume: {directory} was run with {diff} = {json.dumps(cfgmod.lookup(then, diff))}, "
             f"now {json.dumps(cfgmod.lookup(now, diff))}; only {allowed} (and --quiet) may change"
         )
@@ -560,10 +554,10 @@ class LearnResult:
 
 
 def _check_scheduler(address: str) -> None:
-    """Fail fast (LearnError) on a tcp:// address with nothing listening."""
+    """Fail fast (UsageError) on a tcp:// address with nothing listening."""
     u = urlparse(address if "://" in address else f"tcp://{address}")
     if u.scheme not in ("tcp", "tls", "ws", "wss", "inproc", "ucx"):
-        raise LearnError(f"--scheduler {address!r} is not a scheduler address (tcp://HOST:PORT)")
+        raise UsageError(f"--scheduler {address!r} is not a scheduler address (tcp://HOST:PORT)")
     if u.scheme != "tcp":
         return
     try:
@@ -571,12 +565,12 @@ def _check_scheduler(address: str) -> None:
     except ValueError:
         port = None
     if not u.hostname or port is None:
-        raise LearnError(f"--scheduler {address!r} must be tcp://HOST:PORT")
+        raise UsageError(f"--scheduler {address!r} must be tcp://HOST:PORT")
     try:
         with socket.create_connection((u.hostname, port), timeout=SCHEDULER_TIMEOUT_S):
             pass
     except OSError as exc:
-        raise LearnError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
+        raise UsageError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
 
 
 def prepare(
@@ -594,23 +588,23 @@ def prepare(
     scheduler (unless ``client`` is given).
 
     Raises:
-        LearnError: For a usage error (settings, directory, scheduler).
+        UsageError: For a usage error (settings, directory, scheduler).
         StoreError: For a store that is corrupt or from another configuration or code version.
     """
     check_config(cfg)
     directory = Path(out_dir) if out_dir is not None else default_out_dir(cfg)
     if directory.exists() and not directory.is_dir():
-        raise LearnError(f"--out {directory} exists and is not a directory")
+        raise UsageError(f"--out {directory} exists and is not a directory")
     opt = make_optimizer(cfg)
     meta = None
     fresh = not directory.exists() or is_empty_dir(directory)
     if not fresh and not resume and (directory / META_FILE).exists() and being_written(directory):
-        raise LearnError(
+        raise UsageError(
             f"--out {directory} is being written by another comanwalk process; wait for it "
             "or choose another directory"
         )
     if not fresh and not resume:
-        raise LearnError(
+        raise UsageError(
             f"--out {directory} is not empty; pass --resume to continue the run stored there, "
             "or choose another directory"
         )
@@ -618,20 +612,20 @@ def prepare(
         trials = empty_frame()
     else:
         if not (directory / META_FILE).exists():
-            raise LearnError(f"--resume: {directory} is not empty and holds no comanwalk run")
+            raise UsageError(f"--resume: {directory} is not empty and holds no comanwalk run")
         meta = read_meta(directory)
         trials = read_trials(directory)
         check_same_run(cfg, meta["config"], directory)
         replay(opt, trials, cfg)
         if being_written(directory):  # refused now, not after the start
-            raise LearnError(f"{directory} is being written by another process")
+            raise UsageError(f"{directory} is being written by another process")
     owns = False
     if cfg.run.backend == "dask" and client is None and not (len(trials) >= cfg.run.trials):
         _check_scheduler(cfg.run.scheduler)
         try:
             client = connect_dask(cfg.run.scheduler, timeout_s=SCHEDULER_TIMEOUT_S)
         except FarmError as exc:
-            raise LearnError(str(exc)) from None
+            raise UsageError(str(exc)) from None
         owns = True
     return Plan(cfg, directory, bool(resume and not fresh), opt, trials, meta, client, owns)
 
@@ -782,131 +776,6 @@ def learn(
     return execute(plan, trial_fn=trial_fn, progress=progress, quiet=quiet)
 
 
-# ----------------------------------------------------------------------------- experiments
-
-#: The paper's two experiments (§5) with the paper's servo, the same two with the
-#: compensated servo (an extension), and their files in ``experiments/``.
-EXPERIMENTS = {
-    "0.05": "coman_0.05mps.toml",
-    "0.15": "coman_0.15mps.toml",
-    "0.05-compensated": "coman_0.05mps_compensated.toml",
-    "0.15-compensated": "coman_0.15mps_compensated.toml",
-}
-
-_EXPERIMENT_TEXT = {
-    "0.05": "the first experiment of the paper (§5, Figs. 7-8): V_d = 0.05 m/s, 120 trials",
-    "0.15": "the second experiment of the paper (§5, Figs. 9-10): V_d = 0.15 m/s, 400 trials",
-    "0.05-compensated": "EXTENSION, not the paper's: the first experiment (V_d = 0.05 m/s, "
-    "120 trials) with the compensated servo",
-    "0.15-compensated": "EXTENSION, not the paper's: the second experiment (V_d = 0.15 m/s, "
-    "400 trials) with the compensated servo",
-}
-
-_HEADER = """\
-# comanwalk experiment: {what}.
-#   comanwalk learn --config experiments/{file}      (flags override this file)
-#
-# Every setting of every layer is written out. Generated from comanwalk.config.Config()
-# defaults plus the experiment's own values by comanwalk.runs.learn.experiment_toml; regenerate with
-#   python -c "import comanwalk.runs.learn as m; m.write_experiment_files('experiments')"
-# Where the values come from:
-#   [run]      speed_mps, trials: paper §5 (Fig. 7: 120 trials at 0.05 m/s; Fig. 9: 400 trials
-#              at 0.15 m/s). seed 0, batch 2 (generations of 2 trials, never tied to the worker
-#              count), 2 loky workers: comanwalk defaults. trial_timeout_s is only a watchdog
-#              for real hangs; a trial's length is bounded by sim.max_steps. scheduler: unset.
-#   [rlpf]     L (n_init), eps0 (noise0), lambda (decay), sigma (max_particles), g (transform),
-#              niching: comanwalk.search.rlpf.PAPER_EXPERIMENT_DEFAULTS["{key}"] (the paper does not
-#              print them; the reasoning is in rlpf.py). niching unset: Algorithm 1 as published.
-#   [reward]   c1 = c2 = 1000, c3 = 100 s^2/m^2: eq. (4), "additive" reading (reward.py).
-#   [gait]     parameter box step size [0.005, 0.15] m x sway [0.0, 0.10] m (DESIGN.md), 4 steps
-#              per trial (Fig. 6); [gait.pattern]: §3 (ZMP preview control), values in pattern.py.
-#   [sim]      0.25 ms physics step (README "Timestep"), fall thresholds and step budget from
-#              sim.py; [sim.ground]: Table 1 (eqs. 2-3); [sim.actuators]: eq. (1) with the gains
-#              of DESIGN.md's walking prototype, K_i from python -m comanwalk.tools.bench_servo.
-#              servo = {servo_note}
-"""
-
-_SERVO_NOTE = {
-    "paper": '"paper": the paper\'s decentralized PID on the motor positions (§3, §5).',
-    "compensated": '"compensated": gravity feed-forward and spring pre-deflection, an\n#'
-    '              extension of comanwalk (README "The servo"), NOT the paper\'s servo.',
-}
-
-
-def experiment_config(key: str) -> Config:
-    """The configuration of experiment ``key`` (:data:`EXPERIMENTS`): the paper's ``"0.05"``
-    or ``"0.15"``, with ``-compensated`` the same with the compensated servo."""
-    speed, _, servo = key.partition("-")
-    p = PAPER_EXPERIMENT_DEFAULTS[speed]
-    over = {
-        "sim": {"actuators": {"servo": servo or "paper"}},
-        "run": {"speed_mps": p["desired_speed_mps"], "trials": p["n_trials"]},
-        "rlpf": {
-            k: p[k] for k in ("n_init", "noise0", "decay", "max_particles", "transform", "niching")
-        },
-        "gait": {"step_size_bounds_m": p["bounds"][0], "sway_bounds_m": p["bounds"][1]},
-    }
-    return cfgmod.with_overrides(Config(), over)
-
-
-def _toml_value(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        if math.isnan(v):
-            return "nan"
-        if math.isinf(v):
-            return "inf" if v > 0 else "-inf"
-        return repr(v)
-    if isinstance(v, str):
-        return json.dumps(v)
-    if isinstance(v, list | tuple):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    raise TypeError(f"cannot write {v!r} to TOML")
-
-
-def _toml_table(d: dict, prefix: str, out: list[str]) -> None:
-    scalars = {k: v for k, v in d.items() if not isinstance(v, dict)}
-    tables = {k: v for k, v in d.items() if isinstance(v, dict)}
-    if prefix:
-        out.append(f"\n[{prefix}]")
-    for k, v in scalars.items():
-        if v is None:
-            out.append(f"# {k} = (unset)")
-        else:
-            out.append(f"{k} = {_toml_value(v)}")
-    for k, v in tables.items():
-        _toml_table(v, f"{prefix}.{k}" if prefix else k, out)
-
-
-def experiment_toml(key: str) -> str:
-    """The text of ``experiments/coman_<key>mps.toml``."""
-    cfg = experiment_config(key)
-    text = _HEADER.format(
-        what=_EXPERIMENT_TEXT[key],
-        file=EXPERIMENTS[key],
-        key=key.partition("-")[0],
-        servo_note=_SERVO_NOTE[cfg.sim.actuators.servo],
-    )
-    out = [text.rstrip()]
-    _toml_table(cfgmod.to_dict(cfg), "", out)
-    return "\n".join(out) + "\n"
-
-
-def write_experiment_files(directory: str | Path = "experiments") -> list[Path]:
-    """(Re)write the experiment TOML files."""
-    directory = Path(directory)
-    directory.mkdir(parents=True, exist_ok=True)
-    paths = []
-    for key, name in EXPERIMENTS.items():
-        path = directory / name
-        path.write_text(experiment_toml(key))
-        paths.append(path)
-    return paths
-
-
 # ----------------------------------------------------------------------------- the command
 
 
@@ -956,57 +825,54 @@ def learn_command(
     ),
 ):
     """Learn walking gaits for a desired speed with RLPF; trials are stored in --out."""
-    try:
-        if resume and out is None:
-            raise LearnError("--resume needs --out DIR, the run directory to continue")
-        stored = None
-        if resume and out.is_dir() and not is_empty_dir(out) and not (out / META_FILE).exists():
-            raise LearnError(f"--resume: {out} is not empty and holds no comanwalk run")
-        if resume and (out / META_FILE).exists():
-            meta = read_meta(out)
+    if resume and out is None:
+        raise UsageError("--resume needs --out DIR, the run directory to continue")
+    stored = None
+    if resume and out.is_dir() and not is_empty_dir(out) and not (out / META_FILE).exists():
+        raise UsageError(f"--resume: {out} is not empty and holds no comanwalk run")
+    if resume and (out / META_FILE).exists():
+        meta = read_meta(out)
+        try:
+            stored = cfgmod.from_dict(meta["config"])
+        except ConfigError as exc:
+            raise StoreError(f"{out}/{META_FILE}: configuration not readable: {exc}") from None
+    if config is not None:
+        base = cfgmod.load(config)
+    elif stored is not None:
+        base = stored
+    else:
+        if speed is None:
+            raise UsageError("--speed is required (or give --config FILE)")
+        base = Config()
+    for flag, value, high, unit in (
+        ("--speed", speed, limits.MAX_SPEED_MPS, "m/s"),
+        ("--trial-timeout", trial_timeout, limits.MAX_TRIAL_TIMEOUT_S, "s"),
+    ):
+        if value is not None:
             try:
-                stored = cfgmod.from_dict(meta["config"])
-            except ConfigError as exc:
-                raise StoreError(f"{out}/{META_FILE}: configuration not readable: {exc}") from None
-        if config is not None:
-            base = cfgmod.load(config)
-        elif stored is not None:
-            base = stored
-        else:
-            if speed is None:
-                raise LearnError("--speed is required (or give --config FILE)")
-            base = Config()
-        for flag, value, high, unit in (
-            ("--speed", speed, limits.MAX_SPEED_MPS, "m/s"),
-            ("--trial-timeout", trial_timeout, limits.MAX_TRIAL_TIMEOUT_S, "s"),
-        ):
-            if value is not None:
-                try:
-                    limits.check_range(flag, value, 0.0, high, unit)
-                except ValueError as exc:
-                    raise LearnError(str(exc)) from None
-        if scheduler is not None and (backend or base.run.backend) != "dask":
-            raise LearnError("--scheduler only applies to --backend dask")
-        run_over = {
-            "speed_mps": speed,
-            "trials": trials,
-            "batch": batch,
-            "workers": workers,
-            "seed": seed,
-            "backend": backend,
-            "scheduler": scheduler,
-            "trial_timeout_s": trial_timeout,
-        }
-        over: dict[str, Any] = {"run": {k: v for k, v in run_over.items() if v is not None}}
-        if init is not None:
-            over["rlpf"] = {"n_init": init}
-        if search is not None:
-            names = [n.strip() for n in search.split(",") if n.strip() and n.strip() != "none"]
-            over["gait"] = {"extra_parameters": names}
-        cfg = cfgmod.with_servo(cfgmod.with_overrides(base, over), servo)
-        plan = prepare(cfg, out, resume=resume)
-    except (LearnError, StoreError, ConfigError) as exc:
-        fail(str(exc))
+                limits.check_range(flag, value, 0.0, high, unit)
+            except ValueError as exc:
+                raise UsageError(str(exc)) from None
+    if scheduler is not None and (backend or base.run.backend) != "dask":
+        raise UsageError("--scheduler only applies to --backend dask")
+    run_over = {
+        "speed_mps": speed,
+        "trials": trials,
+        "batch": batch,
+        "workers": workers,
+        "seed": seed,
+        "backend": backend,
+        "scheduler": scheduler,
+        "trial_timeout_s": trial_timeout,
+    }
+    over: dict[str, Any] = {"run": {k: v for k, v in run_over.items() if v is not None}}
+    if init is not None:
+        over["rlpf"] = {"n_init": init}
+    if search is not None:
+        names = [n.strip() for n in search.split(",") if n.strip() and n.strip() != "none"]
+        over["gait"] = {"extra_parameters": names}
+    cfg = cfgmod.with_servo(cfgmod.with_overrides(base, over), servo)
+    plan = prepare(cfg, out, resume=resume)
     if plan.finished and not quiet:
         typer.echo(f"comanwalk learn: {plan.directory} is finished; nothing to do", err=True)
     try:

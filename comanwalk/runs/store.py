@@ -67,6 +67,7 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from comanwalk.errors import StoreError
 from comanwalk.outcome.criteria import outcome_of
 
 __all__ = [
@@ -173,10 +174,6 @@ TIMING_COLUMNS: tuple[str, ...] = ("wall_time_s",)
 _DTYPES = {name: kind[0] for name, kind in _CONTRACT + _EXTRA}
 _REQUIRED = {name for name, _ in _CONTRACT}
 _NULLABLE = {"parent"}
-
-
-class StoreError(RuntimeError):
-    """A run directory that cannot be used (missing, corrupt, locked, another schema)."""
 
 
 def arrow_schema() -> pa.Schema:

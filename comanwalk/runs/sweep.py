@@ -64,7 +64,8 @@ import pandas as pd
 import typer
 
 from comanwalk import config as cfgmod
-from comanwalk.config import EXECUTION_KEYS, Config, ConfigError
+from comanwalk.config import Config, ConfigError
+from comanwalk.errors import UsageError
 from comanwalk.outcome.criteria import WALKING_RULE, WALKING_THRESHOLDS, walking_mask
 from comanwalk.runs import learn as lm
 from comanwalk.runs.farm import TrialFn
@@ -91,7 +92,7 @@ __all__ = [
     "GaitPick",
     "ModelFit",
     "SpeedEntry",
-    "SweepError",
+    "UsageError",
     "SweepResult",
     "fit_models",
     "gait_map",
@@ -115,10 +116,6 @@ DEFAULT_PERIODS_S = (0.5, 1.0, 2.0)
 AT_BOUND_FRACTION = 0.01
 
 
-class SweepError(ValueError):
-    """A sweep or a map that cannot be made as asked (a usage error: the message says why)."""
-
-
 # ----------------------------------------------------------------------------- inputs
 
 
@@ -126,19 +123,19 @@ def parse_speeds(text: str | Sequence[float]) -> list[float]:
     """``"0.03,0.05,0.1"`` (or a sequence) → the speeds [m/s], in the order given.
 
     Raises:
-        SweepError: empty list or item, a non-numeric or non-finite item, a speed ≤ 0, or the
+        UsageError: empty list or item, a non-numeric or non-finite item, a speed ≤ 0, or the
             same speed twice (``0.1`` and ``0.10`` are the same speed).
     """
     if isinstance(text, str):
         items = [s.strip() for s in text.split(",")]
         if not text.strip():
-            raise SweepError("--speeds is empty; give speeds in m/s, e.g. --speeds 0.05,0.1")
+            raise UsageError("--speeds is empty; give speeds in m/s, e.g. --speeds 0.05,0.1")
         if any(not s for s in items):
-            raise SweepError(f"--speeds {text!r} has an empty item (two commas, or one at an end)")
+            raise UsageError(f"--speeds {text!r} has an empty item (two commas, or one at an end)")
     else:
         items = list(text)
         if not items:
-            raise SweepError("--speeds is empty; give speeds in m/s, e.g. --speeds 0.05,0.1")
+            raise UsageError("--speeds is empty; give speeds in m/s, e.g. --speeds 0.05,0.1")
     speeds = []
     for s in items:
         try:
@@ -146,14 +143,14 @@ def parse_speeds(text: str | Sequence[float]) -> list[float]:
                 raise ValueError
             v = float(s)
         except (TypeError, ValueError):
-            raise SweepError(f"--speeds: {s!r} is not a number (speeds in m/s)") from None
+            raise UsageError(f"--speeds: {s!r} is not a number (speeds in m/s)") from None
         if not math.isfinite(v) or v <= 0:
-            raise SweepError(f"--speeds: every speed must be a finite number > 0 m/s, got {s!r}")
+            raise UsageError(f"--speeds: every speed must be a finite number > 0 m/s, got {s!r}")
         speeds.append(v)
     seen: dict[float, Any] = {}
     for s, v in zip(items, speeds, strict=True):
         if v in seen:
-            raise SweepError(f"--speeds: {s!r} repeats {seen[v]!r} (each speed once)")
+            raise UsageError(f"--speeds: {s!r} repeats {seen[v]!r} (each speed once)")
         seen[v] = s
     return speeds
 
@@ -171,19 +168,19 @@ def speed_config(base: Config, speed_mps: float) -> Config:
 def _check_config(cfg: Config) -> None:
     r = cfg.rlpf
     if cfg.run.trials >= 1 and cfg.run.trials < r.n_init:
-        raise SweepError(
+        raise UsageError(
             f"--trials ({cfg.run.trials}) must be >= rlpf.n_init ({r.n_init}), the initial "
             "uniform trials of RLPF (lower it in a --config file)"
         )
     if cfg.run.batch > r.n_init:
-        raise SweepError(
+        raise UsageError(
             f"run.batch ({cfg.run.batch}) must not exceed rlpf.n_init ({r.n_init}): the first "
             "generation is drawn uniformly"
         )
     try:
         lm.check_config(cfg)
-    except lm.LearnError as exc:
-        raise SweepError(str(exc)) from None
+    except UsageError as exc:
+        raise UsageError(str(exc)) from None
 
 
 def _is_speed_run(p: Path) -> bool:
@@ -192,12 +189,12 @@ def _is_speed_run(p: Path) -> bool:
 
 def _check_out(directory: Path) -> None:
     if directory.exists() and not directory.is_dir():
-        raise SweepError(f"--out {directory} exists and is not a directory")
+        raise UsageError(f"--out {directory} exists and is not a directory")
     if not directory.is_dir() or is_empty_dir(directory):
         return
     ours = (directory / MAP_FILE).exists() or any(_is_speed_run(p) for p in directory.iterdir())
     if not ours:
-        raise SweepError(
+        raise UsageError(
             f"--out {directory} is not empty and holds no sweep; choose another directory"
         )
 
@@ -537,11 +534,8 @@ def fit_models(
     return fits
 
 
-def _comparable(cfg: Config) -> dict:
-    d = cfgmod.plain(cfgmod.to_dict(cfg))
-    for k in (*EXECUTION_KEYS, "speed_mps"):
-        d["run"].pop(k, None)
-    return d
+#: What the runs of one gait map may differ in: how they were executed, and the speed.
+_SAME_MAP = (*cfgmod.EXECUTION, "run.speed_mps")
 
 
 def gait_map(
@@ -561,14 +555,14 @@ def gait_map(
         periods_s: periods T [s] of the guide lines L = V·T.
 
     Raises:
-        SweepError: no such directory, no run in it, a corrupt store, two runs of one speed.
+        UsageError: no such directory, no run in it, a corrupt store, two runs of one speed.
     """
     out_dir = Path(out_dir)
     if not out_dir.is_dir():
-        raise SweepError(f"sweep directory {out_dir} does not exist")
+        raise UsageError(f"sweep directory {out_dir} does not exist")
     runs = sorted(p for p in out_dir.iterdir() if _is_speed_run(p))
     if not runs:
-        raise SweepError(f"{out_dir} holds no speed run (no v<speed>/{META_FILE}); run the sweep")
+        raise UsageError(f"{out_dir} holds no speed run (no v<speed>/{META_FILE}); run the sweep")
     entries: list[SpeedEntry] = []
     configs: list[tuple[Path, Config]] = []
     for p in runs:
@@ -577,7 +571,7 @@ def gait_map(
             cfg = cfgmod.from_dict(meta["config"])
             df = read_trials(p)  # one read: a running job may append meanwhile
         except (StoreError, ConfigError) as exc:
-            raise SweepError(f"{p}: {exc}") from None
+            raise UsageError(f"{p}: {exc}") from None
         entries.append(_entry(p, cfg, df))
         configs.append((p, cfg))
     order = np.argsort([e.speed_mps for e in entries], kind="stable")
@@ -585,7 +579,7 @@ def gait_map(
     configs = [configs[i] for i in order]
     for a, b in zip(entries, entries[1:], strict=False):
         if a.speed_mps == b.speed_mps:
-            raise SweepError(
+            raise UsageError(
                 f"{a.directory.name} and {b.directory.name} are both runs at {a.speed_mps:g} m/s"
             )
 
@@ -598,7 +592,9 @@ def gait_map(
         )
     ref_dir, ref = configs[0]
     for p, cfg in configs[1:]:
-        diff = cfgmod.first_difference(_comparable(ref), _comparable(cfg))
+        diff = cfgmod.first_difference(
+            cfgmod.comparable(ref, _SAME_MAP), cfgmod.comparable(cfg, _SAME_MAP)
+        )
         if diff:
             notes.append(f"{p.name} differs from {ref_dir.name} in {diff} (not one sweep?)")
     none = [e for e in entries if e.most_efficient is None]
@@ -919,7 +915,7 @@ def sweep(
         periods_s: periods of the guide lines of the figure.
 
     Raises:
-        SweepError: a usage error (speeds, settings, directories, a stored run of another
+        UsageError: a usage error (speeds, settings, directories, a stored run of another
             configuration or one that does not replay).
         StoreError, FarmError: a failure while running (what finished is stored).
     """
@@ -940,10 +936,10 @@ def sweep(
         d = speed_dir(out_dir, v)
         try:
             plans.append(lm.prepare(cfg, d, resume=True))
-        except (lm.LearnError, StoreError) as exc:
+        except (UsageError, StoreError) as exc:
             for p in plans:
                 lm.close_client(p)
-            raise SweepError(f"{v:g} m/s ({d}): {exc}") from None
+            raise UsageError(f"{v:g} m/s ({d}): {exc}") from None
     done = sum(p.finished for p in plans)
     say(
         f"comanwalk sweep: {len(plans)} speeds ({', '.join(f'{v:g}' for v in speed_list)} m/s), "
@@ -1032,13 +1028,13 @@ def sweep_command(
                     if value is not None
                 ]
                 if given:
-                    raise SweepError(
+                    raise UsageError(
                         f"--no-run redraws the map of every run stored in --out; drop {given[0]}"
                     )
                 gm = gait_map(out)
             else:
                 if speeds is None:
-                    raise SweepError("--speeds is required, e.g. --speeds 0.03,0.05,0.08,0.1")
+                    raise UsageError("--speeds is required, e.g. --speeds 0.03,0.05,0.08,0.1")
                 speed_list = parse_speeds(speeds)
                 base = cfgmod.load(config) if config is not None else Config()
                 over = {"trials": trials, "seed": seed, "workers": workers}
@@ -1047,6 +1043,6 @@ def sweep_command(
                 )
                 base = cfgmod.with_servo(base, servo)
                 gm = sweep(base, speed_list, out, quiet=quiet, progress=sys.stderr).gait_map
-        except (SweepError, ConfigError, lm.LearnError) as exc:
-            _fail(str(exc))
+        except (UsageError, ConfigError):
+            raise  # one stderr line, exit 2 (comanwalk.cli.common.guard)
     _report(gm)

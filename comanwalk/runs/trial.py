@@ -13,10 +13,12 @@ import time
 from collections.abc import Mapping
 
 from comanwalk.config import Config
+from comanwalk.errors import UsageError
 from comanwalk.gait.planner import GaitInfeasible, GaitPlan, plan, standing_trajectory
 from comanwalk.outcome.criteria import outcome_of
+from comanwalk.outcome.result import TrialResult
 from comanwalk.outcome.reward import reward
-from comanwalk.sim.world import TrialResult, simulate
+from comanwalk.sim.world import simulate
 
 
 def planned_sole_height_m(cfg: Config) -> float:
@@ -115,7 +117,7 @@ def row_extra(row: Mapping, cfg: Config) -> dict[str, float]:
         except (TypeError, ValueError):
             value = math.nan
         if not math.isfinite(value):
-            raise ValueError(f"the row has no value of the searched parameter {name}")
+            raise UsageError(f"the row has no value of the searched parameter {name}")
         out[name] = value
     return out
 
@@ -191,7 +193,7 @@ def resimulate(run_dir, trial: int) -> tuple[dict, dict, list[str]]:
     cfg, _, df = cfgmod.load_run(run_dir)  # ConfigError is a ValueError
     hits = df[df["trial"] == int(trial)]
     if hits.empty:
-        raise ValueError(f"trial {trial} is not in {run_dir} ({len(df)} trials stored)")
+        raise UsageError(f"trial {trial} is not in {run_dir} ({len(df)} trials stored)")
     row = {k: (v.item() if hasattr(v, "item") else v) for k, v in hits.iloc[0].to_dict().items()}
     seed = row.get("seed")
     rec = run_trial(

@@ -67,6 +67,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from comanwalk.config import Config
+from comanwalk.errors import MissingLibraryError
 from comanwalk.search.clusters import check_bounds
 
 __all__ = [
@@ -97,10 +98,6 @@ CMA_SIGMA0 = 0.25
 MAPELITES_CELLS = 10
 
 _INSTALL_HINT = "pip install 'comanwalk[baselines]'"
-
-
-class MissingLibraryError(ImportError):
-    """A baseline whose optional library is not installed (the message says which)."""
 
 
 class Optimizer(Protocol):

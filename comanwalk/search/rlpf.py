@@ -96,7 +96,6 @@ import numpy as np
 
 __all__ = [
     "NICHING",
-    "PAPER_EXPERIMENT_DEFAULTS",
     "RLPF",
     "TRANSFORMS",
     "TrialRecord",
@@ -131,49 +130,6 @@ NICHING: dict[str, dict[str, float]] = {
 }
 
 DEFAULT_TRANSFORM = "rank"
-
-# Defaults for the paper's two experiments (§5); the paper does not print L, ε_0, λ or σ.
-# Box: step size [0.005, 0.15] m × lateral sway [0.0, 0.10] m (DESIGN.md).
-# * n_init L ≈ N/6: 20 of 120 trials. Fig. 7 shows no fall after trial ~30, so learning must
-#   have started well before trial 30. Twenty uniform points put about five in each quarter of
-#   the box, enough to find the stable region (sway < 0.0226 m falls for sure). 400 trials at
-#   0.15 m/s: L = 60, since the faster gait's stable region is expected to be smaller.
-# * noise0 ε_0 = 0.10 of each range (1.45 cm of step size, 1 cm of sway): wide enough to jump
-#   between neighbouring initial particles, narrow enough to stay inside a stable region.
-# * decay λ = 0.1^(1/(N − L − 1)): the last trial's noise is ε_0/10 (1.5 mm of step size), finer
-#   than the clusters of Fig. 8/10 but not frozen: 0.977 (120 trials), 0.9932 (400 trials).
-# * max_particles σ: 30 = 1.5 L at 0.05 m/s, 60 = L at 0.15 m/s. The set is full soon after the
-#   uniform phase, so every new trial must beat the worst particle to stay. The paper found two
-#   clusters at 0.05 m/s; on Himmelblau's function with the 120-trial settings (batch 2,
-#   20 seeds) σ = 20 kept 1.6 of the 4 optima and both modes of a 1-D bimodal function in 11/20
-#   seeds, σ = 30 kept 2.15 and 18/20 (concentration still 10x uniform search). The 400-trial
-#   settings kept 2.65 of 4, 19/20, concentration 30x.
-# * transform "rank" (see the module docstring); niching off, so the runs are Algorithm 1
-#   (niching "rtr" kept 2.85 and 3.8 of 4 with the same settings).
-PAPER_EXPERIMENT_DEFAULTS: dict[str, dict[str, Any]] = {
-    "0.05": {
-        "desired_speed_mps": 0.05,
-        "bounds": [[0.005, 0.15], [0.0, 0.10]],
-        "n_trials": 120,
-        "n_init": 20,
-        "noise0": 0.10,
-        "decay": 0.977,
-        "max_particles": 30,
-        "transform": DEFAULT_TRANSFORM,
-        "niching": None,
-    },
-    "0.15": {
-        "desired_speed_mps": 0.15,
-        "bounds": [[0.005, 0.15], [0.0, 0.10]],
-        "n_trials": 400,
-        "n_init": 60,
-        "noise0": 0.10,
-        "decay": 0.9932,
-        "max_particles": 60,
-        "transform": DEFAULT_TRANSFORM,
-        "niching": None,
-    },
-}
 
 _STATE_VERSION = 1
 

@@ -41,6 +41,8 @@ import pybullet
 from llvmlite import binding as _llvm
 from numba import types
 
+from comanwalk.errors import CapiUnavailable
+
 LIBRARY_PATH = pybullet.__file__
 
 _I64, _I32, _F64, _VOID = types.int64, types.int32, types.float64, types.void
@@ -78,10 +80,6 @@ LINK_STATE_DOUBLES = 64
 JOINT_STATE_DOUBLES = 16
 #: Offsets into ``struct b3LinkState`` [doubles].
 LS_COM_POS, LS_LINK_POS, LS_LINK_ORN, LS_LIN_VEL, LS_ANG_VEL = 0, 14, 17, 21, 24
-
-
-class CapiUnavailable(RuntimeError):
-    """The C API cannot be used on this PyBullet build (the reason is the message)."""
 
 
 _lib = ctypes.CDLL(LIBRARY_PATH)  # the module Python already loaded (same handle)

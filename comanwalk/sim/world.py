@@ -43,183 +43,18 @@ from __future__ import annotations
 import math
 import os
 import time
-from dataclasses import asdict, dataclass, field
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from comanwalk.physics.actuators import ActuatorConfig, SeriesElasticActuators
+from comanwalk.gait.trajectory import JointTrajectory
+from comanwalk.outcome.result import TrialResult
+from comanwalk.physics.actuators import SeriesElasticActuators
 from comanwalk.physics.ground import GroundConfig, corner_force
+from comanwalk.physics.support import support_margin
 from comanwalk.robot import model
 from comanwalk.sim._pybullet import pb
-
-
-@dataclass(frozen=True)
-class SimConfig:
-    """Simulator settings.
-
-    Attributes:
-        timestep_s: physics step [s]. 0.25 ms: the explicit Table-1 contact on this model
-            chattered at 0.5 ms and was steady at 0.25 ms (see README, "Timestep").
-        settle_s: time holding the first reference before the plan's clock starts [s].
-        camera_staff: mount the Xtion staff (32.05 kg model instead of 31.46 kg).
-        min_pelvis_height_m: fall if the Waist frame goes lower [m] (stance ≈ 0.47 m).
-        max_trunk_tilt_rad: fall if the Waist z axis tilts more from vertical [rad].
-        min_link_height_m: fall if a non-foot link frame goes lower [m].
-        end_com_tolerance_m: at the end of the trial the whole-body CoM must project inside
-            the support polygon of the loaded sole corners (to this tolerance [m]); otherwise
-            the robot is falling and the trial counts as a fall.
-        pushes: external pushes on the pelvis, each (t_s, fx_n, fy_n, fz_n, duration_s): a
-            constant force [N] in the world frame applied at the Waist's CoM from plan time
-            t_s [s] for duration_s [s] (for robustness tests; none by default).
-        fall_check_every: fall checks every this many steps.
-        max_steps: simulation-step budget of one trial.
-        trace_every: with traces on, record every this many steps.
-        sole_height_m: ankle-to-sole height of the simulated robot [m]: the contact corners
-            lie at z = −sole_height_m in the ankle frame. 0.090 m is the URDF's sole box and
-            sole frame; the reference data also lists 0.0793 m (Robotran contact points) and
-            0.0932 m (CAD mesh). Only the corner ground model can change it (PyBullet's own
-            contact uses the URDF's sole box).
-    """
-
-    timestep_s: float = 0.00025
-    settle_s: float = 0.3
-    camera_staff: bool = False
-    min_pelvis_height_m: float = 0.30
-    max_trunk_tilt_rad: float = 0.6
-    min_link_height_m: float = 0.03
-    end_com_tolerance_m: float = 0.0
-    pushes: tuple[tuple[float, float, float, float, float], ...] = ()
-    fall_check_every: int = 16
-    max_steps: int = 160_000
-    trace_every: int = 4
-    sole_height_m: float = model.ANKLE_HEIGHT_M
-    ground: GroundConfig = field(default_factory=GroundConfig)
-    actuators: ActuatorConfig = field(default_factory=ActuatorConfig)
-
-    def __post_init__(self):
-        if not (math.isfinite(self.timestep_s) and 0 < self.timestep_s <= 0.01):
-            raise ValueError(f"sim.timestep_s must be in (0, 0.01] s, got {self.timestep_s!r}")
-        if not (math.isfinite(self.settle_s) and self.settle_s >= 0):
-            raise ValueError(f"sim.settle_s must be ≥ 0, got {self.settle_s!r}")
-        for p in self.pushes:
-            if len(p) != 5 or not all(math.isfinite(float(v)) for v in p) or p[4] <= 0:
-                raise ValueError(
-                    f"sim.pushes entries must be (t_s, fx_n, fy_n, fz_n, duration_s > 0), got {p!r}"
-                )
-        for name in ("fall_check_every", "max_steps", "trace_every"):
-            if int(getattr(self, name)) < 1:
-                raise ValueError(f"sim.{name} must be ≥ 1")
-        if not (math.isfinite(self.sole_height_m) and 0.05 <= self.sole_height_m <= 0.12):
-            raise ValueError(
-                f"sim.sole_height_m must be in [0.05, 0.12] m, got {self.sole_height_m!r}"
-            )
-        if self.ground.model == "pybullet" and self.sole_height_m != model.ANKLE_HEIGHT_M:
-            raise ValueError(
-                f"sim.sole_height_m = {self.sole_height_m} needs ground.model = 'corners' (the "
-                f"'pybullet' ground contacts the URDF's sole box at {model.ANKLE_HEIGHT_M} m)"
-            )
-
-
-@dataclass(frozen=True)
-class JointTrajectory:
-    """What the simulator tracks: timed joint references and what to measure against.
-
-    All arrays are sampled every ``dt_s`` on the plan's clock (t = 0 at the first sample).
-
-    Attributes:
-        dt_s: sample period [s].
-        q_ref: (N, 15) joint references [rad].
-        tau_ff: (N, 15) quasi-static joint torques for the gravity feed-forward [N·m].
-        base_pos: (N, 3) planned Waist position, world frame [m] (row 0 is the start pose).
-        base_rot0: (3, 3) initial Waist orientation (Waist → world).
-        desired_speed_mps: V_d (0 for standing).
-        travel_time_s: planned CoM travel / V_d [s] (0 for standing: no speed measured).
-        t_walk_start_s: plan time at which the walk starts [s].
-        swing_intervals: (side, t_start, t_end) of every swing, plan time [s].
-        foothold_checks: (side, t_check, x, y): planned ankle position of a landed foot,
-            checked at t_check [s] in the world frame [m].
-        label: free text for logs.
-        sole_height_m: the ankle-to-sole height the plan assumed [m]. If the simulated robot's
-            (``SimConfig.sole_height_m``) differs, the robot starts lowered by the difference
-            so that its soles rest on the ground.
-    """
-
-    dt_s: float
-    q_ref: np.ndarray
-    tau_ff: np.ndarray
-    base_pos: np.ndarray
-    base_rot0: np.ndarray
-    desired_speed_mps: float = 0.0
-    travel_time_s: float = 0.0
-    t_walk_start_s: float = 0.0
-    swing_intervals: tuple = ()
-    foothold_checks: tuple = ()
-    label: str = ""
-    sole_height_m: float = model.ANKLE_HEIGHT_M
-
-    @property
-    def duration_s(self) -> float:
-        return (self.q_ref.shape[0] - 1) * self.dt_s
-
-
-@dataclass
-class TrialResult:
-    """Outcome of one simulated trial (SI units; world frame).
-
-    ``status`` is ``ok`` for a simulated trial; the planner and the farm use ``infeasible``,
-    ``failed`` and ``timeout`` (those rows count as fallen with V = 0).
-
-    Energy [J] is the positive motor work plus the copper losses
-    (:meth:`SeriesElasticActuators.energy`): ``energy_j`` over the whole trial (settle and
-    holds included), ``energy_walk_j`` from the walk start to the last touchdown, over
-    which ``distance_walk_m`` (CoM travel, world x) and ``cost_of_transport_walk`` are
-    measured (NaN when the robot fell).
-
-    The swing measures look at the middle 60 % of every swing (the foot must be off the
-    ground there): ``max_swing_load_n`` the largest normal force on a swing foot,
-    ``swing_contact_fraction`` the largest fraction, over the swings, of those steps with
-    the swing foot touching the ground, ``swing_mean_load_n`` the largest mean normal force
-    of a swing foot over one swing's middle [N].
-    """
-
-    status: str = "ok"
-    fell: bool = False
-    fall_reason: str = ""
-    fall_time_s: float = float("nan")
-    speed_mps: float = 0.0
-    distance_m: float = 0.0
-    energy_j: float = 0.0
-    cost_of_transport: float = float("nan")
-    energy_walk_j: float = 0.0
-    distance_walk_m: float = float("nan")
-    cost_of_transport_walk: float = float("nan")
-    foothold_error_m: float = float("nan")
-    max_swing_load_n: float = float("nan")
-    swing_contact_fraction: float = float("nan")
-    swing_mean_load_n: float = float("nan")
-    max_lateral_drift_m: float = 0.0
-    max_yaw_rad: float = 0.0
-    max_trunk_tilt_rad: float = 0.0
-    min_cop_margin_m: float = float("nan")
-    max_foot_slip_m: float = 0.0
-    saturation_fraction: float = 0.0
-    sim_time_s: float = 0.0
-    sim_steps: int = 0
-    wall_time_s: float = 0.0
-    error: str = ""
-    traces: dict | None = None
-
-    def to_dict(self, traces: bool = False) -> dict:
-        """Plain-data record; non-finite floats become None (JSON ``null``)."""
-        d = asdict(self)
-        if not traces:
-            d.pop("traces")
-        for k, v in d.items():
-            if isinstance(v, float) and not math.isfinite(v):
-                d[k] = None
-        return d
-
+from comanwalk.sim.config import SimConfig
 
 #: Implementations of the step loop (:meth:`World.run`).
 LOOPS = ("kernel", "reference")
@@ -923,46 +758,6 @@ class World:
         return "", lpos, rpy, tilt
 
 
-def support_margin(x: float, y: float, points: list[tuple[float, float]]) -> float:
-    """Signed distance [m] of the point (x, y) to the edge of the convex hull of ``points``
-    (the support polygon of the loaded corners, world frame): positive inside, negative
-    outside. With one or two points the "polygon" is a point or a segment, and the margin
-    is minus the distance to it."""
-    pts = sorted(set(points))
-    if not pts:
-        return math.nan
-    if len(pts) <= 2:
-        return -_dist_to_segment(x, y, pts[0], pts[-1])
-
-    def cross(o, a, b):
-        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
-
-    lower, upper = [], []
-    for p in pts:  # Andrew's monotone chain
-        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0:
-            lower.pop()
-        lower.append(p)
-    for p in reversed(pts):
-        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
-            upper.pop()
-        upper.append(p)
-    hull = lower[:-1] + upper[:-1]  # counter-clockwise
-    if len(hull) < 3:
-        return -_dist_to_segment(x, y, hull[0], hull[-1])
-    inside = all(cross(hull[i], hull[(i + 1) % len(hull)], (x, y)) >= 0 for i in range(len(hull)))
-    d = min(_dist_to_segment(x, y, hull[i], hull[(i + 1) % len(hull)]) for i in range(len(hull)))
-    return d if inside else -d
-
-
-def _dist_to_segment(x, y, a, b) -> float:
-    ax, ay = a
-    bx, by = b
-    dx, dy = bx - ax, by - ay
-    L2 = dx * dx + dy * dy
-    t = 0.0 if L2 == 0 else max(0.0, min(1.0, ((x - ax) * dx + (y - ay) * dy) / L2))
-    return math.hypot(x - (ax + t * dx), y - (ay + t * dy))
-
-
 def swing_windows(swing_intervals, step_of) -> list[tuple[int, int, int]]:
     """(foot, first step, end step) of the middle 60 % of every swing, where the swing foot
     must be off the ground; foot 0 is L, 1 is R, steps from ``step_of`` (plan time [s] →
@@ -1038,9 +833,6 @@ def warm_up(camera_staff: bool = False) -> str:
 
 
 __all__ = [
-    "JointTrajectory",
-    "SimConfig",
-    "TrialResult",
     "World",
     "get_world",
     "simulate",

@@ -24,11 +24,12 @@ import time
 from comanwalk.gait import planner as gait
 from comanwalk.sim import world as sim
 from comanwalk.sim._pybullet import pb
+from comanwalk.sim.config import SimConfig
 
 
 def bench_simulator(repeats: int = 5, walk_s: float = 4.0) -> dict[str, float]:
     """Median µs per step of the compiled loop, the Python loop and the raw engine step."""
-    cfg = sim.SimConfig()
+    cfg = SimConfig()
     traj = gait.plan(0.10, 0.06, 0.05).trajectory  # a walking trial (contacts change)
     world = sim.get_world(cfg.camera_staff)
     world.run(traj, cfg)  # load the compiled loop
@@ -67,7 +68,7 @@ def trial_length_table(n_steps=(2, 4, 8, 16), repeats: int = 3) -> list[dict]:
     from comanwalk.gait.planner import GaitConfig
 
     world = sim.get_world()
-    cfg = sim.SimConfig()
+    cfg = SimConfig()
     rows = []
     for n in n_steps:
         plans = []

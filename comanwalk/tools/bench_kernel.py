@@ -29,8 +29,9 @@ from dataclasses import dataclass, field
 from comanwalk import config as cfgmod
 from comanwalk.gait.planner import GaitInfeasible
 from comanwalk.outcome.criteria import outcome_of
+from comanwalk.outcome.result import TrialResult
 from comanwalk.runs.trial import plan_for
-from comanwalk.sim.world import TrialResult, get_world
+from comanwalk.sim.world import get_world
 
 #: Fields of a TrialResult that are not measures of the trial.
 _NOT_MEASURES = {"wall_time_s", "traces"}
@@ -192,10 +193,11 @@ def profile(n: int = 20_000) -> dict[str, float]:
     from comanwalk.gait import planner as gait
     from comanwalk.robot import model
     from comanwalk.sim import world as sim
+    from comanwalk.sim.config import SimConfig
 
     state, wrenches, torques, steps = _profile_kernels()
     world = sim.get_world()
-    cfg = sim.SimConfig()
+    cfg = SimConfig()
     traj = gait.plan(0.10, 0.06, 0.05).trajectory
     full = world.run(traj, cfg)
     handle, _, _, u_index = world._capi

@@ -31,7 +31,8 @@ import numpy as np
 from comanwalk.gait.planner import GaitInfeasible, standing_trajectory
 from comanwalk.robot import model
 from comanwalk.runs.trial import plan_for
-from comanwalk.sim.world import SimConfig, get_world
+from comanwalk.sim.config import SimConfig
+from comanwalk.sim.world import get_world
 from comanwalk.tools.bench_kernel import gait_set, outcome
 
 TIMESTEPS_S = (0.00025, 0.000333, 0.0004, 0.0005, 0.001)

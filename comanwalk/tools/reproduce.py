@@ -53,7 +53,7 @@ LITERAL = {"rlpf": {"transform": "identity"}, "run": {"seed": 1, "batch": 1, "wo
 
 
 def experiment_file(speed: str, servo: str) -> Path:
-    from comanwalk.runs.learn import EXPERIMENTS
+    from comanwalk.experiments import EXPERIMENTS
 
     key = speed if servo == "paper" else f"{speed}-{servo}"
     return PROJECT_DIR / "experiments" / EXPERIMENTS[key]

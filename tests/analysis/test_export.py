@@ -9,7 +9,6 @@ simulated: the export re-plans the gait (~0.15 s).
 from __future__ import annotations
 
 import csv
-import inspect
 import json
 
 import numpy as np
@@ -288,8 +287,6 @@ def test_run_gui_refuses_before_simulating(monkeypatch, planned):
 def test_simulate_gui_without_display_exits_2(monkeypatch):
     from comanwalk import cli
 
-    if "gui" not in inspect.signature(cli.simulate).parameters:
-        pytest.skip("--gui is not wired into comanwalk.cli.simulate yet")
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.setattr(viewer.sys, "platform", "linux")
 

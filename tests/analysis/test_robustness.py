@@ -19,6 +19,7 @@ from typer.testing import CliRunner
 
 from comanwalk import config as cfgmod
 from comanwalk.analysis import robustness as rb
+from comanwalk.errors import UsageError
 from comanwalk.runs.trial import plan_for, run_trial
 
 SHORT = short({"run": {"speed_mps": 0.05, "workers": 2}})
@@ -203,7 +204,7 @@ def test_select_gaits_prefers_distinct_clusters(fake_run):
     assert len({g.cluster for g in gaits}) == 3
     assert [g.trial for g in rb.select_gaits(df, bounds, top=10)] == [5, 3, 2, 1]
     assert rb.select_gaits(df, bounds, trial=4)[0].stored_outcome == "falls"
-    with pytest.raises(rb.RobustnessError, match="--trial 99"):
+    with pytest.raises(UsageError, match="--trial 99"):
         rb.select_gaits(df, bounds, trial=99)
 
 
@@ -260,7 +261,7 @@ def test_unavailable_variant_is_reported_not_simulated(fake_run, tmp_path):
     )
     assert res.outcomes.loc[1, "typo"] == "n/a" and "no_such_setting" in res.available["typo"]
     assert res.n_simulated == 1 and res.outcomes.loc[1, "baseline"] == "walks"
-    with pytest.raises(rb.RobustnessError, match="unique"):
+    with pytest.raises(UsageError, match="unique"):
         rb.evaluate_robustness(fake_run, variants=[bogus, bogus], trial_fn=fake_trial)
 
 

@@ -22,6 +22,7 @@ from typer.testing import CliRunner
 
 from comanwalk import config as cfgmod
 from comanwalk.analysis import sensitivity as sm
+from comanwalk.errors import UsageError
 from comanwalk.gait.planner import EXTRA_PARAMETERS, GaitConfig
 from comanwalk.runs.farm import TrialJob, job_kwargs, trial_seed
 from comanwalk.runs.trial import run_trial
@@ -124,7 +125,7 @@ def test_passes_stable_and_walking():
         False,
         False,
     ]
-    with pytest.raises(sm.SensitivityError, match="criterion"):
+    with pytest.raises(UsageError, match="criterion"):
         sm.passes(walk, "upright")
     assert sm.outcome(walk) == "walks"
     assert sm.outcome(creep) == "creeps (foothold 30 mm)"
@@ -202,7 +203,7 @@ def test_scan_rejects_bad_arguments():
         ({"bisections": -1}, "bisections"),
         ({"criterion": "upright"}, "criterion"),
     ):
-        with pytest.raises(sm.SensitivityError, match=text):
+        with pytest.raises(UsageError, match=text):
             sm.scan_lines([(0.08, 0.05)], BOX, evaluate, **kw)
 
 
@@ -259,10 +260,10 @@ def test_scan_sensitivity_cluster_choice_and_walking_centre(tmp_path):
     assert [c.label for c in res.clusters] == [1]
     res = sm.scan_sensitivity(run, max_clusters=1, farm=InlineFarm(box_record), figure=False)
     assert [c.label for c in res.clusters] == [0] and res.notes
-    with pytest.raises(sm.SensitivityError, match="--cluster 5"):
+    with pytest.raises(UsageError, match="--cluster 5"):
         sm.scan_sensitivity(run, cluster=5, farm=InlineFarm(box_record))
     fallen = analytic_run(tmp_path / "fallen", [(0.12, 0.02)])
-    with pytest.raises(sm.SensitivityError, match="no stable trial"):
+    with pytest.raises(UsageError, match="no stable trial"):
         sm.scan_sensitivity(fallen, farm=InlineFarm(box_record))
 
 
@@ -413,11 +414,11 @@ def test_scan_recovers_the_chords_of_an_ellipsoid_in_a_5d_search():
 
 def test_scan_lines_checks_the_dimensions():
     evaluate, _ = evaluator()
-    with pytest.raises(sm.SensitivityError, match="names"):
+    with pytest.raises(UsageError, match="names"):
         sm.scan_lines([(0.08, 0.05, 0.48)], BOX3, evaluate)  # N-D needs the names
-    with pytest.raises(sm.SensitivityError, match="names"):
+    with pytest.raises(UsageError, match="names"):
         sm.scan_lines([(0.08, 0.05, 0.48)], BOX3, evaluate, names=sm.AXES)
-    with pytest.raises(sm.SensitivityError, match="3 coordinates"):
+    with pytest.raises(UsageError, match="3 coordinates"):
         sm.scan_lines([(0.08, 0.05)], BOX3, evaluate, names=NAMES3)
 
 

@@ -13,6 +13,7 @@ from PIL import Image
 from typer.testing import CliRunner
 
 from comanwalk.cli.figures import pattern_command, plot_command, snapshots_command
+from comanwalk.errors import UsageError
 from comanwalk.figures import plots
 from comanwalk.gait.pattern import make_pattern
 
@@ -263,12 +264,12 @@ def test_a_table_without_optional_columns_and_no_run_json_plots(tmp_path):
 def test_plot_run_errors(tmp_path, setup, message):
     d = tmp_path / "run"
     setup(d)
-    with pytest.raises(plots.PlotError, match=message):
+    with pytest.raises(UsageError, match=message):
         plots.plot_run(d)
 
 
 def test_unknown_format_is_refused(run_dir):
-    with pytest.raises(plots.PlotError, match="format"):
+    with pytest.raises(UsageError, match="format"):
         plots.plot_run(run_dir, fmt="gif")
 
 

@@ -10,10 +10,12 @@ import pytest
 from PIL import Image
 
 from comanwalk.config import Config, to_dict
+from comanwalk.errors import UsageError
 from comanwalk.figures import snapshots
 from comanwalk.gait import planner as gait
 from comanwalk.runs.trial import run_trial
 from comanwalk.sim import world as sim
+from comanwalk.sim.config import SimConfig
 
 SIZE = (160, 200)  # width, height [px]: small keeps the tests fast
 
@@ -25,7 +27,7 @@ def walk():
     from comanwalk.physics.actuators import ActuatorConfig
 
     gp = gait.plan(0.10, 0.06, 0.05)
-    cfg = sim.SimConfig(actuators=ActuatorConfig(servo="compensated"))
+    cfg = SimConfig(actuators=ActuatorConfig(servo="compensated"))
     res = sim.simulate(gp.trajectory, cfg, traces=True)
     assert not res.fell
     return gp, res.traces
@@ -40,7 +42,7 @@ def robot_pixels(img: np.ndarray) -> int:
 @pytest.fixture(scope="module")
 def frames(walk):
     _, traces = walk
-    settle = sim.SimConfig().settle_s
+    settle = SimConfig().settle_s
     gp = walk[0]
     times = np.linspace(settle + gp.pattern.t_walk_start_s, settle + gp.pattern.t_walk_end_s, 5)
     return snapshots.render_frames(traces, width=SIZE[0], height=SIZE[1], times=times)
@@ -72,7 +74,7 @@ def test_default_frames_are_spread_over_the_trace(walk):
 
 
 def test_render_refuses_traces_without_poses():
-    with pytest.raises(snapshots.SnapshotError, match="base_quat"):
+    with pytest.raises(UsageError, match="base_quat"):
         snapshots.render_frames({"t": np.zeros(3), "base_pos": np.zeros((3, 3))})
 
 
@@ -88,7 +90,7 @@ def test_strip_and_gif_files(frames, tmp_path):
     with Image.open(gif) as im:
         assert im.format == "GIF" and im.n_frames == 5 and im.size == SIZE
         assert im.info.get("duration") == 200
-    with pytest.raises(snapshots.SnapshotError):
+    with pytest.raises(UsageError):
         snapshots.snapshot_strip([], tmp_path / "none.png")
 
 
@@ -110,12 +112,12 @@ def test_snapshots_for_run_resimulates_the_best_trial_with_the_stored_config(tmp
     assert res.gif == run / "walk_trial002.gif" and res.gif.is_file()
     assert len(res.frames) == 3 and all(robot_pixels(f) > 50 for f in res.frames)
     assert res.record["reward"] == rec["reward"]
-    with pytest.raises(snapshots.SnapshotError, match="trial 5 is not in"):
+    with pytest.raises(UsageError, match="trial 5 is not in"):
         snapshots.snapshots_for_run(run, trial=5)
 
 
 def test_snapshots_for_gait_refuses_parameters_outside_the_box(tmp_path):
-    with pytest.raises(snapshots.SnapshotError, match="outside the box"):
+    with pytest.raises(UsageError, match="outside the box"):
         snapshots.snapshots_for_gait(0.05, 0.5, 0.06, out_dir=tmp_path)
 
 

@@ -78,7 +78,7 @@ def test_bad_ground_config_names_the_field():
 
 
 def test_support_margin_of_the_centre_of_pressure():
-    from comanwalk.sim.world import support_margin
+    from comanwalk.physics.support import support_margin
 
     sole = [(0.13, 0.05), (0.13, -0.05), (-0.07, -0.05), (-0.07, 0.05)]
     assert support_margin(0.03, 0.0, sole) == pytest.approx(0.05)  # centre: 5 cm to the sides

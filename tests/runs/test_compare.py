@@ -20,12 +20,11 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
-import typer
-from support import TINY_RUN_TOML
-from typer.testing import CliRunner
+from support import TINY_RUN_TOML, invoke
 
 from comanwalk import config as cfgmod
 from comanwalk.config import Config
+from comanwalk.errors import UsageError
 from comanwalk.runs import compare as cm
 from comanwalk.runs import learn as lm
 from comanwalk.runs.farm import Farm, trial_seed
@@ -180,7 +179,7 @@ def test_a_missing_library_is_skipped_with_a_note(monkeypatch, tmp_path, fake_fa
     doc = json.loads((tmp_path / "cmp" / cm.COMPARE_FILE).read_text())
     assert doc["skipped"] == res.skipped and doc["methods"] == ["random"]
 
-    with pytest.raises(cm.CompareError, match="no method left"):
+    with pytest.raises(UsageError, match="no method left"):
         cm.compare(small_cfg(trials=4), "tpe", 1, tmp_path / "none", farm=fake_farm)
 
 
@@ -213,14 +212,14 @@ def test_an_interrupted_comparison_continues_exactly(tmp_path, fake_farm):
 
 def test_a_directory_of_other_settings_is_refused(tmp_path, fake_farm):
     cm.compare(small_cfg(trials=4), "random", 1, tmp_path / "c", farm=fake_farm, quiet=True)
-    with pytest.raises(cm.CompareError, match="run.trials"):
+    with pytest.raises(UsageError, match="run.trials"):
         cm.compare(small_cfg(trials=6), "random", 1, tmp_path / "c", farm=fake_farm)
     (tmp_path / "other").mkdir()
     (tmp_path / "other" / "notes.txt").write_text("mine")
-    with pytest.raises(cm.CompareError, match="holds no comparison"):
+    with pytest.raises(UsageError, match="holds no comparison"):
         cm.compare(small_cfg(trials=4), "random", 1, tmp_path / "other", farm=fake_farm)
     other_model = cfgmod.with_overrides(small_cfg(), {"gait": {"n_steps": 2}})
-    with pytest.raises(cm.CompareError, match="another configuration"):
+    with pytest.raises(UsageError, match="another configuration"):
         cm.compare(other_model, "random", 1, tmp_path / "d", farm=fake_farm)
 
 
@@ -291,11 +290,9 @@ def test_a_finished_comparison_is_not_run_again(simulated, short_toml):
         m: (cm.run_dir(res.directory, m, 0) / TRIALS_FILE).stat().st_mtime_ns
         for m in ("rlpf", "random")
     }
-    app = typer.Typer(add_completion=False)
-    app.command()(cm.compare_command)
-    out = CliRunner().invoke(
-        app,
-        [
+    out = invoke(
+        "compare",
+        *[
             "--config",
             str(short_toml),
             "--seeds",
@@ -333,9 +330,7 @@ def test_a_finished_comparison_is_not_run_again(simulated, short_toml):
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(args, text, tmp_path):
-    app = typer.Typer(add_completion=False)
-    app.command()(cm.compare_command)
-    out = CliRunner().invoke(app, [*args, "--out", str(tmp_path / "c")])
+    out = invoke("compare", *args, "--out", tmp_path / "c")
     assert out.exit_code == 2, out.output
     lines = out.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("comanwalk: error: ") and text in lines[0]
@@ -358,7 +353,7 @@ def test_a_search_stored_before_a_setting_existed_is_taken_as_finished(tmp_path,
     # A stored setting this version does not know is still refused.
     meta["config"]["gait"]["foot_length_m"] = 0.2
     (d / META_FILE).write_text(json.dumps(meta))
-    with pytest.raises(cm.CompareError, match="foot_length_m"):
+    with pytest.raises(UsageError, match="foot_length_m"):
         cm.compare(cfg, "random", 1, tmp_path / "c", farm=fake_farm, quiet=True)
 
 

@@ -15,7 +15,6 @@ import socket
 import subprocess
 import sys
 import time
-import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -23,8 +22,7 @@ import pandas as pd
 import pyarrow.parquet as pq
 import pytest
 import typer
-from support import SHORT_TRIAL_TOML
-from typer.testing import CliRunner
+from support import SHORT_TRIAL_TOML, invoke
 
 from comanwalk import config as cfgmod
 from comanwalk.outcome.reward import reward
@@ -32,7 +30,6 @@ from comanwalk.runs import learn as lm
 from comanwalk.runs.farm import trial_seed
 from comanwalk.runs.store import COLUMNS, META_FILE, TIMING_COLUMNS, TRIALS_FILE, read_trials
 from comanwalk.runs.trial import run_trial
-from comanwalk.search.rlpf import PAPER_EXPERIMENT_DEFAULTS
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -52,13 +49,9 @@ n_init = 4
     + SHORT_TRIAL_TOML
 )
 
-app = typer.Typer(add_completion=False)
-app.command()(lm.learn_command)
-runner = CliRunner()
-
 
 def cli(*args: str):
-    return runner.invoke(app, [str(a) for a in args])
+    return invoke("learn", *args)
 
 
 def without_timing(df: pd.DataFrame) -> pd.DataFrame:
@@ -183,7 +176,7 @@ def test_kill_9_then_resume_equals_the_uninterrupted_run(reference, short_toml, 
     assert r.exit_code == 2 and "not empty" in r.stderr
     # Resuming with another non-execution setting is refused, too.
     r = cli("--resume", "--out", out, "--seed", 4)
-    assert r.exit_code == 2 and "run.seed" in r.stderr and len(r.stderr.splitlines()) == 1
+    assert r.exit_code == 2 and "--seed = 3, now 4" in r.stderr and len(r.stderr.splitlines()) == 1
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
 
     # Resume with other execution flags only (one worker): equal to the uninterrupted run.
@@ -378,47 +371,6 @@ def test_dask_local_cluster_runs_the_same_trials_as_loky(reference, short_toml, 
     assert_same_trials(read_trials(out), read_trials(reference[0].directory))
     meta = json.loads((out / META_FILE).read_text())
     assert meta["config"]["run"]["backend"] == "dask"
-
-
-# ----------------------------------------------------------------------------- experiments
-
-
-@pytest.mark.parametrize("key", list(lm.EXPERIMENTS))
-def test_experiment_files_write_out_every_setting(key):
-    path = REPO / "experiments" / lm.EXPERIMENTS[key]
-    text = path.read_text()
-    assert text == lm.experiment_toml(key), (
-        f"{path} is out of date; regenerate with "
-        "python -c \"import comanwalk.runs.learn as m; m.write_experiment_files('experiments')\""
-    )
-    cfg = cfgmod.load(path)
-    speed, _, servo = key.partition("-")
-    assert cfg.sim.actuators.servo == (servo or "paper")  # the paper's servo unless marked
-    p = PAPER_EXPERIMENT_DEFAULTS[speed]
-    assert cfg.run.speed_mps == p["desired_speed_mps"] and cfg.run.trials == p["n_trials"]
-    assert (cfg.run.seed, cfg.run.batch, cfg.run.workers, cfg.run.backend) == (0, 2, 2, "loky")
-    for k in ("n_init", "noise0", "decay", "max_particles", "transform", "niching"):
-        assert getattr(cfg.rlpf, k) == p[k], k
-    assert [list(b) for b in cfg.gait.bounds] == p["bounds"]
-
-    # Every field of every layer is in the file (None-valued ones as a comment).
-    data = tomllib.loads(text)
-
-    def keys(d, prefix=""):
-        for k, v in d.items():
-            if isinstance(v, dict):
-                yield from keys(v, f"{prefix}{k}.")
-            elif v is not None:
-                yield f"{prefix}{k}"
-
-    assert set(keys(cfgmod.to_dict(cfgmod.Config()))) == set(keys(data))
-
-
-def test_flags_override_the_experiment_file():
-    path = REPO / "experiments" / lm.EXPERIMENTS["0.15"]
-    base = cfgmod.load(path)
-    cfg = cfgmod.with_overrides(base, {"run": {"seed": 9, "trials": 100}, "rlpf": {"n_init": 30}})
-    assert (cfg.run.seed, cfg.run.trials, cfg.rlpf.n_init, cfg.run.speed_mps) == (9, 100, 30, 0.15)
 
 
 def test_python_m_comanwalk_learn_is_registered():

@@ -18,7 +18,8 @@ import pytest
 from support import TINY_RUN_TOML, store_run
 
 from comanwalk import config as cfgmod
-from comanwalk.figures.plots import PlotError, plot_run
+from comanwalk.errors import UsageError
+from comanwalk.figures.plots import plot_run
 from comanwalk.runs import learn as lm
 from comanwalk.runs.farm import Farm, TrialJob
 from comanwalk.runs.store import (
@@ -318,7 +319,7 @@ def test_plot_refuses_a_store_with_a_duplicated_trial_before_writing(tmp_path):
     df = pd.read_parquet(run / TRIALS_FILE)
     df.loc[2, "trial"] = 2
     df.to_parquet(run / TRIALS_FILE)
-    with pytest.raises(PlotError, match="trial 2 2 times"):
+    with pytest.raises(UsageError, match="trial 2 2 times"):
         plot_run(run)
     assert not list(run.glob("*.png"))
 
@@ -329,11 +330,11 @@ def test_the_second_of_two_starts_is_told_the_first_is_running(tmp_path):
     )
     store = RunStore.create(tmp_path / "run", {"config": cfgmod.to_dict(cfg)})
     try:  # the first start holds the lock while it runs
-        with pytest.raises(lm.LearnError, match="being written by another comanwalk process"):
+        with pytest.raises(UsageError, match="being written by another comanwalk process"):
             lm.prepare(cfg, tmp_path / "run")
     finally:
         store.unlock()
-    with pytest.raises(lm.LearnError, match="is not empty; pass --resume"):
+    with pytest.raises(UsageError, match="is not empty; pass --resume"):
         lm.prepare(cfg, tmp_path / "run")
 
 

@@ -18,6 +18,7 @@ import pytest
 import support
 
 from comanwalk import config as cfgmod
+from comanwalk.errors import UsageError
 from comanwalk.gait.planner import EXTRA_PARAMETERS, GaitConfig, standing_trajectory
 from comanwalk.physics.actuators import ActuatorConfig
 from comanwalk.robot import model
@@ -25,7 +26,8 @@ from comanwalk.runs import learn as lm
 from comanwalk.runs.farm import Farm, TrialJob
 from comanwalk.runs.store import ADDED_GROUPS, COLUMNS, TRIALS_FILE, read_trials
 from comanwalk.runs.trial import REPRODUCED_COLUMNS, resimulate, row_extra, run_trial
-from comanwalk.sim.world import SimConfig, simulate
+from comanwalk.sim.config import SimConfig
+from comanwalk.sim.world import simulate
 
 ADDED_COLUMNS = ADDED_GROUPS[0]  # the gait's extra parameters
 
@@ -182,7 +184,7 @@ def test_a_3d_trial_resimulates_exactly_and_a_resume_replays(three_d_run, tmp_pa
 def test_resume_refuses_another_search_space(three_d_run, tmp_path):
     cfg, out, _ = three_d_run
     other = dataclasses.replace(cfg, gait=dataclasses.replace(cfg.gait, extra_parameters=()))
-    with pytest.raises(lm.LearnError, match="extra_parameters"):
+    with pytest.raises(UsageError, match="extra_parameters"):
         lm.prepare(other, out, resume=True)
 
 

@@ -14,12 +14,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import typer
 from PIL import Image
-from support import TINY_RUN_TOML
-from typer.testing import CliRunner
+from support import TINY_RUN_TOML, invoke
 
 from comanwalk import config as cfgmod
+from comanwalk.errors import UsageError
 from comanwalk.runs import sweep as sw
 from comanwalk.runs.store import META_FILE, TRIALS_FILE, RunStore, read_trials
 
@@ -120,11 +119,7 @@ def sweep_dir(tmp_path):
 
 @pytest.fixture(scope="module")
 def cli():
-    app = typer.Typer(add_completion=False)
-    app.command("sweep")(sw.sweep_command)
-    app.command("other")(lambda: None)  # two commands: "sweep" stays a subcommand
-    runner = CliRunner()
-    return lambda *args: runner.invoke(app, ["sweep", *[str(a) for a in args]])
+    return lambda *args: invoke("sweep", *args)
 
 
 # --------------------------------------------------------------------------------------------
@@ -303,7 +298,7 @@ def test_bad_speeds_are_one_line_exit_2_and_write_nothing(cli, tmp_path, speeds,
     assert len(lines) == 1 and lines[0].startswith("comanwalk: error:"), r.stderr
     assert words in lines[0] and "--speeds" in lines[0]
     assert not out.exists()
-    with pytest.raises(sw.SweepError):
+    with pytest.raises(UsageError):
         sw.parse_speeds(speeds)
 
 
@@ -421,5 +416,5 @@ def test_a_stored_run_of_another_configuration_is_refused_before_anything_runs(
     r = cli("--speeds", "0.05,0.1", "--config", short_toml, "--trials", "6", "--out", out)
     assert r.exit_code == 2, r.output
     lines = r.stderr.splitlines()
-    assert len(lines) == 1 and "0.05 m/s" in lines[0] and "run.trials" in lines[0]
+    assert len(lines) == 1 and "0.05 m/s" in lines[0] and "--trials = 4, now 6" in lines[0]
     assert not sw.speed_dir(out, 0.1).exists() and snapshot(out) == before

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from comanwalk.search.rlpf import NICHING, PAPER_EXPERIMENT_DEFAULTS, RLPF, TRANSFORMS
+from comanwalk.search.rlpf import NICHING, RLPF, TRANSFORMS
 
 BOX2 = [(-1.0, 3.0), (10.0, 10.5)]
 
@@ -437,7 +437,8 @@ def bimodal(th: np.ndarray) -> np.ndarray:
     return np.exp(-((x - 0.25) ** 2) / 0.005) + np.exp(-((x - 0.75) ** 2) / 0.005)
 
 
-# N = 300 and the recipe of PAPER_EXPERIMENT_DEFAULTS: L = σ = N/6, ε_0 = 0.1, λ ≈ 0.1^(1/(N-L)).
+# N = 300 and the recipe of comanwalk.experiments.PAPER_EXPERIMENT_DEFAULTS: L = σ = N/6,
+# ε_0 = 0.1, λ ≈ 0.1^(1/(N-L)).
 SEARCH = dict(n_init=50, noise0=0.1, decay=0.99, max_particles=50, n_trials=300)
 SEEDS = range(10)
 
@@ -528,15 +529,6 @@ def test_rtr_with_a_window_covering_the_set_is_algorithm_1():
     a = drive(make(niching={"name": "rtr", "window": 8}), sphere, 100, batch=2)
     b = drive(make(), sphere, 100, batch=2)
     assert np.array_equal(a, b)
-
-
-def test_paper_defaults_construct_and_run():
-    assert set(PAPER_EXPERIMENT_DEFAULTS) == {"0.05", "0.15"}
-    for cfg in PAPER_EXPERIMENT_DEFAULTS.values():
-        args = {k: v for k, v in cfg.items() if k != "desired_speed_mps"}
-        opt = RLPF(seed=0, **args)
-        drive(opt, sphere, 2 * cfg["n_init"], batch=2)
-        assert opt.noise_at(cfg["n_trials"]) == pytest.approx(0.1 * cfg["noise0"], rel=0.1)
 
 
 # ------------------------------------------------------------------------------ bad arguments

@@ -9,9 +9,11 @@ import numpy as np
 import pytest
 
 from comanwalk.gait.planner import standing_trajectory
+from comanwalk.physics.support import support_margin
 from comanwalk.sim import kernel
 from comanwalk.sim import world as sim
 from comanwalk.sim._pybullet import pb
+from comanwalk.sim.config import SimConfig
 from comanwalk.tools import bench_kernel
 
 
@@ -62,7 +64,7 @@ def test_support_margin_is_the_reference_one():
             pts[1] = pts[0]
             pts[2] = 0.5 * (pts[0] + pts[-1])
         x, y = rng.normal(size=2) * 0.1
-        want = sim.support_margin(x, y, [tuple(p) for p in pts.tolist()])
+        want = support_margin(x, y, [tuple(p) for p in pts.tolist()])
         got = kernel.support_margin(x, y, pts[:, 0].copy(), pts[:, 1].copy(), m)
         assert got == want or (math.isnan(got) and math.isnan(want)), (pts, x, y)
 
@@ -90,7 +92,7 @@ def test_gait_set_sample_is_bit_identical(label):
 
 def test_traces_agree_with_the_reference_loop():
     traj = standing_trajectory(0.3)
-    cfg = dataclasses.replace(sim.SimConfig(), settle_s=0.05)
+    cfg = dataclasses.replace(SimConfig(), settle_s=0.05)
     world = sim.get_world()
     ref = world.run(traj, cfg, traces=True, loop="reference")
     ker = world.run(traj, cfg, traces=True, loop="kernel")
@@ -110,7 +112,7 @@ def test_the_reference_loop_runs_when_the_kernel_cannot():
     engine's own ground model always does; an unknown loop name is refused."""
     traj = standing_trajectory(0.5)
     world = sim.get_world()
-    cfg = sim.SimConfig()
+    cfg = SimConfig()
     want = _fields(world.run(traj, cfg, loop="reference"))
     saved = world._capi
     try:

@@ -9,6 +9,7 @@ from comanwalk.gait import planner as gait
 from comanwalk.physics.actuators import ActuatorConfig
 from comanwalk.robot import kinematics, model
 from comanwalk.sim import world as sim
+from comanwalk.sim.config import SimConfig
 
 MG = model.total_mass_kg() * model.GRAVITY_MPS2
 SEA = ["RKneeSag", "LKneeSag", "RAnkSag", "LAnkSag"]
@@ -25,7 +26,7 @@ def stand():
     """5 s holding the initial posture with the CoM over the ankles (x = 0 in the ankle
     frame), so that heel and toe carry unequal loads (the heel at -0.07 m carries 65 %)."""
     traj = gait.standing_trajectory(5.0, zmp_offset_x_m=0.0)
-    res = sim.simulate(traj, sim.SimConfig(trace_every=1, actuators=COMPENSATED), traces=True)
+    res = sim.simulate(traj, SimConfig(trace_every=1, actuators=COMPENSATED), traces=True)
     return traj, res
 
 
@@ -34,7 +35,7 @@ def stand_default():
     """5 s in the default initial posture (CoM over the sole centre, 3 cm ahead of the
     ankles), where the ankle springs carry a clear load."""
     traj = gait.standing_trajectory(5.0)
-    res = sim.simulate(traj, sim.SimConfig(trace_every=50, actuators=COMPENSATED), traces=True)
+    res = sim.simulate(traj, SimConfig(trace_every=50, actuators=COMPENSATED), traces=True)
     return traj, res
 
 
@@ -134,7 +135,7 @@ def test_pybullet_ground_alternative_holds_the_weight_at_twice_the_timestep():
     where the faithful explicit corner law chatters; it carries m*g like the faithful one."""
     from comanwalk.physics.ground import GroundConfig
 
-    cfg = sim.SimConfig(timestep_s=0.0005, trace_every=1, ground=GroundConfig(model="pybullet"))
+    cfg = SimConfig(timestep_s=0.0005, trace_every=1, ground=GroundConfig(model="pybullet"))
     res = sim.simulate(gait.standing_trajectory(2.0), cfg, traces=True)
     assert not res.fell
     last = _last_second(res)

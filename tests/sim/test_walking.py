@@ -23,10 +23,11 @@ from comanwalk.gait import planner as gait
 from comanwalk.outcome.criteria import outcome_of
 from comanwalk.physics.actuators import ActuatorConfig
 from comanwalk.sim import world as sim
+from comanwalk.sim.config import SimConfig
 
 V_D = 0.05
 WALKING = [(0.04, 0.05), (0.10, 0.06), (0.12, 0.06)]
-COMPENSATED = sim.SimConfig(actuators=ActuatorConfig(servo="compensated"))
+COMPENSATED = SimConfig(actuators=ActuatorConfig(servo="compensated"))
 
 
 def _run(step, sway, cfg=COMPENSATED):
@@ -74,9 +75,9 @@ def test_pushes_on_the_pelvis():
     small = sim.simulate(traj, replace(COMPENSATED, pushes=((5.0, 0.0, 40.0, 0.0, 0.1),)))
     big = sim.simulate(traj, replace(COMPENSATED, pushes=((5.0, 0.0, 150.0, 0.0, 0.1),)))
     assert not small.fell
-    assert big.fell and big.fall_time_s > 5.0 + sim.SimConfig().settle_s
+    assert big.fell and big.fall_time_s > 5.0 + SimConfig().settle_s
     with pytest.raises(ValueError, match="pushes"):
-        sim.SimConfig(pushes=((1.0, 0.0, 1.0, 0.0, 0.0),))
+        SimConfig(pushes=((1.0, 0.0, 1.0, 0.0, 0.0),))
 
 
 @pytest.mark.slow
@@ -86,9 +87,9 @@ def test_the_paper_servo_walks_one_centimetre_steps(sway):
     within 1 cm, swing feet off the ground for all but a few percent of mid-swing (measured:
     foothold 7.1 / 7.7 mm, contact 3.8 / 3.5 %, V = 0.041 / 0.039 m/s for sway 3 / 5 cm),
     while the compensated servo's 10 cm / 6 cm walk falls."""
-    r = _run(0.01, sway, sim.SimConfig())
+    r = _run(0.01, sway, SimConfig())
     assert r.status == "ok" and not r.fell, r.fall_reason
     assert outcome_of(r.to_dict()) == "walk"
     assert r.foothold_error_m <= 0.01 and r.swing_contact_fraction < 0.1
     assert 0.6 * V_D < r.speed_mps < 1.2 * V_D
-    assert _run(0.10, 0.06, sim.SimConfig()).fell
+    assert _run(0.10, 0.06, SimConfig()).fell

@@ -1,0 +1,50 @@
+"""The ``comanwalk`` application: every command registered once, each through the one error
+handler (:func:`comanwalk.cli.common.guard`)."""
+
+from __future__ import annotations
+
+import sys
+
+import typer
+
+from comanwalk.cli import analysis, figures, runs, simulate
+
+app = typer.Typer(
+    add_completion=False,
+    no_args_is_help=True,
+    help="Find stable walking gaits for the compliant humanoid COMAN by global policy search "
+    "(RLPF) in a PyBullet simulation (Dallali et al. 2012).",
+)
+
+
+@app.callback()
+def _root() -> None:
+    """comanwalk: stable walking gaits for COMAN by RLPF in PyBullet."""
+
+
+for _module in (simulate, runs, figures, analysis):
+    for _name, _command in _module.COMMANDS.items():
+        app.command(_name)(_command)
+
+
+def main() -> None:  # the console script
+    """Run the app; Click's own usage errors (an unknown flag, a value of the wrong type, a
+    missing option, an unreadable file) become one stderr line and exit code 2, like every
+    other usage error; SIGTERM is an interrupt (exit 143)."""
+    from comanwalk.runs.learn import install_sigterm_handler, interrupt_code
+
+    # Typer vendors Click; its UsageError (the base of every parsing error) is the base of
+    # the exported typer.BadParameter.
+    usage_error = next(c for c in typer.BadParameter.__mro__ if c.__name__ == "UsageError")
+    install_sigterm_handler()
+    try:
+        rc = app(standalone_mode=False)
+    except usage_error as exc:
+        message = " ".join(exc.format_message().split())
+        typer.echo(f"comanwalk: error: {message}", err=True)
+        sys.exit(2)
+    except typer.Abort:  # Ctrl-C at a prompt
+        sys.exit(130)
+    except KeyboardInterrupt as exc:  # pragma: no cover - an interrupt outside a command's own
+        sys.exit(interrupt_code(exc))
+    sys.exit(rc if isinstance(rc, int) else 0)

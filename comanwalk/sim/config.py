@@ -1,0 +1,77 @@
+"""The simulator's settings (no engine import: reading a configuration never loads PyBullet)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from comanwalk.physics.actuators import ActuatorConfig
+from comanwalk.physics.ground import GroundConfig
+from comanwalk.robot import model
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Simulator settings.
+
+    Attributes:
+        timestep_s: physics step [s]. 0.25 ms: the explicit Table-1 contact on this model
+            chattered at 0.5 ms and was steady at 0.25 ms (see README, "Timestep").
+        settle_s: time holding the first reference before the plan's clock starts [s].
+        camera_staff: mount the Xtion staff (32.05 kg model instead of 31.46 kg).
+        min_pelvis_height_m: fall if the Waist frame goes lower [m] (stance ≈ 0.47 m).
+        max_trunk_tilt_rad: fall if the Waist z axis tilts more from vertical [rad].
+        min_link_height_m: fall if a non-foot link frame goes lower [m].
+        end_com_tolerance_m: at the end of the trial the whole-body CoM must project inside
+            the support polygon of the loaded sole corners (to this tolerance [m]); otherwise
+            the robot is falling and the trial counts as a fall.
+        pushes: external pushes on the pelvis, each (t_s, fx_n, fy_n, fz_n, duration_s): a
+            constant force [N] in the world frame applied at the Waist's CoM from plan time
+            t_s [s] for duration_s [s] (for robustness tests; none by default).
+        fall_check_every: fall checks every this many steps.
+        max_steps: simulation-step budget of one trial.
+        trace_every: with traces on, record every this many steps.
+        sole_height_m: ankle-to-sole height of the simulated robot [m]: the contact corners
+            lie at z = −sole_height_m in the ankle frame. 0.090 m is the URDF's sole box and
+            sole frame; the reference data also lists 0.0793 m (Robotran contact points) and
+            0.0932 m (CAD mesh). Only the corner ground model can change it (PyBullet's own
+            contact uses the URDF's sole box).
+    """
+
+    timestep_s: float = 0.00025
+    settle_s: float = 0.3
+    camera_staff: bool = False
+    min_pelvis_height_m: float = 0.30
+    max_trunk_tilt_rad: float = 0.6
+    min_link_height_m: float = 0.03
+    end_com_tolerance_m: float = 0.0
+    pushes: tuple[tuple[float, float, float, float, float], ...] = ()
+    fall_check_every: int = 16
+    max_steps: int = 160_000
+    trace_every: int = 4
+    sole_height_m: float = model.ANKLE_HEIGHT_M
+    ground: GroundConfig = field(default_factory=GroundConfig)
+    actuators: ActuatorConfig = field(default_factory=ActuatorConfig)
+
+    def __post_init__(self):
+        if not (math.isfinite(self.timestep_s) and 0 < self.timestep_s <= 0.01):
+            raise ValueError(f"sim.timestep_s must be in (0, 0.01] s, got {self.timestep_s!r}")
+        if not (math.isfinite(self.settle_s) and self.settle_s >= 0):
+            raise ValueError(f"sim.settle_s must be ≥ 0, got {self.settle_s!r}")
+        for p in self.pushes:
+            if len(p) != 5 or not all(math.isfinite(float(v)) for v in p) or p[4] <= 0:
+                raise ValueError(
+                    f"sim.pushes entries must be (t_s, fx_n, fy_n, fz_n, duration_s > 0), got {p!r}"
+                )
+        for name in ("fall_check_every", "max_steps", "trace_every"):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"sim.{name} must be ≥ 1")
+        if not (math.isfinite(self.sole_height_m) and 0.05 <= self.sole_height_m <= 0.12):
+            raise ValueError(
+                f"sim.sole_height_m must be in [0.05, 0.12] m, got {self.sole_height_m!r}"
+            )
+        if self.ground.model == "pybullet" and self.sole_height_m != model.ANKLE_HEIGHT_M:
+            raise ValueError(
+                f"sim.sole_height_m = {self.sole_height_m} needs ground.model = 'corners' (the "
+                f"'pybullet' ground contacts the URDF's sole box at {model.ANKLE_HEIGHT_M} m)"
+            )
