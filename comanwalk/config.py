@@ -21,40 +21,8 @@ from comanwalk.errors import ConfigError, UsageError
 from comanwalk.gait.planner import GaitConfig
 from comanwalk.outcome.reward import RewardConfig
 from comanwalk.physics.actuators import SERVO_HELP as _SERVO_HELP
+from comanwalk.search.rlpf import RLPFConfig
 from comanwalk.sim.config import SimConfig
-
-
-@dataclass(frozen=True)
-class RLPFConfig:
-    """RLPF settings (Algorithm 1; see :class:`comanwalk.search.rlpf.RLPF`).
-
-    Defaults are the 0.05 m/s experiment's (``comanwalk.experiments.PAPER_EXPERIMENT_DEFAULTS``;
-    the paper prints none): L = 20 uniform trials, ε₀ = 10 % of each range, λ = 0.977 so
-    that the last of 120 trials has ε₀/10, σ = 30 particles, rank transform.
-
-    Attributes:
-        n_init: L, the initial uniform trials.
-        noise0: ε₀, the initial perturbation std as a fraction of each parameter's range.
-        decay: λ, the per-trial noise decay factor.
-        max_particles: σ, the particle set's cap.
-        transform: the reward transformation g (a name known to :mod:`comanwalk.search.rlpf`).
-        niching: None for the faithful Algorithm 1, or a mode-preserving rule's name.
-    """
-
-    n_init: int = 20
-    noise0: float = 0.10
-    decay: float = 0.977
-    max_particles: int = 30
-    transform: str = "rank"
-    niching: str | None = None
-
-    def __post_init__(self):
-        check_count("rlpf.n_init", self.n_init, 1, limits.MAX_TRIALS)
-        check_count("rlpf.max_particles", self.max_particles, 1, limits.MAX_TRIALS)
-        if not (_is_number(self.noise0) and self.noise0 > 0):
-            raise ConfigError(f"rlpf.noise0 must be a finite number > 0, got {self.noise0!r}")
-        if not (_is_number(self.decay) and 0 < self.decay <= 1):
-            raise ConfigError(f"rlpf.decay must be in (0, 1], got {self.decay!r}")
 
 
 @dataclass(frozen=True)
@@ -290,35 +258,6 @@ def _merge(base: dict, over: dict) -> dict:
 def with_overrides(cfg: Config, overrides: dict) -> Config:
     """A copy of ``cfg`` with a nested dict of values replaced (validated like a file)."""
     return from_dict(_merge(to_dict(cfg), overrides))
-
-
-def load_run(run_dir: str | Path, *, need_trials: bool = False):
-    """(configuration, ``run.json``, trials table) of a run directory, the stored
-    configuration read into the current schema (settings added later take their defaults).
-
-    Raises:
-        ConfigError: one line naming what is wrong — no such directory, not a run, a corrupt
-            store, a configuration this version cannot read, or (``need_trials``) no trial.
-    """
-    from comanwalk.runs import store
-
-    run_dir = Path(run_dir)
-    if not run_dir.exists():
-        raise ConfigError(f"run directory {run_dir} does not exist")
-    if not run_dir.is_dir():
-        raise ConfigError(f"{run_dir} is not a directory")
-    try:
-        meta = store.read_meta(run_dir)
-        trials = store.read_trials(run_dir)  # one read: a running job may append meanwhile
-    except store.StoreError as exc:
-        raise ConfigError(str(exc)) from None
-    try:
-        cfg = from_dict(meta["config"])
-    except ConfigError as exc:
-        raise ConfigError(f"{run_dir / store.META_FILE}: {exc}") from None
-    if need_trials and len(trials) == 0:
-        raise ConfigError(f"{run_dir} has no trials yet")
-    return cfg, meta, trials
 
 
 def load(path: str | Path) -> Config:

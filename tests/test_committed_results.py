@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from comanwalk.config import load_run
+from comanwalk.runs.store import load_run
 from comanwalk.runs.trial import reproduction_verdict, resimulate
 
 RESULTS = Path(__file__).resolve().parent.parent / "results" / "reproduction"
@@ -36,7 +36,7 @@ def test_best_gait_of_a_committed_run_reproduces_exactly(root, run):
         pytest.skip(f"{run} is not committed")
     best = json.loads(summary.read_text())["runs"][run]["best"]
     rec, row, diffs = resimulate(root / run, best["trial"])
-    reproduced, note = reproduction_verdict(load_run(root / run)[1], rec, row, diffs)
+    reproduced, note = reproduction_verdict(load_run(root / run).meta, rec, row, diffs)
     assert reproduced, note
     assert not row["fell"] and not rec["fell"]
     assert rec["outcome"] == row["outcome"] == best["outcome"]
@@ -53,7 +53,7 @@ def test_quoted_gaits_of_the_beyond_the_paper_runs_reproduce_exactly(run, trial)
     if not (BEYOND / run / "trials.parquet").exists():
         pytest.skip(f"{run} is not committed")
     rec, row, diffs = resimulate(BEYOND / run, trial)
-    reproduced, note = reproduction_verdict(load_run(BEYOND / run)[1], rec, row, diffs)
+    reproduced, note = reproduction_verdict(load_run(BEYOND / run).meta, rec, row, diffs)
     assert reproduced, note
     assert not row["fell"] and row["foothold_error_m"] <= 0.01
     assert not rec["fell"] and rec["foothold_error_m"] <= 0.01
@@ -84,6 +84,6 @@ def test_a_sample_trial_of_every_committed_run_reproduces(run_dir):
     stores stay as they were)."""
     trial = _sample_trial(run_dir)
     rec, row, diffs = resimulate(run_dir, trial)
-    reproduced, note = reproduction_verdict(load_run(run_dir)[1], rec, row, diffs)
+    reproduced, note = reproduction_verdict(load_run(run_dir).meta, rec, row, diffs)
     assert reproduced, f"trial {trial}: {note}"
     assert rec["outcome"] == row["outcome"]

@@ -47,7 +47,8 @@ import numpy as np
 import pandas as pd
 import typer
 
-from comanwalk.errors import UsageError
+from comanwalk.errors import StoreError, UsageError
+from comanwalk.runs.store import load_run
 
 __all__ = [
     "FORMAT",
@@ -217,8 +218,9 @@ def export_trial(
     if out.is_dir():
         raise UsageError(f"{out} is a directory: give a file name")
     try:
-        cfg, meta, df = cfgmod.load_run(run_dir)
-    except cfgmod.ConfigError as exc:
+        run = load_run(run_dir)
+        cfg, meta, df = run.config, run.meta, run.trials
+    except (cfgmod.ConfigError, StoreError) as exc:
         raise UsageError(str(exc)) from None
     row = _logged_row(df, trial, run_dir)
     step, sway, speed = row["step_size_m"], row["lateral_sway_m"], row["desired_speed_mps"]

@@ -33,16 +33,17 @@ import numpy as np
 import pandas as pd
 import typer
 
-from comanwalk.errors import UsageError
+from comanwalk.errors import StoreError, UsageError
 from comanwalk.outcome.criteria import (
     WALKING_RULE,
     stable_mask,
     walking_mask,
 )
+from comanwalk.runs.store import load_run
 from comanwalk.search.clusters import find_clusters
 
 if TYPE_CHECKING:  # matplotlib is imported only when a figure is drawn (a fast CLI start)
-    from comanwalk.figures import plots
+    from comanwalk.figures import kit
 
 __all__ = [
     "ClusterSummary",
@@ -157,7 +158,7 @@ class Report:
     candidates: pd.DataFrame
     front_trials: np.ndarray
     clusters: list[ClusterSummary]
-    figure: plots.FigureData | None
+    figure: kit.FigureData | None
     message: str = ""
     notes: list[str] = field(default_factory=list)
 
@@ -216,8 +217,9 @@ def build_report(
         raise UsageError(f"--max-speed-error must be ≥ 0 m/s, got {max_speed_error_mps}")
     run_dir = Path(run_dir)
     try:
-        cfg, meta, df = cfgmod.load_run(run_dir)
-    except cfgmod.ConfigError as exc:
+        run = load_run(run_dir)
+        cfg, meta, df = run.config, run.meta, run.trials
+    except (cfgmod.ConfigError, StoreError) as exc:
         raise UsageError(str(exc)) from None
     speed_mps = float(cfg.run.speed_mps)
     seed = meta.get("seed", cfg.run.seed)
@@ -371,38 +373,38 @@ def plot_pareto(
     *,
     title_suffix: str = "",
     filters: list[str] | None = None,
-) -> plots.FigureData:
+) -> kit.FigureData:
     """Speed error |V − V_d| against cost of transport: every candidate, the front connected.
 
-    Series (in the returned :class:`~comanwalk.figures.plots.FigureData`): ``"gaits"`` (all
+    Series (in the returned :class:`~comanwalk.figures.kit.FigureData`): ``"gaits"`` (all
     candidates, ids = trial numbers) and ``"front"`` (the non-dominated ones, a line with
     markers in order of increasing speed error).
     """
-    from comanwalk.figures import plots
+    from comanwalk.figures import kit, plots
 
     plt = plots.plt  # pyplot on the headless backend plots selects
 
     e = candidates["speed_error_mps"].to_numpy(dtype=float)
     c = candidates["cost_of_transport"].to_numpy(dtype=float)
     ids = candidates["trial"].to_numpy()
-    with plt.rc_context(plots.STYLE):
+    with plt.rc_context(kit.STYLE):
         fig, ax = plt.subplots(figsize=(7.5, 4.6))
-        panel = plots.Panel()
-        plots.scatter_series(
+        panel = kit.Panel()
+        kit.scatter_series(
             ax,
             panel,
             "gaits",
             e,
             c,
             label="stable gaits",
-            marker=plots.M_STABLE,
+            marker=kit.M_STABLE,
             ids=ids,
             s=24,
-            color=plots.C_STABLE,
+            color=kit.C_STABLE,
             alpha=0.7,
             zorder=3,
         )
-        plots.line_series(
+        kit.line_series(
             ax,
             panel,
             "front",
@@ -410,7 +412,7 @@ def plot_pareto(
             c[front],
             label=f"Pareto front ({len(front)})",
             ids=ids[front],
-            color=plots.C_BEST,
+            color=kit.C_BEST,
             marker="D",
             markersize=6,
             linewidth=1.4,
@@ -423,7 +425,7 @@ def plot_pareto(
                 xytext=(5, 4) if k % 2 == 0 else (5, -11),  # neighbours on either side
                 textcoords="offset points",
                 fontsize=8,
-                color=plots.C_REF,
+                color=kit.C_REF,
             )
         ax.set_xlabel("speed error |V \u2212 V_d| [m/s]")
         ax.set_ylabel("cost of transport E/(m g d) [\u2013]")
@@ -443,14 +445,14 @@ def plot_pareto(
                 transform=ax.transAxes,
                 ha="left",
                 va="top",
-                color=plots.C_REF,
+                color=kit.C_REF,
                 fontsize=8,
             )
         ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0))
-        plots.finish_panel(ax, panel)
-        path = plots.save_figure(fig, out)
+        kit.finish_panel(ax, panel)
+        path = kit.save_figure(fig, out)
         plt.close(fig)
-    return plots.FigureData("pareto", title, path, {"main": panel})
+    return kit.FigureData("pareto", title, path, {"main": panel})
 
 
 # --------------------------------------------------------------------------------------------

@@ -78,11 +78,12 @@ import typer
 from comanwalk import config as cfgmod
 from comanwalk.analysis.sensitivity import passes
 from comanwalk.config import Config, ConfigError
-from comanwalk.errors import UsageError
+from comanwalk.errors import StoreError, UsageError
+from comanwalk.runs.store import load_run
 from comanwalk.search.clusters import find_clusters
 
 if TYPE_CHECKING:
-    from comanwalk.figures import plots
+    from comanwalk.figures import kit
     from comanwalk.runs.farm import TrialFn
 
 __all__ = [
@@ -531,7 +532,7 @@ class RobustnessResult:
     wall_time_s: float
     notes: list[str] = field(default_factory=list)
     json_path: Path | None = None
-    figure: plots.FigureData | None = None
+    figure: kit.FigureData | None = None
 
     def survivors(self) -> pd.Series:
         """Per gait, the number of available variants it survives (walks or creeps)."""
@@ -614,8 +615,9 @@ _RECORD_KEYS = (
 
 def _load(run_dir: Path) -> tuple[Config, pd.DataFrame]:
     try:
-        cfg, _, df = cfgmod.load_run(run_dir, need_trials=True)
-    except ConfigError as exc:
+        run = load_run(run_dir, need_trials=True)
+        cfg, df = run.config, run.trials
+    except (ConfigError, StoreError) as exc:
         raise UsageError(str(exc)) from None
     return cfg, df
 
@@ -836,13 +838,13 @@ _OUTCOME_COLOURS = {
 }
 
 
-def plot_robustness(result: RobustnessResult, out: str | Path | None = None) -> plots.FigureData:
+def plot_robustness(result: RobustnessResult, out: str | Path | None = None) -> kit.FigureData:
     """The table as a grid: one row per gait, one column per variant, coloured by outcome,
     with V [m/s] in each cell."""
     from matplotlib.colors import ListedColormap
     from matplotlib.patches import Patch
 
-    from comanwalk.figures import plots
+    from comanwalk.figures import kit, plots
 
     keys = list(_OUTCOME_COLOURS)
     grid = np.array(
@@ -852,10 +854,10 @@ def plot_robustness(result: RobustnessResult, out: str | Path | None = None) -> 
         ],
         dtype=float,
     )
-    with plots.plt.rc_context(plots.STYLE):
+    with plots.plt.rc_context(kit.STYLE):
         n_v, n_g = len(result.variants), len(result.gaits)
         fig, ax = plots.plt.subplots(figsize=(max(6.0, 0.85 * n_v + 2.5), 0.55 * n_g + 2.2))
-        panel = plots.Panel()
+        panel = kit.Panel()
         ax.imshow(
             grid,
             cmap=ListedColormap([_OUTCOME_COLOURS[k] for k in keys]),
@@ -883,10 +885,10 @@ def plot_robustness(result: RobustnessResult, out: str | Path | None = None) -> 
             frameon=False,
         )
         panel.notes = [f"{g.trial}: {list(result.outcomes.loc[g.trial])}" for g in result.gaits]
-        plots.finish_panel(ax, panel)
-        path = plots.save_figure(fig, out)
+        kit.finish_panel(ax, panel)
+        path = kit.save_figure(fig, out)
         plots.plt.close(fig)
-    return plots.FigureData("robustness", ax.get_title(), path, {"main": panel})
+    return kit.FigureData("robustness", ax.get_title(), path, {"main": panel})
 
 
 # --------------------------------------------------------------------------------------------

@@ -65,14 +65,14 @@ from typing import TYPE_CHECKING, TextIO
 import numpy as np
 import typer
 
-from comanwalk.errors import UsageError
+from comanwalk.errors import StoreError, UsageError
 from comanwalk.outcome.criteria import WALKING_THRESHOLDS, outcome_of
 from comanwalk.physics.actuators import SERVO_HELP
-from comanwalk.runs.store import json_safe
+from comanwalk.runs.store import json_safe, load_run
 from comanwalk.search.clusters import find_clusters
 
 if TYPE_CHECKING:  # matplotlib and the simulator are imported only when needed
-    from comanwalk.figures import plots
+    from comanwalk.figures import kit
     from comanwalk.runs.farm import Farm, TrialFn
 
 __all__ = [
@@ -537,7 +537,7 @@ class SensitivityResult:
     wall_time_s: float
     notes: list[str] = field(default_factory=list)
     json_path: Path | None = None
-    figure: plots.FigureData | None = None
+    figure: kit.FigureData | None = None
     names: tuple[str, ...] = AXES
 
     def to_json(self) -> dict:
@@ -597,8 +597,9 @@ def _load(run_dir: Path):
     from comanwalk import config as cfgmod
 
     try:
-        cfg, _, df = cfgmod.load_run(run_dir, need_trials=True)
-    except cfgmod.ConfigError as exc:
+        run = load_run(run_dir, need_trials=True)
+        cfg, df = run.config, run.trials
+    except (cfgmod.ConfigError, StoreError) as exc:
         raise UsageError(str(exc)) from None
     return cfg, df
 
@@ -858,7 +859,7 @@ def scan_sensitivity(
 _CLUSTER_COLOURS = ("#d62728", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf")
 
 
-def plot_sensitivity(result: SensitivityResult, out: str | Path | None = None) -> plots.FigureData:
+def plot_sensitivity(result: SensitivityResult, out: str | Path | None = None) -> kit.FigureData:
     """The run's reward landscape (stored trials) with the scan lines and stable intervals.
 
     Panel ``main`` — series: ``stable`` / ``fallen`` (the stored trials), ``probes_pass`` /
@@ -874,32 +875,32 @@ def plot_sensitivity(result: SensitivityResult, out: str | Path | None = None) -
     from matplotlib.colors import Normalize
     from matplotlib.lines import Line2D
 
-    from comanwalk.figures import plots
+    from comanwalk.figures import kit, plots
 
     run = plots.load_run_data(result.run_dir)
     names = tuple(result.names)
-    with plots.plt.rc_context(plots.STYLE):
+    with plots.plt.rc_context(kit.STYLE):
         if len(names) > 2:
             fig, (ax, bx) = plots.plt.subplots(
                 1, 2, figsize=(13.5, 5.6), gridspec_kw={"width_ratios": (1.45, 1.0)}
             )
         else:
             fig, ax = plots.plt.subplots(figsize=(7.5, 5.6))
-        panel = plots.Panel()
-        clim = plots.reward_clim(run.reward)
+        panel = kit.Panel()
+        clim = kit.reward_clim(run.reward)
         norm = Normalize(vmin=clim[0], vmax=clim[1])
         st, fa = run.stable, run.fallen
-        art = plots.scatter_series(
+        art = kit.scatter_series(
             ax,
             panel,
             "stable",
             run.step[st],
             run.sway[st],
             label="stored: did not fall",
-            marker=plots.M_STABLE,
+            marker=kit.M_STABLE,
             ids=run.trial[st],
             c=run.reward[st],
-            cmap=plots.CMAP,
+            cmap=kit.CMAP,
             norm=norm,
             s=30,
             edgecolors="black",
@@ -907,17 +908,17 @@ def plot_sensitivity(result: SensitivityResult, out: str | Path | None = None) -
             zorder=3,
             clip_on=False,
         )
-        art_f = plots.scatter_series(
+        art_f = kit.scatter_series(
             ax,
             panel,
             "fallen",
             run.step[fa],
             run.sway[fa],
             label="stored: fell",
-            marker=plots.M_FALLEN,
+            marker=kit.M_FALLEN,
             ids=run.trial[fa],
             c=run.reward[fa],
-            cmap=plots.CMAP,
+            cmap=kit.CMAP,
             norm=norm,
             s=32,
             linewidths=1.2,
@@ -929,7 +930,7 @@ def plot_sensitivity(result: SensitivityResult, out: str | Path | None = None) -
         ok = np.array([bool(p["passes"]) for p in probes], dtype=bool)
         px = np.array([p["step_size_m"] for p in probes], dtype=float)
         py = np.array([p["lateral_sway_m"] for p in probes], dtype=float)
-        plots.scatter_series(
+        kit.scatter_series(
             ax,
             panel,
             "probes_pass",
@@ -944,7 +945,7 @@ def plot_sensitivity(result: SensitivityResult, out: str | Path | None = None) -
             zorder=6,
             clip_on=False,
         )
-        plots.scatter_series(
+        kit.scatter_series(
             ax,
             panel,
             "probes_fail",
@@ -988,7 +989,7 @@ def plot_sensitivity(result: SensitivityResult, out: str | Path | None = None) -
                 continue
             colour = _CLUSTER_COLOURS[i % len(_CLUSTER_COLOURS)]
             s_int, a_int = c.axes[AXES[0]].interval_m, c.axes[AXES[1]].interval_m
-            plots.line_series(
+            kit.line_series(
                 ax,
                 panel,
                 f"interval_C{c.label}_step",
@@ -1001,7 +1002,7 @@ def plot_sensitivity(result: SensitivityResult, out: str | Path | None = None) -
                 solid_capstyle="butt",
                 zorder=5,
             )
-            plots.line_series(
+            kit.line_series(
                 ax,
                 panel,
                 f"interval_C{c.label}_sway",
@@ -1014,14 +1015,14 @@ def plot_sensitivity(result: SensitivityResult, out: str | Path | None = None) -
                 solid_capstyle="butt",
                 zorder=5,
             )
-            plots.scatter_series(
+            kit.scatter_series(
                 ax,
                 panel,
                 f"centre_C{c.label}",
                 [c.centre[0]],
                 [c.centre[1]],
                 label="",
-                marker=plots.M_BEST,
+                marker=kit.M_BEST,
                 s=200,
                 facecolors=colour,
                 edgecolors="black",
@@ -1071,23 +1072,23 @@ def plot_sensitivity(result: SensitivityResult, out: str | Path | None = None) -
             frameon=False,
             fontsize=8,
         )
-        plots.finish_panel(ax, panel)
+        kit.finish_panel(ax, panel)
         panels = {"main": panel}
         if len(names) > 2:
             panels["widths"] = _width_bars(bx, result)
-        path = plots.save_figure(fig, out)
+        path = kit.save_figure(fig, out)
         plots.plt.close(fig)
-    return plots.FigureData("sensitivity", title, path, panels)
+    return kit.FigureData("sensitivity", title, path, panels)
 
 
-def _width_bars(ax, result: SensitivityResult) -> plots.Panel:
+def _width_bars(ax, result: SensitivityResult) -> kit.Panel:
     """Bars of the width fraction of every axis' stable interval, grouped by axis, one colour
     per scanned cluster (as in the landscape); hatched where an end reached the box edge."""
     from matplotlib.ticker import PercentFormatter
 
-    from comanwalk.figures import plots
+    from comanwalk.figures import kit
 
-    panel = plots.Panel()
+    panel = kit.Panel()
     names = tuple(result.names)
     scanned = [(i, c) for i, c in enumerate(result.clusters) if c.axes]
     x = np.arange(len(names), dtype=float)
@@ -1110,7 +1111,7 @@ def _width_bars(ax, result: SensitivityResult) -> plots.Panel:
         for patch, n in zip(bars.patches, names, strict=True):
             if any(c.axes[n].censored):
                 patch.set_hatch("//")
-        panel.series[f"width_C{c.label}"] = plots.Series(
+        panel.series[f"width_C{c.label}"] = kit.Series(
             x=np.asarray(xs, dtype=float), y=ys, label=f"C{c.label}", kind="bar"
         )
     ax.set_xticks(x, [f"{_label(n).replace(' ', chr(10))}\n[{unit(n)}]" for n in names])
@@ -1124,7 +1125,7 @@ def _width_bars(ax, result: SensitivityResult) -> plots.Panel:
     )
     if scanned:
         ax.legend(loc="upper right", frameon=False, fontsize=8)
-    plots.finish_panel(ax, panel)
+    kit.finish_panel(ax, panel)
     return panel
 
 

@@ -22,7 +22,6 @@ RUN_FLAGS = {
 }
 
 
-
 def _flags(*names: str) -> dict[str, str]:
     """The part of :data:`RUN_FLAGS` whose flags a command has."""
     return {k: v for k, v in RUN_FLAGS.items() if v in names}

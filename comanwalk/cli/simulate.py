@@ -84,7 +84,7 @@ def simulate(
 
 
 def _resimulate(run: Path | None, trial: int | None, as_json: bool, others: list) -> None:
-    from comanwalk.config import load_run
+    from comanwalk.runs.store import load_run
     from comanwalk.runs.trial import reproduction_verdict, resimulate
 
     if run is None or trial is None:
@@ -92,7 +92,7 @@ def _resimulate(run: Path | None, trial: int | None, as_json: bool, others: list
     if any(v is not None for v in others):
         fail("--run/--trial take the gait and configuration from the run; drop the other options")
     record, row, diffs = resimulate(run, trial)
-    meta = load_run(run)[1]
+    meta = load_run(run).meta
     print_result(record, as_json)
     reproduced, note = reproduction_verdict(meta, record, row, diffs)
     if note:

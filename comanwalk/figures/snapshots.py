@@ -29,7 +29,10 @@ from pathlib import Path
 import numpy as np
 
 from comanwalk.errors import UsageError
-from comanwalk.figures import plots  # sets the Agg backend before pyplot is imported
+from comanwalk.figures import (
+    kit,
+    plots,  # sets the Agg backend before pyplot is imported
+)
 from comanwalk.runs.store import atomic_write_bytes, write_figure
 
 __all__ = [
@@ -264,7 +267,7 @@ def snapshot_strip(
     bottom = 0.28 if labels is not None else 0.06
     fig_w = n * panel_w + (n - 1) * gap
     fig_h = panel_h + top + bottom
-    with plt.rc_context({**plots.STYLE, "axes.grid": False, "savefig.bbox": None}):
+    with plt.rc_context({**kit.STYLE, "axes.grid": False, "savefig.bbox": None}):
         fig = plt.figure(figsize=(fig_w, fig_h))
         for i, frame in enumerate(frames):
             ax = fig.add_axes(

@@ -318,7 +318,7 @@ def _run_search(
     """Run (or continue) one search to its budget; returns its rows and ``run.json``."""
     cfg, run = search.cfg, search.cfg.run
     opt = baselines.make_optimizer(
-        search.method, cfg.gait.bounds, run.trials, search.seed, run.batch, cfg
+        search.method, cfg.gait.bounds, run.trials, search.seed, run.batch, cfg.rlpf
     )
     if search.stored is not None:
         store = RunStore.open(search.directory)

@@ -60,6 +60,7 @@ import json
 import math
 import os
 from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -67,10 +68,13 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from comanwalk.errors import StoreError
+from comanwalk.config import Config
+from comanwalk.errors import ConfigError, StoreError
 from comanwalk.outcome.criteria import outcome_of
 
 __all__ = [
+    "Run",
+    "load_run",
     "ADDED_COLUMNS",
     "COLUMNS",
     "EXTRA_COLUMNS",
@@ -563,3 +567,50 @@ def is_empty_dir(path: str | Path) -> bool:
     ``run.json`` write stored nothing, so its directory counts as empty."""
     path = Path(path)
     return path.is_dir() and all(is_leftover_temp(p.name) for p in path.iterdir())
+
+
+# ----------------------------------------------------------------------------- the run reader
+
+
+@dataclass(frozen=True)
+class Run:
+    """A run directory as read: its resolved configuration, its ``run.json`` and its trials.
+
+    Attributes:
+        directory: the run directory.
+        config: the stored configuration read into the current schema (settings added to
+            comanwalk after the run was stored take their defaults).
+        meta: ``run.json`` as a dict (the configuration as stored under ``"config"``).
+        trials: the trials table, one row per stored trial.
+    """
+
+    directory: Path
+    config: Config
+    meta: dict
+    trials: pd.DataFrame
+
+
+def load_run(run_dir: str | Path, *, need_trials: bool = False) -> Run:
+    """Read a run directory: the one reader of ``run.json`` + ``trials.parquet`` that every
+    command and figure uses.
+
+    Raises:
+        StoreError: one line naming what is wrong — no such directory, not a run, a corrupt
+            store, a configuration this version cannot read, or (``need_trials``) no trial.
+    """
+    from comanwalk import config as cfgmod
+
+    run_dir = Path(run_dir)
+    if not run_dir.exists():
+        raise StoreError(f"run directory {run_dir} does not exist")
+    if not run_dir.is_dir():
+        raise StoreError(f"{run_dir} is not a directory")
+    meta = read_meta(run_dir)
+    trials = read_trials(run_dir)  # one read: a running job may append meanwhile
+    try:
+        cfg = cfgmod.from_dict(meta["config"])
+    except ConfigError as exc:
+        raise StoreError(f"{run_dir / META_FILE}: {exc}") from None
+    if need_trials and len(trials) == 0:
+        raise StoreError(f"{run_dir} has no trials yet")
+    return Run(run_dir, cfg, meta, trials)

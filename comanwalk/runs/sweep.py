@@ -81,7 +81,7 @@ from comanwalk.runs.store import (
 from comanwalk.runs.trial import run_trial
 
 if TYPE_CHECKING:  # matplotlib is imported only when the map is drawn
-    from comanwalk.figures import plots
+    from comanwalk.figures import kit
 
 __all__ = [
     "DEFAULT_OUT",
@@ -362,7 +362,7 @@ class GaitMap:
     fits: dict[str, ModelFit]
     step_bounds_m: tuple[float, float]
     notes: list[str] = field(default_factory=list)
-    figure: plots.FigureData | None = None
+    figure: kit.FigureData | None = None
     json_path: Path | None = None
     png_path: Path | None = None
 
@@ -654,18 +654,18 @@ def plot_gait_map(
     out: str | Path | None = None,
     *,
     periods_s: Sequence[float] = DEFAULT_PERIODS_S,
-) -> plots.FigureData:
+) -> kit.FigureData:
     """Step size against speed: stable and walking step ranges, the most efficient step, the
     best-reward step, the guide lines L = V·T and the fitted models.
 
-    Series (in the returned :class:`~comanwalk.figures.plots.FigureData`): ``"stable_range"`` and
+    Series (in the returned :class:`~comanwalk.figures.kit.FigureData`): ``"stable_range"`` and
     ``"walking_range"`` (vertical bars as one NaN-broken line: (V, min), (V, max), NaN, …),
     ``"stable_steps"`` (every stable trial), ``"efficient_walking"`` / ``"efficient_stable"``
     (the most efficient step, by ``among``; ids = trial numbers), ``"best_reward"``,
     ``"no_stable"`` (speeds without a stable gait, at the box's lower edge), ``"period_<T>"``
     (guide lines), ``"fit_constant_period"`` and ``"fit_line"``.
     """
-    from comanwalk.figures import plots
+    from comanwalk.figures import kit, plots
 
     plt = plots.plt
     entries = gm.entries
@@ -674,18 +674,18 @@ def plot_gait_map(
     pad = 0.03 * (hi_b - lo_b)
     xmax = 1.12 * float(v.max())
     xs = np.linspace(0.0, xmax, 50)
-    with plt.rc_context(plots.STYLE):
+    with plt.rc_context(kit.STYLE):
         fig, ax = plt.subplots(figsize=(8.0, 5.0))
-        panel = plots.Panel()
+        panel = kit.Panel()
         for T in periods_s:
-            plots.line_series(
+            kit.line_series(
                 ax,
                 panel,
                 f"period_{T:g}",
                 xs,
                 xs * T,
                 label="",
-                color=plots.C_REF,
+                color=kit.C_REF,
                 linestyle=":",
                 linewidth=0.9,
                 zorder=1,
@@ -700,10 +700,10 @@ def plot_gait_map(
                 ha="right",
                 va="top",
                 fontsize=7.5,
-                color=plots.C_REF,
+                color=kit.C_REF,
             )
         x, y = _bars(entries, [e.stable_step_range_m for e in entries])
-        art = plots.line_series(
+        art = kit.line_series(
             ax,
             panel,
             "stable_range",
@@ -721,7 +721,7 @@ def plot_gait_map(
         if not np.isfinite(x).any():  # nothing to show: keep it out of the legend
             art.set_label("_nolegend_")
         x, y = _bars(entries, [e.walking_step_range_m for e in entries])
-        art = plots.line_series(
+        art = kit.line_series(
             ax,
             panel,
             "walking_range",
@@ -740,7 +740,7 @@ def plot_gait_map(
             art.set_label("_nolegend_")
         sx = np.concatenate([np.full(e.stable_steps_m.size, e.speed_mps) for e in entries])
         sy = np.concatenate([e.stable_steps_m for e in entries])
-        plots.scatter_series(
+        kit.scatter_series(
             ax,
             panel,
             "stable_steps",
@@ -754,16 +754,16 @@ def plot_gait_map(
             linewidths=0.8,
             zorder=4,
         )
-        for among, face in (("walking", plots.C_BEST), ("stable", "white")):
+        for among, face in (("walking", kit.C_BEST), ("stable", "white")):
             mine = [e for e in entries if e.efficient_among == among]
-            plots.scatter_series(
+            kit.scatter_series(
                 ax,
                 panel,
                 f"efficient_{among}",
                 [e.speed_mps for e in mine],
                 [e.most_efficient.step_size_m for e in mine],
                 label=f"lowest cost of transport ({among} gaits)",
-                marker=plots.M_BEST,
+                marker=kit.M_BEST,
                 ids=[e.most_efficient.trial for e in mine],
                 s=150,
                 facecolors=face,
@@ -772,7 +772,7 @@ def plot_gait_map(
                 zorder=6,
             )
         best = [e for e in entries if e.best is not None]
-        plots.scatter_series(
+        kit.scatter_series(
             ax,
             panel,
             "best_reward",
@@ -782,28 +782,28 @@ def plot_gait_map(
             marker="+",
             ids=[e.best.trial for e in best],
             s=60,
-            color=plots.C_REF,
+            color=kit.C_REF,
             linewidths=1.2,
             zorder=5,
         )
         none = [e for e in entries if e.n_stable == 0]
-        plots.scatter_series(
+        kit.scatter_series(
             ax,
             panel,
             "no_stable",
             [e.speed_mps for e in none],
             [lo_b] * len(none),
             label="no stable gait",
-            marker=plots.M_FALLEN,
+            marker=kit.M_FALLEN,
             s=40,
-            color=plots.C_FALLEN,
+            color=kit.C_FALLEN,
             linewidths=1.4,
             zorder=5,
             clip_on=False,
         )
         fp = gm.fits.get("constant_period")
         if fp is not None:
-            plots.line_series(
+            kit.line_series(
                 ax,
                 panel,
                 "fit_constant_period",
@@ -821,7 +821,7 @@ def plot_gait_map(
         fl = gm.fits.get("line")
         if fl is not None:
             xl = np.linspace(float(fl.speeds_mps.min()), float(fl.speeds_mps.max()), 20)
-            plots.line_series(
+            kit.line_series(
                 ax,
                 panel,
                 "fit_line",
@@ -857,14 +857,14 @@ def plot_gait_map(
                 transform=ax.transAxes,
                 ha="left",
                 va="top",
-                color=plots.C_REF,
+                color=kit.C_REF,
                 fontsize=7.5,
             )
         ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0))
-        plots.finish_panel(ax, panel)
-        path = plots.save_figure(fig, out)
+        kit.finish_panel(ax, panel)
+        path = kit.save_figure(fig, out)
         plt.close(fig)
-    return plots.FigureData("gait_map", title, path, {"main": panel})
+    return kit.FigureData("gait_map", title, path, {"main": panel})
 
 
 # ----------------------------------------------------------------------------- the sweep

@@ -188,9 +188,11 @@ def resimulate(run_dir, trial: int) -> tuple[dict, dict, list[str]]:
     Raises:
         ValueError: no such run or trial (the message says which).
     """
-    from comanwalk import config as cfgmod
 
-    cfg, _, df = cfgmod.load_run(run_dir)  # ConfigError is a ValueError
+    from comanwalk.runs.store import load_run
+
+    stored = load_run(run_dir)
+    cfg, df = stored.config, stored.trials
     hits = df[df["trial"] == int(trial)]
     if hits.empty:
         raise UsageError(f"trial {trial} is not in {run_dir} ({len(df)} trials stored)")

@@ -66,9 +66,9 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from comanwalk.config import Config
 from comanwalk.errors import MissingLibraryError
 from comanwalk.search.clusters import check_bounds
+from comanwalk.search.rlpf import RLPF, RLPFConfig
 
 __all__ = [
     "LIBRARIES",
@@ -459,7 +459,7 @@ def make_optimizer(
     budget: int,
     seed: int,
     batch: int,
-    cfg: Config | None = None,
+    rlpf: RLPFConfig | None = None,
 ) -> Optimizer:
     """An ask/tell maximizer of ``method`` over ``bounds`` (see the module docstring).
 
@@ -469,21 +469,17 @@ def make_optimizer(
         budget: the number of trials the search may ask.
         seed: the search's seed (int ≥ 0); same seed, rewards and batch sizes → same points.
         batch: points per generation (``cfg.run.batch``); CMA-ES sizes its population by it.
-        cfg: gives the ``rlpf`` layer (RLPF's settings; ``n_init`` is also TPE's startup and
-            MAP-Elites' uniform phase, ``noise0`` MAP-Elites' mutation std). Default
-            :class:`~comanwalk.config.Config`.
+        rlpf: RLPF's settings (``n_init`` is also TPE's startup and MAP-Elites' uniform
+            phase, ``noise0`` MAP-Elites' mutation std); default :class:`RLPFConfig`'s.
 
     Raises:
         ValueError: For an unknown method or a bad argument (the message names it).
         MissingLibraryError: If the method's optional library is not installed.
     """
-    cfg = Config() if cfg is None else cfg
-    r = cfg.rlpf
+    r = RLPFConfig() if rlpf is None else rlpf
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; choose from {', '.join(METHODS)}")
     if method == "rlpf":
-        from comanwalk.search.rlpf import RLPF
-
         return RLPF(
             bounds,
             n_init=r.n_init,

@@ -94,9 +94,12 @@ from typing import Any
 
 import numpy as np
 
+from comanwalk.errors import ConfigError
+
 __all__ = [
     "NICHING",
     "RLPF",
+    "RLPFConfig",
     "TRANSFORMS",
     "TrialRecord",
     "apply_transform",
@@ -130,6 +133,49 @@ NICHING: dict[str, dict[str, float]] = {
 }
 
 DEFAULT_TRANSFORM = "rank"
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _check_count(key: str, value) -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ConfigError(f"{key} must be an integer >= 1, got {value!r}")
+
+
+@dataclass(frozen=True)
+class RLPFConfig:
+    """RLPF settings (Algorithm 1; see :class:`comanwalk.search.rlpf.RLPF`).
+
+    Defaults are the 0.05 m/s experiment's (``comanwalk.experiments.PAPER_EXPERIMENT_DEFAULTS``;
+    the paper prints none): L = 20 uniform trials, ε₀ = 10 % of each range, λ = 0.977 so
+    that the last of 120 trials has ε₀/10, σ = 30 particles, rank transform.
+
+    Attributes:
+        n_init: L, the initial uniform trials.
+        noise0: ε₀, the initial perturbation std as a fraction of each parameter's range.
+        decay: λ, the per-trial noise decay factor.
+        max_particles: σ, the particle set's cap.
+        transform: the reward transformation g (a name of :data:`TRANSFORMS`).
+        niching: None for the faithful Algorithm 1, or a mode-preserving rule's name.
+    """
+
+    n_init: int = 20
+    noise0: float = 0.10
+    decay: float = 0.977
+    max_particles: int = 30
+    transform: str = "rank"
+    niching: str | None = None
+
+    def __post_init__(self):
+        _check_count("rlpf.n_init", self.n_init)
+        _check_count("rlpf.max_particles", self.max_particles)
+        if not (_is_number(self.noise0) and self.noise0 > 0):
+            raise ConfigError(f"rlpf.noise0 must be a finite number > 0, got {self.noise0!r}")
+        if not (_is_number(self.decay) and 0 < self.decay <= 1):
+            raise ConfigError(f"rlpf.decay must be in (0, 1], got {self.decay!r}")
+
 
 _STATE_VERSION = 1
 

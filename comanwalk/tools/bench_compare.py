@@ -40,7 +40,7 @@ def _reward(u: np.ndarray) -> np.ndarray:
 
 def optimizer_cost(method: str, bounds, budget: int, seed: int, cfg: cfgmod.Config) -> float:
     """Seconds of ``ask`` + ``tell`` per trial over one search of ``budget`` trials."""
-    opt = baselines.make_optimizer(method, bounds, budget, seed, 2, cfg)
+    opt = baselines.make_optimizer(method, bounds, budget, seed, 2, cfg.rlpf)
     lo, hi = np.array(bounds, dtype=float).T
     spent = 0.0
     asked = 0

@@ -14,7 +14,7 @@ from typer.testing import CliRunner
 
 from comanwalk.cli.figures import pattern_command, plot_command, snapshots_command
 from comanwalk.errors import UsageError
-from comanwalk.figures import plots
+from comanwalk.figures import kit, plots
 from comanwalk.gait.pattern import make_pattern
 
 DESIGN_COLUMNS = (
@@ -528,7 +528,7 @@ def test_each_outcome_is_its_own_series_with_its_count_and_infeasible_plans_are_
         df = df.assign(outcome=mixed["kind"], swing_contact_fraction=np.nan, foothold_error_m=0.5)
     figs = by_name(plots.plot_run(write_store(tmp_path / "run", df)))
     land, per_trial = figs["reward_landscape"].series, figs["reward_vs_trial"].series
-    expected = {k: trials_of(mixed, k) for k in plots.OUTCOME_STYLE}
+    expected = {k: trials_of(mixed, k) for k in kit.OUTCOME_STYLE}
     counts = {k: len(v) for k, v in expected.items()}
     assert counts == {
         "walk": 6,
@@ -543,7 +543,7 @@ def test_each_outcome_is_its_own_series_with_its_count_and_infeasible_plans_are_
     for kind, ids in expected.items():
         assert sorted(land[kind].ids) == ids, kind
         assert land[kind].label.endswith(f"({len(ids)})")  # the legend's count
-    assert len({land[k].marker for k in plots.OUTCOME_STYLE}) == len(plots.OUTCOME_STYLE)
+    assert len({land[k].marker for k in kit.OUTCOME_STYLE}) == len(kit.OUTCOME_STYLE)
     assert not set(land["infeasible"].ids) & set(land["fall"].ids)
     # The trials that stood are coloured by their rewards; the colour bar spans them.
     stood = mixed["kind"].isin(["walk", "creep", "shuffle"])
@@ -560,7 +560,7 @@ def test_each_outcome_is_its_own_series_with_its_count_and_infeasible_plans_are_
     for kind in ("fall", "infeasible", "failed"):
         assert sorted(per_trial[kind].ids) == expected[kind]
         assert per_trial[kind].label.endswith(f"({counts[kind]})")
-    assert per_trial["infeasible"].marker not in (per_trial["fall"].marker, plots.M_STABLE)
+    assert per_trial["infeasible"].marker not in (per_trial["fall"].marker, kit.M_STABLE)
     assert len(per_trial["timeout"]) == 0
 
 

@@ -86,7 +86,7 @@ def fake_farm():
 @pytest.mark.parametrize("method", AVAILABLE)
 def test_adapter_stays_in_the_box(method):
     cfg = small_cfg()
-    opt = bl.make_optimizer(method, BOX, 23, seed=1, batch=3, cfg=cfg)  # last generation: 2
+    opt = bl.make_optimizer(method, BOX, 23, seed=1, batch=3, rlpf=cfg.rlpf)  # last generation: 2
     pts = drive(opt, 23, 3)
     assert pts.shape == (23, 2) and opt.n_told == 23
     low, high = np.array(BOX).T
@@ -99,20 +99,20 @@ def test_adapter_stays_in_the_box(method):
 @pytest.mark.parametrize("method", AVAILABLE)
 def test_adapter_is_deterministic_per_seed(method):
     cfg = small_cfg()
-    a = drive(bl.make_optimizer(method, BOX, 20, 5, 2, cfg), 20, 2)
-    b = drive(bl.make_optimizer(method, BOX, 20, 5, 2, cfg), 20, 2)
-    c = drive(bl.make_optimizer(method, BOX, 20, 6, 2, cfg), 20, 2)
+    a = drive(bl.make_optimizer(method, BOX, 20, 5, 2, cfg.rlpf), 20, 2)
+    b = drive(bl.make_optimizer(method, BOX, 20, 5, 2, cfg.rlpf), 20, 2)
+    c = drive(bl.make_optimizer(method, BOX, 20, 6, 2, cfg.rlpf), 20, 2)
     np.testing.assert_array_equal(a, b)
     assert not np.array_equal(a, c)
 
 
 def test_same_seed_same_initial_design():
     cfg = small_cfg()  # n_init = 4
-    first = {m: drive(bl.make_optimizer(m, BOX, 8, 7, 2, cfg), 8, 2)[:4] for m in AVAILABLE}
+    first = {m: drive(bl.make_optimizer(m, BOX, 8, 7, 2, cfg.rlpf), 8, 2)[:4] for m in AVAILABLE}
     for m in set(AVAILABLE) - {"cmaes"}:
         np.testing.assert_array_equal(first[m], first["rlpf"], err_msg=m)
     if "cmaes" in AVAILABLE:
-        opt = bl.make_optimizer("cmaes", BOX, 8, 7, 2, cfg)
+        opt = bl.make_optimizer("cmaes", BOX, 8, 7, 2, cfg.rlpf)
         np.testing.assert_array_equal(opt.starts[0], first["rlpf"][0])
 
 
@@ -137,7 +137,7 @@ def test_cmaes_restarts_on_a_flat_reward_and_uses_the_whole_budget():
 
 def test_the_rlpf_adapter_is_the_learn_optimizer():
     cfg = small_cfg(seed=3)
-    a = drive(bl.make_optimizer("rlpf", cfg.gait.bounds, 10, 3, 2, cfg), 10, 2)
+    a = drive(bl.make_optimizer("rlpf", cfg.gait.bounds, 10, 3, 2, cfg.rlpf), 10, 2)
     b = drive(lm.make_optimizer(cfg), 10, 2)
     np.testing.assert_array_equal(a, b)
 

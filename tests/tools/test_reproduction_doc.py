@@ -6,8 +6,7 @@ import math
 
 import pytest
 
-from comanwalk import config as cfgmod
-from comanwalk.runs.store import read_trials
+from comanwalk.runs.store import load_run, read_trials
 from comanwalk.tools import reproduce
 
 PAPER = reproduce.OUTS["paper"]
@@ -63,7 +62,7 @@ def test_a_summary_entry_is_recomputed_from_its_store(root, name):
     if name not in runs:
         pytest.skip(f"{name} is not in {root}/summary.json")
     d = root / name
-    cfg = cfgmod.load_run(d)[0]
+    cfg = load_run(d).config
     speed = f"{cfg.run.speed_mps:g}"
     grid = root / f"grid-v{speed}-20x20"
     grid_df = (
