@@ -18,7 +18,7 @@ from typing import Any
 from comanwalk import config as cfgmod
 from comanwalk.config import Config
 from comanwalk.gait.planner import GaitConfig
-from comanwalk.search.rlpf import DEFAULT_TRANSFORM
+from comanwalk.search.weights import DEFAULT_TRANSFORM
 
 #: The search box of the paper's two-parameter experiments: step size [m] × lateral sway [m]
 #: (GaitConfig's defaults, the one place they are set).

@@ -54,7 +54,10 @@ from comanwalk.physics.ground import GroundConfig, corner_force
 from comanwalk.physics.support import support_margin
 from comanwalk.robot import model
 from comanwalk.sim._pybullet import pb
+from comanwalk.sim.compiled import find_capi, run_compiled
 from comanwalk.sim.config import SimConfig
+from comanwalk.sim.measures import LoopEnd, measure
+from comanwalk.sim.schedule import make_schedule, trial_steps
 
 #: Implementations of the step loop (:meth:`World.run`).
 LOOPS = ("kernel", "reference")
@@ -178,80 +181,87 @@ class World:
 
         ``loop`` picks the implementation of the step loop: ``"kernel"`` (the compiled loop
         of :mod:`comanwalk.sim.kernel`, the default for the corner ground) or ``"reference"``
-        (the Python loop below, which the kernel reproduces bit for bit; also used for the
+        (:meth:`_loop_reference`, which the kernel reproduces bit for bit; also used for the
         ``pybullet`` ground model and when the C API is unavailable). ``None``: the
         ``COMANWALK_LOOP`` environment variable, else ``"kernel"``."""
         t_wall = time.perf_counter()
-        dt = cfg.timestep_s
         loop = default_loop() if loop is None else loop
         if loop not in LOOPS:
             raise ValueError(f"loop must be one of {LOOPS}, got {loop!r}")
         if loop == "kernel" and cfg.ground.model == "corners":
-            self._setup_kernel()
-        self.rebuild(dt, cfg.ground)
+            find_capi(self)
+        self.rebuild(cfg.timestep_s, cfg.ground)
         engine_ground = self.plane >= 0
-        c, b = self.cid, self.body
-        gcfg = cfg.ground
-
-        # Reference trajectories resampled at the physics rate (settle phase first).
-        n_settle = int(round(cfg.settle_s / dt))
-        n_plan = int(math.floor(traj.duration_s / dt + 1e-9)) + 1
-        n_total = n_settle + n_plan
         result = TrialResult()
+        n_total = trial_steps(traj, cfg)[1]
         if n_total > cfg.max_steps:
             result.status = "infeasible"
             result.fell = True
             result.fall_reason = "trial longer than the simulation-step budget"
             result.error = f"needs {n_total} steps, budget is sim.max_steps = {cfg.max_steps}"
             return result
-        t_plan = np.clip((np.arange(n_total) - n_settle) * dt, 0.0, traj.duration_s)
-        grid = np.arange(traj.q_ref.shape[0]) * traj.dt_s
-        q_ref = _interp_rows(t_plan, grid, traj.q_ref)
-        tau_ff = _interp_rows(t_plan, grid, traj.tau_ff)
-        dq_plan = np.gradient(traj.q_ref, traj.dt_s, axis=0)
-        dq_ref = _interp_rows(t_plan, grid, dq_plan)
-        dq_ref[:n_settle] = 0.0
-        dtau_ff = None
-        if cfg.actuators.compensated:  # the rate of the pre-deflection, for the D term
-            dtau_ff = _interp_rows(t_plan, grid, np.gradient(traj.tau_ff, traj.dt_s, axis=0))
-            dtau_ff[:n_settle] = 0.0
+        sched = make_schedule(traj, cfg, cfg.actuators.compensated)
+        q_ref, tau_ff = sched.q_ref, sched.tau_ff
 
         # Initial state: the first reference, soles at their standing penetration.
-        sink = self.mass_kg * model.GRAVITY_MPS2 / (8 * gcfg.normal_stiffness_n_per_m)
+        sink = self.mass_kg * model.GRAVITY_MPS2 / (8 * cfg.ground.normal_stiffness_n_per_m)
         sink += traj.sole_height_m - cfg.sole_height_m  # soles on the ground if plan ≠ robot
         base0 = np.array(traj.base_pos[0], dtype=float) - [0.0, 0.0, sink]
         self.set_state(base0, traj.base_rot0, q_ref[0])
-        act = SeriesElasticActuators(cfg.actuators, dt)
+        act = SeriesElasticActuators(cfg.actuators, cfg.timestep_s)
         act.reset(q_ref[0], tau_ff[0], log_steps=n_total)
-        servo_u = act.servo_input(q_ref, dq_ref, tau_ff, dtau_ff)
+        servo_u = act.servo_input(q_ref, sched.dq_ref, tau_ff, sched.dtau_ff)
         qm_ref = act.motor_reference(q_ref, tau_ff) if cfg.actuators.ki_nm_per_rad_s else None
 
-        # Bookkeeping for measurements, indexed by physics step.
-        step_of = lambda t_s: n_settle + int(round(t_s / dt))  # noqa: E731
-        k_walk = min(step_of(traj.t_walk_start_s), n_total - 1)
-        # The walking phase ends at the last touchdown (the end of the last swing).
-        t_td = max((t1 for _, _, t1 in traj.swing_intervals), default=traj.t_walk_start_s)
-        k_td = min(max(step_of(t_td), k_walk), n_total - 1)
         log_fz = np.zeros((n_total, 2))  # normal force of each foot (L, R) per step [N]
-        windows = swing_windows(traj.swing_intervals, step_of)
-        swing_code = np.zeros(n_total, dtype=np.int8)
-        for foot, a, e in windows:
-            swing_code[max(a, 0) : min(e, n_total)] = foot + 1
-        push_at = np.full(n_total, -1, dtype=np.int32)
-        for i, (t_push, _, _, _, dur) in enumerate(cfg.pushes):
-            a, e = step_of(t_push), step_of(t_push + dur)
-            push_at[max(a, 0) : max(min(e, n_total), 0)] = i
-        push_forces = [tuple(map(float, p[1:4])) for p in cfg.pushes]
-        checks = sorted((step_of(t), side, x, y) for side, t, x, y in traj.foothold_checks)
-        check_i = 0
-        foot_err = 0.0 if checks else float("nan")
-        max_swing = 0.0 if traj.swing_intervals else float("nan")
-        plan_base_y = _interp_rows(t_plan, grid, traj.base_pos[:, 1:2])[:, 0]
-
         feet = [model.FOOT_LINK_INDEX["L"], model.FOOT_LINK_INDEX["R"]]
         corners = [(float(x), float(y), -cfg.sole_height_m) for x, y, _ in model.SOLE_CORNERS_M]
-        anchors: list = [None] * 8
         non_foot = [j for j in self.joint_ids if j not in feet]
+        if self._use_kernel(loop, engine_ground):
+            end = run_compiled(
+                self, cfg, act, traces, sched, log_fz, servo_u, qm_ref, corners, feet, non_foot
+            )
+        else:
+            end = self._loop_reference(
+                cfg, act, traces, sched, log_fz, servo_u, qm_ref, corners, feet, non_foot
+            )
+        com_end = self.com() if np.isfinite(end.y).all() else None
+        measure(
+            result,
+            end,
+            traj=traj,
+            cfg=cfg,
+            sched=sched,
+            act=act,
+            log_fz=log_fz,
+            com_end=com_end,
+            mass_kg=self.mass_kg,
+            corner_ground=not engine_ground,
+        )
+        result.wall_time_s = time.perf_counter() - t_wall
+        return result
+
+    def _use_kernel(self, loop: str, engine_ground: bool) -> bool:
+        return loop == "kernel" and not engine_ground and self._capi is not None
+
+    def _loop_reference(
+        self, cfg, act, traces, sched, log_fz, servo_u, qm_ref, corners, feet, non_foot
+    ) -> LoopEnd:
+        """The step loop in Python: the specification the compiled loop reproduces bit for
+        bit (per step: read the state, the corner contacts of eqs. (2)–(3), a push, the
+        actuators of eq. (1), the bookkeeping, the fall checks, one engine step). Its hot
+        loop is written out inline on purpose (a call per corner costs ~10 % of a trial)."""
+        c, b = self.cid, self.body
+        dt = cfg.timestep_s
+        gcfg = cfg.ground
+        engine_ground = self.plane >= 0
+        n_total, k_walk, k_td = sched.n_total, sched.k_walk, sched.k_td
+        q_ref, swing_code, push_at = sched.q_ref, sched.swing_code, sched.push_at
+        push_forces, checks, plan_base_y = sched.push_forces, sched.checks, sched.plan_base_y
+        check_i = 0
+        foot_err = 0.0 if checks else float("nan")
+        max_swing = 0.0 if sched.windows else float("nan")
+        anchors: list = [None] * 8
         torques = pb.TORQUE_CONTROL
         get_js = pb.getJointStates
         get_ls = pb.getLinkStates
@@ -263,451 +273,168 @@ class World:
         world = pb.WORLD_FRAME
         joint_ids = self.joint_ids
         inv_inertial = _inv_tf(*self.base_inertial)
-
-        if self._use_kernel(loop, engine_ground):
-            (
-                k,
-                fell,
-                reason,
-                k_fall,
-                com_start,
-                com_td,
-                max_drift,
-                max_yaw,
-                max_tilt,
-                min_margin,
-                slip,
-                corner_fz,
-                corner_xy,
-                y,
-                foot_err,
-                max_swing,
-                check_i,
-                rec,
-            ) = self._loop_kernel(
-                cfg,
-                act,
-                traces,
-                n_total,
-                k_walk,
-                k_td,
-                log_fz,
-                q_ref,
-                servo_u,
-                qm_ref,
-                swing_code,
-                push_at,
-                checks,
-                plan_base_y,
-                corners,
-                feet,
-                non_foot,
-                foot_err,
-                max_swing,
-            )
-        else:
-            rec: dict[str, list] = {} if traces else None
-            if traces:
-                for key in (
-                    "t",
-                    "base_pos",
-                    "base_rpy",
-                    "base_quat",
-                    "com",
-                    "cop",
-                    "q",
-                    "qm",
-                    "q_ref",
-                    "foot_fz",
-                    "corner_fz",
-                    "foot_pos",
-                    "tau_m",
-                ):
-                    rec[key] = []
-
-            com_start = com_td = None
-            fell, reason, k_fall = False, "", -1
-            max_drift = max_yaw = max_tilt = 0.0
-            fz_feet = [0.0, 0.0]
-            corner_fz = [0.0] * 8
-            corner_xy = [(0.0, 0.0)] * 8
-            slip = [0.0] * 8
-            min_margin = math.inf
-            cop_acc = [0.0, 0.0, 0.0]
-            k = 0
-            for k in range(n_total):
-                if k == k_walk:
-                    com_start = self.com()
-                if k == k_td:
-                    com_td = self.com()
-                js = get_js(b, joint_ids, physicsClientId=c)
-                yl = [s[0] for s in js]
-                yl += [s[1] for s in js]
-                y = np.array(yl)
-                ls = get_ls(
-                    b, feet, computeLinkVelocity=1, computeForwardKinematics=1, physicsClientId=c
-                )
-                cop_acc[0] = cop_acc[1] = cop_acc[2] = 0.0
-                if engine_ground:
-                    self._engine_contacts(feet, fz_feet, corner_fz, cop_acc, ls if traces else None)
-                for fi in (0, 1) if not engine_ground else ():
-                    st = ls[fi]
-                    pcx, pcy, pcz = st[0]
-                    lpx, lpy, lpz = st[4]
-                    r = quat_mat(st[5])
-                    vx, vy, vz = st[6]
-                    wx, wy, wz = st[7]
-                    fx_t = fy_t = fz_t = tx = ty = tz = 0.0
-                    for ci in range(4):
-                        cx, cy, cz = corners[ci]
-                        px = lpx + r[0] * cx + r[1] * cy + r[2] * cz
-                        py = lpy + r[3] * cx + r[4] * cy + r[5] * cz
-                        pz = lpz + r[6] * cx + r[7] * cy + r[8] * cz
-                        ai = 4 * fi + ci
-                        if pz >= 0.0:
-                            anchors[ai] = None
-                            corner_fz[ai] = 0.0
-                            continue
-                        rx, ry, rz = px - pcx, py - pcy, pz - pcz
-                        cvx = vx + wy * rz - wz * ry
-                        cvy = vy + wz * rx - wx * rz
-                        cvz = vz + wx * ry - wy * rx
-                        old = anchors[ai]
-                        fx, fy, fz, new = corner_force(px, py, pz, cvx, cvy, cvz, old, gcfg)
-                        anchors[ai] = new
-                        if new is not old and old is not None:  # the corner slid
-                            slip[ai] += math.hypot(new[0] - old[0], new[1] - old[1])
-                        corner_fz[ai] = fz
-                        corner_xy[ai] = (px, py)
-                        fx_t += fx
-                        fy_t += fy
-                        fz_t += fz
-                        tx += ry * fz - rz * fy
-                        ty += rz * fx - rx * fz
-                        tz += rx * fy - ry * fx
-                        cop_acc[0] += px * fz
-                        cop_acc[1] += py * fz
-                        cop_acc[2] += fz
-                    fz_feet[fi] = fz_t
-                    if fz_t > 0.0 or fx_t != 0.0 or fy_t != 0.0:
-                        apply_f(
-                            b,
-                            feet[fi],
-                            (fx_t, fy_t, fz_t),
-                            (pcx, pcy, pcz),
-                            world,
-                            physicsClientId=c,
-                        )
-                        apply_t(b, feet[fi], (tx, ty, tz), world, physicsClientId=c)
-                if cfg.pushes and push_at[k] >= 0:
-                    bcom = pb.getBasePositionAndOrientation(b, physicsClientId=c)[0]
-                    apply_f(b, -1, push_forces[push_at[k]], bcom, world, physicsClientId=c)
-                tau = act.step_link(y, servo_u[k], None if qm_ref is None else qm_ref[k])
-                set_motors(b, joint_ids, torques, forces=tau.tolist(), physicsClientId=c)
-                log_fz[k, 0] = fz_feet[0]
-                log_fz[k, 1] = fz_feet[1]
-                code = swing_code[k]
-                if code:
-                    f = fz_feet[0] if code == 1 else fz_feet[1]
-                    if f > max_swing:
-                        max_swing = f
-                while check_i < len(checks) and checks[check_i][0] <= k:
-                    _, side, x_plan, y_plan = checks[check_i]
-                    lp = ls[0 if side == "L" else 1][4]
-                    foot_err = max(foot_err, math.hypot(lp[0] - x_plan, lp[1] - y_plan))
-                    check_i += 1
-                if traces and k % cfg.trace_every == 0:
-                    bp, bo = pb.getBasePositionAndOrientation(b, physicsClientId=c)
-                    lpos, lorn = pb.multiplyTransforms(bp, bo, *inv_inertial)
-                    rec["t"].append(k * dt)
-                    rec["base_pos"].append(lpos)
-                    rec["base_rpy"].append(pb.getEulerFromQuaternion(lorn))
-                    rec["base_quat"].append(lorn)
-                    rec["com"].append(self.com())
-                    fzs = cop_acc[2]
-                    rec["cop"].append(
-                        (cop_acc[0] / fzs, cop_acc[1] / fzs) if fzs > 0 else (math.nan, math.nan)
-                    )
-                    rec["q"].append(y[:15])
-                    rec["qm"].append(act.qm.copy())
-                    rec["q_ref"].append(q_ref[k])
-                    rec["foot_fz"].append(tuple(fz_feet))
-                    rec["corner_fz"].append(tuple(corner_fz))
-                    rec["foot_pos"].append((ls[0][4], ls[1][4]))
-                    rec["tau_m"].append(act.tau_m.copy())
-                if k % cfg.fall_check_every == 0:
-                    reason, lpos, rpy, tilt = self._check(y, non_foot, inv_inertial, cfg)
-                    if reason:
-                        fell, k_fall = True, k
-                        break
-                    max_yaw = max(max_yaw, abs(rpy[2]))
-                    max_drift = max(max_drift, abs(lpos[1] - plan_base_y[k]))
-                    max_tilt = max(max_tilt, tilt)
-                    if not engine_ground and cop_acc[2] > 0.0:
-                        pts = [corner_xy[i] for i in range(8) if corner_fz[i] > 0.0]
-                        m = support_margin(cop_acc[0] / cop_acc[2], cop_acc[1] / cop_acc[2], pts)
-                        if m < min_margin:
-                            min_margin = m
-                step_sim(physicsClientId=c)
-
-        steps_done = k + 1
-        result.sim_steps = steps_done
-        result.sim_time_s = steps_done * dt
-        result.max_lateral_drift_m = float(max_drift)
-        result.max_yaw_rad = max_yaw
-        result.max_trunk_tilt_rad = max_tilt
-        result.min_cop_margin_m = min_margin if math.isfinite(min_margin) else math.nan
-        result.max_foot_slip_m = max(slip)
-        en = act.energy()
-        result.saturation_fraction = en["saturation_fraction"]
-        result.energy_j = en["positive_work_j"] + en["copper_loss_j"]
-        walk_en = act.energy(k_walk, k_td)
-        result.energy_walk_j = walk_en["positive_work_j"] + walk_en["copper_loss_j"]
-        result.max_swing_load_n = max_swing
-        frac, mean_load = swing_contact(log_fz, windows, steps_done)
-        result.swing_contact_fraction = frac
-        result.swing_mean_load_n = mean_load
-        result.foothold_error_m = foot_err
-        com_end = self.com() if np.isfinite(y).all() else None
-        if com_start is None:
-            com_start = com_end if com_end is not None else np.zeros(3)
-        if not fell and com_end is not None and not engine_ground:
-            # The trial ends standing: a robot whose CoM has left its support polygon is
-            # falling even if it has not hit a threshold yet (it would, given time).
-            pts = [corner_xy[i] for i in range(8) if corner_fz[i] > 0.0]
-            margin = support_margin(float(com_end[0]), float(com_end[1]), pts)
-            if not margin >= -cfg.end_com_tolerance_m:
-                fell, k_fall = True, k
-                reason = "not balanced at the end (CoM outside the support polygon)"
-        if fell:
-            result.fell = True
-            result.fall_reason = reason
-            result.fall_time_s = k_fall * dt
-            if check_i < len(checks):
-                result.foothold_error_m = float("nan")
-        if com_end is not None:
-            result.distance_m = float(com_end[0] - com_start[0])
-        if traj.travel_time_s > 0:
-            if fell:
-                walked = (k_fall - k_walk) * dt
-                result.speed_mps = result.distance_m / walked if walked > 0 else 0.0
-            else:
-                result.speed_mps = result.distance_m / traj.travel_time_s
-        if result.distance_m > 1e-3:
-            result.cost_of_transport = result.energy_j / (
-                self.mass_kg * model.GRAVITY_MPS2 * result.distance_m
-            )
-        if not fell and com_td is not None and com_start is not None:
-            result.distance_walk_m = float(com_td[0] - com_start[0])
-            if result.distance_walk_m > 1e-3:
-                result.cost_of_transport_walk = result.energy_walk_j / (
-                    self.mass_kg * model.GRAVITY_MPS2 * result.distance_walk_m
-                )
-        if not math.isfinite(result.speed_mps):
-            result.speed_mps = 0.0
+        rec: dict[str, list] = {} if traces else None
         if traces:
-            result.traces = {key: np.asarray(v) for key, v in rec.items()}
-        result.wall_time_s = time.perf_counter() - t_wall
-        return result
+            for key in (
+                "t",
+                "base_pos",
+                "base_rpy",
+                "base_quat",
+                "com",
+                "cop",
+                "q",
+                "qm",
+                "q_ref",
+                "foot_fz",
+                "corner_fz",
+                "foot_pos",
+                "tau_m",
+            ):
+                rec[key] = []
 
-    # -- the compiled loop ----------------------------------------------------------------
-    def _setup_kernel(self) -> None:
-        """Find this client's C handle, the server's status codes and the joints' state
-        indices, once per world (see :mod:`comanwalk.sim.capi`). On failure the world
-        remembers why and runs the reference loop."""
-        if self._capi is not None or self._capi_error:
-            return
-        from comanwalk.sim import capi as bullet_capi
-
-        try:
-            self.rebuild(SimConfig.timestep_s)
-            handle = bullet_capi.client_handle(self.cid, self.body)
-            codes = bullet_capi.status_codes(handle, self.body)
-        except bullet_capi.CapiUnavailable as exc:
-            self._capi_error = str(exc)
-            return
-        info = [pb.getJointInfo(self.body, j, physicsClientId=self.cid) for j in self.joint_ids]
-        self._capi = (
-            handle,
-            codes,
-            np.array([i[3] for i in info], dtype=np.int64),  # qIndex
-            np.array([i[4] for i in info], dtype=np.int64),  # uIndex
-        )
-
-    def _use_kernel(self, loop: str, engine_ground: bool) -> bool:
-        return loop == "kernel" and not engine_ground and self._capi is not None
-
-    def _loop_kernel(
-        self,
-        cfg: SimConfig,
-        act: SeriesElasticActuators,
-        traces: bool,
-        n_total: int,
-        k_walk: int,
-        k_td: int,
-        log_fz: np.ndarray,
-        q_ref: np.ndarray,
-        servo_u: np.ndarray,
-        qm_ref: np.ndarray | None,
-        swing_code: np.ndarray,
-        push_at: np.ndarray,
-        checks: list,
-        plan_base_y: np.ndarray,
-        corners: list,
-        feet: list,
-        non_foot: list,
-        foot_err: float,
-        max_swing: float,
-    ):
-        """The step loop in compiled code (:func:`comanwalk.sim.kernel.run_steps`); returns what
-        the reference loop leaves behind, in the same form."""
-        from comanwalk.sim import kernel
-
-        handle, (ok_state, ok_step), q_index, u_index = self._capi
-        n = model.N_JOINTS
-        anchors = np.zeros((8, 2))
-        anchored = np.zeros(8, dtype=np.bool_)
-        slip = np.zeros(8)
-        corner_fz = np.zeros(8)
-        corner_xy = np.zeros((8, 2))
-        fz_feet = np.zeros(2)
-        acfg = act.cfg
-        act_par = np.array(
-            [
-                acfg.kp_nm_per_rad,
-                acfg.kd_nms_per_rad,
-                acfg.ki_nm_per_rad_s,
-                act._phi[0, n],
-                act._phi[n, n],
-                act._gamma[0, 0],
-                act._gamma[n, 0],
-                act.limit,
-                1.0 if acfg.link_damping_nms_per_rad else 0.0,
-            ]
-        )
-        g = cfg.ground
-        ground = np.array(
-            [
-                g.normal_stiffness_n_per_m,
-                g.normal_damping_ns_per_m,
-                g.tangential_stiffness_n_per_m,
-                g.tangential_damping_ns_per_m,
-                g.friction_coefficient,
-            ]
-        )
-        pushes = np.array([p[1:4] for p in cfg.pushes], dtype=float).reshape(-1, 3)
-        if pushes.shape[0] == 0:
-            pushes = np.zeros((1, 3))
-        inv_pos, inv_orn = (np.array(v, dtype=float) for v in _inv_tf(*self.base_inertial))
-        acc = np.zeros(kernel.N_ACC)
-        acc[kernel.A_MAX_SWING] = max_swing
-        acc[kernel.A_FOOT_ERR] = foot_err
-        acc[kernel.A_MIN_MARGIN] = math.inf
-        iacc = np.zeros(kernel.N_IACC, dtype=np.int64)
-        trace_every = cfg.trace_every if traces else 0
-        trace = np.empty((n_total // trace_every + 1 if traces else 0, kernel.N_TRACE))
-        y = np.zeros(2 * n)
-        args = dict(
-            q_index=q_index,
-            u_index=u_index,
-            feet=np.array(feet, dtype=np.int64),
-            non_foot=np.array(non_foot, dtype=np.int64),
-            inv_inertial_pos=inv_pos,
-            inv_inertial_orn=inv_orn,
-            masses=self.masses.astype(float),
-            corners=np.array(corners, dtype=float),
-            ground=ground,
-            anchors=anchors,
-            anchored=anchored,
+        com_start = com_td = None
+        fell, reason, k_fall = False, "", -1
+        max_drift = max_yaw = max_tilt = 0.0
+        fz_feet = [0.0, 0.0]
+        corner_fz = [0.0] * 8
+        corner_xy = [(0.0, 0.0)] * 8
+        slip = [0.0] * 8
+        min_margin = math.inf
+        cop_acc = [0.0, 0.0, 0.0]
+        k = 0
+        for k in range(n_total):
+            if k == k_walk:
+                com_start = self.com()
+            if k == k_td:
+                com_td = self.com()
+            js = get_js(b, joint_ids, physicsClientId=c)
+            yl = [s[0] for s in js]
+            yl += [s[1] for s in js]
+            y = np.array(yl)
+            ls = get_ls(
+                b, feet, computeLinkVelocity=1, computeForwardKinematics=1, physicsClientId=c
+            )
+            cop_acc[0] = cop_acc[1] = cop_acc[2] = 0.0
+            if engine_ground:
+                self._engine_contacts(feet, fz_feet, corner_fz, cop_acc, ls if traces else None)
+            for fi in (0, 1) if not engine_ground else ():
+                st = ls[fi]
+                pcx, pcy, pcz = st[0]
+                lpx, lpy, lpz = st[4]
+                r = quat_mat(st[5])
+                vx, vy, vz = st[6]
+                wx, wy, wz = st[7]
+                fx_t = fy_t = fz_t = tx = ty = tz = 0.0
+                for ci in range(4):
+                    cx, cy, cz = corners[ci]
+                    px = lpx + r[0] * cx + r[1] * cy + r[2] * cz
+                    py = lpy + r[3] * cx + r[4] * cy + r[5] * cz
+                    pz = lpz + r[6] * cx + r[7] * cy + r[8] * cz
+                    ai = 4 * fi + ci
+                    if pz >= 0.0:
+                        anchors[ai] = None
+                        corner_fz[ai] = 0.0
+                        continue
+                    rx, ry, rz = px - pcx, py - pcy, pz - pcz
+                    cvx = vx + wy * rz - wz * ry
+                    cvy = vy + wz * rx - wx * rz
+                    cvz = vz + wx * ry - wy * rx
+                    old = anchors[ai]
+                    fx, fy, fz, new = corner_force(px, py, pz, cvx, cvy, cvz, old, gcfg)
+                    anchors[ai] = new
+                    if new is not old and old is not None:  # the corner slid
+                        slip[ai] += math.hypot(new[0] - old[0], new[1] - old[1])
+                    corner_fz[ai] = fz
+                    corner_xy[ai] = (px, py)
+                    fx_t += fx
+                    fy_t += fy
+                    fz_t += fz
+                    tx += ry * fz - rz * fy
+                    ty += rz * fx - rx * fz
+                    tz += rx * fy - ry * fx
+                    cop_acc[0] += px * fz
+                    cop_acc[1] += py * fz
+                    cop_acc[2] += fz
+                fz_feet[fi] = fz_t
+                if fz_t > 0.0 or fx_t != 0.0 or fy_t != 0.0:
+                    apply_f(
+                        b,
+                        feet[fi],
+                        (fx_t, fy_t, fz_t),
+                        (pcx, pcy, pcz),
+                        world,
+                        physicsClientId=c,
+                    )
+                    apply_t(b, feet[fi], (tx, ty, tz), world, physicsClientId=c)
+            if cfg.pushes and push_at[k] >= 0:
+                bcom = pb.getBasePositionAndOrientation(b, physicsClientId=c)[0]
+                apply_f(b, -1, push_forces[push_at[k]], bcom, world, physicsClientId=c)
+            tau = act.step_link(y, servo_u[k], None if qm_ref is None else qm_ref[k])
+            set_motors(b, joint_ids, torques, forces=tau.tolist(), physicsClientId=c)
+            log_fz[k, 0] = fz_feet[0]
+            log_fz[k, 1] = fz_feet[1]
+            code = swing_code[k]
+            if code:
+                f = fz_feet[0] if code == 1 else fz_feet[1]
+                if f > max_swing:
+                    max_swing = f
+            while check_i < len(checks) and checks[check_i][0] <= k:
+                _, side, x_plan, y_plan = checks[check_i]
+                lp = ls[0 if side == "L" else 1][4]
+                foot_err = max(foot_err, math.hypot(lp[0] - x_plan, lp[1] - y_plan))
+                check_i += 1
+            if traces and k % cfg.trace_every == 0:
+                bp, bo = pb.getBasePositionAndOrientation(b, physicsClientId=c)
+                lpos, lorn = pb.multiplyTransforms(bp, bo, *inv_inertial)
+                rec["t"].append(k * dt)
+                rec["base_pos"].append(lpos)
+                rec["base_rpy"].append(pb.getEulerFromQuaternion(lorn))
+                rec["base_quat"].append(lorn)
+                rec["com"].append(self.com())
+                fzs = cop_acc[2]
+                rec["cop"].append(
+                    (cop_acc[0] / fzs, cop_acc[1] / fzs) if fzs > 0 else (math.nan, math.nan)
+                )
+                rec["q"].append(y[:15])
+                rec["qm"].append(act.qm.copy())
+                rec["q_ref"].append(q_ref[k])
+                rec["foot_fz"].append(tuple(fz_feet))
+                rec["corner_fz"].append(tuple(corner_fz))
+                rec["foot_pos"].append((ls[0][4], ls[1][4]))
+                rec["tau_m"].append(act.tau_m.copy())
+            if k % cfg.fall_check_every == 0:
+                reason, lpos, rpy, tilt = self._check(y, non_foot, inv_inertial, cfg)
+                if reason:
+                    fell, k_fall = True, k
+                    break
+                max_yaw = max(max_yaw, abs(rpy[2]))
+                max_drift = max(max_drift, abs(lpos[1] - plan_base_y[k]))
+                max_tilt = max(max_tilt, tilt)
+                if not engine_ground and cop_acc[2] > 0.0:
+                    pts = [corner_xy[i] for i in range(8) if corner_fz[i] > 0.0]
+                    m = support_margin(cop_acc[0] / cop_acc[2], cop_acc[1] / cop_acc[2], pts)
+                    if m < min_margin:
+                        min_margin = m
+            step_sim(physicsClientId=c)
+        return LoopEnd(
+            k=k,
+            fell=fell,
+            reason=reason,
+            k_fall=k_fall,
+            com_start=com_start,
+            com_td=com_td,
+            max_drift=max_drift,
+            max_yaw=max_yaw,
+            max_tilt=max_tilt,
+            min_margin=min_margin,
             slip=slip,
             corner_fz=corner_fz,
             corner_xy=corner_xy,
-            fz_feet=fz_feet,
-            act_par=act_par,
-            kl=np.ascontiguousarray(act._kl, dtype=float),
-            k_s=np.ascontiguousarray(act.k, dtype=float),
-            b_s=np.ascontiguousarray(act.b, dtype=float),
-            s=act.s,
-            integral=act.integral,
-            servo_u=np.ascontiguousarray(servo_u, dtype=float),
-            qm_ref=np.zeros((0, n)) if qm_ref is None else np.ascontiguousarray(qm_ref, float),
-            log_tau=act._log_tau,
-            log_dqm=act._log_dqm,
-            log_fz=log_fz,
-            swing_code=swing_code,
-            push_at=push_at,
-            push_forces=pushes,
-            check_step=np.array([c[0] for c in checks], dtype=np.int64),
-            check_foot=np.array([0 if c[1] == "L" else 1 for c in checks], dtype=np.int64),
-            check_x=np.array([c[2] for c in checks], dtype=float),
-            check_y=np.array([c[3] for c in checks], dtype=float),
-            plan_base_y=np.ascontiguousarray(plan_base_y, dtype=float),
-            falls=np.array(
-                [cfg.min_pelvis_height_m, cfg.max_trunk_tilt_rad, cfg.min_link_height_m]
-            ),
-            fall_check_every=int(cfg.fall_check_every),
-            trace_every=int(trace_every),
-            dt=float(cfg.timestep_s),
             y=y,
-            acc=acc,
-            iacc=iacc,
-            trace=trace,
-        )
-        com_start = com_td = None
-        k = 0
-        for k0, k1 in ((0, k_walk), (k_walk, k_td), (k_td, n_total)):
-            if k0 == k_walk and com_start is None:
-                com_start = self.com()
-            if k0 == k_td and com_td is None:
-                com_td = self.com()
-            if k1 > k0:
-                k = kernel.run_steps(handle, self.body, ok_state, ok_step, k0, k1, **args)
-            if iacc[kernel.IA_ERROR]:
-                raise RuntimeError(
-                    "PyBullet answered a command of the compiled loop with an unexpected "
-                    f"status (code {int(iacc[kernel.IA_ERROR])}) at step {k}"
-                )
-            if iacc[kernel.IA_FALL]:
-                break
-        act._k = k + 1
-        act.tau_m = act._log_tau[k].copy() if act._log_tau is not None else act.tau_m
-        code = int(iacc[kernel.IA_FALL])
-        value = float(acc[kernel.A_FALL_VALUE])
-        link = model.LINK_NAMES[int(iacc[kernel.IA_FALL_LINK]) + 1]
-        reason = {
-            kernel.FALL_NONE: "",
-            kernel.FALL_BLOWUP: "numerical blow-up",
-            kernel.FALL_PELVIS: f"pelvis too low ({value:.3f} m)",
-            kernel.FALL_TILT: f"trunk tilted {value:.2f} rad",
-            kernel.FALL_LINK: f"{link} below ground",
-        }[code]
-        fell = code != kernel.FALL_NONE
-        rec = None
-        if traces:
-            r = int(iacc[kernel.IA_TRACE])
-            rec = {key: trace[:r, a:b] for key, (a, b) in kernel.TRACE_COLUMNS.items()}
-            rec["t"] = rec["t"][:, 0]
-            rec["foot_pos"] = rec["foot_pos"].reshape(r, 2, 3)
-            rec["q_ref"] = q_ref[np.arange(r) * trace_every]
-        return (
-            k,
-            fell,
-            reason,
-            k if fell else -1,
-            com_start,
-            com_td,
-            float(acc[kernel.A_MAX_DRIFT]),
-            float(acc[kernel.A_MAX_YAW]),
-            float(acc[kernel.A_MAX_TILT]),
-            float(acc[kernel.A_MIN_MARGIN]),
-            slip.tolist(),
-            corner_fz.tolist(),
-            [(float(a), float(b)) for a, b in corner_xy],
-            y,
-            float(acc[kernel.A_FOOT_ERR]),
-            float(acc[kernel.A_MAX_SWING]),
-            int(iacc[kernel.IA_CHECK]),
-            rec,
+            foot_err=foot_err,
+            max_swing=max_swing,
+            check_i=check_i,
+            rec=rec,
         )
 
     def _engine_contacts(self, feet, fz_feet, corner_fz, cop_acc, link_states) -> None:
@@ -756,41 +483,6 @@ class World:
             if st[4][2] < cfg.min_link_height_m:
                 return f"{model.LINK_NAMES[j + 1]} below ground", lpos, rpy, tilt
         return "", lpos, rpy, tilt
-
-
-def swing_windows(swing_intervals, step_of) -> list[tuple[int, int, int]]:
-    """(foot, first step, end step) of the middle 60 % of every swing, where the swing foot
-    must be off the ground; foot 0 is L, 1 is R, steps from ``step_of`` (plan time [s] →
-    physics step), not clipped to the trial."""
-    out = []
-    for side, t0, t1 in swing_intervals:
-        span = t1 - t0
-        out.append((0 if side == "L" else 1, step_of(t0 + 0.2 * span), step_of(t1 - 0.2 * span)))
-    return out
-
-
-def swing_contact(log_fz, windows, steps_done: int) -> tuple[float, float]:
-    """(largest contact fraction, largest mean normal force [N]) of a swing foot over one
-    swing's middle (``windows``, from :func:`swing_windows`), from the per-step foot forces
-    ``log_fz`` (N, 2) (L, R); swings not reached by step ``steps_done`` are skipped. NaN
-    without any swing."""
-    frac = load = math.nan
-    for foot, a, e in windows:
-        a, e = max(a, 0), min(e, steps_done)
-        if e <= a:
-            continue
-        f = log_fz[a:e, foot]
-        fr, ld = float(np.count_nonzero(f > 0.0)) / f.size, float(f.mean())
-        frac = fr if math.isnan(frac) else max(frac, fr)
-        load = ld if math.isnan(load) else max(load, ld)
-    return frac, load
-
-
-def _interp_rows(t: np.ndarray, grid: np.ndarray, values: np.ndarray) -> np.ndarray:
-    """Linear interpolation of each column of ``values`` (sampled on ``grid``) at times ``t``."""
-    idx = np.clip(np.searchsorted(grid, t, side="right") - 1, 0, len(grid) - 2)
-    w = ((t - grid[idx]) / (grid[idx + 1] - grid[idx]))[:, None]
-    return values[idx] * (1.0 - w) + values[idx + 1] * w
 
 
 _WORLDS: dict[bool, World] = {}

@@ -16,11 +16,9 @@ from comanwalk.gait.pattern import (
     PatternConfig,
     PatternError,
     make_pattern,
-    preview_gains,
-    preview_riccati,
-    simulate_cart_table,
     swing_profile,
 )
+from comanwalk.gait.preview import preview_gains, preview_riccati, simulate_cart_table
 
 KAJITA = dict(zc=0.814, dt=0.005, n_preview=320, q=1.0, r=1e-6, g=9.81)
 COMAN_ZC = PatternConfig().com_height_m

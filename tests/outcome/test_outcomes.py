@@ -12,7 +12,8 @@ from comanwalk import config as cfgmod
 from comanwalk.outcome.criteria import OUTCOMES, SHUFFLE_CONTACT_FRACTION, outcome_of, outcomes
 from comanwalk.runs.store import to_frame
 from comanwalk.runs.trial import run_trial
-from comanwalk.sim.world import swing_contact, swing_windows
+from comanwalk.sim.measures import swing_contact
+from comanwalk.sim.schedule import swing_windows
 
 NAN = math.nan
 

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from comanwalk.search.rlpf import NICHING, RLPF, TRANSFORMS
+from comanwalk.search.rlpf import RLPF
+from comanwalk.search.weights import NICHING, TRANSFORMS
 
 BOX2 = [(-1.0, 3.0), (10.0, 10.5)]
 

@@ -10,9 +10,10 @@ import pytest
 
 from comanwalk.gait.planner import standing_trajectory
 from comanwalk.physics.support import support_margin
-from comanwalk.sim import kernel
+from comanwalk.sim import kernel_math
 from comanwalk.sim import world as sim
 from comanwalk.sim._pybullet import pb
+from comanwalk.sim.compiled import find_capi
 from comanwalk.sim.config import SimConfig
 from comanwalk.tools import bench_kernel
 
@@ -34,7 +35,7 @@ def test_py_hypot_rounds_as_cpython():
         (3.0, 4.0),
     ]
     xs = list(zip(a.tolist(), b.tolist(), strict=True)) + special
-    got = np.array([kernel.py_hypot(x, y) for x, y in xs])
+    got = np.array([kernel_math.py_hypot(x, y) for x, y in xs])
     want = np.array([math.hypot(x, y) for x, y in xs])
     same = (got == want) | (np.isnan(got) & np.isnan(want))
     assert same.all(), [xs[i] for i in np.flatnonzero(~same)[:5]]
@@ -49,9 +50,9 @@ def test_quaternion_helpers_round_as_pybullet():
     quats[-200:] = [0.70710678, 0.0, 0.0, 0.70710678] + rng.normal(size=(200, 4)) * 1e-6
     mat, rpy = np.empty(9), np.empty(3)
     for q in quats:
-        kernel.quat_matrix(q, mat)
+        kernel_math.quat_matrix(q, mat)
         assert tuple(mat) == pb.getMatrixFromQuaternion(q.tolist())
-        kernel.euler_from_quat(q, rpy)
+        kernel_math.euler_from_quat(q, rpy)
         assert tuple(rpy) == pb.getEulerFromQuaternion(q.tolist())
 
 
@@ -65,7 +66,7 @@ def test_support_margin_is_the_reference_one():
             pts[2] = 0.5 * (pts[0] + pts[-1])
         x, y = rng.normal(size=2) * 0.1
         want = support_margin(x, y, [tuple(p) for p in pts.tolist()])
-        got = kernel.support_margin(x, y, pts[:, 0].copy(), pts[:, 1].copy(), m)
+        got = kernel_math.support_margin(x, y, pts[:, 0].copy(), pts[:, 1].copy(), m)
         assert got == want or (math.isnan(got) and math.isnan(want)), (pts, x, y)
 
 
@@ -117,7 +118,7 @@ def test_the_reference_loop_runs_when_the_kernel_cannot():
     saved = world._capi
     try:
         world._capi, world._capi_error = None, "pretend"
-        world._setup_kernel()  # remembers the failure, does not retry
+        find_capi(world)  # remembers the failure, does not retry
         assert world._capi is None
         assert _fields(world.run(traj, cfg)) == want
     finally:

@@ -1,0 +1,226 @@
+"""The driver of the compiled step loop: hands a trial to :func:`comanwalk.sim.kernel.run_steps`.
+
+:func:`find_capi` finds, once per :class:`~comanwalk.sim.world.World`, the client's C handle,
+the server's status codes and the joints' state indices (:mod:`comanwalk.sim.capi`);
+:func:`run_compiled` packs the trial's :class:`~comanwalk.sim.schedule.Schedule`, the
+actuators and the ground parameters into the kernel's arrays, runs it in three segments
+(the whole-body CoM is taken in Python at the walk start and the last touchdown, as the
+reference loop does) and unpacks the :class:`~comanwalk.sim.measures.LoopEnd`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from comanwalk.physics.actuators import SeriesElasticActuators
+from comanwalk.robot import model
+from comanwalk.sim._pybullet import pb
+from comanwalk.sim.config import SimConfig
+from comanwalk.sim.measures import LoopEnd
+from comanwalk.sim.schedule import Schedule
+
+
+def find_capi(world) -> None:
+    """Set ``world._capi`` (C handle, status codes, q indices, u indices), or on failure
+    ``world._capi_error`` (why; the world then runs the reference loop). Once per world."""
+    if world._capi is not None or world._capi_error:
+        return
+    from comanwalk.sim import capi as bullet_capi
+
+    try:
+        world.rebuild(SimConfig.timestep_s)
+        handle = bullet_capi.client_handle(world.cid, world.body)
+        codes = bullet_capi.status_codes(handle, world.body)
+    except bullet_capi.CapiUnavailable as exc:
+        world._capi_error = str(exc)
+        return
+    info = [pb.getJointInfo(world.body, j, physicsClientId=world.cid) for j in world.joint_ids]
+    world._capi = (
+        handle,
+        codes,
+        np.array([i[3] for i in info], dtype=np.int64),  # qIndex
+        np.array([i[4] for i in info], dtype=np.int64),  # uIndex
+    )
+
+
+def _kernel_args(world, cfg, act, traces, sched, log_fz, servo_u, qm_ref, corners, feet, non_foot):
+    """The keyword arrays of :func:`comanwalk.sim.kernel.run_steps` (its state included: the
+    kernel writes into ``acc``, ``iacc``, ``y``, the contact arrays and the logs)."""
+    from comanwalk.sim import kernel
+
+    _, _, q_index, u_index = world._capi
+    n = model.N_JOINTS
+    acfg = act.cfg
+    act_par = np.array(
+        [
+            acfg.kp_nm_per_rad,
+            acfg.kd_nms_per_rad,
+            acfg.ki_nm_per_rad_s,
+            act._phi[0, n],
+            act._phi[n, n],
+            act._gamma[0, 0],
+            act._gamma[n, 0],
+            act.limit,
+            1.0 if acfg.link_damping_nms_per_rad else 0.0,
+        ]
+    )
+    g = cfg.ground
+    ground = np.array(
+        [
+            g.normal_stiffness_n_per_m,
+            g.normal_damping_ns_per_m,
+            g.tangential_stiffness_n_per_m,
+            g.tangential_damping_ns_per_m,
+            g.friction_coefficient,
+        ]
+    )
+    pushes = np.array([p[1:4] for p in cfg.pushes], dtype=float).reshape(-1, 3)
+    if pushes.shape[0] == 0:
+        pushes = np.zeros((1, 3))
+    inv_pos, inv_orn = (np.array(v, dtype=float) for v in pb.invertTransform(*world.base_inertial))
+    acc = np.zeros(kernel.N_ACC)
+    acc[kernel.A_MAX_SWING] = 0.0 if sched.windows else math.nan
+    acc[kernel.A_FOOT_ERR] = 0.0 if sched.checks else math.nan
+    acc[kernel.A_MIN_MARGIN] = math.inf
+    trace_every = cfg.trace_every if traces else 0
+    checks = sched.checks
+    return dict(
+        q_index=q_index,
+        u_index=u_index,
+        feet=np.array(feet, dtype=np.int64),
+        non_foot=np.array(non_foot, dtype=np.int64),
+        inv_inertial_pos=inv_pos,
+        inv_inertial_orn=inv_orn,
+        masses=world.masses.astype(float),
+        corners=np.array(corners, dtype=float),
+        ground=ground,
+        anchors=np.zeros((8, 2)),
+        anchored=np.zeros(8, dtype=np.bool_),
+        slip=np.zeros(8),
+        corner_fz=np.zeros(8),
+        corner_xy=np.zeros((8, 2)),
+        fz_feet=np.zeros(2),
+        act_par=act_par,
+        kl=np.ascontiguousarray(act._kl, dtype=float),
+        k_s=np.ascontiguousarray(act.k, dtype=float),
+        b_s=np.ascontiguousarray(act.b, dtype=float),
+        s=act.s,
+        integral=act.integral,
+        servo_u=np.ascontiguousarray(servo_u, dtype=float),
+        qm_ref=np.zeros((0, n)) if qm_ref is None else np.ascontiguousarray(qm_ref, float),
+        log_tau=act._log_tau,
+        log_dqm=act._log_dqm,
+        log_fz=log_fz,
+        swing_code=sched.swing_code,
+        push_at=sched.push_at,
+        push_forces=pushes,
+        check_step=np.array([c[0] for c in checks], dtype=np.int64),
+        check_foot=np.array([0 if c[1] == "L" else 1 for c in checks], dtype=np.int64),
+        check_x=np.array([c[2] for c in checks], dtype=float),
+        check_y=np.array([c[3] for c in checks], dtype=float),
+        plan_base_y=np.ascontiguousarray(sched.plan_base_y, dtype=float),
+        falls=np.array([cfg.min_pelvis_height_m, cfg.max_trunk_tilt_rad, cfg.min_link_height_m]),
+        fall_check_every=int(cfg.fall_check_every),
+        trace_every=int(trace_every),
+        dt=float(cfg.timestep_s),
+        y=np.zeros(2 * n),
+        acc=acc,
+        iacc=np.zeros(kernel.N_IACC, dtype=np.int64),
+        trace=np.empty((sched.n_total // trace_every + 1 if traces else 0, kernel.N_TRACE)),
+    )
+
+
+def run_compiled(
+    world,
+    cfg: SimConfig,
+    act: SeriesElasticActuators,
+    traces: bool,
+    sched: Schedule,
+    log_fz: np.ndarray,
+    servo_u: np.ndarray,
+    qm_ref: np.ndarray | None,
+    corners: list,
+    feet: list,
+    non_foot: list,
+) -> LoopEnd:
+    """The trial's step loop in compiled code; the same :class:`LoopEnd` as the reference
+    loop of :meth:`comanwalk.sim.world.World.run`, bit for bit."""
+    from comanwalk.sim import kernel
+
+    handle, (ok_state, ok_step), _, _ = world._capi
+    args = _kernel_args(
+        world, cfg, act, traces, sched, log_fz, servo_u, qm_ref, corners, feet, non_foot
+    )
+    acc, iacc = args["acc"], args["iacc"]
+    com_start = com_td = None
+    k = 0
+    k_walk, k_td = sched.k_walk, sched.k_td
+    for k0, k1 in ((0, k_walk), (k_walk, k_td), (k_td, sched.n_total)):
+        if k0 == k_walk and com_start is None:
+            com_start = world.com()
+        if k0 == k_td and com_td is None:
+            com_td = world.com()
+        if k1 > k0:
+            k = kernel.run_steps(handle, world.body, ok_state, ok_step, k0, k1, **args)
+        if iacc[kernel.IA_ERROR]:
+            raise RuntimeError(
+                "PyBullet answered a command of the compiled loop with an unexpected "
+                f"status (code {int(iacc[kernel.IA_ERROR])}) at step {k}"
+            )
+        if iacc[kernel.IA_FALL]:
+            break
+    act._k = k + 1
+    act.tau_m = act._log_tau[k].copy() if act._log_tau is not None else act.tau_m
+    code = int(iacc[kernel.IA_FALL])
+    fell = code != kernel.FALL_NONE
+    return LoopEnd(
+        k=k,
+        fell=fell,
+        reason=_fall_reason(code, float(acc[kernel.A_FALL_VALUE]), int(iacc[kernel.IA_FALL_LINK])),
+        k_fall=k if fell else -1,
+        com_start=com_start,
+        com_td=com_td,
+        max_drift=float(acc[kernel.A_MAX_DRIFT]),
+        max_yaw=float(acc[kernel.A_MAX_YAW]),
+        max_tilt=float(acc[kernel.A_MAX_TILT]),
+        min_margin=float(acc[kernel.A_MIN_MARGIN]),
+        slip=args["slip"].tolist(),
+        corner_fz=args["corner_fz"].tolist(),
+        corner_xy=[(float(a), float(b)) for a, b in args["corner_xy"]],
+        y=args["y"],
+        foot_err=float(acc[kernel.A_FOOT_ERR]),
+        max_swing=float(acc[kernel.A_MAX_SWING]),
+        check_i=int(iacc[kernel.IA_CHECK]),
+        rec=_traces(args, sched, traces),
+    )
+
+
+def _fall_reason(code: int, value: float, link_index: int) -> str:
+    """The reference loop's words for a fall the kernel reported as ``code``."""
+    from comanwalk.sim import kernel
+
+    link = model.LINK_NAMES[link_index + 1]
+    return {
+        kernel.FALL_NONE: "",
+        kernel.FALL_BLOWUP: "numerical blow-up",
+        kernel.FALL_PELVIS: f"pelvis too low ({value:.3f} m)",
+        kernel.FALL_TILT: f"trunk tilted {value:.2f} rad",
+        kernel.FALL_LINK: f"{link} below ground",
+    }[code]
+
+
+def _traces(args: dict, sched: Schedule, traces: bool) -> dict | None:
+    """The kernel's trace rows as the reference loop's trace dict (None without traces)."""
+    if not traces:
+        return None
+    from comanwalk.sim import kernel
+
+    r = int(args["iacc"][kernel.IA_TRACE])
+    trace = args["trace"]
+    rec = {key: trace[:r, a:b] for key, (a, b) in kernel.TRACE_COLUMNS.items()}
+    rec["t"] = rec["t"][:, 0]
+    rec["foot_pos"] = rec["foot_pos"].reshape(r, 2, 3)
+    rec["q_ref"] = sched.q_ref[np.arange(r) * args["trace_every"]]
+    return rec

@@ -1,0 +1,162 @@
+"""What a trial's step loop leaves behind, and the trial's measures computed from it.
+
+Both step loops (reference and compiled) end in a :class:`LoopEnd`; :func:`measure` turns it,
+the actuators' energy log and the whole-body CoM at the walk start, the last touchdown and
+the end into the :class:`~comanwalk.outcome.result.TrialResult` (speed, distance, energy,
+cost of transport, swing measures, footholds, the end-of-trial balance check). No engine is
+imported here.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from comanwalk.gait.trajectory import JointTrajectory
+from comanwalk.outcome.result import TrialResult
+from comanwalk.physics.actuators import SeriesElasticActuators
+from comanwalk.physics.support import support_margin
+from comanwalk.robot import model
+from comanwalk.sim.config import SimConfig
+from comanwalk.sim.schedule import Schedule
+
+
+@dataclass
+class LoopEnd:
+    """The state a step loop ends in and what it accumulated (world frame, SI units).
+
+    Attributes:
+        k: the last step simulated (the fall step if the robot fell).
+        fell, reason, k_fall: a fall seen by the loop's checks (``k_fall`` −1 without).
+        com_start, com_td: whole-body CoM [m] at the walk start and at the last touchdown
+            (None if not reached).
+        max_drift: largest |Waist y − planned y| [m] at the fall checks.
+        max_yaw, max_tilt: largest |yaw| and trunk tilt [rad] at the fall checks.
+        min_margin: smallest CoP margin to the support polygon [m] (inf if never loaded).
+        slip: (8,) total sliding distance of each sole corner [m].
+        corner_fz: (8,) the last step's normal force of each sole corner [N].
+        corner_xy: the last step's (x, y) of each sole corner [m].
+        y: the last link state (q, q̇).
+        foot_err: largest foothold error [m] of the checks passed (NaN without checks).
+        max_swing: largest normal force on a swing foot [N] (NaN without swings).
+        check_i: foothold checks passed.
+        rec: the traces (dict of arrays or lists), or None.
+    """
+
+    k: int
+    fell: bool
+    reason: str
+    k_fall: int
+    com_start: np.ndarray | None
+    com_td: np.ndarray | None
+    max_drift: float
+    max_yaw: float
+    max_tilt: float
+    min_margin: float
+    slip: list
+    corner_fz: list
+    corner_xy: list
+    y: np.ndarray
+    foot_err: float
+    max_swing: float
+    check_i: int
+    rec: dict | None
+
+
+def swing_contact(log_fz, windows, steps_done: int) -> tuple[float, float]:
+    """(largest contact fraction, largest mean normal force [N]) of a swing foot over one
+    swing's middle (``windows``, from :func:`comanwalk.sim.schedule.swing_windows`), from the
+    per-step foot forces ``log_fz`` (N, 2) (L, R); swings not reached by step ``steps_done``
+    are skipped. NaN without any swing."""
+    frac = load = math.nan
+    for foot, a, e in windows:
+        a, e = max(a, 0), min(e, steps_done)
+        if e <= a:
+            continue
+        f = log_fz[a:e, foot]
+        fr, ld = float(np.count_nonzero(f > 0.0)) / f.size, float(f.mean())
+        frac = fr if math.isnan(frac) else max(frac, fr)
+        load = ld if math.isnan(load) else max(load, ld)
+    return frac, load
+
+
+def measure(
+    result: TrialResult,
+    end: LoopEnd,
+    *,
+    traj: JointTrajectory,
+    cfg: SimConfig,
+    sched: Schedule,
+    act: SeriesElasticActuators,
+    log_fz: np.ndarray,
+    com_end: np.ndarray | None,
+    mass_kg: float,
+    corner_ground: bool,
+) -> TrialResult:
+    """Fill ``result`` from the loop's end state.
+
+    ``com_end`` is the whole-body CoM after the last step (None if the state is not finite);
+    with ``corner_ground`` a trial that ends with the CoM outside the support polygon of the
+    loaded corners counts as a fall (the robot is falling, it would hit a threshold given
+    time). Speed: CoM advance over the planned travel time, or over the time walked until a
+    fall; energy and cost of transport per :class:`~comanwalk.outcome.result.TrialResult`.
+    """
+    dt = cfg.timestep_s
+    k, fell, reason, k_fall = end.k, end.fell, end.reason, end.k_fall
+    steps_done = k + 1
+    result.sim_steps = steps_done
+    result.sim_time_s = steps_done * dt
+    result.max_lateral_drift_m = float(end.max_drift)
+    result.max_yaw_rad = end.max_yaw
+    result.max_trunk_tilt_rad = end.max_tilt
+    result.min_cop_margin_m = end.min_margin if math.isfinite(end.min_margin) else math.nan
+    result.max_foot_slip_m = max(end.slip)
+    en = act.energy()
+    result.saturation_fraction = en["saturation_fraction"]
+    result.energy_j = en["positive_work_j"] + en["copper_loss_j"]
+    walk_en = act.energy(sched.k_walk, sched.k_td)
+    result.energy_walk_j = walk_en["positive_work_j"] + walk_en["copper_loss_j"]
+    result.max_swing_load_n = end.max_swing
+    frac, mean_load = swing_contact(log_fz, sched.windows, steps_done)
+    result.swing_contact_fraction = frac
+    result.swing_mean_load_n = mean_load
+    result.foothold_error_m = end.foot_err
+    com_start = end.com_start
+    if com_start is None:
+        com_start = com_end if com_end is not None else np.zeros(3)
+    if not fell and com_end is not None and corner_ground:
+        pts = [end.corner_xy[i] for i in range(8) if end.corner_fz[i] > 0.0]
+        margin = support_margin(float(com_end[0]), float(com_end[1]), pts)
+        if not margin >= -cfg.end_com_tolerance_m:
+            fell, k_fall = True, k
+            reason = "not balanced at the end (CoM outside the support polygon)"
+    if fell:
+        result.fell = True
+        result.fall_reason = reason
+        result.fall_time_s = k_fall * dt
+        if end.check_i < len(sched.checks):
+            result.foothold_error_m = float("nan")
+    if com_end is not None:
+        result.distance_m = float(com_end[0] - com_start[0])
+    if traj.travel_time_s > 0:
+        if fell:
+            walked = (k_fall - sched.k_walk) * dt
+            result.speed_mps = result.distance_m / walked if walked > 0 else 0.0
+        else:
+            result.speed_mps = result.distance_m / traj.travel_time_s
+    weight_n = mass_kg * model.GRAVITY_MPS2
+    if result.distance_m > 1e-3:
+        result.cost_of_transport = result.energy_j / (weight_n * result.distance_m)
+    if not fell and end.com_td is not None and com_start is not None:
+        result.distance_walk_m = float(end.com_td[0] - com_start[0])
+        if result.distance_walk_m > 1e-3:
+            result.cost_of_transport_walk = result.energy_walk_j / (
+                weight_n * result.distance_walk_m
+            )
+    if not math.isfinite(result.speed_mps):
+        result.speed_mps = 0.0
+    if end.rec is not None:
+        result.traces = {key: np.asarray(v) for key, v in end.rec.items()}
+    return result

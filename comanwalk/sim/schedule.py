@@ -1,0 +1,140 @@
+"""What a trial's step loop works from, laid out per physics step before the first step.
+
+:func:`make_schedule` turns a :class:`~comanwalk.gait.trajectory.JointTrajectory` (sampled on
+the plan's clock) into arrays indexed by physics step (settle phase first): the joint
+references and the feed-forward resampled at the physics rate, and the step numbers of
+every event the loop measures at (walk start, last touchdown, swing windows, pushes,
+foothold checks). Both step loops (the reference loop of :mod:`comanwalk.sim.world` and the
+compiled one of :mod:`comanwalk.sim.compiled`) read the same schedule, so they cannot
+disagree about when something happens. No engine is imported here.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from comanwalk.gait.trajectory import JointTrajectory
+from comanwalk.sim.config import SimConfig
+
+
+@dataclass
+class Schedule:
+    """One trial, per physics step (index k = 0 … n_total − 1; the settle phase first).
+
+    Attributes:
+        n_settle: steps holding the first reference before the plan's clock starts.
+        n_total: all steps of the trial (settle + plan).
+        t_plan: (n_total,) plan time of each step [s] (0 during the settle phase).
+        grid: (N,) plan time of the trajectory's samples [s].
+        q_ref: (n_total, 15) joint references [rad].
+        tau_ff: (n_total, 15) quasi-static joint torques [N·m].
+        dq_ref: (n_total, 15) reference joint rates [rad/s] (0 while settling).
+        dtau_ff: (n_total, 15) rate of ``tau_ff`` [N·m/s] for the compensated servo's D term
+            (0 while settling), or None for the paper's servo.
+        k_walk: step of the walk start.
+        k_td: step of the last touchdown (the end of the last swing), ≥ ``k_walk``.
+        windows: (foot, first step, end step) of the middle of every swing
+            (:func:`swing_windows`).
+        swing_code: (n_total,) 0, or 1 + the swinging foot (0 L, 1 R) inside a window.
+        push_at: (n_total,) index of the push acting at a step, −1 for none.
+        push_forces: the pushes' forces (fx, fy, fz) [N], world frame.
+        checks: (step, side, x, y) foothold checks, sorted by step: the planned ankle
+            position [m] (world frame) of a landed foot.
+        plan_base_y: (n_total,) planned Waist y [m] (world frame), for the lateral drift.
+    """
+
+    n_settle: int
+    n_total: int
+    t_plan: np.ndarray
+    grid: np.ndarray
+    q_ref: np.ndarray
+    tau_ff: np.ndarray
+    dq_ref: np.ndarray
+    dtau_ff: np.ndarray | None
+    k_walk: int
+    k_td: int
+    windows: list
+    swing_code: np.ndarray
+    push_at: np.ndarray
+    push_forces: list
+    checks: list
+    plan_base_y: np.ndarray
+
+
+def trial_steps(traj: JointTrajectory, cfg: SimConfig) -> tuple[int, int]:
+    """(settle steps, all steps) of a trial of ``traj`` at ``cfg.timestep_s``."""
+    dt = cfg.timestep_s
+    n_settle = int(round(cfg.settle_s / dt))
+    n_plan = int(math.floor(traj.duration_s / dt + 1e-9)) + 1
+    return n_settle, n_settle + n_plan
+
+
+def make_schedule(traj: JointTrajectory, cfg: SimConfig, compensated: bool) -> Schedule:
+    """The per-step schedule of a trial of ``traj`` (``compensated``: also the rate of the
+    feed-forward, which the compensated servo's D term tracks)."""
+    dt = cfg.timestep_s
+    n_settle, n_total = trial_steps(traj, cfg)
+    t_plan = np.clip((np.arange(n_total) - n_settle) * dt, 0.0, traj.duration_s)
+    grid = np.arange(traj.q_ref.shape[0]) * traj.dt_s
+    q_ref = _interp_rows(t_plan, grid, traj.q_ref)
+    tau_ff = _interp_rows(t_plan, grid, traj.tau_ff)
+    dq_plan = np.gradient(traj.q_ref, traj.dt_s, axis=0)
+    dq_ref = _interp_rows(t_plan, grid, dq_plan)
+    dq_ref[:n_settle] = 0.0
+    dtau_ff = None
+    if compensated:  # the rate of the pre-deflection, for the D term
+        dtau_ff = _interp_rows(t_plan, grid, np.gradient(traj.tau_ff, traj.dt_s, axis=0))
+        dtau_ff[:n_settle] = 0.0
+
+    step_of = lambda t_s: n_settle + int(round(t_s / dt))  # noqa: E731
+    k_walk = min(step_of(traj.t_walk_start_s), n_total - 1)
+    # The walking phase ends at the last touchdown (the end of the last swing).
+    t_td = max((t1 for _, _, t1 in traj.swing_intervals), default=traj.t_walk_start_s)
+    k_td = min(max(step_of(t_td), k_walk), n_total - 1)
+    windows = swing_windows(traj.swing_intervals, step_of)
+    swing_code = np.zeros(n_total, dtype=np.int8)
+    for foot, a, e in windows:
+        swing_code[max(a, 0) : min(e, n_total)] = foot + 1
+    push_at = np.full(n_total, -1, dtype=np.int32)
+    for i, (t_push, _, _, _, dur) in enumerate(cfg.pushes):
+        a, e = step_of(t_push), step_of(t_push + dur)
+        push_at[max(a, 0) : max(min(e, n_total), 0)] = i
+    return Schedule(
+        n_settle=n_settle,
+        n_total=n_total,
+        t_plan=t_plan,
+        grid=grid,
+        q_ref=q_ref,
+        tau_ff=tau_ff,
+        dq_ref=dq_ref,
+        dtau_ff=dtau_ff,
+        k_walk=k_walk,
+        k_td=k_td,
+        windows=windows,
+        swing_code=swing_code,
+        push_at=push_at,
+        push_forces=[tuple(map(float, p[1:4])) for p in cfg.pushes],
+        checks=sorted((step_of(t), side, x, y) for side, t, x, y in traj.foothold_checks),
+        plan_base_y=_interp_rows(t_plan, grid, traj.base_pos[:, 1:2])[:, 0],
+    )
+
+
+def swing_windows(swing_intervals, step_of) -> list[tuple[int, int, int]]:
+    """(foot, first step, end step) of the middle 60 % of every swing, where the swing foot
+    must be off the ground; foot 0 is L, 1 is R, steps from ``step_of`` (plan time [s] →
+    physics step), not clipped to the trial."""
+    out = []
+    for side, t0, t1 in swing_intervals:
+        span = t1 - t0
+        out.append((0 if side == "L" else 1, step_of(t0 + 0.2 * span), step_of(t1 - 0.2 * span)))
+    return out
+
+
+def _interp_rows(t: np.ndarray, grid: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """Linear interpolation of each column of ``values`` (sampled on ``grid``) at times ``t``."""
+    idx = np.clip(np.searchsorted(grid, t, side="right") - 1, 0, len(grid) - 2)
+    w = ((t - grid[idx]) / (grid[idx + 1] - grid[idx]))[:, None]
+    return values[idx] * (1.0 - w) + values[idx + 1] * w
