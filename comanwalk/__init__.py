@@ -41,11 +41,12 @@ _LAZY = {
     "RLPF": "comanwalk.search.rlpf:RLPF",
     "RLPFConfig": "comanwalk.search.rlpf:RLPFConfig",
     "build_report": "comanwalk.analysis.report:build_report",
-    "plot_reward_vs_trial": "comanwalk.figures.plots:plot_reward_vs_trial",
-    "plot_reward_landscape": "comanwalk.figures.plots:plot_reward_landscape",
-    "plot_speed_vs_step": "comanwalk.figures.plots:plot_speed_vs_step",
-    "plot_pattern": "comanwalk.figures.plots:plot_pattern",
-    "plot_run": "comanwalk.figures.plots:plot_run",
+    "plot_reward_vs_trial": "comanwalk.figures.search:plot_reward_vs_trial",
+    "plot_reward_landscape": "comanwalk.figures.landscape:plot_reward_landscape",
+    "plot_speed_vs_step": "comanwalk.figures.search:plot_speed_vs_step",
+    "plot_pattern": "comanwalk.figures.pattern:plot_pattern",
+    "plot_run": "comanwalk.figures.search:plot_run",
+    "load_run_data": "comanwalk.figures.rundata:load_run_data",
     "ComanwalkError": "comanwalk.errors:ComanwalkError",
 }
 

@@ -46,6 +46,8 @@ def test_the_resolved_configuration_round_trips_through_a_plain_dict():
         ("[rlpf]\nn_init = 0\n", "rlpf.n_init"),
         ("[rlpf]\ndecay = 1.5\n", "rlpf.decay"),
         ("[rlpf]\nnoise0 = -1.0\n", "rlpf.noise0"),
+        ("[rlpf]\ntransform = 'cube'\n", "rlpf.transform"),
+        ("[rlpf]\nniching = 'tribes'\n", "rlpf.niching"),
         ("[sim]\ntimestep_s = 0.5\n", "sim.timestep_s"),
         ("[sim.actuators]\nservo = 'magic'\n", "servo"),
         ("[gait]\nn_steps = true\n", "gait.n_steps"),

@@ -45,18 +45,16 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-import typer
 
-from comanwalk.errors import StoreError, UsageError
+from comanwalk.errors import GaitInfeasible, UsageError
+from comanwalk.outcome.criteria import is_stable
 from comanwalk.runs.store import load_run
 
 __all__ = [
     "FORMAT",
     "FORMATS",
     "METADATA_KEY",
-    "UsageError",
     "ExportResult",
-    "export_command",
     "export_trial",
     "infer_format",
     "read_metadata",
@@ -110,13 +108,13 @@ def infer_format(path: str | Path, fmt: str | None = None) -> str:
     if fmt is not None:
         fmt = str(fmt).lower().lstrip(".")
         if fmt not in FORMATS:
-            raise UsageError(f"--format must be csv or parquet, got {fmt!r}")
+            raise UsageError(f"fmt must be csv or parquet, got {fmt!r}")
         if by_suffix is not None and by_suffix != fmt:
-            raise UsageError(f"--format {fmt} contradicts the file name {path.name!r}")
+            raise UsageError(f"fmt {fmt} contradicts the file name {path.name!r}")
         return fmt
     if by_suffix is None:
         raise UsageError(
-            f"cannot tell the format of {path.name!r}: name it .csv or .parquet, or give --format"
+            f"cannot tell the format of {path.name!r}: name it .csv or .parquet, or give fmt"
         )
     return by_suffix
 
@@ -171,6 +169,114 @@ def _clean(v):
     return v
 
 
+_LOGGED = (
+    "status",
+    "fell",
+    "fall_reason",
+    "speed_mps",
+    "energy_j",
+    "cost_of_transport",
+    "foothold_error_m",
+    "min_cop_margin_m",
+    "reward",
+)
+_NOTES = (
+    "q_ref is the link-side joint reference in the generated URDF's joint conventions "
+    "(comanwalk/urdf, from iit-coman-ros-pkg); the simulator interpolates linearly "
+    "between rows, holds row 0 for settle_s before t = 0, tracks q_ref with a "
+    "motor-position PID (servo 'paper', the paper's) or, with servo 'compensated' "
+    "(an extension), adds tau_ff to the motor torque and pre-deflects the motor "
+    "reference by tau_ff / K_s (and its rate by d/dt tau_ff / K_s)"
+)
+
+
+def _replan(row: dict, trial: int, cfg, allow_fallen: bool):
+    """The logged row's gait re-planned with the run's configuration (its extra parameters
+    set): ``(configuration, plan)``.
+
+    Raises:
+        UsageError: an infeasible trial, a fallen one without ``allow_fallen``, a plan that
+            cannot be rebuilt.
+    """
+    from comanwalk.runs.trial import plan_for, row_extra
+
+    step, sway, speed = row["step_size_m"], row["lateral_sway_m"], row["desired_speed_mps"]
+    where = f"trial {trial} (step {step:.4f} m, sway {sway:.4f} m, {speed:g} m/s)"
+    if row["status"] == "infeasible":
+        raise UsageError(f"{where} is infeasible: {row['error'] or 'no plan'}")
+    if not is_stable(row) and not allow_fallen:
+        why = row["fall_reason"] or row["status"]
+        raise UsageError(
+            f"{where} fell in simulation ({why}); pass allow_fallen=True to export it anyway"
+        )
+    try:
+        cfg = dataclasses.replace(cfg, gait=cfg.gait.with_values(row_extra(row, cfg)))
+        return cfg, plan_for(step, sway, speed, cfg)
+    except GaitInfeasible as exc:
+        raise UsageError(f"{where} cannot be planned: {exc}") from None
+    except UsageError as exc:  # outside the run's gait box
+        raise UsageError(f"{where}: {exc}") from None
+
+
+def _metadata(run_dir: Path, meta: dict, trial: int, row: dict, cfg, gp, frame) -> dict:
+    """The metadata written beside (CSV) or into (Parquet) the table."""
+    from comanwalk import __version__
+    from comanwalk import config as cfgmod
+    from comanwalk.robot.model import JOINT_NAMES
+
+    traj = gp.trajectory
+    git = meta.get("git") if isinstance(meta.get("git"), dict) else None
+    return {
+        "format": FORMAT,
+        "format_version": FORMAT_VERSION,
+        "comanwalk_version": __version__,
+        "source_run": str(run_dir.resolve()),
+        "source_git_commit": None if git is None else git.get("commit"),
+        "source_git_dirty": None if git is None else git.get("dirty"),
+        "trial": int(trial),
+        "step_size_m": float(row["step_size_m"]),
+        "lateral_sway_m": float(row["lateral_sway_m"]),
+        "desired_speed_mps": float(row["desired_speed_mps"]),
+        **cfg.gait.pattern_values(),
+        "sole_height_m": float(traj.sole_height_m),
+        "dt_s": float(traj.dt_s),
+        "n_samples": int(len(frame)),
+        "duration_s": float(traj.duration_s),
+        "t_walk_start_s": float(traj.t_walk_start_s),
+        "travel_time_s": float(traj.travel_time_s),
+        "settle_s": float(cfg.sim.settle_s),
+        "servo": cfg.sim.actuators.servo,
+        "joint_names": list(JOINT_NAMES),
+        "frame": "world: x forward, y left, z up; origin on the ground between the initial feet",
+        "columns": list(frame.columns),
+        "units": {c: _unit(c) for c in frame.columns},
+        "logged": {k: _clean(row.get(k)) for k in _LOGGED},
+        "notes": _NOTES,
+        "config": cfgmod.to_dict(cfg),
+    }
+
+
+def _write(out: Path, side: Path | None, fmt: str, frame: pd.DataFrame, text: str) -> None:
+    """The table (and, for CSV, its sidecar) written atomically."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from comanwalk.runs import store
+
+    out.parent.mkdir(parents=True, exist_ok=True)
+    if fmt == "csv":
+        buf = io.StringIO()
+        frame.to_csv(buf, index=False, lineterminator="\n")
+        store.atomic_write_bytes(out, buf.getvalue().encode())
+        store.atomic_write_bytes(side, text.encode())
+    else:
+        table = pa.Table.from_pandas(frame, preserve_index=False)
+        table = table.replace_schema_metadata({METADATA_KEY: text.encode()})
+        buf = io.BytesIO()
+        pq.write_table(table, buf)
+        store.atomic_write_bytes(out, buf.getvalue())
+
+
 def export_trial(
     run_dir: str | Path,
     trial: int,
@@ -195,116 +301,29 @@ def export_trial(
         allow_fallen: export a trial that fell in simulation (status ``ok``); else refused.
 
     Raises:
-        UsageError: no such run or trial, an infeasible or fallen trial, an existing output,
-            an unknown format.
+        UsageError: no such trial, an infeasible or fallen trial, an existing output, an
+            unknown format (the messages name the parameters: ``fmt``, ``force``,
+            ``allow_fallen``).
+        StoreError: no such run, a corrupt store.
     """
-    import pyarrow as pa
-    import pyarrow.parquet as pq
-
-    from comanwalk import __version__
-    from comanwalk import config as cfgmod
-    from comanwalk.gait.planner import GaitInfeasible
-    from comanwalk.robot.model import JOINT_NAMES
-    from comanwalk.runs import store
-    from comanwalk.runs.trial import plan_for, row_extra
-
     run_dir, out = Path(run_dir), Path(out)
     fmt = infer_format(out, fmt)
     side = sidecar_path(out) if fmt == "csv" else None
     if not force:
         for p in (out, side):
             if p is not None and (p.exists() or p.is_symlink()):
-                raise UsageError(f"{p} exists: pass --force to replace it")
+                raise UsageError(f"{p} exists: pass force=True to replace it")
     if out.is_dir():
         raise UsageError(f"{out} is a directory: give a file name")
-    try:
-        run = load_run(run_dir)
-        cfg, meta, df = run.config, run.meta, run.trials
-    except (cfgmod.ConfigError, StoreError) as exc:
-        raise UsageError(str(exc)) from None
-    row = _logged_row(df, trial, run_dir)
-    step, sway, speed = row["step_size_m"], row["lateral_sway_m"], row["desired_speed_mps"]
-    where = f"trial {trial} (step {step:.4f} m, sway {sway:.4f} m, {speed:g} m/s)"
-    if row["status"] == "infeasible":
-        raise UsageError(f"{where} is infeasible: {row['error'] or 'no plan'}")
-    if row["fell"] and not allow_fallen:
-        why = row["fall_reason"] or row["status"]
-        raise UsageError(
-            f"{where} fell in simulation ({why}); pass --allow-fallen to export it anyway"
-        )
-    try:
-        cfg = dataclasses.replace(cfg, gait=cfg.gait.with_values(row_extra(row, cfg)))
-        gp = plan_for(step, sway, speed, cfg)
-    except GaitInfeasible as exc:
-        raise UsageError(f"{where} cannot be planned: {exc}") from None
-    except ValueError as exc:  # outside the run's gait box
-        raise UsageError(f"{where}: {exc}") from None
+    run = load_run(run_dir)
+    row = _logged_row(run.trials, trial, run_dir)
+    cfg, gp = _replan(row, trial, run.config, allow_fallen)
     frame = trajectory_frame(gp, feedforward=feedforward, pattern=pattern)
-    traj = gp.trajectory
-    git = meta.get("git") if isinstance(meta.get("git"), dict) else None
-    metadata = {
-        "format": FORMAT,
-        "format_version": FORMAT_VERSION,
-        "comanwalk_version": __version__,
-        "source_run": str(run_dir.resolve()),
-        "source_git_commit": None if git is None else git.get("commit"),
-        "source_git_dirty": None if git is None else git.get("dirty"),
-        "trial": int(trial),
-        "step_size_m": float(step),
-        "lateral_sway_m": float(sway),
-        "desired_speed_mps": float(speed),
-        **cfg.gait.pattern_values(),
-        "sole_height_m": float(traj.sole_height_m),
-        "dt_s": float(traj.dt_s),
-        "n_samples": int(len(frame)),
-        "duration_s": float(traj.duration_s),
-        "t_walk_start_s": float(traj.t_walk_start_s),
-        "travel_time_s": float(traj.travel_time_s),
-        "settle_s": float(cfg.sim.settle_s),
-        "servo": cfg.sim.actuators.servo,
-        "joint_names": list(JOINT_NAMES),
-        "frame": "world: x forward, y left, z up; origin on the ground between the initial feet",
-        "columns": list(frame.columns),
-        "units": {c: _unit(c) for c in frame.columns},
-        "logged": {
-            k: _clean(row.get(k))
-            for k in (
-                "status",
-                "fell",
-                "fall_reason",
-                "speed_mps",
-                "energy_j",
-                "cost_of_transport",
-                "foothold_error_m",
-                "min_cop_margin_m",
-                "reward",
-            )
-        },
-        "notes": (
-            "q_ref is the link-side joint reference in the generated URDF's joint conventions "
-            "(comanwalk/urdf, from iit-coman-ros-pkg); the simulator interpolates linearly "
-            "between rows, holds row 0 for settle_s before t = 0, tracks q_ref with a "
-            "motor-position PID (servo 'paper', the paper's) or, with servo 'compensated' "
-            "(an extension), adds tau_ff to the motor torque and pre-deflects the motor "
-            "reference by tau_ff / K_s (and its rate by d/dt tau_ff / K_s)"
-        ),
-        "config": cfgmod.to_dict(cfg),
-    }
+    metadata = _metadata(run_dir, run.meta, trial, row, cfg, gp, frame)
     text = json.dumps(metadata, indent=2, allow_nan=False) + "\n"
-    metadata = json.loads(text)  # what a reader gets back (tuples become lists)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    if fmt == "csv":
-        buf = io.StringIO()
-        frame.to_csv(buf, index=False, lineterminator="\n")
-        store.atomic_write_bytes(out, buf.getvalue().encode())
-        store.atomic_write_bytes(side, text.encode())
-    else:
-        table = pa.Table.from_pandas(frame, preserve_index=False)
-        table = table.replace_schema_metadata({METADATA_KEY: text.encode()})
-        buf = io.BytesIO()
-        pq.write_table(table, buf)
-        store.atomic_write_bytes(out, buf.getvalue())
-    return ExportResult(out, side, fmt, frame, metadata, gp)
+    _write(out, side, fmt, frame, text)
+    # What a reader gets back (tuples become lists).
+    return ExportResult(out, side, fmt, frame, json.loads(text), gp)
 
 
 def read_metadata(path: str | Path) -> dict:
@@ -318,48 +337,3 @@ def read_metadata(path: str | Path) -> dict:
     if METADATA_KEY not in md:
         raise UsageError(f"{path} has no comanwalk metadata")
     return json.loads(md[METADATA_KEY])
-
-
-def _fail(message: str, code: int = 2):
-    typer.echo(f"comanwalk: error: {' '.join(str(message).split())}", err=True)
-    raise typer.Exit(code)
-
-
-def export_command(
-    run_dir: Path = typer.Argument(
-        ..., metavar="RUN_DIR", help="Run directory (trials.parquet, run.json)."
-    ),
-    trial: int = typer.Option(..., "--trial", help="Trial number in the run."),
-    out: Path = typer.Option(..., "--out", help="Output file (.csv or .parquet)."),
-    fmt: str | None = typer.Option(
-        None, "--format", help="csv or parquet (default: from the suffix of --out)."
-    ),
-    with_feedforward: bool = typer.Option(
-        False, "--with-feedforward", help="Add the feed-forward torques <Joint>_ff_Nm."
-    ),
-    with_pattern: bool = typer.Option(
-        False, "--with-pattern", help="Add the planned CoM, ZMP reference and sole positions."
-    ),
-    allow_fallen: bool = typer.Option(
-        False, "--allow-fallen", help="Export a trial that fell in simulation."
-    ),
-    force: bool = typer.Option(False, "--force", help="Replace an existing output file."),
-):
-    """Write a logged gait's joint reference trajectories (re-planned with the run's
-    configuration, not simulated) for use on the robot: time_s, then <Joint>_rad per joint."""
-    try:
-        res = export_trial(
-            run_dir,
-            trial,
-            out,
-            fmt,
-            feedforward=with_feedforward,
-            pattern=with_pattern,
-            force=force,
-            allow_fallen=allow_fallen,
-        )
-    except (UsageError, OSError) as exc:
-        _fail(str(exc))
-    typer.echo(str(res.path))
-    if res.sidecar is not None:
-        typer.echo(str(res.sidecar))

@@ -13,7 +13,8 @@ trials in three steps:
 The remaining gaits with a cost of transport (it is NaN when the CoM advanced less than
 1 mm) are the *candidates*. They are ranked by cost of transport CoT = E / (m g d)
 (:mod:`comanwalk.sim.world`), and their Pareto front of speed error |V − V_d| against CoT
-(both minimized, :func:`pareto_front`) is drawn to ``pareto.png``.
+(both minimized, :func:`pareto_front`) is found. :func:`build_report` computes only; the
+command draws the front to ``pareto.png`` (:func:`comanwalk.figures.report.plot_pareto`).
 
 Cluster labels are those of the reward landscape (``comanwalk plot``): the clusters of *all*
 the stable trials of the run (:func:`comanwalk.search.clusters.find_clusters` with the same
@@ -27,37 +28,27 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
-import typer
 
-from comanwalk.errors import StoreError, UsageError
-from comanwalk.outcome.criteria import (
-    WALKING_RULE,
-    stable_mask,
-    walking_mask,
-)
+from comanwalk.errors import UsageError
+from comanwalk.outcome.criteria import WALKING_RULE, outcomes, stable_mask, walking_mask
 from comanwalk.runs.store import load_run
 from comanwalk.search.clusters import find_clusters
 
-if TYPE_CHECKING:  # matplotlib is imported only when a figure is drawn (a fast CLI start)
-    from comanwalk.figures import kit
-
 __all__ = [
+    "FIGURE_FILE",
     "ClusterSummary",
     "Report",
-    "UsageError",
     "build_report",
     "format_clusters",
     "format_table",
     "pareto_front",
-    "plot_pareto",
-    "report_command",
 ]
 
-# ``--walking-only`` keeps the gaits whose outcome is ``walk`` (comanwalk.outcome.criteria).
+#: The file the command draws the Pareto front to.
+FIGURE_FILE = "pareto.png"
 
 
 # --------------------------------------------------------------------------------------------
@@ -136,18 +127,20 @@ class Report:
     """What :func:`build_report` found.
 
     Attributes:
-        run_dir: the run.
+        run_dir: the run; speed_mps: its desired speed V_d [m/s]; seed: its seed.
         n_trials: rows in the store; n_stable: stable trials; n_walking: stable trials that
             walk (NaN-free foothold error and swing load within the thresholds).
         candidates: the ranked candidates (ascending CoT, ties by trial), columns ``trial``,
             ``step_size_m``, ``lateral_sway_m``, ``speed_mps``, ``speed_error_mps``,
             ``energy_j``, ``cost_of_transport``, ``foothold_error_m``, ``min_cop_margin_m``,
-            ``max_swing_load_n``, ``cluster`` (−1: none), ``pareto`` (bool).
-        front_trials: trial numbers of the Pareto front, in drawing order.
+            ``max_swing_load_n``, ``outcome`` (walk, creep, shuffle or stand), ``cluster`` (−1:
+            none), ``pareto`` (bool), then the searched extra gait parameters.
+        front_trials: trial numbers of the Pareto front, in drawing order (increasing speed
+            error).
         clusters: one :class:`ClusterSummary` per cluster of stable trials.
-        figure: the Pareto figure (``None`` when there is no candidate).
         message: a plain sentence when there is nothing to rank (else "").
-        notes: what the filters removed.
+        notes: what the filters removed; filters: the notes on the filters alone (the figure
+            shows them).
     """
 
     run_dir: Path
@@ -158,9 +151,23 @@ class Report:
     candidates: pd.DataFrame
     front_trials: np.ndarray
     clusters: list[ClusterSummary]
-    figure: kit.FigureData | None
     message: str = ""
     notes: list[str] = field(default_factory=list)
+    filters: list[str] = field(default_factory=list)
+    seed: int | None = None
+
+    @property
+    def front(self) -> np.ndarray:
+        """Row positions in :attr:`candidates` of the Pareto front, in drawing order."""
+        row = {int(t): i for i, t in enumerate(self.candidates["trial"])}
+        return np.asarray([row[int(t)] for t in self.front_trials], dtype=int)
+
+    @property
+    def title_suffix(self) -> str:
+        """``V_d = 0.05 m/s, 120 trials, seed 1``: the run, for figure titles."""
+        speed = "V_d = ?" if not math.isfinite(self.speed_mps) else f"V_d = {self.speed_mps:g} m/s"
+        n = self.n_trials
+        return f"{speed}, {n} trial{'s' if n != 1 else ''}, seed {self.seed}"
 
 
 _CANDIDATE_COLUMNS = (
@@ -174,107 +181,68 @@ _CANDIDATE_COLUMNS = (
     "foothold_error_m",
     "min_cop_margin_m",
     "max_swing_load_n",
+    "outcome",
     "cluster",
     "pareto",
 )
 
 
-def _title_suffix(speed_mps: float, n_trials: int, seed) -> str:
-    speed = "V_d = ?" if not math.isfinite(speed_mps) else f"V_d = {speed_mps:g} m/s"
-    return f"{speed}, {n_trials} trial{'s' if n_trials != 1 else ''}, seed {seed}"
-
-
-def build_report(
-    run_dir: str | Path,
-    out_dir: str | Path | None = None,
-    *,
-    max_speed_error_mps: float | None = None,
-    walking_only: bool = False,
-    eps: float = 0.08,
-    min_samples: int = 1,
-) -> Report:
-    """Rank a run's stable gaits by cost of transport and draw their Pareto front.
-
-    Args:
-        run_dir: the run directory (``run.json``, ``trials.parquet``).
-        out_dir: where ``pareto.png`` goes (default: the run directory).
-        max_speed_error_mps: keep only gaits with ``|V − V_d|`` at most this [m/s].
-        walking_only: keep only walking gaits (see the module docstring).
-        eps, min_samples: the clustering of the stable trials (as ``comanwalk plot``).
-
-    Returns:
-        The :class:`Report`. With no candidate its ``message`` says why and no figure is
-        written.
-
-    Raises:
-        UsageError: no such run, a corrupt store, a bad filter value.
-    """
-    from comanwalk import config as cfgmod
-
-    if max_speed_error_mps is not None and not (
-        math.isfinite(max_speed_error_mps) and max_speed_error_mps >= 0
-    ):
-        raise UsageError(f"--max-speed-error must be ≥ 0 m/s, got {max_speed_error_mps}")
-    run_dir = Path(run_dir)
-    try:
-        run = load_run(run_dir)
-        cfg, meta, df = run.config, run.meta, run.trials
-    except (cfgmod.ConfigError, StoreError) as exc:
-        raise UsageError(str(exc)) from None
-    speed_mps = float(cfg.run.speed_mps)
-    seed = meta.get("seed", cfg.run.seed)
-    n = len(df)
-
-    def num(col: str) -> np.ndarray:
-        return df[col].to_numpy(dtype=float)
-
-    stable, walking = stable_mask(df), walking_mask(df)
-    foot, swing = num("foothold_error_m"), num("max_swing_load_n")
-    err = np.abs(num("speed_mps") - num("desired_speed_mps"))
-    cot = num("cost_of_transport")
+def _cluster_labels(df: pd.DataFrame, cfg, stable: np.ndarray, eps, min_samples):
+    """The clusters of all stable trials, exactly as the reward landscape draws them, and
+    each row's label (−1: none)."""
     trial = df["trial"].to_numpy(dtype=int)
+    label = np.full(len(df), -1, dtype=int)
+    if not stable.any():
+        return [], label
+    clusters = find_clusters(
+        np.column_stack([df[c].to_numpy(dtype=float)[stable] for c in cfg.gait.parameter_names]),
+        cfg.gait.bounds,
+        rewards=df["reward"].to_numpy(dtype=float)[stable],
+        trial_ids=trial[stable],
+        eps=eps,
+        min_samples=min_samples,
+    )
+    row_of = {t: i for i, t in enumerate(trial)}
+    for c in clusters:
+        label[[row_of[t] for t in c.members]] = c.label
+    return clusters, label
 
-    # Clusters of all stable trials, exactly as the reward landscape draws them.
-    label = np.full(n, -1, dtype=int)
-    clusters = []
-    if stable.any():
-        clusters = find_clusters(
-            np.column_stack([num(c)[stable] for c in cfg.gait.parameter_names]),
-            cfg.gait.bounds,
-            rewards=num("reward")[stable],
-            trial_ids=trial[stable],
-            eps=eps,
-            min_samples=min_samples,
-        )
-        row_of = {t: i for i, t in enumerate(trial)}
-        for c in clusters:
-            label[[row_of[t] for t in c.members]] = c.label
 
+def _filter(stable, walking, err, cot, walking_only, max_speed_error_mps):
+    """The rows kept for ranking, the notes on what was removed, and the filter notes alone."""
     keep = walking.copy() if walking_only else stable.copy()
     notes = []
     if walking_only:
         notes.append(
-            f"--walking-only: {int(walking.sum())} of {int(stable.sum())} stable gaits walk "
+            f"walking_only: {int(walking.sum())} of {int(stable.sum())} stable gaits walk "
             f"({WALKING_RULE})"
         )
     if max_speed_error_mps is not None:
         before = int(keep.sum())
         keep &= err <= max_speed_error_mps
         notes.append(
-            f"--max-speed-error {max_speed_error_mps:g}: {int(keep.sum())} of {before} "
+            f"max_speed_error_mps {max_speed_error_mps:g}: {int(keep.sum())} of {before} "
             f"within |V - V_d| ≤ {max_speed_error_mps:g} m/s"
         )
-    filters = list(notes)  # drawn on the figure
+    filters = list(notes)
     no_cot = keep & ~np.isfinite(cot)
     if no_cot.any():
         notes.append(
             f"{int(no_cot.sum())} gait(s) without a cost of transport (CoM advance < 1 mm) "
             "left out of the ranking"
         )
-    keep &= np.isfinite(cot) & np.isfinite(err)
+    return keep & np.isfinite(cot) & np.isfinite(err), notes, filters
 
+
+def _candidates(df, cfg, keep, err, label) -> tuple[pd.DataFrame, np.ndarray]:
+    """The kept rows ranked by ascending CoT (ties by trial), the front marked."""
+
+    def num(col: str) -> np.ndarray:
+        return df[col].to_numpy(dtype=float)
+
+    trial, cot = df["trial"].to_numpy(dtype=int), num("cost_of_transport")
     rows = np.flatnonzero(keep)
-    rows = rows[np.lexsort((trial[rows], cot[rows]))]  # ascending CoT, ties by trial
+    rows = rows[np.lexsort((trial[rows], cot[rows]))]
     cand = pd.DataFrame(
         {
             "trial": trial[rows],
@@ -284,9 +252,10 @@ def build_report(
             "speed_error_mps": err[rows],
             "energy_j": num("energy_j")[rows],
             "cost_of_transport": cot[rows],
-            "foothold_error_m": foot[rows],
+            "foothold_error_m": num("foothold_error_m")[rows],
             "min_cop_margin_m": num("min_cop_margin_m")[rows],
-            "max_swing_load_n": swing[rows],
+            "max_swing_load_n": num("max_swing_load_n")[rows],
+            "outcome": outcomes(df)[rows],
             "cluster": label[rows],
             "pareto": np.zeros(rows.size, dtype=bool),
             # searched extra gait parameters (none for the paper's 2-D search)
@@ -296,13 +265,15 @@ def build_report(
     )
     front = pareto_front(cand["speed_error_mps"], cand["cost_of_transport"])
     cand.loc[front, "pareto"] = True
-    front_trials = cand["trial"].to_numpy()[front]
+    return cand, cand["trial"].to_numpy()[front]
 
-    summaries = []
+
+def _summaries(clusters, cand: pd.DataFrame) -> list[ClusterSummary]:
+    out = []
     for c in clusters:
         mine = cand[cand["cluster"] == c.label]
         best = mine.iloc[0] if len(mine) else None  # cand is sorted by CoT
-        summaries.append(
+        out.append(
             ClusterSummary(
                 label=c.label,
                 size=c.size,
@@ -315,144 +286,85 @@ def build_report(
                 best_energy_j=math.nan if best is None else float(best["energy_j"]),
             )
         )
+    return out
 
-    message = ""
+
+def _message(run_dir, df, stable, cand, filters) -> str:
+    """Why there is nothing to rank ("" when there is)."""
+    n = len(df)
     if n == 0:
-        message = f"{run_dir} has no trial yet: nothing to report"
-    elif not stable.any():
+        return f"{run_dir} has no trial yet: nothing to report"
+    if not stable.any():
         status = df["status"].to_numpy(dtype=object)
         parts = [f"{int((status == 'ok').sum())} fell"]
         parts += [f"{int((status == s).sum())} {s}" for s in sorted(set(status) - {"ok"})]
-        message = (
+        return (
             f"no stable gait in {run_dir}: every one of its {n} trial{'s' if n != 1 else ''} "
             f"fell or did not run ({', '.join(parts)})"
         )
-    elif cand.empty and not filters:
-        message = (
+    if cand.empty and not filters:
+        return (
             f"none of the {int(stable.sum())} stable gaits has a cost of transport "
             "(their CoM advanced less than 1 mm): nothing to rank"
         )
-    elif cand.empty:
-        message = f"none of the {int(stable.sum())} stable gaits passes the filters"
-    figure = None
-    if not cand.empty:
-        out_dir = run_dir if out_dir is None else Path(out_dir)
-        if out_dir.exists() and not out_dir.is_dir():
-            raise UsageError(f"output {out_dir} exists and is not a directory")
-        figure = plot_pareto(
-            cand,
-            front,
-            out_dir / "pareto.png",
-            title_suffix=_title_suffix(speed_mps, n, seed),
-            filters=filters,
-        )
+    if cand.empty:
+        return f"none of the {int(stable.sum())} stable gaits passes the filters"
+    return ""
+
+
+def build_report(
+    run_dir: str | Path,
+    *,
+    max_speed_error_mps: float | None = None,
+    walking_only: bool = False,
+    eps: float = 0.08,
+    min_samples: int = 1,
+) -> Report:
+    """Rank a run's stable gaits by cost of transport and find their Pareto front.
+
+    Computes only (nothing is written); :func:`comanwalk.figures.report.plot_pareto` draws
+    the front.
+
+    Args:
+        run_dir: the run directory (``run.json``, ``trials.parquet``).
+        max_speed_error_mps: keep only gaits with ``|V − V_d|`` at most this [m/s].
+        walking_only: keep only walking gaits (see the module docstring).
+        eps, min_samples: the clustering of the stable trials (as ``comanwalk plot``).
+
+    Returns:
+        The :class:`Report`. With no candidate its ``message`` says why.
+
+    Raises:
+        UsageError: a bad filter value (the message names the parameter).
+        StoreError: no such run, a corrupt store.
+    """
+    if max_speed_error_mps is not None and not (
+        math.isfinite(max_speed_error_mps) and max_speed_error_mps >= 0
+    ):
+        raise UsageError(f"max_speed_error_mps must be ≥ 0 m/s, got {max_speed_error_mps}")
+    run_dir = Path(run_dir)
+    run = load_run(run_dir)
+    cfg, df = run.config, run.trials
+    stable, walking = stable_mask(df), walking_mask(df)
+    err = np.abs(df["speed_mps"].to_numpy(dtype=float) - df["desired_speed_mps"].to_numpy(float))
+    cot = df["cost_of_transport"].to_numpy(dtype=float)
+    clusters, label = _cluster_labels(df, cfg, stable, eps, min_samples)
+    keep, notes, filters = _filter(stable, walking, err, cot, walking_only, max_speed_error_mps)
+    cand, front_trials = _candidates(df, cfg, keep, err, label)
     return Report(
         run_dir=run_dir,
-        speed_mps=speed_mps,
-        n_trials=n,
+        speed_mps=float(cfg.run.speed_mps),
+        n_trials=len(df),
         n_stable=int(stable.sum()),
         n_walking=int(walking.sum()),
         candidates=cand,
         front_trials=front_trials,
-        clusters=summaries,
-        figure=figure,
-        message=message,
+        clusters=_summaries(clusters, cand),
+        message=_message(run_dir, df, stable, cand, filters),
         notes=notes,
+        filters=filters,
+        seed=run.meta.get("seed", cfg.run.seed),
     )
-
-
-# --------------------------------------------------------------------------------------------
-# The figure
-# --------------------------------------------------------------------------------------------
-
-
-def plot_pareto(
-    candidates: pd.DataFrame,
-    front: np.ndarray,
-    out: str | Path | None = None,
-    *,
-    title_suffix: str = "",
-    filters: list[str] | None = None,
-) -> kit.FigureData:
-    """Speed error |V − V_d| against cost of transport: every candidate, the front connected.
-
-    Series (in the returned :class:`~comanwalk.figures.kit.FigureData`): ``"gaits"`` (all
-    candidates, ids = trial numbers) and ``"front"`` (the non-dominated ones, a line with
-    markers in order of increasing speed error).
-    """
-    from comanwalk.figures import kit, plots
-
-    plt = plots.plt  # pyplot on the headless backend plots selects
-
-    e = candidates["speed_error_mps"].to_numpy(dtype=float)
-    c = candidates["cost_of_transport"].to_numpy(dtype=float)
-    ids = candidates["trial"].to_numpy()
-    with plt.rc_context(kit.STYLE):
-        fig, ax = plt.subplots(figsize=(7.5, 4.6))
-        panel = kit.Panel()
-        kit.scatter_series(
-            ax,
-            panel,
-            "gaits",
-            e,
-            c,
-            label="stable gaits",
-            marker=kit.M_STABLE,
-            ids=ids,
-            s=24,
-            color=kit.C_STABLE,
-            alpha=0.7,
-            zorder=3,
-        )
-        kit.line_series(
-            ax,
-            panel,
-            "front",
-            e[front],
-            c[front],
-            label=f"Pareto front ({len(front)})",
-            ids=ids[front],
-            color=kit.C_BEST,
-            marker="D",
-            markersize=6,
-            linewidth=1.4,
-            zorder=4,
-        )
-        for k, (t, x, y) in enumerate(zip(ids[front], e[front], c[front], strict=True)):
-            ax.annotate(
-                f"{t}",
-                (x, y),
-                xytext=(5, 4) if k % 2 == 0 else (5, -11),  # neighbours on either side
-                textcoords="offset points",
-                fontsize=8,
-                color=kit.C_REF,
-            )
-        ax.set_xlabel("speed error |V \u2212 V_d| [m/s]")
-        ax.set_ylabel("cost of transport E/(m g d) [\u2013]")
-        title = "Speed error against cost of transport"
-        if title_suffix:
-            title += f" \u2014 {title_suffix}"
-        ax.set_title(title)
-        ax.margins(x=0.06, y=0.08)
-        # The front hugs the lower left, the dominated gaits fill the rest: the legend and the
-        # filter notes go outside the axes.
-        panel.notes.extend(filters or [])
-        for k, note in enumerate(panel.notes):
-            ax.text(
-                0.0,
-                -0.14 - 0.06 * k,
-                note,
-                transform=ax.transAxes,
-                ha="left",
-                va="top",
-                color=kit.C_REF,
-                fontsize=8,
-            )
-        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0))
-        kit.finish_panel(ax, panel)
-        path = kit.save_figure(fig, out)
-        plt.close(fig)
-    return kit.FigureData("pareto", title, path, {"main": panel})
 
 
 # --------------------------------------------------------------------------------------------
@@ -532,61 +444,3 @@ def format_clusters(clusters: list[ClusterSummary]) -> str:
                 f"{c.candidates} candidate{'s' if c.candidates != 1 else ''})"
             )
     return "\n".join(lines)
-
-
-# --------------------------------------------------------------------------------------------
-# Command
-# --------------------------------------------------------------------------------------------
-
-
-def _fail(message: str, code: int = 2):
-    typer.echo(f"comanwalk: error: {' '.join(str(message).split())}", err=True)
-    raise typer.Exit(code)
-
-
-def report_command(
-    run_dir: Path = typer.Argument(
-        ..., metavar="RUN_DIR", help="Run directory (trials.parquet, run.json)."
-    ),
-    out: Path | None = typer.Option(
-        None, "--out", help="Directory for pareto.png (default: the run directory)."
-    ),
-    top: int = typer.Option(10, "--top", help="Gaits in the table (lowest cost of transport)."),
-    max_speed_error: float | None = typer.Option(
-        None, "--max-speed-error", help="Keep gaits with |V - V_d| at most this [m/s]."
-    ),
-    walking_only: bool = typer.Option(
-        False,
-        "--walking-only",
-        help="Keep gaits whose outcome is walk (footholds within 1 cm, swing feet off the ground).",
-    ),
-):
-    """Rank a run's stable gaits by cost of transport: a table of the top N, the best gait of
-    each cluster and the Pareto front of speed error against cost of transport (pareto.png)."""
-    if top < 1:
-        _fail(f"--top must be at least 1, got {top}")
-    try:
-        rep = build_report(
-            run_dir, out, max_speed_error_mps=max_speed_error, walking_only=walking_only
-        )
-    except (UsageError, OSError) as exc:
-        _fail(str(exc))
-    for note in rep.notes:
-        typer.echo(note)
-    if rep.message:
-        typer.echo(rep.message)
-        return
-    n = len(rep.candidates)
-    shown = min(top, n)
-    typer.echo(
-        f"{rep.n_stable} stable of {rep.n_trials} trials ({rep.n_walking} walking); "
-        f"{n} ranked by cost of transport, the {shown} cheapest:"
-    )
-    typer.echo(format_table(rep.candidates, top))
-    typer.echo("")
-    front = ", ".join(map(str, rep.front_trials))
-    typer.echo(f"Pareto front (|V - V_d| against CoT), by speed error: trials {front}")
-    typer.echo("")
-    typer.echo("Clusters of stable gaits (labels as in reward_landscape):")
-    typer.echo(format_clusters(rep.clusters))
-    typer.echo(str(rep.figure.path))

@@ -1,16 +1,262 @@
-"""Commands that read a run and compute from it: report, export, sensitivity, robustness."""
+"""Commands that read a run and compute from it (registered on the app in :mod:`comanwalk.cli`):
+
+    comanwalk report RUN_DIR [--out DIR] [--top N] [--max-speed-error F] [--walking-only]
+    comanwalk export RUN_DIR --trial N --out FILE [--format csv|parquet] [--with-feedforward]
+                     [--with-pattern] [--allow-fallen] [--force]
+    comanwalk sensitivity RUN_DIR [--cluster K | --max-clusters N] [--resolution F]
+                     [--bisect B] [--criterion stable|walking] [--out DIR] [--quiet] [--servo S]
+    comanwalk robustness RUN_DIR [--trial N | --top K] [--variants A,B] [--out DIR] [--servo S]
+
+Thin: parse, call :mod:`comanwalk.analysis` (which computes and returns), then write and
+print. The files and the text are those the commands always wrote. The library's messages
+name its parameters (``resolution``, ``max_speed_error_mps``); each command's flags map shows
+them as the flags the user typed (:func:`comanwalk.cli.common.guard`).
+"""
 
 from __future__ import annotations
 
-from comanwalk.analysis.export import export_command
-from comanwalk.analysis.report import report_command
-from comanwalk.analysis.robustness import robustness_command
-from comanwalk.analysis.sensitivity import sensitivity_command
-from comanwalk.cli.common import guard
+import sys
+from pathlib import Path
+
+import typer
+
+from comanwalk.analysis import export, report, robustness, sensitivity
+from comanwalk.analysis.sensitivity_text import format_summary
+from comanwalk.cli.common import fail, guard, say_flags
+from comanwalk.errors import UsageError
+from comanwalk.physics.actuators import SERVO_HELP
+
+__all__ = [
+    "COMMANDS",
+    "export_command",
+    "report_command",
+    "robustness_command",
+    "sensitivity_command",
+]
+
+#: Each command's parameter names (as the library's messages and notes say them) → its flags.
+REPORT_FLAGS = {"max_speed_error_mps": "--max-speed-error", "walking_only": "--walking-only"}
+EXPORT_FLAGS = {"fmt": "--format", "force=True": "--force", "allow_fallen=True": "--allow-fallen"}
+SENSITIVITY_FLAGS = {
+    "criterion": "--criterion",
+    "resolution": "--resolution",
+    "bisections": "--bisect",
+    "max_clusters": "--max-clusters",
+    "cluster =": "--cluster",
+}
+ROBUSTNESS_FLAGS = {"top": "--top", "trial =": "--trial", "variants": "--variants"}
+
+_RUN_DIR = typer.Argument(..., metavar="RUN_DIR", help="Run directory (trials.parquet, run.json).")
+
+
+def _out_dir(run_dir: Path, out: Path | None) -> Path:
+    """Where a command's files go: ``out``, else the run directory.
+
+    Raises:
+        UsageError: it exists and is not a directory.
+    """
+    out = run_dir if out is None else out
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"output {out} exists and is not a directory")
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# report
+# --------------------------------------------------------------------------------------------
+
+
+def report_command(
+    run_dir: Path = _RUN_DIR,
+    out: Path | None = typer.Option(
+        None, "--out", help="Directory for pareto.png (default: the run directory)."
+    ),
+    top: int = typer.Option(10, "--top", help="Gaits in the table (lowest cost of transport)."),
+    max_speed_error: float | None = typer.Option(
+        None, "--max-speed-error", help="Keep gaits with |V - V_d| at most this [m/s]."
+    ),
+    walking_only: bool = typer.Option(
+        False,
+        "--walking-only",
+        help="Keep gaits whose outcome is walk (footholds within 1 cm, swing feet off the ground).",
+    ),
+):
+    """Rank a run's stable gaits by cost of transport: a table of the top N, the best gait of
+    each cluster and the Pareto front of speed error against cost of transport (pareto.png)."""
+    if top < 1:
+        fail(f"--top must be at least 1, got {top}")
+    rep = report.build_report(
+        run_dir, max_speed_error_mps=max_speed_error, walking_only=walking_only
+    )
+    notes = [say_flags(n, REPORT_FLAGS) for n in rep.notes]
+    figure = None
+    if not rep.candidates.empty:
+        from comanwalk.figures.report import plot_pareto
+
+        path = _out_dir(run_dir, out) / report.FIGURE_FILE
+        filters = [say_flags(n, REPORT_FLAGS) for n in rep.filters]
+        figure = plot_pareto(rep, path, filters=filters)
+    for note in notes:
+        typer.echo(note)
+    if rep.message:
+        typer.echo(rep.message)
+        return
+    n = len(rep.candidates)
+    typer.echo(
+        f"{rep.n_stable} stable of {rep.n_trials} trials ({rep.n_walking} walking); "
+        f"{n} ranked by cost of transport, the {min(top, n)} cheapest:"
+    )
+    typer.echo(report.format_table(rep.candidates, top))
+    typer.echo("")
+    front = ", ".join(map(str, rep.front_trials))
+    typer.echo(f"Pareto front (|V - V_d| against CoT), by speed error: trials {front}")
+    typer.echo("")
+    typer.echo("Clusters of stable gaits (labels as in reward_landscape):")
+    typer.echo(report.format_clusters(rep.clusters))
+    typer.echo(str(figure.path))
+
+
+# --------------------------------------------------------------------------------------------
+# export
+# --------------------------------------------------------------------------------------------
+
+
+def export_command(
+    run_dir: Path = _RUN_DIR,
+    trial: int = typer.Option(..., "--trial", help="Trial number in the run."),
+    out: Path = typer.Option(..., "--out", help="Output file (.csv or .parquet)."),
+    fmt: str | None = typer.Option(
+        None, "--format", help="csv or parquet (default: from the suffix of --out)."
+    ),
+    with_feedforward: bool = typer.Option(
+        False, "--with-feedforward", help="Add the feed-forward torques <Joint>_ff_Nm."
+    ),
+    with_pattern: bool = typer.Option(
+        False, "--with-pattern", help="Add the planned CoM, ZMP reference and sole positions."
+    ),
+    allow_fallen: bool = typer.Option(
+        False, "--allow-fallen", help="Export a trial that fell in simulation."
+    ),
+    force: bool = typer.Option(False, "--force", help="Replace an existing output file."),
+):
+    """Write a logged gait's joint reference trajectories (re-planned with the run's
+    configuration, not simulated) for use on the robot: time_s, then <Joint>_rad per joint."""
+    res = export.export_trial(
+        run_dir,
+        trial,
+        out,
+        fmt,
+        feedforward=with_feedforward,
+        pattern=with_pattern,
+        force=force,
+        allow_fallen=allow_fallen,
+    )
+    typer.echo(str(res.path))
+    if res.sidecar is not None:
+        typer.echo(str(res.sidecar))
+
+
+# --------------------------------------------------------------------------------------------
+# sensitivity
+# --------------------------------------------------------------------------------------------
+
+
+def sensitivity_command(
+    run_dir: Path = _RUN_DIR,
+    cluster: int | None = typer.Option(
+        None, "--cluster", help="Scan only this cluster (label as in reward_landscape)."
+    ),
+    max_clusters: int = typer.Option(
+        3, "--max-clusters", help="Clusters scanned, best first (ignored with --cluster)."
+    ),
+    resolution: float = typer.Option(
+        0.05, "--resolution", help="Scan increment as a fraction of each parameter's range."
+    ),
+    bisect: int = typer.Option(2, "--bisect", help="Bisections of each boundary."),
+    criterion: str = typer.Option(
+        "stable",
+        "--criterion",
+        help="stable (did not fall) or walking (outcome 'walk': footholds within 1 cm, swing "
+        "feet off the ground).",
+    ),
+    out: Path | None = typer.Option(
+        None, "--out", help="Directory for sensitivity.json/.png (default: the run directory)."
+    ),
+    quiet: bool = typer.Option(False, "--quiet", help="No progress line."),
+    servo: str | None = typer.Option(None, "--servo", help=SERVO_HELP),
+):
+    """How far can each gait parameter move before the robot falls? Scans every searched
+    parameter (step size, lateral sway and any gait.extra_parameters of the run) from the best
+    gait of each cluster of stable gaits (re-simulating with the run's configuration) and
+    reports the stable interval along each axis."""
+    from comanwalk.figures.sensitivity import plot_sensitivity
+
+    out_dir = _out_dir(run_dir, out)
+    res = sensitivity.scan_sensitivity(
+        run_dir,
+        cluster=cluster,
+        max_clusters=max_clusters,
+        resolution=resolution,
+        bisections=bisect,
+        criterion=criterion,
+        progress=None if quiet else sys.stderr,
+        servo=servo,
+    )
+    res.notes = [say_flags(n, SENSITIVITY_FLAGS) for n in res.notes]
+    json_path = res.write_json(out_dir)
+    figure = plot_sensitivity(res, out_dir / sensitivity.FIGURE_FILE)
+    for note in res.notes:
+        typer.echo(note)
+    typer.echo(format_summary(res))
+    typer.echo(str(json_path))
+    typer.echo(str(figure.path))
+
+
+# --------------------------------------------------------------------------------------------
+# robustness
+# --------------------------------------------------------------------------------------------
+
+
+def robustness_command(
+    run_dir: Path = _RUN_DIR,
+    trial: int | None = typer.Option(None, "--trial", help="Re-evaluate only this trial."),
+    top: int = typer.Option(
+        5, "--top", help="Stable gaits to re-evaluate, best first, distinct clusters first."
+    ),
+    variants: str | None = typer.Option(
+        None, "--variants", help="Comma-separated variant names (default: all)."
+    ),
+    out: Path | None = typer.Option(
+        None, "--out", help="Directory for robustness.json/.png (default: the run directory)."
+    ),
+    servo: str | None = typer.Option(None, "--servo", help=SERVO_HELP),
+):
+    """Re-simulate stable gaits of a run under model changes (spring stiffness, camera staff,
+    ground stiffness and friction, sole height, a 20-step walk, pushes) and print which
+    survive which."""
+    from comanwalk.figures.robustness import plot_robustness
+
+    out_dir = _out_dir(run_dir, out)
+    res = robustness.evaluate_robustness(
+        run_dir,
+        trial=trial,
+        top=top,
+        variants=robustness.VARIANTS if variants is None else variants,
+        progress=sys.stderr,
+        servo=servo,
+    )
+    json_path = res.write_json(out_dir)
+    figure = plot_robustness(res, out_dir / robustness.FIGURE_FILE)
+    for note in res.notes:
+        typer.echo(note)
+    typer.echo(robustness.format_table(res))
+    typer.echo(str(json_path))
+    typer.echo(str(figure.path))
+
 
 COMMANDS = {
-    "report": guard(report_command),
-    "export": guard(export_command),
-    "sensitivity": guard(sensitivity_command),
-    "robustness": guard(robustness_command),
+    "report": guard(report_command, REPORT_FLAGS),
+    "export": guard(export_command, EXPORT_FLAGS),
+    "sensitivity": guard(sensitivity_command, SENSITIVITY_FLAGS),
+    "robustness": guard(robustness_command, ROBUSTNESS_FLAGS),
 }

@@ -31,7 +31,7 @@ def main() -> None:  # the console script
     """Run the app; Click's own usage errors (an unknown flag, a value of the wrong type, a
     missing option, an unreadable file) become one stderr line and exit code 2, like every
     other usage error; SIGTERM is an interrupt (exit 143)."""
-    from comanwalk.runs.learn import install_sigterm_handler, interrupt_code
+    from comanwalk.runs.interrupt import install_sigterm_handler, interrupt_code
 
     # Typer vendors Click; its UsageError (the base of every parsing error) is the base of
     # the exported typer.BadParameter.

@@ -5,9 +5,11 @@
                         [--frames K] [--gif] [--out DIR] [--config FILE]
     comanwalk pattern --speed V --step-size L --sway A [--out FILE] [--simulate] [--config FILE]
 
-Thin: parse, validate, call :mod:`comanwalk.figures.plots` / :mod:`comanwalk.figures.snapshots`.
-Every usage
-error is one line ``comanwalk: error: …`` on stderr with exit code 2, no traceback.
+Thin: check how the arguments combine, call :mod:`comanwalk.figures.search`,
+:mod:`comanwalk.figures.snapshots` or :mod:`comanwalk.figures.pattern`. The library checks
+the values and names its parameters (``fmt``, ``frames``, ``step_size_m``); :func:`guard`
+shows them as this module's flags. Every usage error is one line ``comanwalk: error: …`` on
+stderr with exit code 2, no traceback.
 """
 
 from __future__ import annotations
@@ -16,23 +18,10 @@ from pathlib import Path
 
 import typer
 
-from comanwalk.cli.common import guard
-from comanwalk.errors import UsageError
+from comanwalk.cli.common import fail, guard
+from comanwalk.cli.simulate import FLAGS as GAIT_FLAGS
 
 __all__ = ["pattern_command", "plot_command", "snapshots_command"]
-
-_FORMATS = ("png", "svg", "pdf")
-
-
-def _fail(message: str, code: int = 2):
-    typer.echo(f"comanwalk: error: {' '.join(str(message).split())}", err=True)
-    raise typer.Exit(code)
-
-
-def _user_errors() -> tuple[type[BaseException], ...]:
-    from comanwalk.config import ConfigError
-
-    return (UsageError, UsageError, ConfigError, ValueError, OSError)
 
 
 def _load_config(path: Path | None):
@@ -52,16 +41,9 @@ def plot_command(
 ):
     """Draw a run's figures from its store: reward per trial (Figs. 7/9), reward in the
     parameter space with the clusters (Figs. 8/10) and achieved speed against step size."""
-    from comanwalk.figures.plots import plot_run
+    from comanwalk.figures.search import plot_run
 
-    fmt = fmt.lower().lstrip(".")
-    if fmt not in _FORMATS:
-        _fail(f"--format must be one of {', '.join(_FORMATS)}, got {fmt!r}")
-    try:
-        figures = plot_run(run_dir, out, fmt)
-    except _user_errors() as exc:
-        _fail(str(exc))
-    for fd in figures:
+    for fd in plot_run(run_dir, out, fmt):
         typer.echo(str(fd.path))
 
 
@@ -89,29 +71,22 @@ def snapshots_command(
     explicit = {"--speed": speed, "--step-size": step_size, "--sway": sway}
     given = [k for k, v in explicit.items() if v is not None]
     if run_dir is not None and given:
-        _fail(f"give either RUN_DIR or --speed/--step-size/--sway, not both ({given[0]})")
+        fail(f"give either RUN_DIR or --speed/--step-size/--sway, not both ({given[0]})")
     if run_dir is None and not given:
-        _fail("give a RUN_DIR, or all of --speed, --step-size and --sway")
+        fail("give a RUN_DIR, or all of --speed, --step-size and --sway")
     if run_dir is None and len(given) < 3:
         missing = [k for k in explicit if k not in given]
-        _fail(f"missing {', '.join(missing)} (give all of --speed, --step-size and --sway)")
+        fail(f"missing {', '.join(missing)} (give all of --speed, --step-size and --sway)")
     if trial is not None and run_dir is None:
-        _fail("--trial needs a RUN_DIR")
+        fail("--trial needs a RUN_DIR")
     if run_dir is not None and config is not None:
-        _fail("--config is for explicit parameters: a run uses its stored configuration")
-    if not 1 <= frames <= 40:
-        _fail(f"--frames must be between 1 and 40, got {frames}")
-    try:
-        if run_dir is not None:
-            res = snapshots.snapshots_for_run(
-                run_dir, trial=trial, frames=frames, gif=gif, out_dir=out
-            )
-        else:
-            res = snapshots.snapshots_for_gait(
-                speed, step_size, sway, _load_config(config), frames=frames, gif=gif, out_dir=out
-            )
-    except _user_errors() as exc:
-        _fail(str(exc))
+        fail("--config is for explicit parameters: a run uses its stored configuration")
+    if run_dir is not None:
+        res = snapshots.snapshots_for_run(run_dir, trial=trial, frames=frames, gif=gif, out_dir=out)
+    else:
+        res = snapshots.snapshots_for_gait(
+            speed, step_size, sway, _load_config(config), frames=frames, gif=gif, out_dir=out
+        )
     for note in res.notes:
         typer.echo(f"comanwalk: warning: {note}", err=True)
     typer.echo(str(res.strip))
@@ -132,7 +107,8 @@ def pattern_command(
     config: Path | None = typer.Option(None, "--config", help="TOML configuration file."),
 ):
     """Draw the CoM and ZMP trajectories in the sagittal and lateral planes (Fig. 4)."""
-    from comanwalk.figures.plots import plot_pattern
+    from comanwalk.figures.kit import FORMATS
+    from comanwalk.figures.pattern import plot_pattern
 
     missing = [
         k
@@ -140,47 +116,48 @@ def pattern_command(
         if v is None
     ]
     if missing:
-        _fail(f"missing {', '.join(missing)} (give all of --speed, --step-size and --sway)")
+        fail(f"missing {', '.join(missing)} (give all of --speed, --step-size and --sway)")
     suffix = out.suffix.lower().lstrip(".")
-    if suffix not in _FORMATS:
-        _fail(f"--out must end in .png, .svg or .pdf, got {out.name!r}")
-    try:
-        cfg = _load_config(config)
-        measured = None
-        if simulate:
-            from comanwalk.gait.planner import GaitInfeasible
-            from comanwalk.runs.trial import plan_for
-            from comanwalk.sim.world import simulate as run_sim
+    if suffix not in FORMATS:
+        fail(f"--out must end in .png, .svg or .pdf, got {out.name!r}")
+    cfg = _load_config(config)
+    measured = None
+    if simulate:
+        from comanwalk.gait.planner import GaitInfeasible
+        from comanwalk.runs.trial import plan_for
+        from comanwalk.sim.world import simulate as run_sim
 
-            try:
-                gp = plan_for(step_size, sway, speed, cfg)
-            except GaitInfeasible as exc:
-                _fail(f"the gait is infeasible: {exc}")
-            pattern = gp.pattern
-            res = run_sim(gp.trajectory, cfg.sim, traces=True)
-            measured = res.traces
-            if res.fell:
-                typer.echo(
-                    f"comanwalk: warning: the robot fell at t = "
-                    f"{res.fall_time_s - cfg.sim.settle_s:.2f} s ({res.fall_reason})",
-                    err=True,
-                )
-        else:
-            from comanwalk.gait.pattern import make_pattern
-            from comanwalk.gait.planner import check_parameters
-
-            check_parameters(step_size, sway, speed, cfg.gait)
-            pattern = make_pattern(
-                step_size, sway, speed, n_steps=cfg.gait.n_steps, cfg=cfg.gait.pattern
+        try:
+            gp = plan_for(step_size, sway, speed, cfg)
+        except GaitInfeasible as exc:
+            fail(f"the gait is infeasible: {exc}")
+        pattern = gp.pattern
+        res = run_sim(gp.trajectory, cfg.sim, traces=True)
+        measured = res.traces
+        if res.fell:
+            typer.echo(
+                f"comanwalk: warning: the robot fell at t = "
+                f"{res.fall_time_s - cfg.sim.settle_s:.2f} s ({res.fall_reason})",
+                err=True,
             )
-        fd = plot_pattern(pattern, out, measured=measured, settle_s=cfg.sim.settle_s)
-    except _user_errors() as exc:
-        _fail(str(exc))
+    else:
+        from comanwalk.gait.pattern import make_pattern
+        from comanwalk.gait.planner import check_parameters
+
+        check_parameters(step_size, sway, speed, cfg.gait)
+        pattern = make_pattern(
+            step_size, sway, speed, n_steps=cfg.gait.n_steps, cfg=cfg.gait.pattern
+        )
+    fd = plot_pattern(pattern, out, measured=measured, settle_s=cfg.sim.settle_s)
     typer.echo(str(fd.path))
 
 
+#: The parameters the figure functions name in their messages, as the flags that set them.
+PLOT_FLAGS = {"fmt": "--format", "out_dir": "--out"}
+SNAPSHOT_FLAGS = {**GAIT_FLAGS, "frames": "--frames", "out_dir": "--out"}
+
 COMMANDS = {
-    "plot": guard(plot_command),
-    "snapshots": guard(snapshots_command),
-    "pattern": guard(pattern_command),
+    "plot": guard(plot_command, PLOT_FLAGS),
+    "snapshots": guard(snapshots_command, SNAPSHOT_FLAGS),
+    "pattern": guard(pattern_command, GAIT_FLAGS),
 }

@@ -159,12 +159,14 @@ class Panel:
 
 @dataclass
 class FigureData:
-    """A figure: its file (``None`` if not saved), title and panels (by name)."""
+    """A figure: its file (``None`` if not saved), title and panels (by name), and the
+    matplotlib :class:`~matplotlib.figure.Figure` drawn (``None`` if the maker kept none)."""
 
     name: str
     title: str
     path: Path | None
     panels: dict[str, Panel]
+    figure: Figure | None = field(default=None, repr=False, compare=False)
 
     @property
     def panel(self) -> Panel:

@@ -23,7 +23,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from comanwalk.errors import NoDisplay
+from comanwalk.errors import NoDisplay, UsageError
 
 __all__ = [
     "NO_DISPLAY_MESSAGE",
@@ -89,15 +89,16 @@ def replay(
 
     Raises:
         NoDisplay: no display, or PyBullet could not open its GUI.
+        UsageError: ``speed`` not > 0, traces without a finite state.
     """
     from scipy.spatial.transform import Rotation
 
-    from comanwalk.figures.snapshots import Camera, add_ground
+    from comanwalk.figures.render import Camera, add_ground
     from comanwalk.sim._pybullet import pb
 
     require_display()
     if not (math.isfinite(speed) and speed > 0):
-        raise ValueError(f"speed must be > 0, got {speed}")
+        raise UsageError(f"speed must be > 0, got {speed}")
     t = np.asarray(traces["t"], dtype=float)
     base_pos = np.asarray(traces["base_pos"], dtype=float)
     base_quat = np.asarray(traces["base_quat"], dtype=float)
@@ -105,7 +106,7 @@ def replay(
     ok = np.isfinite(base_pos).all(axis=1) & np.isfinite(base_quat).all(axis=1)
     ok &= np.isfinite(q).all(axis=1)
     if not ok.any():
-        raise ValueError("the traces hold no finite state: nothing to replay")
+        raise UsageError("the traces hold no finite state: nothing to replay")
     t, base_pos, base_quat, q = t[ok], base_pos[ok], base_quat[ok], q[ok]
     world = _connect_gui(camera_staff)
     cid = world.cid
@@ -147,12 +148,13 @@ def run_gui(traj, sim_cfg=None, *, speed: float = 1.0, hold: bool = True):
     """Simulate a trajectory (headless, as any trial) and replay it in the GUI in real time.
 
     Args:
-        traj: the :class:`comanwalk.sim.world.JointTrajectory` (e.g. ``gait.plan(...).trajectory``).
-        sim_cfg: the :class:`comanwalk.sim.world.SimConfig` (default ``SimConfig()``).
+        traj: the :class:`comanwalk.gait.trajectory.JointTrajectory` (e.g.
+            ``gait.plan(...).trajectory``).
+        sim_cfg: the :class:`comanwalk.sim.config.SimConfig` (default ``SimConfig()``).
         speed, hold: see :func:`replay`.
 
     Returns:
-        The :class:`comanwalk.sim.world.TrialResult` of the simulation (with traces).
+        The :class:`comanwalk.outcome.result.TrialResult` of the simulation (with traces).
 
     Raises:
         NoDisplay: no display (checked before simulating).

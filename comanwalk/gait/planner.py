@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from comanwalk.errors import GaitInfeasible, UsageError
+from comanwalk.errors import ConfigError, GaitInfeasible, UsageError
 from comanwalk.gait.pattern import Pattern, PatternConfig, PatternError, make_pattern
 from comanwalk.gait.trajectory import JointTrajectory
 from comanwalk.robot import model
@@ -225,38 +225,38 @@ class GaitConfig:
 
     def __post_init__(self):
         if int(self.n_steps) != self.n_steps or not 1 <= self.n_steps <= 100:
-            raise ValueError(f"gait.n_steps must be an integer in [1, 100], got {self.n_steps!r}")
+            raise ConfigError(f"gait.n_steps must be an integer in [1, 100], got {self.n_steps!r}")
         for name in ("step_size_bounds_m", "sway_bounds_m", *EXTRA_PARAMETERS.values()):
             box = getattr(self, name)
             if len(box) != 2:
-                raise ValueError(f"gait.{name} must be [low, high], got {box!r}")
+                raise ConfigError(f"gait.{name} must be [low, high], got {box!r}")
             lo, hi = box
             if not (np.isfinite(lo) and np.isfinite(hi) and 0 <= lo < hi):
-                raise ValueError(f"gait.{name} must be 0 ≤ low < high, got {(lo, hi)!r}")
+                raise ConfigError(f"gait.{name} must be 0 ≤ low < high, got {(lo, hi)!r}")
         h = self.sole_height_m
         if h is not None and not (math.isfinite(h) and 0.05 <= h <= 0.12):
-            raise ValueError(f"gait.sole_height_m must be in [0.05, 0.12] m or unset, got {h!r}")
+            raise ConfigError(f"gait.sole_height_m must be in [0.05, 0.12] m or unset, got {h!r}")
         lo, hi = self.double_support_fraction_bounds
         if hi >= 1.0 or lo <= 0.0:
-            raise ValueError(
+            raise ConfigError(
                 f"gait.double_support_fraction_bounds must lie inside (0, 1), got {(lo, hi)!r}"
             )
         for name in self.extra_parameters:
             if name not in EXTRA_PARAMETERS:
-                raise ValueError(
+                raise ConfigError(
                     f"gait.extra_parameters: unknown parameter {name!r}; choose from "
                     f"{', '.join(EXTRA_PARAMETERS)}"
                 )
         if len(set(self.extra_parameters)) != len(self.extra_parameters):
-            raise ValueError(
+            raise ConfigError(
                 f"gait.extra_parameters names a parameter twice: {list(self.extra_parameters)}"
             )
         if self.feedforward not in ("static", "dynamic"):
-            raise ValueError(
+            raise ConfigError(
                 f"gait.feedforward must be 'static' or 'dynamic', got {self.feedforward!r}"
             )
         if self.feedforward_cop not in ("zmp", "com"):
-            raise ValueError(
+            raise ConfigError(
                 f"gait.feedforward_cop must be 'zmp' or 'com', got {self.feedforward_cop!r}"
             )
 
@@ -282,25 +282,25 @@ class GaitConfig:
         """This configuration with searched extra parameters set in its pattern.
 
         Raises:
-            ValueError: a name that is not searched, a value that is not finite or lies
-                outside its box (a usage error).
+            UsageError: a name that is not searched, a value that is not finite or lies
+                outside its box.
         """
         if not extra:
             return self
         changes = {}
         for name, value in extra.items():
             if name not in self.extra_parameters:
-                raise ValueError(
+                raise UsageError(
                     f"{name} is not a searched gait parameter (gait.extra_parameters = "
                     f"{list(self.extra_parameters)})"
                 )
             if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)):
-                raise ValueError(f"{name} must be a finite number, got {value!r}")
+                raise UsageError(f"{name} must be a finite number, got {value!r}")
             if not math.isfinite(value):
-                raise ValueError(f"{name} must be a finite number, got {value!r}")
+                raise UsageError(f"{name} must be a finite number, got {value!r}")
             lo, hi = getattr(self, EXTRA_PARAMETERS[name])
             if not lo <= value <= hi:
-                raise ValueError(f"{name} = {value} is outside the box [{lo}, {hi}]")
+                raise UsageError(f"{name} = {value} is outside the box [{lo}, {hi}]")
             changes[name] = float(value)
         return dataclasses.replace(self, pattern=dataclasses.replace(self.pattern, **changes))
 

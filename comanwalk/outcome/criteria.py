@@ -39,6 +39,14 @@ not used: its groups overlap (compensated: 42 N in a 21 % gait, 35–38 N in the
 Stores written before the swing measures existed (no ``swing_contact_fraction``) are
 classified by the rule of their time: a shuffle when ``max_swing_load_n`` ≥ 1 N.
 
+Two criteria a trial can be asked to pass (:data:`CRITERIA`, :func:`passes`): ``stable``
+(status ``ok`` and did not fall: any outcome of :data:`STABLE_OUTCOMES`; the paper's
+"stable") and ``walking`` (outcome ``walk``). Each has a row form for one record
+(:func:`is_stable`, :func:`passes`) and a table form for a trials table (:func:`stable_mask`,
+:func:`walking_mask`, :func:`passes_mask`); :func:`describe` says in a few words why a record
+passes or fails. The row forms classify the record's measures (:func:`outcome_of`); the
+table forms read the stored ``outcome`` column when the table has one.
+
 Light on purpose: numpy and pandas only.
 """
 
@@ -50,15 +58,23 @@ from collections.abc import Mapping
 import numpy as np
 import pandas as pd
 
+from comanwalk.errors import UsageError
+
 __all__ = [
+    "CRITERIA",
     "OUTCOMES",
     "SHUFFLE_CONTACT_FRACTION",
     "STABLE_OUTCOMES",
     "WALKING_FOOTHOLD_ERROR_M",
     "WALKING_RULE",
     "WALKING_THRESHOLDS",
+    "check_criterion",
+    "describe",
+    "is_stable",
     "outcome_of",
     "outcomes",
+    "passes",
+    "passes_mask",
     "stable_mask",
     "walking_mask",
 ]
@@ -67,6 +83,9 @@ __all__ = [
 OUTCOMES = ("walk", "creep", "shuffle", "stand", "fall", "infeasible", "failed", "timeout")
 #: Outcomes of a trial the robot survived.
 STABLE_OUTCOMES = ("walk", "creep", "shuffle", "stand")
+#: Criteria a trial can be asked to pass: ``stable`` (an outcome of :data:`STABLE_OUTCOMES`)
+#: and ``walking`` (outcome ``walk``).
+CRITERIA = ("stable", "walking")
 #: Walking: largest landed-foot distance to the planned foothold [m].
 WALKING_FOOTHOLD_ERROR_M = 0.01
 #: Shuffle: a swing foot touching the ground in more than this fraction of the steps of a
@@ -133,3 +152,70 @@ def stable_mask(trials: pd.DataFrame) -> np.ndarray:
 def walking_mask(trials: pd.DataFrame) -> np.ndarray:
     """Walking trials: outcome ``walk``."""
     return outcomes(trials) == "walk"
+
+
+def is_stable(row: Mapping) -> bool:
+    """Whether one record (or stored row) is stable: status ``ok`` and did not fall (the row
+    form of :func:`stable_mask`)."""
+    return outcome_of(row) in STABLE_OUTCOMES
+
+
+def check_criterion(criterion: str) -> str:
+    """``criterion`` if it is one of :data:`CRITERIA`.
+
+    Raises:
+        UsageError: another value (the message names ``criterion``).
+    """
+    if criterion not in CRITERIA:
+        raise UsageError(f"criterion must be one of {', '.join(CRITERIA)}, got {criterion!r}")
+    return criterion
+
+
+def passes(row: Mapping, criterion: str = "stable") -> bool:
+    """Whether one record (or stored row) passes ``criterion`` (:data:`CRITERIA`): ``stable``
+    is :func:`is_stable`, ``walking`` is outcome ``walk`` (a missing or NaN foothold error or
+    swing measure fails it).
+
+    Raises:
+        UsageError: an unknown criterion.
+    """
+    check_criterion(criterion)
+    what = outcome_of(row)
+    return what == "walk" if criterion == "walking" else what in STABLE_OUTCOMES
+
+
+def passes_mask(trials: pd.DataFrame, criterion: str = "stable") -> np.ndarray:
+    """The table form of :func:`passes`: :func:`stable_mask` or :func:`walking_mask`.
+
+    Raises:
+        UsageError: an unknown criterion.
+    """
+    check_criterion(criterion)
+    return walking_mask(trials) if criterion == "walking" else stable_mask(trials)
+
+
+def describe(row: Mapping) -> str:
+    """A record's outcome in a few words: ``walks``, ``stands``, ``creeps (foothold 14 mm)``,
+    ``shuffles (swing foot down 40% of mid-swing)``, ``falls (<reason>)``, ``infeasible
+    (<reason>)``, ``failed (<error>)``, ``timeout``."""
+    what = outcome_of(row)
+    if what == "infeasible":
+        why = row.get("error") or row.get("fall_reason") or ""
+        return f"infeasible ({why})" if why else "infeasible"
+    if what in ("failed", "timeout"):
+        why = row.get("error") or ""
+        return f"{what} ({why})" if why else what
+    if what == "fall":
+        why = row.get("fall_reason") or ""
+        return f"falls ({why})" if why else "falls"
+    if what == "shuffle":
+        frac = _num(row.get("swing_contact_fraction"))
+        return (
+            f"shuffles (swing foot down {frac:.0%} of mid-swing)"
+            if math.isfinite(frac)
+            else "shuffles"
+        )
+    if what == "creep":
+        foot = _num(row.get("foothold_error_m"))
+        return f"creeps (foothold {foot * 1e3:.0f} mm)" if math.isfinite(foot) else "creeps"
+    return {"walk": "walks", "stand": "stands"}.get(what, what)

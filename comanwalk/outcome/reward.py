@@ -44,6 +44,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from comanwalk.errors import ConfigError
+
 __all__ = [
     "READINGS",
     "RewardConfig",
@@ -82,17 +84,17 @@ class RewardConfig:
         for name in ("c1", "c2", "c3_s2_per_m2"):
             value = getattr(self, name)
             if not isinstance(value, numbers.Real) or isinstance(value, bool):
-                raise ValueError(f"{name} must be a number, got {value!r}")
+                raise ConfigError(f"reward.{name} must be a number, got {value!r}")
             if not math.isfinite(value):
-                raise ValueError(f"{name} must be finite, got {value!r}")
+                raise ConfigError(f"reward.{name} must be finite, got {value!r}")
         if self.c1 <= 0:
-            raise ValueError(f"c1 must be > 0, got {self.c1!r}")
+            raise ConfigError(f"reward.c1 must be > 0, got {self.c1!r}")
         if self.c2 < 0:
-            raise ValueError(f"c2 must be >= 0, got {self.c2!r}")
+            raise ConfigError(f"reward.c2 must be >= 0, got {self.c2!r}")
         if self.c3_s2_per_m2 <= 0:
-            raise ValueError(f"c3_s2_per_m2 must be > 0, got {self.c3_s2_per_m2!r}")
+            raise ConfigError(f"reward.c3_s2_per_m2 must be > 0, got {self.c3_s2_per_m2!r}")
         if self.reading not in READINGS:
-            raise ValueError(f"reading must be one of {READINGS}, got {self.reading!r}")
+            raise ConfigError(f"reward.reading must be one of {READINGS}, got {self.reading!r}")
 
 
 DEFAULT = RewardConfig()

@@ -53,6 +53,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from comanwalk.errors import ConfigError
 from comanwalk.robot import model
 
 #: Servo laws: the paper's motor-position PID and comanwalk's spring-compensating extension.
@@ -111,8 +112,8 @@ class ActuatorConfig:
 
     def __post_init__(self):
         if self.servo not in SERVOS:
-            raise ValueError(
-                f"actuators.servo must be one of {', '.join(SERVOS)}; got {self.servo!r}"
+            raise ConfigError(
+                f"sim.actuators.servo must be one of {', '.join(SERVOS)}; got {self.servo!r}"
             )
         for name in (
             "spring_stiffness_nm_per_rad",
@@ -122,7 +123,7 @@ class ActuatorConfig:
         ):
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
-                raise ValueError(f"actuators.{name} must be a positive number, got {v!r}")
+                raise ConfigError(f"sim.actuators.{name} must be a positive number, got {v!r}")
         for name in (
             "spring_damping_nms_per_rad",
             "drive_damping_nms_per_rad",
@@ -134,7 +135,7 @@ class ActuatorConfig:
         ):
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
-                raise ValueError(f"actuators.{name} must be a non-negative number, got {v!r}")
+                raise ConfigError(f"sim.actuators.{name} must be a non-negative number, got {v!r}")
 
     def stiffness(self, series_elastic: np.ndarray = model.IS_SERIES_ELASTIC) -> np.ndarray:
         """(15,) K_s per joint [N·m/rad]."""

@@ -23,6 +23,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from comanwalk.errors import ConfigError
+
 Anchor = tuple[float, float] | None
 
 
@@ -52,11 +54,13 @@ class GroundConfig:
 
     def __post_init__(self):
         if self.model not in ("corners", "pybullet"):
-            raise ValueError(f"ground.model must be 'corners' or 'pybullet', got {self.model!r}")
+            raise ConfigError(
+                f"sim.ground.model must be 'corners' or 'pybullet', got {self.model!r}"
+            )
         for name in ("normal_stiffness_n_per_m", "tangential_stiffness_n_per_m"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
-                raise ValueError(f"ground.{name} must be a positive number, got {v!r}")
+                raise ConfigError(f"sim.ground.{name} must be a positive number, got {v!r}")
         for name in (
             "normal_damping_ns_per_m",
             "tangential_damping_ns_per_m",
@@ -64,7 +68,7 @@ class GroundConfig:
         ):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
-                raise ValueError(f"ground.{name} must be a non-negative number, got {v!r}")
+                raise ConfigError(f"sim.ground.{name} must be a non-negative number, got {v!r}")
 
 
 def corner_force(

@@ -5,24 +5,24 @@ Where is the stable region really? The grid answers it without an optimizer: an
 the same farm and logged in the same run store (``trials.parquet``: parent null, noise NaN,
 generation = chunk of ``chunk`` trials), so that ``comanwalk plot`` and the cluster function
 read it like a learn run. It is resumable: the store is rewritten after every chunk, and a
-second invocation with ``--resume`` runs only the missing grid points (refusing a store made
-with another grid or configuration).
+second invocation with ``resume`` runs only the missing grid points (refusing a store made
+with another grid or configuration). The command is :func:`comanwalk.cli.runs.grid_command`.
 """
 
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
 
 import numpy as np
-import typer
 
 from comanwalk import config as cfgmod
-from comanwalk import limits
+from comanwalk.errors import UsageError
 from comanwalk.runs.farm import Farm, TrialJob, trial_seed
-from comanwalk.runs.learn import stored_rows
-from comanwalk.runs.store import RunStore, StoreError, is_empty_dir, read_meta, read_trials
+from comanwalk.runs.loop import stored_rows
+from comanwalk.runs.store import RunStore, is_empty_dir
+
+__all__ = ["grid_points", "run_grid"]
 
 
 def grid_points(cfg: cfgmod.Config, n_step: int, n_sway: int) -> np.ndarray:
@@ -45,23 +45,28 @@ def run_grid(
 ) -> Path:
     """Simulate the grid (or its missing points) and store every trial.
 
-    ``limit`` stops after that many new trials (the rest is left for a ``resume``)."""
+    ``limit`` stops after that many new trials (the rest is left for a ``resume``).
+
+    Raises:
+        UsageError: ``out`` holds something else (without ``resume``: anything).
+        StoreError: ``out`` holds a corrupt store.
+    """
     spec = {"n_step": n_step, "n_sway": n_sway, "speed_mps": cfg.run.speed_mps}
     points = grid_points(cfg, n_step, n_sway)
     out = Path(out)
     if out.exists() and not is_empty_dir(out):
         if not resume:
-            raise ValueError(f"{out} is not empty; pass --resume to complete the grid stored there")
-        meta = read_meta(out)
+            raise UsageError(f"{out} is not empty; pass resume to complete the grid stored there")
+        store = RunStore.open(out)
+        meta = store.meta
         if meta.get("grid") != spec or cfgmod.comparable(
             meta.get("config", {})
         ) != cfgmod.comparable(cfg):
-            raise ValueError(f"{out} holds another grid or configuration; refusing to mix them")
-        store = RunStore.open(out)
+            raise UsageError(f"{out} holds another grid or configuration; refusing to mix them")
     else:
         meta = {"grid": spec, "config": cfgmod.to_dict(cfg), "seed": cfg.run.seed}
         store = RunStore.create(out, meta)
-    done = set(int(t) for t in read_trials(out)["trial"]) if resume else set()
+    done = set(int(t) for t in store.trials["trial"]) if resume else set()
     todo = [i for i in range(len(points)) if i + 1 not in done]
     if limit is not None:
         todo = todo[:limit]
@@ -92,49 +97,3 @@ def run_grid(
         if progress is not None:
             progress.write("\n")
     return out
-
-
-def grid_command(
-    speed: float = typer.Option(0.05, "--speed", help="Desired speed V_d [m/s]."),
-    n_step: int = typer.Option(20, "--n-step", help="Grid points along the step size."),
-    n_sway: int = typer.Option(20, "--n-sway", help="Grid points along the lateral sway."),
-    out: Path = typer.Option(..., "--out", help="Run directory to write (or complete)."),
-    config: Path | None = typer.Option(None, "--config", help="TOML configuration file."),
-    workers: int = typer.Option(2, "--workers", help="Worker processes."),
-    chunk: int = typer.Option(10, "--chunk", help="Trials stored per write."),
-    resume: bool = typer.Option(False, "--resume", help="Complete a stored grid."),
-    servo: str | None = typer.Option(None, "--servo", help=cfgmod.SERVO_HELP),
-):
-    """Simulate a dense grid over the gait box (the ground truth for the RLPF runs)."""
-
-    def fail(msg: str):
-        typer.echo(f"comanwalk: error: {msg}", err=True)
-        raise typer.Exit(2)
-
-    try:
-        limits.check_range("--speed", speed, 0.0, limits.MAX_SPEED_MPS, "m/s")
-        limits.check_count("--n-step", n_step, 2, limits.MAX_GRID_POINTS)
-        limits.check_count("--n-sway", n_sway, 2, limits.MAX_GRID_POINTS)
-        limits.check_count("--workers", workers, 1, limits.MAX_WORKERS)
-        limits.check_count("--chunk", chunk, 1, limits.MAX_GRID_POINTS**2)
-    except ValueError as exc:
-        fail(str(exc))
-    try:
-        cfg = cfgmod.load(config) if config else cfgmod.Config()
-        cfg = cfgmod.with_overrides(cfg, {"run": {"speed_mps": speed, "workers": workers}})
-        cfg = cfgmod.with_servo(cfg, servo)
-        run_grid(cfg, out, n_step, n_sway, chunk, resume)
-    except (ValueError, StoreError, json.JSONDecodeError) as exc:
-        fail(str(exc))
-    except OSError as exc:  # an unwritable --out, a full disk: one line, what is kept
-        stored = (out / "run.json").exists()
-        typer.echo(
-            f"comanwalk: error: {' '.join(str(exc).split())}; "
-            + (
-                "the finished chunks are stored, rerun with --resume to continue"
-                if stored
-                else "nothing was stored"
-            ),
-            err=True,
-        )
-        raise typer.Exit(1) from None

@@ -123,6 +123,14 @@ class RLPFConfig:
             raise ConfigError(f"rlpf.noise0 must be a finite number > 0, got {self.noise0!r}")
         if not (_is_number(self.decay) and 0 < self.decay <= 1):
             raise ConfigError(f"rlpf.decay must be in (0, 1], got {self.decay!r}")
+        for key, value, table in (
+            ("rlpf.transform", self.transform, TRANSFORMS),
+            ("rlpf.niching", self.niching, NICHING),
+        ):
+            if isinstance(value, str) and value not in table:
+                raise ConfigError(
+                    f"{key}: unknown name {value!r}; choose one of {', '.join(sorted(table))}"
+                )
 
 
 _STATE_VERSION = 1

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from comanwalk.errors import ConfigError
 from comanwalk.physics.actuators import ActuatorConfig
 from comanwalk.physics.ground import GroundConfig
 from comanwalk.robot import model
@@ -55,23 +56,23 @@ class SimConfig:
 
     def __post_init__(self):
         if not (math.isfinite(self.timestep_s) and 0 < self.timestep_s <= 0.01):
-            raise ValueError(f"sim.timestep_s must be in (0, 0.01] s, got {self.timestep_s!r}")
+            raise ConfigError(f"sim.timestep_s must be in (0, 0.01] s, got {self.timestep_s!r}")
         if not (math.isfinite(self.settle_s) and self.settle_s >= 0):
-            raise ValueError(f"sim.settle_s must be ≥ 0, got {self.settle_s!r}")
+            raise ConfigError(f"sim.settle_s must be ≥ 0, got {self.settle_s!r}")
         for p in self.pushes:
             if len(p) != 5 or not all(math.isfinite(float(v)) for v in p) or p[4] <= 0:
-                raise ValueError(
+                raise ConfigError(
                     f"sim.pushes entries must be (t_s, fx_n, fy_n, fz_n, duration_s > 0), got {p!r}"
                 )
         for name in ("fall_check_every", "max_steps", "trace_every"):
             if int(getattr(self, name)) < 1:
-                raise ValueError(f"sim.{name} must be ≥ 1")
+                raise ConfigError(f"sim.{name} must be ≥ 1")
         if not (math.isfinite(self.sole_height_m) and 0.05 <= self.sole_height_m <= 0.12):
-            raise ValueError(
+            raise ConfigError(
                 f"sim.sole_height_m must be in [0.05, 0.12] m, got {self.sole_height_m!r}"
             )
         if self.ground.model == "pybullet" and self.sole_height_m != model.ANKLE_HEIGHT_M:
-            raise ValueError(
+            raise ConfigError(
                 f"sim.sole_height_m = {self.sole_height_m} needs ground.model = 'corners' (the "
                 f"'pybullet' ground contacts the URDF's sole box at {model.ANKLE_HEIGHT_M} m)"
             )

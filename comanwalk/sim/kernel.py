@@ -20,7 +20,7 @@ API issues the same commands with the same numbers, so the engine computes the s
 **Same arithmetic as the Python loop.** The Python loop of :mod:`comanwalk.sim.world`
 (``loop="reference"``) is the specification; this kernel repeats its floating-point
 operations in the same order, so a trial gives bit-identical results (tested on a gait
-set in ``tests/test_kernel.py``). Three details make that hold:
+set in ``tests/sim/test_kernel.py``). Three details make that hold:
 
 * the actuator products of :class:`comanwalk.physics.actuators.SeriesElasticActuators` are
   matrix-vector products with two non-zero terms per row; written out as ``a·x + b·y`` they

@@ -189,9 +189,9 @@ def _cross(ox, oy, ax, ay, bx, by):
 
 @njit(cache=True)
 def support_margin(x, y, px, py, n):
-    """:func:`comanwalk.sim.world.support_margin` of the point (x, y) and the first ``n`` points
-    (px, py) [m]: the signed distance to the edge of their convex hull, positive inside.
-    ``px`` and ``py`` are reordered in place."""
+    """:func:`comanwalk.physics.support.support_margin` of the point (x, y) and the first
+    ``n`` points (px, py) [m]: the signed distance to the edge of their convex hull,
+    positive inside. ``px`` and ``py`` are reordered in place."""
     # sorted(set(points)): insertion sort on (x, y), then drop exact duplicates.
     for i in range(1, n):
         kx = px[i]

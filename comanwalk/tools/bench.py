@@ -99,13 +99,11 @@ def trial_length_table(n_steps=(2, 4, 8, 16), repeats: int = 3) -> list[dict]:
 def plot(sim_figures: dict, profile: dict, lengths: list[dict], path) -> None:
     """docs/performance.png: where a step's time goes before and after the compiled loop,
     and a trial's wall time against its length."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     import numpy as np
 
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.2))
+    from comanwalk.figures.kit import new_figure
+
+    fig, (ax1, ax2) = new_figure(figsize=(11, 4.2), ncols=2)
     parts = [k for k in profile if k != "compiled step (walking trial)"]
     colors = ["#4c72b0", "#dd8452", "#55a868", "#8172b3", "#c44e52"]
     bottom = 0.0
@@ -148,7 +146,6 @@ def plot(sim_figures: dict, profile: dict, lengths: list[dict], path) -> None:
     ax2.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -5,7 +5,8 @@
 fixed set of gaits that shows it — both speeds of the paper, walks, creeps, shuffles,
 falls and infeasible plans, plus the options that take other branches of the loop (a push,
 integral action, link damping, the camera staff) — and compares every measure of a
-:class:`comanwalk.sim.world.TrialResult` between the two loops. ``tests/test_kernel.py`` runs a
+:class:`comanwalk.outcome.result.TrialResult` between the two loops.
+``tests/sim/test_kernel.py`` runs a
 sample of it in ``make test``; the whole set runs with::
 
     python -m comanwalk.tools.bench_kernel            # all gaits, a table and the largest

@@ -135,7 +135,7 @@ def run_all(servos=tuple(OUTS), workers: int = 2) -> dict[str, float]:
 
 def figures(servos=tuple(OUTS)) -> None:
     """Figs. 7-10 for every run and grid, and Fig. 6 snapshots of each run's best gait."""
-    from comanwalk.figures.plots import plot_run
+    from comanwalk.figures.search import plot_run
     from comanwalk.figures.snapshots import snapshots_for_run
 
     for servo in servos:

@@ -15,11 +15,11 @@ import numpy as np
 import pandas as pd
 import pyarrow.parquet as pq
 import pytest
-import typer
-from typer.testing import CliRunner
+from support import invoke
 
 from comanwalk import __version__, config
-from comanwalk.analysis.export import METADATA_KEY, export_command, export_trial, read_metadata
+from comanwalk.analysis.export import METADATA_KEY, export_trial, read_metadata
+from comanwalk.errors import UsageError
 from comanwalk.figures import viewer
 from comanwalk.gait import planner as gait
 from comanwalk.robot.model import JOINT_NAMES
@@ -89,11 +89,7 @@ def planned():
 
 @pytest.fixture(scope="module")
 def cli():
-    app = typer.Typer(add_completion=False)
-    app.command("export")(export_command)
-    app.command("other")(lambda: None)  # two commands: "export" stays a subcommand
-    runner = CliRunner()
-    return lambda *args: runner.invoke(app, ["export", *[str(a) for a in args]])
+    return lambda *args: invoke("export", *args)
 
 
 def assert_usage_error(result, *words):
@@ -236,6 +232,20 @@ def test_format_errors_exit_2(cli, run_dir, tmp_path, name, extra, words):
     assert_usage_error(cli(run_dir, "--trial", 1, "--out", tmp_path / name, *extra), *words)
 
 
+def test_the_library_names_its_parameters_not_the_flags(run_dir, tmp_path):
+    out = tmp_path / "gait.csv"
+    export_trial(run_dir, 1, out)
+    for args, kw, text in (
+        ((out,), {}, "exists: pass force=True to replace it"),
+        ((tmp_path / "f.csv",), {}, "pass allow_fallen=True to export it anyway"),
+        ((tmp_path / "x.csv", "xlsx"), {}, "fmt must be csv or parquet"),
+        ((tmp_path / "x.txt",), {}, "or give fmt"),
+    ):
+        with pytest.raises(UsageError, match=text) as err:
+            export_trial(run_dir, 3 if "allow" in text else 1, *args, **kw)
+        assert "--" not in str(err.value)
+
+
 def test_explicit_format_for_an_unknown_suffix(cli, run_dir, tmp_path):
     out = tmp_path / "gait.dat"
     r = cli(run_dir, "--trial", 1, "--out", out, "--format", "csv")
@@ -285,8 +295,6 @@ def test_run_gui_refuses_before_simulating(monkeypatch, planned):
 
 
 def test_simulate_gui_without_display_exits_2(monkeypatch):
-    from comanwalk import cli
-
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.setattr(viewer.sys, "platform", "linux")
 
@@ -295,7 +303,7 @@ def test_simulate_gui_without_display_exits_2(monkeypatch):
 
     monkeypatch.setattr("comanwalk.runs.trial.run_trial", no_sim)
     args = ["simulate", "--speed", "0.05", "--step-size", "0.10", "--sway", "0.06", "--gui"]
-    r = CliRunner().invoke(cli.app, args)
+    r = invoke(*args)
     assert r.exit_code == 2, r.output
     assert r.stderr.strip().splitlines() == [f"comanwalk: error: {viewer.NO_DISPLAY_MESSAGE}"]
 

@@ -7,11 +7,11 @@ import math
 
 import numpy as np
 import pytest
-import typer
-from typer.testing import CliRunner
+from support import invoke
 
-from comanwalk.analysis.report import build_report, pareto_front, report_command
-from comanwalk.figures import plots
+from comanwalk.analysis.report import build_report, pareto_front
+from comanwalk.figures.report import plot_pareto
+from comanwalk.figures.search import plot_run
 from comanwalk.runs.store import RunStore
 
 V_D = 0.05
@@ -91,11 +91,7 @@ def run_dir(tmp_path):
 
 @pytest.fixture(scope="module")
 def cli():
-    app = typer.Typer(add_completion=False)
-    app.command("report")(report_command)
-    app.command("other")(lambda: None)  # two commands: "report" stays a subcommand
-    runner = CliRunner()
-    return lambda *args: runner.invoke(app, ["report", *[str(a) for a in args]])
+    return lambda *args: invoke("report", *args)
 
 
 # --------------------------------------------------------------------------------------------
@@ -154,11 +150,14 @@ def test_report_ranks_stable_gaits_by_cot_and_excludes_fallen(run_dir):
     np.testing.assert_allclose(cand["speed_error_mps"], np.abs(cand["speed_mps"] - V_D))
     assert rep.front_trials.tolist() == FRONT
     assert cand.set_index("trial")["pareto"].to_dict() == {t: t in FRONT for t in RANKED}
+    walks = {4: "shuffle", 2: "creep"}
+    assert cand.set_index("trial")["outcome"].to_dict() == {t: walks.get(t, "walk") for t in RANKED}
 
 
 def test_pareto_figure_draws_every_candidate_and_connects_the_front(run_dir, tmp_path):
-    rep = build_report(run_dir, tmp_path / "out")
-    fd = rep.figure
+    rep = build_report(run_dir)
+    assert not (run_dir / "pareto.png").exists()  # the report computes, it does not draw
+    fd = plot_pareto(rep, tmp_path / "out" / "pareto.png")
     assert fd.path == tmp_path / "out" / "pareto.png" and fd.path.stat().st_size > 5000
     s = fd.series
     assert sorted(s["gaits"].ids.tolist()) == sorted(RANKED)
@@ -168,13 +167,26 @@ def test_pareto_figure_draws_every_candidate_and_connects_the_front(run_dir, tmp
     np.testing.assert_allclose(s["front"].y, cand.loc[FRONT, "cost_of_transport"])
     assert "[m/s]" in fd.panel.xlabel and "cost of transport" in fd.panel.ylabel
     assert "0.05 m/s" in fd.title and "9 trials" in fd.title and "seed 3" in fd.title
-    assert not (run_dir / "pareto.png").exists()  # --out was given
+    assert not (run_dir / "pareto.png").exists()  # another path was given
+
+
+def test_pareto_figure_draws_into_a_given_axes_and_writes_nothing(run_dir, tmp_path):
+    from matplotlib.figure import Figure
+
+    fig = Figure()
+    ax = fig.subplots()
+    before = sorted(tmp_path.rglob("*"))
+    rep = build_report(run_dir, walking_only=True)
+    fd = plot_pareto(rep, ax=ax)
+    assert fd.figure is fig and fd.path is None and sorted(tmp_path.rglob("*")) == before
+    assert fd.series["front"].ids.tolist() == [1, 3, 7]
+    assert fd.panel.notes == rep.filters and rep.filters[0].startswith("walking_only: ")
 
 
 def test_cluster_labels_are_those_of_the_reward_landscape(run_dir, tmp_path):
     rep = build_report(run_dir)
     landscape = next(
-        fd for fd in plots.plot_run(run_dir, tmp_path / "figs") if fd.name == "reward_landscape"
+        fd for fd in plot_run(run_dir, tmp_path / "figs") if fd.name == "reward_landscape"
     )
     label = rep.candidates.set_index("trial")["cluster"].to_dict()
     boxes = landscape.panel.boxes
@@ -198,9 +210,9 @@ def test_walking_only_and_max_speed_error_narrow_the_candidates(run_dir):
     assert near.candidates["trial"].tolist() == [2, 3, 1]
     assert near.front_trials.tolist() == [1, 2]
     none = build_report(run_dir, walking_only=True, max_speed_error_mps=0.0001)
-    assert none.candidates.empty and none.figure is None
+    assert none.candidates.empty and none.front_trials.size == 0
     assert none.message == "none of the 7 stable gaits passes the filters"
-    with pytest.raises(ValueError, match="max-speed-error"):
+    with pytest.raises(ValueError, match="^max_speed_error_mps must be"):
         build_report(run_dir, max_speed_error_mps=-1.0)
 
 
@@ -261,6 +273,10 @@ def test_filters_that_leave_nothing_are_reported_plainly(cli, run_dir):
     r = cli(run_dir, "--max-speed-error", "0", "--walking-only")
     assert r.exit_code == 0, r.output
     assert "none of the 7 stable gaits passes the filters" in r.stdout
+    # The notes name the flags the user typed (the library's name the parameters).
+    assert r.stdout.startswith("--walking-only: 5 of 7 stable gaits walk")
+    assert "--max-speed-error 0: 0 of 5 within" in r.stdout
+    assert not (run_dir / "pareto.png").exists()  # nothing to draw
 
 
 @pytest.mark.parametrize(

@@ -13,13 +13,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import typer
-from support import short, store_run
-from typer.testing import CliRunner
+from support import invoke, short, store_run
 
 from comanwalk import config as cfgmod
 from comanwalk.analysis import robustness as rb
 from comanwalk.errors import UsageError
+from comanwalk.figures.robustness import plot_robustness
 from comanwalk.runs.trial import plan_for, run_trial
 
 SHORT = short({"run": {"speed_mps": 0.05, "workers": 2}})
@@ -204,15 +203,16 @@ def test_select_gaits_prefers_distinct_clusters(fake_run):
     assert len({g.cluster for g in gaits}) == 3
     assert [g.trial for g in rb.select_gaits(df, bounds, top=10)] == [5, 3, 2, 1]
     assert rb.select_gaits(df, bounds, trial=4)[0].stored_outcome == "falls"
-    with pytest.raises(UsageError, match="--trial 99"):
+    with pytest.raises(UsageError, match="trial = 99: no such trial"):
         rb.select_gaits(df, bounds, trial=99)
 
 
 def test_table_one_row_per_gait_one_column_per_variant(fake_run, tmp_path):
     variants = [v for v in rb.VARIANTS if v.name not in PUSH or rb.push_available()]
-    res = rb.evaluate_robustness(
-        fake_run, top=3, variants=variants, out_dir=tmp_path, trial_fn=fake_trial, workers=2
-    )
+    res = rb.evaluate_robustness(fake_run, top=3, variants=variants, trial_fn=fake_trial, workers=2)
+    assert not (fake_run / "robustness.json").exists()  # computed only: nothing written
+    assert res.write_json(tmp_path) == tmp_path / "robustness.json"
+    figure = plot_robustness(res, tmp_path / "robustness.png")
     table = res.outcomes
     assert list(table.index) == [5, 3, 2]
     assert list(table.columns) == [v.name for v in variants]
@@ -246,6 +246,7 @@ def test_table_one_row_per_gait_one_column_per_variant(fake_run, tmp_path):
     assert [v["name"] for v in doc["variants"]] == list(table.columns)
     assert doc["survived"]["2"] == int(surv[2])
     assert (tmp_path / "robustness.png").stat().st_size > 0
+    assert figure.panel.notes == [f"{t}: {list(table.loc[t])}" for t in table.index]
 
 
 def test_unavailable_variant_is_reported_not_simulated(fake_run, tmp_path):
@@ -254,25 +255,27 @@ def test_unavailable_variant_is_reported_not_simulated(fake_run, tmp_path):
         fake_run,
         trial=1,
         variants=[rb.VARIANTS[0], bogus],
-        out_dir=tmp_path,
         trial_fn=fake_trial,
         workers=1,
-        figure=False,
     )
     assert res.outcomes.loc[1, "typo"] == "n/a" and "no_such_setting" in res.available["typo"]
     assert res.n_simulated == 1 and res.outcomes.loc[1, "baseline"] == "walks"
+    # The figure draws into a caller's axes and writes nothing.
+    from matplotlib.figure import Figure
+
+    fig = Figure()
+    fd = plot_robustness(res, ax=fig.subplots())
+    assert fd.figure is fig and fd.path is None and not list(tmp_path.iterdir())
+    assert fd.panel.notes == ["1: ['walks', 'n/a']"]
     with pytest.raises(UsageError, match="unique"):
         rb.evaluate_robustness(fake_run, variants=[bogus, bogus], trial_fn=fake_trial)
 
 
 # ----------------------------------------------------------------------------- command
 
-app = typer.Typer(add_completion=False)
-app.command()(rb.robustness_command)
-
 
 def cli(*args):
-    return CliRunner().invoke(app, [str(a) for a in args])
+    return invoke("robustness", *args)
 
 
 def one_error_line(r) -> str:
@@ -287,6 +290,23 @@ def test_command_usage_errors(fake_run, tmp_path):
     assert "--top" in one_error_line(cli(fake_run, "--top", "0"))
     assert "unknown variant 'mu_9'" in one_error_line(cli(fake_run, "--variants", "mu_9"))
     assert "--trial 99" in one_error_line(cli(fake_run, "--trial", "99", "--out", tmp_path))
+    assert "--variants is empty" in one_error_line(cli(fake_run, "--variants", ","))
+    (tmp_path / "file").write_text("x")
+    assert "not a directory" in one_error_line(cli(fake_run, "--out", tmp_path / "file"))
+
+
+def test_variants_by_name_and_the_library_messages(fake_run):
+    chosen = rb.variants_named("mu_0.6, baseline,mu_0.6")
+    assert [v.name for v in chosen] == ["mu_0.6", "baseline"]  # in order, each once
+    assert rb.variants_named(["baseline"]) == [rb.VARIANTS[0]]
+    with pytest.raises(UsageError, match=r"^variants: unknown variant 'mu_9'"):
+        rb.variants_named("mu_9")
+    with pytest.raises(UsageError, match="^variants is empty"):
+        rb.variants_named(" , ")
+    with pytest.raises(UsageError, match="^top must be at least 1"):
+        rb.evaluate_robustness(fake_run, top=0, trial_fn=fake_trial)
+    with pytest.raises(UsageError, match="^variants is empty"):
+        rb.evaluate_robustness(fake_run, variants=[], trial_fn=fake_trial)
 
 
 @pytest.mark.slow

@@ -16,14 +16,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import typer
-from support import short, store_run
-from typer.testing import CliRunner
+from support import invoke, short, store_run
 
 from comanwalk import config as cfgmod
 from comanwalk.analysis import sensitivity as sm
+from comanwalk.analysis.sensitivity_text import format_summary
 from comanwalk.errors import UsageError
+from comanwalk.figures.sensitivity import plot_sensitivity
 from comanwalk.gait.planner import EXTRA_PARAMETERS, GaitConfig
+from comanwalk.outcome import criteria
 from comanwalk.runs.farm import TrialJob, job_kwargs, trial_seed
 from comanwalk.runs.trial import run_trial
 
@@ -110,7 +111,7 @@ def test_passes_stable_and_walking():
     unknown = {**walk, "foothold_error_m": None}
     fell = {**walk, "fell": True}
     infeasible = {**walk, "status": "infeasible"}
-    assert [sm.passes(r) for r in (walk, creep, shuffle, unknown, fell, infeasible)] == [
+    assert [criteria.passes(r) for r in (walk, creep, shuffle, unknown, fell, infeasible)] == [
         True,
         True,
         True,
@@ -118,7 +119,7 @@ def test_passes_stable_and_walking():
         False,
         False,
     ]
-    assert [sm.passes(r, "walking") for r in (walk, creep, shuffle, unknown, fell)] == [
+    assert [criteria.passes(r, "walking") for r in (walk, creep, shuffle, unknown, fell)] == [
         True,
         False,
         False,
@@ -126,12 +127,12 @@ def test_passes_stable_and_walking():
         False,
     ]
     with pytest.raises(UsageError, match="criterion"):
-        sm.passes(walk, "upright")
-    assert sm.outcome(walk) == "walks"
-    assert sm.outcome(creep) == "creeps (foothold 30 mm)"
-    assert sm.outcome(shuffle).startswith("shuffles")
-    assert sm.outcome({**fell, "fall_reason": "trunk tilted"}) == "falls (trunk tilted)"
-    assert sm.outcome({**infeasible, "error": "too far"}) == "infeasible (too far)"
+        criteria.passes(walk, "upright")
+    assert criteria.describe(walk) == "walks"
+    assert criteria.describe(creep) == "creeps (foothold 30 mm)"
+    assert criteria.describe(shuffle).startswith("shuffles")
+    assert criteria.describe({**fell, "fall_reason": "trunk tilted"}) == "falls (trunk tilted)"
+    assert criteria.describe({**infeasible, "error": "too far"}) == "infeasible (too far)"
 
 
 # ----------------------------------------------------------------------------- line scan
@@ -207,6 +208,24 @@ def test_scan_rejects_bad_arguments():
             sm.scan_lines([(0.08, 0.05)], BOX, evaluate, **kw)
 
 
+def test_the_library_names_its_parameters_and_the_command_its_flags(tmp_path):
+    run = analytic_run(tmp_path / "run", [(0.08, 0.05)])
+    for kw, text, flag in (
+        ({"resolution": 0}, "resolution must be in (0, 1]", "--resolution must be"),
+        ({"resolution": math.nan}, "resolution must be a number", "--resolution must be"),
+        ({"bisections": -1}, "bisections must be an integer", "--bisect must be"),
+        ({"max_clusters": 0}, "max_clusters must be at least 1", "--max-clusters must be"),
+        ({"criterion": "upright"}, "criterion must be one of", "--criterion must be"),
+        ({"cluster": -1}, "cluster = -1 must be a label", "--cluster -1 must be"),
+    ):
+        with pytest.raises(UsageError) as err:
+            sm.scan_sensitivity(run, farm=InlineFarm(box_record), **kw)
+        assert str(err.value).startswith(text) and "--" not in str(err.value)
+        (key, value), *_ = kw.items()
+        option = {"bisections": "--bisect", "max_clusters": "--max-clusters"}.get(key, f"--{key}")
+        assert flag in one_error_line(cli(run, option, value, "--quiet"))
+
+
 # ----------------------------------------------------------------------------- a stored run
 
 
@@ -218,9 +237,10 @@ def box_run(tmp_path_factory) -> Path:
 
 
 def test_scan_sensitivity_on_the_farm(box_run, tmp_path):
-    res = sm.scan_sensitivity(
-        box_run, out_dir=tmp_path, trial_fn=box_trial, workers=2, resolution=0.1, bisections=2
-    )
+    res = sm.scan_sensitivity(box_run, trial_fn=box_trial, workers=2, resolution=0.1, bisections=2)
+    assert not (box_run / "sensitivity.json").exists()  # computed only: nothing written
+    assert res.write_json(tmp_path) == tmp_path / "sensitivity.json"
+    figure = plot_sensitivity(res, tmp_path / "sensitivity.png")
     assert res.n_clusters == 2 and [c.label for c in res.clusters] == [0, 1]
     c0, c1 = res.clusters
     assert c0.trial == 1 and c0.centre == (0.08, 0.05) and c0.centre_outcome == "walks"
@@ -236,13 +256,13 @@ def test_scan_sensitivity_on_the_farm(box_run, tmp_path):
     assert doc["clusters"][1]["axes"]["lateral_sway_m"]["censored"] == [False, True]
     assert len(doc["probes"]) == len(res.probes) and doc["n_simulated"] == res.n_simulated
     assert (tmp_path / "sensitivity.png").stat().st_size > 0
-    series = res.figure.series
+    series = figure.series
     assert series["interval_C0_step"].x.tolist() == list(step.interval_m)
     assert series["interval_C0_sway"].y.tolist() == list(sway.interval_m)
     n_probe = sum(p["role"] != "centre" for p in res.probes)
     assert len(series["probes_pass"]) + len(series["probes_fail"]) == n_probe
     assert len(series["stable"]) == 3 and len(series["fallen"]) == 2
-    text = sm.format_summary(res)
+    text = format_summary(res)
     assert "C0" in text and "C1" in text and "box edge" in text
 
 
@@ -252,15 +272,23 @@ def test_scan_sensitivity_cluster_choice_and_walking_centre(tmp_path):
         tmp_path / "run", [(0.08, 0.07), (0.08, 0.05), (0.02, 0.08)], walking_sway_max=0.06
     )
     farm = InlineFarm(lambda s, a: box_record(s, a, walking_sway_max=0.06))
-    res = sm.scan_sensitivity(run, criterion="walking", farm=farm, figure=False, resolution=0.2)
+    res = sm.scan_sensitivity(run, criterion="walking", farm=farm, resolution=0.2)
     by = {c.label: c for c in res.clusters}
     assert by[0].trial == 2  # the best walking member, not the best (creeping) one
+    from matplotlib.figure import Figure
+
+    fig = Figure()
+    fd = plot_sensitivity(res, ax=fig.subplots())  # into a caller's axes, no file
+    assert fd.figure is fig and fd.path is None and set(fd.panels) == {"main"}
+    assert sorted(p.name for p in run.iterdir()) == ["run.json", "trials.parquet"]
+    assert fd.series["centre_C0"].x.tolist() == [0.08]
     assert by[1].trial is None and "not scanned" in by[1].note  # RECT2 creeps everywhere
-    res = sm.scan_sensitivity(run, cluster=1, farm=InlineFarm(box_record), figure=False)
+    res = sm.scan_sensitivity(run, cluster=1, farm=InlineFarm(box_record))
     assert [c.label for c in res.clusters] == [1]
-    res = sm.scan_sensitivity(run, max_clusters=1, farm=InlineFarm(box_record), figure=False)
+    res = sm.scan_sensitivity(run, max_clusters=1, farm=InlineFarm(box_record))
     assert [c.label for c in res.clusters] == [0] and res.notes
-    with pytest.raises(UsageError, match="--cluster 5"):
+    assert "(max_clusters)" in res.notes[0]  # the parameter, not the command's flag
+    with pytest.raises(UsageError, match="cluster = 5"):
         sm.scan_sensitivity(run, cluster=5, farm=InlineFarm(box_record))
     fallen = analytic_run(tmp_path / "fallen", [(0.12, 0.02)])
     with pytest.raises(UsageError, match="no stable trial"):
@@ -461,7 +489,9 @@ def run4(tmp_path_factory) -> Path:
 
 def test_scan_sensitivity_of_a_4d_run(run4, tmp_path):
     farm = RecordingFarm(box4_record)
-    res = sm.scan_sensitivity(run4, out_dir=tmp_path, farm=farm, resolution=0.1, bisections=2)
+    res = sm.scan_sensitivity(run4, farm=farm, resolution=0.1, bisections=2)
+    res.write_json(tmp_path)
+    fig = plot_sensitivity(res, tmp_path / "sensitivity.png")
     assert res.names == NAMES4 and len(res.bounds) == 4
     assert res.n_clusters == 3  # trials 1 and 6 share θ: clustered in all 4 dimensions
     assert any("1 stable trial(s) without a value" in n for n in res.notes)
@@ -513,7 +543,6 @@ def test_scan_sensitivity_of_a_4d_run(run4, tmp_path):
     assert {p["axis"] for p in doc["probes"]} == {"", *NAMES4}
     assert all(p["double_support_fraction"] is not None for p in doc["probes"])
     # The figure: the step × sway projection (probes along step and sway only) and the bars.
-    fig = res.figure
     assert list(fig.panels) == ["main", "widths"] and "projection of the 4-D search" in fig.title
     n_plane = sum(p["role"] != "centre" and p["axis"] in sm.AXES for p in res.probes)
     assert len(fig.series["probes_pass"]) + len(fig.series["probes_fail"]) == n_plane
@@ -521,8 +550,15 @@ def test_scan_sensitivity_of_a_4d_run(run4, tmp_path):
     bars = fig.panels["widths"].series
     assert set(bars) == {"width_C0", "width_C1", "width_C2"}
     assert bars["width_C0"].y.tolist() == pytest.approx([c0.width_fractions[n] for n in NAMES4])
+    from matplotlib.figure import Figure
+
+    mine = Figure()
+    a, b = mine.subplots(1, 2)
+    again = plot_sensitivity(res, ax=a, widths_ax=b)  # the caller's two axes
+    assert again.figure is mine and again.path is None and list(again.panels) == ["main", "widths"]
+    assert again.panels["widths"].series["width_C0"].y.tolist() == bars["width_C0"].y.tolist()
     assert (tmp_path / "sensitivity.png").stat().st_size > 0
-    text = sm.format_summary(res)
+    text = format_summary(res)
     assert "at step 8.0 cm, sway 5.0 cm, CoM height 48.0 cm, double support 0.350" in text
     assert "1.00 cm of sway, 0.90 cm of CoM height, 0.050 of double support" in text
     lo, hi = c0.axes["double_support_fraction"].interval_m
@@ -535,12 +571,10 @@ def test_scan_sensitivity_of_a_4d_run_on_the_farm(run4, tmp_path):
     res = sm.scan_sensitivity(
         run4,
         cluster=0,
-        out_dir=tmp_path,
         trial_fn=box4_trial,
         workers=1,
         resolution=0.25,
         bisections=1,
-        figure=False,
     )
     (c0,) = res.clusters
     assert c0.centre_passes and c0.centre_outcome == "walks"
@@ -552,12 +586,9 @@ def test_scan_sensitivity_of_a_4d_run_on_the_farm(run4, tmp_path):
 
 # ----------------------------------------------------------------------------- command
 
-app = typer.Typer(add_completion=False)
-app.command()(sm.sensitivity_command)
-
 
 def cli(*args):
-    return CliRunner().invoke(app, [str(a) for a in args])
+    return invoke("sensitivity", *args)
 
 
 def one_error_line(r) -> str:

@@ -1,20 +1,27 @@
-"""Tests of comanwalk.figures.plots and the figure commands: the drawn data, not only the files."""
+"""Tests of the run and pattern figures (comanwalk.figures.search, .landscape, .pattern, through
+their modules in comanwalk.figures) and the figure commands: the drawn data, not only the
+files."""
 
 from __future__ import annotations
 
 import dataclasses
-import json
+import subprocess
+import sys
 
 import numpy as np
 import pandas as pd
 import pytest
-import typer
 from PIL import Image
-from typer.testing import CliRunner
+from support import invoke, merge, store_run
 
-from comanwalk.cli.figures import pattern_command, plot_command, snapshots_command
-from comanwalk.errors import UsageError
-from comanwalk.figures import kit, plots
+from comanwalk.config import from_dict
+from comanwalk.errors import StoreError, UsageError
+from comanwalk.figures import kit
+from comanwalk.figures.hulls import HULL_PAD
+from comanwalk.figures.landscape import MAX_DRAWN_CLUSTERS, plot_reward_landscape
+from comanwalk.figures.pattern import plot_pattern
+from comanwalk.figures.rundata import load_run_data
+from comanwalk.figures.search import plot_reward_vs_trial, plot_run, plot_speed_vs_step
 from comanwalk.gait.pattern import make_pattern
 
 DESIGN_COLUMNS = (
@@ -67,23 +74,17 @@ def synthetic_rows(n: int = 40, seed: int = 0) -> pd.DataFrame:
     )
 
 
-def write_store(path, df: pd.DataFrame, meta: dict | None = None, *, c1=1000.0, seed=7):
-    path.mkdir(parents=True, exist_ok=True)
-    df.to_parquet(path / "trials.parquet", index=False)
-    if meta is None:
-        meta = {
-            "format": "comanwalk-run",
-            "format_version": 1,
-            "seed": seed,
-            "config": {
-                "run": {"speed_mps": 0.05, "seed": seed},
-                "reward": {"c1": c1},
-                "gait": {"step_size_bounds_m": [0.005, 0.15], "sway_bounds_m": [0.0, 0.10]},
-            },
-        }
-    if meta is not False:
-        (path / "run.json").write_text(json.dumps(meta))
-    return path
+def write_store(path, df: pd.DataFrame, config: dict | None = None, *, c1=1000.0, seed=7):
+    """A run directory written by the run store holding the rows of ``df`` (the columns a row
+    lacks take neutral values), with the configuration ``config`` over V_d = 0.05 m/s, c₁ and
+    the seed."""
+    base = {"run": {"speed_mps": 0.05, "seed": seed}, "reward": {"c1": c1}}
+    cfg = from_dict(merge(base, config or {}))
+    records = [  # one generation per row (store_run)
+        {k: (None if v is pd.NA else v) for k, v in row.items() if k != "generation"}
+        for row in df.to_dict("records")
+    ]
+    return store_run(path, cfg, records)
 
 
 @pytest.fixture
@@ -101,7 +102,7 @@ def by_name(figs):
 
 
 def test_plot_run_writes_three_readable_figures(run_dir):
-    figs = plots.plot_run(run_dir)
+    figs = plot_run(run_dir)
     assert [fd.name for fd in figs] == ["reward_vs_trial", "reward_landscape", "speed_vs_step"]
     for fd in figs:
         assert fd.path == run_dir / f"{fd.name}.png" and fd.path.is_file()
@@ -115,7 +116,7 @@ def test_plot_run_writes_three_readable_figures(run_dir):
 
 def test_reward_vs_trial_has_one_point_per_trial_the_c1_line_and_the_running_best(run_dir):
     df = synthetic_rows()
-    fd = by_name(plots.plot_run(run_dir))["reward_vs_trial"]
+    fd = by_name(plot_run(run_dir))["reward_vs_trial"]
     s = fd.series
     fallen = df["fell"].to_numpy() | (df["status"] != "ok").to_numpy()
     infeasible = (df["status"] == "infeasible").to_numpy()
@@ -135,13 +136,13 @@ def test_reward_vs_trial_has_one_point_per_trial_the_c1_line_and_the_running_bes
 
 def test_c1_line_follows_the_run_config(tmp_path):
     d = write_store(tmp_path / "run", synthetic_rows(), c1=800.0)
-    fd = by_name(plots.plot_run(d))["reward_vs_trial"]
+    fd = by_name(plot_run(d))["reward_vs_trial"]
     assert fd.panel.hlines["c1"] == 800.0
 
 
 def test_landscape_colours_limits_markers_bounds_and_clusters(run_dir):
     df = synthetic_rows()
-    fd = by_name(plots.plot_run(run_dir))["reward_landscape"]
+    fd = by_name(plot_run(run_dir))["reward_landscape"]
     p, s = fd.panel, fd.series
     assert len(s["walk"]) + len(s["fall"]) + len(s["infeasible"]) == len(df)
     assert (len(s["walk"]), len(s["fall"]), len(s["infeasible"])) == (20, 19, 1)
@@ -175,17 +176,17 @@ def test_landscape_colours_limits_markers_bounds_and_clusters(run_dir):
 
 def test_landscape_axes_follow_the_gait_box_of_the_run(tmp_path):
     df = synthetic_rows()
-    meta = {"config": {"gait": {"step_size_bounds_m": [0.0, 0.2], "sway_bounds_m": [0.01, 0.12]}}}
-    d = write_store(tmp_path / "run", df, meta)
-    fd = by_name(plots.plot_run(d))["reward_landscape"]
+    gait = {"gait": {"step_size_bounds_m": [0.0, 0.2], "sway_bounds_m": [0.01, 0.12]}}
+    d = write_store(tmp_path / "run", df, gait, seed=3)
+    fd = by_name(plot_run(d))["reward_landscape"]
     assert fd.panel.xlim == pytest.approx((0.0, 0.2))
     assert fd.panel.ylim == pytest.approx((0.01, 0.12))
-    assert "seed ?" in fd.title  # no seed in that run.json
+    assert "seed 3" in fd.title
 
 
 def test_speed_vs_step_shows_only_stable_ok_trials_and_the_desired_speed(run_dir):
     df = synthetic_rows()
-    fd = by_name(plots.plot_run(run_dir))["speed_vs_step"]
+    fd = by_name(plot_run(run_dir))["speed_vs_step"]
     ok = (~df["fell"]) & (df["status"] == "ok")
     np.testing.assert_array_equal(fd.series["stable"].ids, df["trial"][ok])
     np.testing.assert_allclose(fd.series["stable"].y, df["speed_mps"][ok])
@@ -196,7 +197,7 @@ def test_speed_vs_step_shows_only_stable_ok_trials_and_the_desired_speed(run_dir
 @pytest.mark.parametrize("fmt", ["svg", "pdf"])
 def test_other_formats_and_out_dir(run_dir, tmp_path, fmt):
     out = tmp_path / "figs"
-    figs = plots.plot_run(run_dir, out, fmt)
+    figs = plot_run(run_dir, out, fmt)
     head = {"svg": b"<?xml", "pdf": b"%PDF"}[fmt]
     for fd in figs:
         assert fd.path.parent == out and fd.path.suffix == f".{fmt}"
@@ -209,7 +210,7 @@ def test_a_run_without_stable_trials_still_plots(tmp_path):
     df["speed_mps"] = 0.0
     df["reward"] = 1000.0 * np.exp(-100.0 * 0.05**2) - np.arange(len(df)) * 0.1
     d = write_store(tmp_path / "run", df)
-    figs = by_name(plots.plot_run(d))
+    figs = by_name(plot_run(d))
     assert len(figs["reward_vs_trial"].series["stable"]) == 0
     assert len(figs["reward_vs_trial"].series["fall"]) == len(df) - 1  # trial 4: infeasible
     assert len(figs["reward_vs_trial"].series["infeasible"]) == 1
@@ -223,7 +224,7 @@ def test_a_run_without_stable_trials_still_plots(tmp_path):
 
 def test_a_run_with_one_trial_plots(tmp_path):
     d = write_store(tmp_path / "run", synthetic_rows().iloc[[25]].assign(trial=1))
-    figs = by_name(plots.plot_run(d))
+    figs = by_name(plot_run(d))
     assert "1 trial," in figs["reward_vs_trial"].title
     land = figs["reward_landscape"]
     assert len(land.series["walk"]) == 1 and len(land.panel.boxes) == 1
@@ -234,43 +235,37 @@ def test_a_run_with_one_trial_plots(tmp_path):
     assert land.series["isolated"].ids.tolist() == [1] and land.panel.drawn_boxes == []
 
 
-def test_a_table_without_optional_columns_and_no_run_json_plots(tmp_path):
-    df = synthetic_rows()[["step_size_m", "lateral_sway_m", "reward"]]
-    d = write_store(tmp_path / "run", df, meta=False)
-    figs = by_name(plots.plot_run(d))
-    s = figs["reward_vs_trial"].series
-    # Without 'fell' a trial is fallen when its reward is at most c1 = 1000 (eq. 4).
-    assert set(s["fall"].ids) == {i + 1 for i in np.flatnonzero(df["reward"] <= 1000.0)}
-    np.testing.assert_array_equal(np.sort(np.r_[s["stable"].ids, s["fall"].ids]), range(1, 41))
-    # Without step measures a trial that stood has the outcome 'stand'.
-    land = figs["reward_landscape"].series
-    assert set(land["stand"].ids) == set(s["stable"].ids) and len(land["walk"]) == 0
-    land = figs["reward_landscape"].panel
-    assert land.xlim == pytest.approx((0.005, 0.15)) and land.ylim == pytest.approx((0.0, 0.10))
-    sp = figs["speed_vs_step"]
-    assert len(sp.series["stable"]) == 0 and any("speed_mps" in n for n in sp.panel.notes)
-
-
 @pytest.mark.parametrize(
     "setup, message",
     [
         (lambda p: None, "does not exist"),
         (lambda p: p.mkdir(), "is empty"),
-        (lambda p: (p.mkdir(), (p / "run.json").write_text("{}")), "no trials.parquet"),
+        (lambda p: (p.mkdir(), (p / "run.json").write_text("{}")), "not a comanwalk run"),
         (lambda p: write_store(p, synthetic_rows().iloc[:0]), "no trials yet"),
-        (lambda p: write_store(p, synthetic_rows().drop(columns="reward")), "reward"),
+        (lambda p: _drop_column(write_store(p, synthetic_rows()), "reward"), "reward"),
     ],
 )
 def test_plot_run_errors(tmp_path, setup, message):
     d = tmp_path / "run"
     setup(d)
-    with pytest.raises(UsageError, match=message):
-        plots.plot_run(d)
+    with pytest.raises(StoreError, match=message):
+        plot_run(d)
 
 
-def test_unknown_format_is_refused(run_dir):
-    with pytest.raises(UsageError, match="format"):
-        plots.plot_run(run_dir, fmt="gif")
+def _drop_column(run_dir, column: str):
+    path = run_dir / "trials.parquet"
+    pd.read_parquet(path).drop(columns=column).to_parquet(path)
+    return run_dir
+
+
+def test_unknown_format_and_an_output_that_is_a_file_are_refused_naming_the_parameter(
+    run_dir, tmp_path
+):
+    with pytest.raises(UsageError, match="^fmt must be one of png, svg, pdf, got 'gif'$"):
+        plot_run(run_dir, fmt="gif")
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(UsageError, match="^out_dir .* is not a directory$"):
+        plot_run(run_dir, tmp_path / "file")
 
 
 # --------------------------------------------------------------------------------------------
@@ -284,7 +279,7 @@ def pattern():
 
 
 def test_plot_pattern_draws_the_planned_com_zmp_reference_and_footholds(pattern, tmp_path):
-    fd = plots.plot_pattern(pattern, tmp_path / "fig4.png")
+    fd = plot_pattern(pattern, tmp_path / "fig4.png")
     assert fd.path.is_file() and set(fd.panels) == {"sagittal", "lateral"}
     for axis, name in enumerate(("sagittal", "lateral")):
         s = fd.panels[name].series
@@ -307,7 +302,7 @@ def test_plot_pattern_shifts_the_measured_traces_by_the_settle_time(pattern):
     t = np.r_[np.arange(0.0, settle, pattern.dt_s), pattern.t + settle]
     com = np.vstack([np.repeat(pattern.com[:1], t.size - pattern.t.size, 0), pattern.com]) + 0.001
     cop = com[:, :2] - 0.002
-    fd = plots.plot_pattern(pattern, measured={"t": t, "com": com, "cop": cop}, settle_s=settle)
+    fd = plot_pattern(pattern, measured={"t": t, "com": com, "cop": cop}, settle_s=settle)
     assert fd.path is None  # not saved without out
     s = fd.panels["sagittal"].series
     np.testing.assert_allclose(s["com_measured"].x, pattern.t, atol=1e-9)
@@ -321,16 +316,6 @@ def test_plot_pattern_shifts_the_measured_traces_by_the_settle_time(pattern):
 # --------------------------------------------------------------------------------------------
 
 
-@pytest.fixture(scope="module")
-def cli():
-    app = typer.Typer(add_completion=False)
-    app.command("plot")(plot_command)
-    app.command("snapshots")(snapshots_command)
-    app.command("pattern")(pattern_command)
-    runner = CliRunner()
-    return lambda *args: runner.invoke(app, [str(a) for a in args])
-
-
 def assert_usage_error(result, *words):
     assert result.exit_code == 2, result.output
     lines = result.stderr.strip().splitlines()
@@ -340,8 +325,8 @@ def assert_usage_error(result, *words):
         assert w in lines[0]
 
 
-def test_plot_command_writes_and_prints_the_figures(cli, run_dir, tmp_path):
-    r = cli("plot", run_dir, "--out", tmp_path / "o", "--format", "svg")
+def test_plot_command_writes_and_prints_the_figures(run_dir, tmp_path):
+    r = invoke("plot", run_dir, "--out", tmp_path / "o", "--format", "svg")
     assert r.exit_code == 0, r.output
     paths = r.stdout.split()
     assert [p.rsplit("/", 1)[1] for p in paths] == [
@@ -351,44 +336,42 @@ def test_plot_command_writes_and_prints_the_figures(cli, run_dir, tmp_path):
     ]
 
 
-def test_plot_command_errors(cli, tmp_path, run_dir):
-    assert_usage_error(cli("plot", tmp_path / "missing"), "does not exist")
+def test_plot_command_errors(tmp_path, run_dir):
+    assert_usage_error(invoke("plot", tmp_path / "missing"), "does not exist")
     (tmp_path / "empty").mkdir()
-    assert_usage_error(cli("plot", tmp_path / "empty"), "empty")
+    assert_usage_error(invoke("plot", tmp_path / "empty"), "empty")
     (tmp_path / "norun").mkdir()
     (tmp_path / "norun" / "notes.txt").write_text("x")
-    assert_usage_error(cli("plot", tmp_path / "norun"), "trials.parquet")
-    assert_usage_error(cli("plot", run_dir, "--format", "gif"), "--format")
+    assert_usage_error(invoke("plot", tmp_path / "norun"), "not a comanwalk run")
+    assert_usage_error(invoke("plot", run_dir, "--format", "gif"), "--format")
 
 
-def test_snapshots_command_argument_errors(cli, run_dir, tmp_path):
-    assert_usage_error(cli("snapshots"), "RUN_DIR")
-    assert_usage_error(cli("snapshots", run_dir, "--speed", "0.05"), "not both")
-    assert_usage_error(cli("snapshots", "--speed", "0.05", "--sway", "0.06"), "--step-size")
+def test_snapshots_command_argument_errors(run_dir, tmp_path):
+    assert_usage_error(invoke("snapshots"), "RUN_DIR")
+    assert_usage_error(invoke("snapshots", run_dir, "--speed", "0.05"), "not both")
+    assert_usage_error(invoke("snapshots", "--speed", "0.05", "--sway", "0.06"), "--step-size")
+    explicit = ("--speed", "0.05", "--step-size", "0.1", "--sway", "0.06")
+    assert_usage_error(invoke("snapshots", *explicit, "--trial", 3), "--trial")
+    assert_usage_error(invoke("snapshots", run_dir, "--trial", 999), "trial 999")
+    assert_usage_error(invoke("snapshots", tmp_path / "missing"), "does not exist")
+    assert_usage_error(invoke("snapshots", run_dir, "--frames", 0), "--frames")
     assert_usage_error(
-        cli("snapshots", "--speed", "0.05", "--step-size", "0.1", "--sway", "0.06", "--trial", 3),
-        "--trial",
-    )
-    assert_usage_error(cli("snapshots", run_dir, "--trial", 999), "trial 999")
-    assert_usage_error(cli("snapshots", tmp_path / "missing"), "does not exist")
-    assert_usage_error(cli("snapshots", run_dir, "--frames", 0), "--frames")
-    assert_usage_error(
-        cli("snapshots", "--speed", "0.05", "--step-size", "0.5", "--sway", "0.06"), "box"
+        invoke("snapshots", "--speed", "0.05", "--step-size", "0.5", "--sway", "0.06"), "box"
     )
 
 
-def test_pattern_command(cli, tmp_path):
+def test_pattern_command(tmp_path):
     out = tmp_path / "fig4.png"
-    r = cli("pattern", "--speed", 0.05, "--step-size", 0.1, "--sway", 0.06, "--out", out)
+    r = invoke("pattern", "--speed", 0.05, "--step-size", 0.1, "--sway", 0.06, "--out", out)
     assert r.exit_code == 0, r.output
     assert out.is_file() and r.stdout.strip() == str(out)
-    assert_usage_error(cli("pattern", "--speed", 0.05, "--sway", 0.06), "--step-size")
+    assert_usage_error(invoke("pattern", "--speed", 0.05, "--sway", 0.06), "--step-size")
     assert_usage_error(
-        cli("pattern", "--speed", 0.05, "--step-size", 0.1, "--sway", 0.06, "--out", "a.gif"),
+        invoke("pattern", "--speed", 0.05, "--step-size", 0.1, "--sway", 0.06, "--out", "a.gif"),
         ".png",
     )
     assert_usage_error(
-        cli(
+        invoke(
             "pattern",
             "--speed",
             0.05,
@@ -413,7 +396,7 @@ def test_plots_read_a_run_written_by_the_run_store(tmp_path):
     for g in sorted(set(df["generation"])):
         s.append(df[df["generation"] == g].to_dict("records"))
     s.unlock()
-    figs = by_name(plots.plot_run(run))
+    figs = by_name(plot_run(run))
     assert (
         "12 trials" in figs["reward_vs_trial"].title and "seed 5" in figs["reward_vs_trial"].title
     )
@@ -440,19 +423,9 @@ def test_a_5d_run_is_clustered_in_all_dimensions_and_rings_the_isolated_gaits(tm
     vals = lo + extra * (hi - lo)
     for k, name in enumerate(("com_height_m", "double_support_fraction", "swing_height_m")):
         df[name] = vals[:, k]
-    meta = {
-        "format": "comanwalk-run",
-        "format_version": 1,
-        "seed": 1,
-        "config": {
-            "run": {"speed_mps": 0.05, "seed": 1},
-            "gait": {
-                "extra_parameters": ["com_height_m", "double_support_fraction", "swing_height_m"]
-            },
-        },
-    }
-    run = write_store(tmp_path / "run5d", df, meta)
-    land = by_name(plots.plot_run(run))["reward_landscape"]
+    extra = ["com_height_m", "double_support_fraction", "swing_height_m"]
+    run = write_store(tmp_path / "run5d", df, {"gait": {"extra_parameters": extra}}, seed=1)
+    land = by_name(plot_run(run))["reward_landscape"]
     boxes = land.panel.boxes
     sizes = sorted((len(b.members) for b in boxes), reverse=True)
     assert sizes[0] == 6 and sum(sizes) == n  # the 6 identical trials are one cluster
@@ -526,7 +499,7 @@ def test_each_outcome_is_its_own_series_with_its_count_and_infeasible_plans_are_
     df = mixed.drop(columns="kind")
     if stored:  # the stored column wins over the measures (made useless here)
         df = df.assign(outcome=mixed["kind"], swing_contact_fraction=np.nan, foothold_error_m=0.5)
-    figs = by_name(plots.plot_run(write_store(tmp_path / "run", df)))
+    figs = by_name(plot_run(write_store(tmp_path / "run", df)))
     land, per_trial = figs["reward_landscape"].series, figs["reward_vs_trial"].series
     expected = {k: trials_of(mixed, k) for k in kit.OUTCOME_STYLE}
     counts = {k: len(v) for k, v in expected.items()}
@@ -593,7 +566,7 @@ def test_a_fall_inside_a_cluster_splits_its_hull_and_an_infeasible_plan_does_not
     pts += block(lambda i, j: "infeasible" if (i, j) == (1, 1) else "walk", steps_b, sways_b)
     pts += [("fall", 0.10, 0.01), ("fall", 0.02, 0.09)]  # falls outside every cluster
     df = outcome_rows(pts).assign(kind=[k for k, _, _ in pts])
-    land = by_name(plots.plot_run(write_store(tmp_path / "run", df.drop(columns="kind"))))
+    land = by_name(plot_run(write_store(tmp_path / "run", df.drop(columns="kind"))))
     panel = land["reward_landscape"].panel
     fall_ids = trials_of(df, "fall")
     centre_fall, infeasible = fall_ids[0], trials_of(df, "infeasible")[0]
@@ -628,7 +601,7 @@ def test_hulls_of_a_messy_run_hold_their_members_and_no_fall(tmp_path):
     fall = rng.normal([0.08, 0.05], [0.012, 0.008], (30, 2))
     pts = [("walk", x, y) for x, y in walk] + [("fall", x, y) for x, y in fall]
     df = outcome_rows(pts)
-    fig = by_name(plots.plot_run(write_store(tmp_path / "run", df)))["reward_landscape"]
+    fig = by_name(plot_run(write_store(tmp_path / "run", df)))["reward_landscape"]
     falls = xy(df, range(121, 151))
     hulled = [b for b in fig.panel.boxes if not b.isolated]
     assert hulled and any(b.falls_inside for b in hulled)
@@ -647,7 +620,7 @@ def test_clusters_of_fewer_than_three_trials_are_isolated_gaits_without_a_label(
     pts += [("walk", 0.10, 0.08), ("walk", 0.105, 0.08), ("walk", 0.10, 0.085)]  # of 3
     pts += [("walk", 0.14, 0.01), ("fall", 0.06, 0.05)]  # a lone gait, a fall
     df = outcome_rows(pts)
-    fig = by_name(plots.plot_run(write_store(tmp_path / "run", df)))["reward_landscape"]
+    fig = by_name(plot_run(write_store(tmp_path / "run", df)))["reward_landscape"]
     boxes = {b.members: b for b in fig.panel.boxes}
     assert set(boxes) == {(1, 2), (3, 4, 5), (6,)}
     for members in ((1, 2), (6,)):
@@ -663,13 +636,13 @@ def test_clusters_of_fewer_than_three_trials_are_isolated_gaits_without_a_label(
 def test_a_collinear_cluster_is_drawn_as_a_thin_hull(tmp_path):
     pts = [("walk", 0.03 + 0.005 * k, 0.05) for k in range(4)]
     df = outcome_rows(pts)
-    fig = by_name(plots.plot_run(write_store(tmp_path / "run", df)))["reward_landscape"]
+    fig = by_name(plot_run(write_store(tmp_path / "run", df)))["reward_landscape"]
     (box,) = fig.panel.boxes
     (h,) = box.hulls
     height = h[:, 1].max() - h[:, 1].min()
     width = h[:, 0].max() - h[:, 0].min()
-    assert 0.0 < height <= 2 * plots.HULL_PAD * 0.10 + 1e-12  # the pad of the sway range
-    assert width == pytest.approx(0.015 + 2 * plots.HULL_PAD * 0.145, rel=1e-3)
+    assert 0.0 < height <= 2 * HULL_PAD * 0.10 + 1e-12  # the pad of the sway range
+    assert width == pytest.approx(0.015 + 2 * HULL_PAD * 0.145, rel=1e-3)
     assert hull_path(h).contains_points(xy(df, box.members)).all()
 
 
@@ -682,15 +655,15 @@ def test_the_landscape_draws_the_hulls_of_the_largest_clusters_only(tmp_path):
         for da, db in offsets:
             pts.append(("walk", 0.005 + (a + da) * 0.145, (b + db) * 0.10))
     df = outcome_rows(pts)
-    fig = by_name(plots.plot_run(write_store(tmp_path / "run", df)))["reward_landscape"]
+    fig = by_name(plot_run(write_store(tmp_path / "run", df)))["reward_landscape"]
     assert len(fig.panel.boxes) == 15 and not any(b.isolated for b in fig.panel.boxes)
     drawn = fig.panel.drawn_boxes
-    assert len(drawn) == plots.MAX_DRAWN_CLUSTERS and max(b.size for b in drawn) == 4
+    assert len(drawn) == MAX_DRAWN_CLUSTERS and max(b.size for b in drawn) == 4
     assert [b.label for b in drawn] == sorted(b.label for b in drawn)
 
 
 def test_run_data_without_outcomes_derives_them_from_fallen_and_status(run_dir):
-    run = plots.load_run_data(run_dir)
+    run = load_run_data(run_dir)
     assert run.outcome_counts() == {
         "walk": 20,
         "creep": 0,
@@ -705,3 +678,56 @@ def test_run_data_without_outcomes_derives_them_from_fallen_and_status(run_dir):
     assert (run.fallen == ~run.stable).all() and run.fallen.sum() == 20  # the reward bit
     bare = dataclasses.replace(run, outcome=None)
     assert bare.outcome.tolist().count("stand") == 20 and bare.outcome[3] == "infeasible"
+
+
+# --------------------------------------------------------------------------------------------
+# Drawing into the caller's axes; what importing the figures loads
+# --------------------------------------------------------------------------------------------
+
+
+def test_figure_functions_draw_into_the_callers_axes_and_write_nothing(run_dir, pattern):
+    from matplotlib.figure import Figure
+
+    before = sorted(p.name for p in run_dir.iterdir())
+    run = load_run_data(run_dir)
+    fig = Figure(figsize=(12, 4))
+    ax_trial, ax_land, ax_speed = fig.subplots(1, 3)
+    drawn = [
+        plot_reward_vs_trial(run, ax=ax_trial),
+        plot_reward_landscape(run, ax=ax_land),
+        plot_speed_vs_step(run, ax=ax_speed),
+    ]
+    for fd, ax in zip(drawn, (ax_trial, ax_land, ax_speed), strict=True):
+        assert fd.figure is fig and fd.path is None
+        assert ax.get_title() == fd.panel.title and ax.collections  # drawn there
+    assert len(drawn[0].series["stable"]) == 20 and len(drawn[1].panel.boxes) == 2
+    assert len(fig.axes) == 4  # the three axes and the landscape's colour bar
+    two = Figure().subplots(2, 1)
+    fd = plot_pattern(pattern, axes=two)
+    assert fd.figure is two[0].figure and fd.path is None
+    assert set(fd.panels) == {"sagittal", "lateral"} and two[0].get_lines()
+    assert sorted(p.name for p in run_dir.iterdir()) == before  # no file written
+
+
+def test_a_figure_of_its_own_is_returned_and_written_only_when_asked(run_dir, tmp_path):
+    from matplotlib.figure import Figure
+
+    run = load_run_data(run_dir)
+    fd = plot_speed_vs_step(run)
+    assert isinstance(fd.figure, Figure) and fd.path is None
+    out = tmp_path / "speed.svg"
+    assert plot_speed_vs_step(run, out).path == out and out.is_file()
+
+
+def test_importing_the_figures_loads_neither_the_engine_nor_pyplot_nor_sets_a_backend():
+    code = (
+        "import sys, matplotlib\n"
+        "before = matplotlib.rcParams._get_backend_or_none()\n"
+        "import comanwalk.figures.search, comanwalk.figures.landscape, comanwalk.figures.pattern\n"
+        "import comanwalk.figures.snapshots, comanwalk.figures.viewer\n"
+        "after = matplotlib.rcParams._get_backend_or_none()\n"
+        "loaded = [m for m in ('pybullet', 'matplotlib.pyplot', 'typer') if m in sys.modules]\n"
+        "print(loaded, before == after)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["[]", "True"], out.stdout

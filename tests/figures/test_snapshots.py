@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
-import json
+import math
 
 import numpy as np
-import pandas as pd
 import pytest
 from PIL import Image
 
@@ -13,6 +12,7 @@ from comanwalk.config import Config, to_dict
 from comanwalk.errors import UsageError
 from comanwalk.figures import snapshots
 from comanwalk.gait import planner as gait
+from comanwalk.runs.store import RunStore
 from comanwalk.runs.trial import run_trial
 from comanwalk.sim import world as sim
 from comanwalk.sim.config import SimConfig
@@ -31,6 +31,15 @@ def walk():
     res = sim.simulate(gp.trajectory, cfg, traces=True)
     assert not res.fell
     return gp, res.traces
+
+
+def write_run(path, cfg: Config, rows: list[dict]):
+    """A run directory of ``cfg`` holding ``rows`` (trial records) as its first generation,
+    as uniform draws (no parent, no noise)."""
+    store = RunStore.create(path, {"config": to_dict(cfg), "seed": 0})
+    store.append([{"parent": None, "noise": math.nan, **row} for row in rows])
+    store.unlock()
+    return path
 
 
 def robot_pixels(img: np.ndarray) -> int:
@@ -100,11 +109,7 @@ def test_snapshots_for_run_resimulates_the_best_trial_with_the_stored_config(tmp
     rec = run_trial(0.10, 0.06, 0.05, cfg, seed=11)
     worse = dict(rec, step_size_m=0.03, lateral_sway_m=0.01, reward=5.0, fell=True)
     rows = [dict(worse, trial=1, generation=1), dict(rec, trial=2, generation=1)]
-    df = pd.DataFrame(rows)
-    run = tmp_path / "run"
-    run.mkdir()
-    df.to_parquet(run / "trials.parquet", index=False)
-    (run / "run.json").write_text(json.dumps({"seed": 0, "config": to_dict(cfg)}))
+    run = write_run(tmp_path / "run", cfg, rows)
 
     res = snapshots.snapshots_for_run(run, frames=3, gif=True, width=96, height=120, fps=2)
     assert res.trial == 2 and res.reproduced is True and res.notes == []
@@ -117,8 +122,25 @@ def test_snapshots_for_run_resimulates_the_best_trial_with_the_stored_config(tmp
 
 
 def test_snapshots_for_gait_refuses_parameters_outside_the_box(tmp_path):
-    with pytest.raises(UsageError, match="outside the box"):
+    with pytest.raises(UsageError, match="step_size_m = 0.5 is outside the box"):
         snapshots.snapshots_for_gait(0.05, 0.5, 0.06, out_dir=tmp_path)
+
+
+@pytest.mark.parametrize("frames", [0, snapshots.MAX_FRAMES + 1, 2.5])
+def test_a_frame_count_out_of_range_is_refused_naming_the_parameter(tmp_path, frames):
+    with pytest.raises(UsageError, match="^frames must be"):
+        snapshots.snapshots_for_gait(0.05, 0.10, 0.06, frames=frames, out_dir=tmp_path)
+    with pytest.raises(UsageError, match="^frames must be"):
+        snapshots.snapshots_for_run(tmp_path, frames=frames)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_snapshots_of_a_directory_that_is_not_a_run_name_it(tmp_path):
+    from comanwalk.errors import StoreError
+
+    (tmp_path / "notes.txt").write_text("x")
+    with pytest.raises(StoreError, match="not a comanwalk run"):
+        snapshots.snapshots_for_run(tmp_path)
 
 
 def test_snapshots_of_a_3d_run_resimulate_with_the_rows_extra_parameter(tmp_path):
@@ -132,10 +154,7 @@ def test_snapshots_of_a_3d_run_resimulate_with_the_rows_extra_parameter(tmp_path
     rec = run_trial(0.06, 0.06, 0.05, cfg, seed=4, extra={"swing_height_m": 0.05})
     plain = run_trial(0.06, 0.06, 0.05, cfg, seed=4)
     assert rec["energy_j"] != plain["energy_j"]  # the apex changes the trial
-    run = tmp_path / "run3d"
-    run.mkdir()
-    pd.DataFrame([dict(rec, trial=1, generation=1)]).to_parquet(run / "trials.parquet")
-    (run / "run.json").write_text(json.dumps({"seed": 0, "config": to_dict(cfg)}))
+    run = write_run(tmp_path / "run3d", cfg, [dict(rec, trial=1, generation=1)])
     res = snapshots.snapshots_for_run(run, trial=1, frames=2, width=64, height=80)
     assert res.reproduced is True and res.record["swing_height_m"] == 0.05
     assert res.record["energy_j"] == rec["energy_j"]

@@ -1,6 +1,5 @@
-"""One outcome per trial (comanwalk.outcome.criteria), the swing contact measures and the
-walking-phase
-energy of a simulated trial."""
+"""One outcome per trial (comanwalk.outcome.criteria) and its criteria in row and table form,
+the swing contact measures and the walking-phase energy of a simulated trial."""
 
 import math
 
@@ -9,7 +8,20 @@ import pytest
 from support import trial_row
 
 from comanwalk import config as cfgmod
-from comanwalk.outcome.criteria import OUTCOMES, SHUFFLE_CONTACT_FRACTION, outcome_of, outcomes
+from comanwalk.errors import UsageError
+from comanwalk.outcome.criteria import (
+    CRITERIA,
+    OUTCOMES,
+    SHUFFLE_CONTACT_FRACTION,
+    describe,
+    is_stable,
+    outcome_of,
+    outcomes,
+    passes,
+    passes_mask,
+    stable_mask,
+    walking_mask,
+)
 from comanwalk.runs.store import to_frame
 from comanwalk.runs.trial import run_trial
 from comanwalk.sim.measures import swing_contact
@@ -91,3 +103,32 @@ def test_the_store_fills_a_missing_outcome_and_outcomes_reads_it():
     df = to_frame(rows)
     assert list(df["outcome"]) == ["walk", "infeasible"]
     assert list(outcomes(df)) == ["walk", "infeasible"]
+
+
+def test_row_and_table_forms_of_the_criteria_agree():
+    rows = [
+        trial_row(1),
+        trial_row(2, foothold_error_m=0.03),
+        trial_row(3, swing_contact_fraction=0.5),
+        trial_row(4, fell=True, fall_reason="trunk tilted"),
+        trial_row(5, status="infeasible", fell=True, error="too far"),
+        trial_row(6, status="timeout", fell=True),
+    ]
+    df = to_frame(rows)
+    for criterion in CRITERIA:
+        assert passes_mask(df, criterion).tolist() == [passes(r, criterion) for r in rows]
+    stable = [True, True, True, False, False, False]
+    assert stable_mask(df).tolist() == [is_stable(r) for r in rows] == stable
+    assert walking_mask(df).tolist() == [passes(r, "walking") for r in rows]
+    assert walking_mask(df).tolist() == [True, False, False, False, False, False]
+    assert [describe(r) for r in rows] == [
+        "walks",
+        "creeps (foothold 30 mm)",
+        "shuffles (swing foot down 50% of mid-swing)",
+        "falls (trunk tilted)",
+        "infeasible (too far)",
+        "timeout",
+    ]
+    for bad in (lambda: passes(rows[0], "upright"), lambda: passes_mask(df, "upright")):
+        with pytest.raises(UsageError, match="^criterion must be one of stable, walking"):
+            bad()

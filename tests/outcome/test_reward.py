@@ -81,14 +81,14 @@ def test_numpy_inputs_and_arrays():
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
-        (dict(c1=0.0), "^c1 must be > 0"),
-        (dict(c1=math.nan), "^c1 must be finite"),
-        (dict(c2=-1.0), "^c2 must be >= 0"),
-        (dict(c2=math.inf), "^c2 must be finite"),
-        (dict(c3_s2_per_m2=0.0), "^c3_s2_per_m2 must be > 0"),
-        (dict(c3_s2_per_m2="100"), "^c3_s2_per_m2 must be a number"),
-        (dict(c1=True), "^c1 must be a number"),
-        (dict(reading="literal"), "^reading must be one of"),
+        (dict(c1=0.0), "^reward.c1 must be > 0"),
+        (dict(c1=math.nan), "^reward.c1 must be finite"),
+        (dict(c2=-1.0), "^reward.c2 must be >= 0"),
+        (dict(c2=math.inf), "^reward.c2 must be finite"),
+        (dict(c3_s2_per_m2=0.0), "^reward.c3_s2_per_m2 must be > 0"),
+        (dict(c3_s2_per_m2="100"), "^reward.c3_s2_per_m2 must be a number"),
+        (dict(c1=True), "^reward.c1 must be a number"),
+        (dict(reading="literal"), "^reward.reading must be one of"),
     ],
 )
 def test_config_validation(kwargs, match):

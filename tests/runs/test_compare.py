@@ -25,6 +25,7 @@ from support import TINY_RUN_TOML, invoke
 from comanwalk import config as cfgmod
 from comanwalk.config import Config
 from comanwalk.errors import UsageError
+from comanwalk.figures.compare import plot_compare
 from comanwalk.runs import compare as cm
 from comanwalk.runs import learn as lm
 from comanwalk.runs.farm import Farm, trial_seed
@@ -253,7 +254,9 @@ def test_compare_runs_every_method_on_the_simulator_and_tabulates(simulated):
     doc = json.loads((res.directory / cm.COMPARE_FILE).read_text())
     assert doc["table"] == json.loads(json.dumps(res.table))
     assert [(r["method"], r["seed"]) for r in doc["runs"]] == [("rlpf", 0), ("random", 0)]
-    assert (res.directory / cm.FIGURE_FILE).stat().st_size > 10_000
+    assert not (res.directory / cm.FIGURE_FILE).exists()  # compare() computes; the CLI draws
+    fig = plot_compare(res.trials, res.methods, cfg, res.directory / cm.FIGURE_FILE)
+    assert len(fig.axes) == 2 and (res.directory / cm.FIGURE_FILE).stat().st_size > 10_000
 
 
 def test_every_search_is_a_run_directory_with_the_store_schema(simulated):

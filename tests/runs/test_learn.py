@@ -25,6 +25,7 @@ import typer
 from support import SHORT_TRIAL_TOML, invoke
 
 from comanwalk import config as cfgmod
+from comanwalk.cli.runs import rerun_to_continue
 from comanwalk.outcome.reward import reward
 from comanwalk.runs import learn as lm
 from comanwalk.runs.farm import trial_seed
@@ -146,7 +147,7 @@ def test_one_worker_stores_the_same_trials_as_two(reference, short_cfg, tmp_path
 
 def test_kill_9_then_resume_equals_the_uninterrupted_run(reference, short_toml, tmp_path):
     out = tmp_path / "killed"
-    cmd = [sys.executable, "-m", "comanwalk.runs.learn", "--config", short_toml, "--out", out]
+    cmd = [sys.executable, "-m", "comanwalk", "learn", "--config", short_toml, "--out", out]
     proc = subprocess.Popen(
         [str(c) for c in cmd],
         stdout=subprocess.DEVNULL,
@@ -399,12 +400,39 @@ def test_python_m_comanwalk_learn_is_registered():
 )
 def test_rerun_to_continue_exits_with_one_line(exc, code, words, capsys):
     """compare and sweep end a stopped job this way: exit code and one stderr line."""
-    with pytest.raises(typer.Exit) as info, lm.rerun_to_continue():
+    with pytest.raises(typer.Exit) as info, rerun_to_continue():
         raise exc
     assert info.value.exit_code == code
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and words in err[0]
     # A usage error (already an Exit) passes through untouched.
-    with pytest.raises(typer.Exit) as info, lm.rerun_to_continue():
+    with pytest.raises(typer.Exit) as info, rerun_to_continue():
         raise typer.Exit(2)
     assert info.value.exit_code == 2
+
+
+def test_the_run_utilities_load_no_typer_and_no_matplotlib():
+    code = (
+        "import sys, comanwalk.runs.learn, comanwalk.runs.compare, comanwalk.runs.sweep, "
+        "comanwalk.runs.grid, comanwalk.runs.gait_map; "
+        "print([m for m in ('typer', 'matplotlib') if m in sys.modules])"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0 and r.stdout.strip() == "[]", r.stderr
+
+
+@pytest.mark.parametrize(
+    ("over", "keys"),
+    [
+        ({"run": {"trials": 3}, "rlpf": {"n_init": 4}}, ("run.trials (3)", "rlpf.n_init (4)")),
+        ({"run": {"batch": 5}, "rlpf": {"n_init": 4}}, ("run.batch (5)", "rlpf.n_init (4)")),
+        ({"run": {"backend": "dask"}}, ("run.backend dask", "run.scheduler")),
+    ],
+)
+def test_settings_that_cannot_run_together_name_their_keys(over, keys, tmp_path):
+    """The library names configuration keys; the command line shows its flags instead."""
+    cfg = cfgmod.with_overrides(cfgmod.Config(), over)
+    with pytest.raises(cfgmod.ConfigError) as info:
+        lm.prepare(cfg, tmp_path / "run")
+    assert all(k in str(info.value) for k in keys) and "--" not in str(info.value)
+    assert not (tmp_path / "run").exists()

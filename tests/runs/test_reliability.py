@@ -18,8 +18,8 @@ import pytest
 from support import TINY_RUN_TOML, store_run
 
 from comanwalk import config as cfgmod
-from comanwalk.errors import UsageError
-from comanwalk.figures.plots import plot_run
+from comanwalk.errors import ComanwalkError, UsageError
+from comanwalk.figures.search import plot_run
 from comanwalk.runs import learn as lm
 from comanwalk.runs.farm import Farm, TrialJob
 from comanwalk.runs.store import (
@@ -319,7 +319,8 @@ def test_plot_refuses_a_store_with_a_duplicated_trial_before_writing(tmp_path):
     df = pd.read_parquet(run / TRIALS_FILE)
     df.loc[2, "trial"] = 2
     df.to_parquet(run / TRIALS_FILE)
-    with pytest.raises(UsageError, match="trial 2 2 times"):
+    # The one run reader (comanwalk.runs.store.load_run) refuses it, before any figure.
+    with pytest.raises(ComanwalkError, match="trial 2 2 times|trial numbers are not 1..3"):
         plot_run(run)
     assert not list(run.glob("*.png"))
 
@@ -334,7 +335,7 @@ def test_the_second_of_two_starts_is_told_the_first_is_running(tmp_path):
             lm.prepare(cfg, tmp_path / "run")
     finally:
         store.unlock()
-    with pytest.raises(UsageError, match="is not empty; pass --resume"):
+    with pytest.raises(UsageError, match="is not empty; pass resume"):
         lm.prepare(cfg, tmp_path / "run")
 
 

@@ -19,6 +19,7 @@ from support import TINY_RUN_TOML, invoke
 
 from comanwalk import config as cfgmod
 from comanwalk.errors import UsageError
+from comanwalk.figures.gait_map import plot_gait_map
 from comanwalk.runs import sweep as sw
 from comanwalk.runs.store import META_FILE, TRIALS_FILE, RunStore, read_trials
 
@@ -136,7 +137,7 @@ def test_speed_dirs_are_named_by_the_exact_speed():
 def test_gait_map_ranges_and_picks(sweep_dir):
     gm = sw.gait_map(sweep_dir, write=False)
     assert gm.speeds == [0.05, 0.10, 0.15]
-    assert gm.json_path is None and gm.png_path is None and gm.figure is None
+    assert gm.json_path is None
 
     a = gm.entry(0.05)
     assert (a.n_trials, a.budget, a.finished, a.n_stable, a.n_walking) == (7, 7, True, 6, 3)
@@ -178,10 +179,29 @@ def test_gait_map_ranges_and_picks(sweep_dir):
     assert fl.predict(0.075) == pytest.approx(0.095)
 
 
+def test_the_gait_map_draws_into_a_callers_axes_without_writing(sweep_dir):
+    from matplotlib.figure import Figure
+
+    from comanwalk.figures.gait_map import plot_gait_map
+
+    gm = sw.gait_map(sweep_dir, write=False)
+    assert gm.json_path is None
+    assert not (sweep_dir / sw.MAP_FILE).exists() and not (sweep_dir / sw.FIGURE_FILE).exists()
+    fig = Figure()
+    ax = fig.subplots()
+    data = plot_gait_map(gm, ax=ax)
+    assert data.figure is fig and data.path is None and ax.get_title() == data.title
+    assert data.series["stable_range"].x.size == 6 and ax.get_legend() is not None
+    assert not (sweep_dir / sw.FIGURE_FILE).exists()
+    assert sorted(p.name for p in sweep_dir.iterdir()) == ["v0.05", "v0.1", "v0.15"]
+
+
 def test_gait_map_writes_json_and_a_figure_of_what_it_found(sweep_dir):
     gm = sw.gait_map(sweep_dir)
-    assert gm.json_path == sweep_dir / sw.MAP_FILE and gm.png_path == sweep_dir / sw.FIGURE_FILE
-    with Image.open(gm.png_path) as im:
+    assert gm.json_path == sweep_dir / sw.MAP_FILE
+    assert not (sweep_dir / sw.FIGURE_FILE).exists()  # the CLI draws it, or the caller
+    figure = plot_gait_map(gm, sweep_dir / sw.FIGURE_FILE)
+    with Image.open(sweep_dir / sw.FIGURE_FILE) as im:
         assert im.format == "PNG" and im.size[0] > 600 and im.size[1] > 400
     doc = json.loads(gm.json_path.read_text())
     assert doc["format"] == "comanwalk-gait-map" and doc["figure"] == "gait_map.png"
@@ -196,8 +216,8 @@ def test_gait_map_writes_json_and_a_figure_of_what_it_found(sweep_dir):
     assert doc["fits"]["constant_period"]["points"] == 2
     assert len(doc["fits"]["constant_period"]["residuals_m"]) == 2
 
-    p = gm.figure.panel
-    assert "[m/s]" in p.xlabel and "[m]" in p.ylabel and "3 speeds" in gm.figure.title
+    p = figure.panel
+    assert "[m/s]" in p.xlabel and "[m]" in p.ylabel and "3 speeds" in figure.title
     bars = p.series["stable_range"]
     np.testing.assert_array_equal(bars.x, [0.05, 0.05, np.nan, 0.10, 0.10, np.nan])
     np.testing.assert_array_equal(bars.y, [0.02, 0.12, np.nan, 0.03, 0.09, np.nan])
@@ -231,7 +251,7 @@ def test_a_sweep_without_any_stable_gait_still_maps(cli, tmp_path):
     (sw.speed_dir(out, 0.2)).mkdir()  # not a run (no run.json): ignored
     gm = sw.gait_map(out)
     assert gm.speeds == [0.15] and gm.fits == {}
-    assert gm.figure.panel.series["no_stable"].x.tolist() == [0.15]
+    assert plot_gait_map(gm).panel.series["no_stable"].x.tolist() == [0.15]
     r = cli("--out", out, "--no-run")
     assert r.exit_code == 0, r.stderr
     assert "fit: no speed has a stable gait" in r.stdout

@@ -1,0 +1,251 @@
+"""The columns of ``trials.parquet``: the one definition of a stored trial row.
+
+The measurement columns are the fields of the trial record,
+:class:`comanwalk.outcome.result.TrialResult` (their types are taken from it); the columns of
+the search point and of the run (trial, generation, θ, V_d, reward, parent, noise, seed,
+the gait's extra parameters, the outcome) are typed here. The order is the file's.
+
+Schema (:data:`COLUMNS`). The same Arrow schema for 0, 1 or many rows, so that every reader
+(pandas, pyarrow, polars, duckdb) sees stable types:
+
+================  ===========  ==============================================================
+column            type         meaning
+================  ===========  ==============================================================
+trial             int64        trial number, 1-based
+generation        int64        batch number, 1-based
+step_size_m       float64      θ₁, step size L [m]
+lateral_sway_m    float64      θ₂, lateral sway amplitude [m]
+desired_speed_mps float64      V_d [m/s]
+speed_mps         float64      achieved speed V [m/s] (0 for a row that is not ``ok``)
+distance_m        float64      CoM advance [m]
+fell              bool         fell (or not ``ok``: counted as fallen)
+fall_reason       string       why it fell ("" if it did not)
+reward            float64      eq. (4), what the optimizer was told
+energy_j          float64      motor work + copper losses [J]
+cost_of_transport float64      E / (m g d), NaN when d ≈ 0
+foothold_error_m  float64      largest landed-foot distance to the plan [m], NaN if none
+sim_time_s        float64      simulated time [s]
+wall_time_s       float64      wall-clock time of the trial [s] (timing: not reproducible)
+status            string       ``ok`` / ``infeasible`` / ``failed`` / ``timeout``
+error             string       error text ("" if none)
+parent            Int64        trial whose particle was perturbed; null for uniform draws
+noise             float64      ε_n, std as a fraction of each range; NaN for uniform draws
+seed              int64        the trial's seed (SeedSequence child of the run seed)
+================  ===========  ==============================================================
+
+followed by the extra measurements of the trial record (:data:`EXTRA_COLUMNS`), then
+the gait's extra parameters ``com_height_m``, ``double_support_fraction`` and
+``swing_height_m`` (the values the trial used, searched or not), then ``outcome`` (one of
+:data:`comanwalk.outcome.criteria.OUTCOMES`), ``energy_walk_j``, ``distance_walk_m``,
+``cost_of_transport_walk`` (walk start to last touchdown) and the swing measures
+``swing_contact_fraction`` and ``swing_mean_load_n``
+(:class:`comanwalk.outcome.result.TrialResult`).
+Stores written before a group of these existed are read with NaN there
+(:data:`ADDED_GROUPS`). Text columns are never null ("" means none);
+float columns use NaN for "not measured".
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Iterable, Mapping
+
+import numpy as np
+import pandas as pd
+import pyarrow as pa
+
+from comanwalk.errors import StoreError
+from comanwalk.outcome.criteria import outcome_of
+from comanwalk.outcome.result import STATUSES, TrialResult
+
+__all__ = [
+    "ADDED_COLUMNS",
+    "ADDED_GROUPS",
+    "COLUMNS",
+    "DTYPES",
+    "EXTRA_COLUMNS",
+    "STATUSES",
+    "TIMING_COLUMNS",
+    "arrow_schema",
+    "conform",
+    "empty_frame",
+    "to_frame",
+]
+
+TRIALS_FILE = "trials.parquet"
+
+# The measurement columns take their types from the one trial record,
+# :class:`~comanwalk.outcome.result.TrialResult` (its ``traces`` are never stored); the
+# columns of the search point and of the run are typed here. The order is the file's.
+_F = ("float64", pa.float64())
+_I = ("int64", pa.int64())
+_B = ("bool", pa.bool_())
+_S = ("string", pa.string())
+_KIND = {"float": _F, "int": _I, "bool": _B, "str": _S}
+_RECORD_KINDS = {
+    f.name: _KIND[f.type] for f in dataclasses.fields(TrialResult) if f.name != "traces"
+}
+_RUN_KINDS = {
+    "trial": _I,
+    "generation": _I,
+    "step_size_m": _F,
+    "lateral_sway_m": _F,
+    "desired_speed_mps": _F,
+    "reward": _F,
+    "parent": ("Int64", pa.int64()),
+    "noise": _F,
+    "seed": _I,
+    "com_height_m": _F,
+    "double_support_fraction": _F,
+    "swing_height_m": _F,
+    "outcome": _S,
+}
+#: DESIGN.md's contract, in column order.
+_CONTRACT_NAMES = (
+    "trial",
+    "generation",
+    "step_size_m",
+    "lateral_sway_m",
+    "desired_speed_mps",
+    "speed_mps",
+    "distance_m",
+    "fell",
+    "fall_reason",
+    "reward",
+    "energy_j",
+    "cost_of_transport",
+    "foothold_error_m",
+    "sim_time_s",
+    "wall_time_s",
+    "status",
+    "error",
+    "parent",
+    "noise",
+    "seed",
+)
+_EXTRA_NAMES = (
+    "max_swing_load_n",
+    "max_lateral_drift_m",
+    "max_yaw_rad",
+    "max_trunk_tilt_rad",
+    "fall_time_s",
+    "saturation_fraction",
+    "min_cop_margin_m",
+    "max_foot_slip_m",
+    "sim_steps",
+    "com_height_m",
+    "double_support_fraction",
+    "swing_height_m",
+    "outcome",
+    "energy_walk_j",
+    "distance_walk_m",
+    "cost_of_transport_walk",
+    "swing_contact_fraction",
+    "swing_mean_load_n",
+)
+_KINDS = {**_RECORD_KINDS, **_RUN_KINDS}
+_CONTRACT = [(name, _KINDS[name]) for name in _CONTRACT_NAMES]
+_EXTRA = [(name, _KINDS[name]) for name in _EXTRA_NAMES]
+# Every field of the trial record is stored, and nothing else is a measurement.
+assert set(_CONTRACT_NAMES + _EXTRA_NAMES) == set(_KINDS), set(_KINDS) ^ set(
+    _CONTRACT_NAMES + _EXTRA_NAMES
+)
+#: Groups of columns added after the first stores were written, oldest first: a store
+#: without a group is read with NaN there (and, for ``outcome``, the outcome that
+#: :func:`comanwalk.outcome.criteria.outcome_of` gives its row by the rule of its time).
+ADDED_GROUPS: tuple[tuple[str, ...], ...] = (
+    # the gait's extra parameters, always recorded with the value the trial used
+    ("com_height_m", "double_support_fraction", "swing_height_m"),
+    # the outcome, the walking-phase energy and the swing contact measures
+    (
+        "outcome",
+        "energy_walk_j",
+        "distance_walk_m",
+        "cost_of_transport_walk",
+        "swing_contact_fraction",
+        "swing_mean_load_n",
+    ),
+)
+ADDED_COLUMNS: tuple[str, ...] = tuple(c for g in ADDED_GROUPS for c in g)
+
+#: Column names in order: DESIGN.md's contract, then :data:`EXTRA_COLUMNS`.
+COLUMNS: tuple[str, ...] = tuple(name for name, _ in _CONTRACT + _EXTRA)
+#: Extra measurements stored after the contract columns (filled with a default if a record
+#: lacks them: NaN, or 0 for ``sim_steps``).
+EXTRA_COLUMNS: tuple[str, ...] = tuple(name for name, _ in _EXTRA)
+#: Columns that measure wall-clock time: they differ between otherwise identical runs.
+TIMING_COLUMNS: tuple[str, ...] = ("wall_time_s",)
+
+DTYPES = {name: kind[0] for name, kind in _CONTRACT + _EXTRA}
+_REQUIRED = {name for name, _ in _CONTRACT}
+_NULLABLE = {"parent"}
+
+
+def arrow_schema() -> pa.Schema:
+    """The Arrow schema of ``trials.parquet`` (no metadata)."""
+    return pa.schema([(name, kind[1]) for name, kind in _CONTRACT + _EXTRA])
+
+
+def empty_frame() -> pd.DataFrame:
+    """A zero-row table with the store's columns and dtypes."""
+    return pd.DataFrame({c: pd.Series([], dtype=DTYPES[c]) for c in COLUMNS})
+
+
+def _cell(name: str, value):
+    kind = DTYPES[name]
+    if kind == "float64":
+        if value is None:
+            return math.nan
+        return float(value)
+    if kind == "string":
+        return "" if value is None else str(value)
+    if kind == "bool":
+        if not isinstance(value, bool | np.bool_):
+            raise StoreError(f"column {name} must be a bool, got {value!r}")
+        return bool(value)
+    if value is None:
+        if name in _NULLABLE:
+            return pd.NA
+        raise StoreError(f"column {name} must not be null")
+    if isinstance(value, float) and not value.is_integer():
+        raise StoreError(f"column {name} must be an integer, got {value!r}")
+    return int(value)
+
+
+def to_frame(rows: Iterable[Mapping]) -> pd.DataFrame:
+    """Rows (dicts keyed by column name) as a table with the store's schema.
+
+    Keys that are not columns are ignored; a missing contract column is an error; a missing
+    extra column takes its default (NaN, or 0 for ``sim_steps``).
+
+    Raises:
+        StoreError: On a missing contract column, a value of the wrong kind or an unknown status.
+    """
+    rows = list(rows)
+    if not rows:
+        return empty_frame()
+    data: dict[str, list] = {c: [] for c in COLUMNS}
+    for k, row in enumerate(rows):
+        missing = sorted(_REQUIRED - set(row))
+        if missing:
+            raise StoreError(f"row {k}: missing column {missing[0]}")
+        if row["status"] not in STATUSES:
+            raise StoreError(f"row {k}: status must be one of {STATUSES}, got {row['status']!r}")
+        for c in COLUMNS:
+            default = 0 if c == "sim_steps" else None
+            if c == "outcome" and not row.get(c):
+                data[c].append(outcome_of(row))
+                continue
+            data[c].append(_cell(c, row.get(c, default)))
+    return pd.DataFrame({c: pd.array(v, dtype=DTYPES[c]) for c, v in data.items()})
+
+
+def conform(df: pd.DataFrame) -> pd.DataFrame:
+    """Check a table read back has exactly the store's columns, and give it the store's dtypes."""
+    if tuple(df.columns) != COLUMNS:
+        extra = [c for c in df.columns if c not in COLUMNS]
+        missing = [c for c in COLUMNS if c not in df.columns]
+        detail = f"missing {missing}" if missing else f"unexpected {extra}" if extra else "order"
+        raise StoreError(f"{TRIALS_FILE} has other columns than this version writes ({detail})")
+    return df.astype(DTYPES)
