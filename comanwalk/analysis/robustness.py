@@ -43,11 +43,7 @@ from comanwalk.analysis.variants import (
     ResolvedVariants,
     Variant,
     VariantTrial,
-    changes,
-    push_available,
-    push_start_time,
     resolve_all,
-    resolve_variant,
     variants_named,
 )
 from comanwalk.errors import UsageError
@@ -56,28 +52,19 @@ from comanwalk.runs.store import json_safe, load_run
 from comanwalk.search.clusters import find_clusters
 
 if TYPE_CHECKING:
-    from comanwalk.runs.farm import TrialFn
+    from comanwalk.runs.jobs import TrialFn
 
 __all__ = [
     "FIGURE_FILE",
     "JSON_FILE",
-    "NOT_DONE",
     "OUTCOMES",
     "SURVIVES",
-    "VARIANTS",
     "Gait",
     "RobustnessResult",
-    "Variant",
-    "VariantTrial",
-    "changes",
     "classify",
     "evaluate_robustness",
     "format_table",
-    "push_available",
-    "push_start_time",
-    "resolve_variant",
     "select_gaits",
-    "variants_named",
 ]
 
 JSON_FILE = "robustness.json"
@@ -345,7 +332,8 @@ class RobustnessResult:
 def _simulate(base, gaits, resolved: ResolvedVariants, *, trial_fn, workers, progress):
     """Every (gait, distinct configuration) trial as one batch on one loky farm; returns the
     records and the job index of each (trial, configuration key)."""
-    from comanwalk.runs.farm import Farm, TrialJob
+    from comanwalk.runs.farm import Farm
+    from comanwalk.runs.jobs import TrialJob
 
     jobs = []
     job_of: dict[tuple[int, int], int] = {}

@@ -70,7 +70,6 @@ import pandas as pd
 from comanwalk.analysis.scan import AXES, AxisInterval, Evaluator, check_steps, scan_lines, unit
 from comanwalk.errors import UsageError
 from comanwalk.outcome.criteria import (
-    CRITERIA,
     WALKING_THRESHOLDS,
     check_criterion,
     describe,
@@ -82,19 +81,15 @@ from comanwalk.search.clusters import find_clusters
 
 if TYPE_CHECKING:  # the simulator is imported only when a scan runs
     from comanwalk.config import Config
-    from comanwalk.runs.farm import Farm, TrialFn
+    from comanwalk.runs.farm import Farm
+    from comanwalk.runs.jobs import TrialFn
 
 __all__ = [
-    "AXES",
-    "CRITERIA",
     "JSON_FILE",
     "FIGURE_FILE",
-    "AxisInterval",
     "ClusterSensitivity",
     "SensitivityResult",
-    "scan_lines",
     "scan_sensitivity",
-    "unit",
 ]
 
 #: Output files.
@@ -241,7 +236,7 @@ def _farm_evaluator(
 ) -> Evaluator:
     """θ (coordinates of the parameters ``names``) → trials on ``farm``, numbered 1, 2, … in
     the order asked, the extra parameters passed as the jobs' ``extra``."""
-    from comanwalk.runs.farm import TrialJob, trial_seed
+    from comanwalk.runs.jobs import TrialJob, trial_seed
 
     counter = [0]
     names = tuple(names)

@@ -22,6 +22,7 @@ import typer
 
 from comanwalk.analysis import export, report, robustness, sensitivity
 from comanwalk.analysis.sensitivity_text import format_summary
+from comanwalk.analysis.variants import VARIANTS
 from comanwalk.cli.common import fail, guard, say_flags
 from comanwalk.errors import UsageError
 from comanwalk.physics.actuators import SERVO_HELP
@@ -241,7 +242,7 @@ def robustness_command(
         run_dir,
         trial=trial,
         top=top,
-        variants=robustness.VARIANTS if variants is None else variants,
+        variants=VARIANTS if variants is None else variants,
         progress=sys.stderr,
         servo=servo,
     )

@@ -24,6 +24,7 @@ from comanwalk.errors import FarmError, StoreError, UsageError
 from comanwalk.figures.compare import plot_compare
 from comanwalk.figures.gait_map import plot_gait_map
 from comanwalk.runs import compare, grid, learn, sweep
+from comanwalk.runs.gait_map import FIGURE_FILE, gait_map
 from comanwalk.runs.interrupt import interrupt_code, interrupt_word
 from comanwalk.runs.store import META_FILE, is_empty_dir, load_run, read_trials
 from comanwalk.search import baselines
@@ -326,7 +327,7 @@ def sweep_command(
                 raise UsageError(
                     f"--no-run redraws the map of every run stored in --out; drop {given[0]}"
                 )
-            gm = sweep.gait_map(out)
+            gm = gait_map(out)
         else:
             if speeds is None:
                 raise UsageError("--speeds is required, e.g. --speeds 0.03,0.05,0.08,0.1")
@@ -338,7 +339,7 @@ def sweep_command(
             )
             base = cfgmod.with_servo(base, servo)
             gm = sweep.sweep(base, speed_list, out, quiet=quiet, progress=sys.stderr).gait_map
-        png_path = out / sweep.FIGURE_FILE
+        png_path = out / FIGURE_FILE
         plot_gait_map(gm, png_path)
     _report_map(gm, png_path)
 

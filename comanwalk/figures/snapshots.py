@@ -26,11 +26,7 @@ from comanwalk.runs.store import atomic_write_bytes, write_figure
 
 __all__ = [
     "MAX_FRAMES",
-    "Camera",
-    "UsageError",
     "SnapshotResult",
-    "frame_indices",
-    "render_frames",
     "snapshot_strip",
     "snapshots_for_gait",
     "snapshots_for_run",

@@ -65,7 +65,6 @@ __all__ = [
     "COLUMNS",
     "DTYPES",
     "EXTRA_COLUMNS",
-    "STATUSES",
     "TIMING_COLUMNS",
     "arrow_schema",
     "conform",

@@ -63,7 +63,8 @@ from comanwalk.config import Config, ConfigError
 from comanwalk.errors import StoreError, UsageError
 from comanwalk.runs.checks import check_config, config_difference
 from comanwalk.runs.compare_table import TABLE_COLUMNS, format_table, run_summary, table
-from comanwalk.runs.farm import Farm, TrialFn
+from comanwalk.runs.farm import Farm
+from comanwalk.runs.jobs import TrialFn
 from comanwalk.runs.loop import open_store, replay, run_generations
 from comanwalk.runs.meta import new_meta, now_iso, package_versions, timestamped_dir
 from comanwalk.runs.progress import Progress, sayer
@@ -81,14 +82,10 @@ __all__ = [
     "COMPARE_FILE",
     "DEFAULT_SEEDS",
     "FIGURE_FILE",
-    "TABLE_COLUMNS",
     "CompareResult",
     "compare",
-    "format_table",
     "parse_methods",
     "run_dir",
-    "run_summary",
-    "table",
 ]
 
 COMPARE_FILE = "compare.json"

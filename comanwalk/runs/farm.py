@@ -65,22 +65,13 @@ from comanwalk.runs.jobs import (
     error_text,
     execute,
     failed_record,
-    job_kwargs,
-    trial_seed,
 )
 from comanwalk.runs.trial import run_trial
 
 __all__ = [
     "BACKENDS",
     "Farm",
-    "FarmError",
-    "TrialFn",
-    "TrialJob",
     "connect_dask",
-    "execute",
-    "failed_record",
-    "job_kwargs",
-    "trial_seed",
 ]
 
 #: Backends :class:`Farm` knows.

@@ -18,7 +18,8 @@ import numpy as np
 
 from comanwalk import config as cfgmod
 from comanwalk.errors import UsageError
-from comanwalk.runs.farm import Farm, TrialJob, trial_seed
+from comanwalk.runs.farm import Farm
+from comanwalk.runs.jobs import TrialJob, trial_seed
 from comanwalk.runs.loop import stored_rows
 from comanwalk.runs.store import RunStore, is_empty_dir
 

@@ -32,7 +32,7 @@ import pandas as pd
 
 from comanwalk import config as cfgmod
 from comanwalk.config import Config
-from comanwalk.errors import ConfigError, FarmError, StoreError, UsageError
+from comanwalk.errors import ConfigError, FarmError, UsageError
 from comanwalk.outcome import criteria
 from comanwalk.outcome.criteria import stable_mask
 from comanwalk.runs.checks import (
@@ -41,38 +41,26 @@ from comanwalk.runs.checks import (
     check_scheduler,
     config_difference,
 )
-from comanwalk.runs.farm import Farm, TrialFn, connect_dask
-from comanwalk.runs.interrupt import install_sigterm_handler, interrupt_code, interrupt_word
+from comanwalk.runs.columns import empty_frame
+from comanwalk.runs.farm import Farm, connect_dask
+from comanwalk.runs.jobs import TrialFn
 from comanwalk.runs.loop import open_store, replay, run_generations
 from comanwalk.runs.meta import new_meta, timestamped_dir
 from comanwalk.runs.progress import Progress, sayer
-from comanwalk.runs.store import (
-    META_FILE,
-    being_written,
-    empty_frame,
-    is_empty_dir,
-    load_run,
-)
+from comanwalk.runs.store import META_FILE, being_written, is_empty_dir, load_run
 from comanwalk.runs.trial import run_trial
 from comanwalk.search.rlpf import RLPF
 
 __all__ = [
-    "StoreError",
-    "UsageError",
     "LearnResult",
     "Plan",
     "check_same_run",
     "close_client",
     "default_out_dir",
     "execute",
-    "install_sigterm_handler",
-    "interrupt_code",
-    "interrupt_word",
     "learn",
     "make_optimizer",
     "prepare",
-    "replay",
-    "stable_mask",
     "summary",
 ]
 

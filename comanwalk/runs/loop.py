@@ -26,10 +26,12 @@ import pandas as pd
 from comanwalk.config import Config
 from comanwalk.errors import StoreError
 from comanwalk.outcome.result import TrialResult
-from comanwalk.runs.farm import Farm, TrialJob, trial_seed
+from comanwalk.runs.columns import empty_frame
+from comanwalk.runs.farm import Farm
+from comanwalk.runs.jobs import TrialJob, trial_seed
 from comanwalk.runs.meta import progress_meta, session_record
 from comanwalk.runs.progress import Progress
-from comanwalk.runs.store import RunStore, empty_frame
+from comanwalk.runs.store import RunStore
 
 __all__ = [
     "generation_sizes",

@@ -36,14 +36,11 @@ import pyarrow.parquet as pq
 from comanwalk.config import Config
 from comanwalk.errors import ConfigError, StoreError
 from comanwalk.outcome.criteria import outcome_of
+from comanwalk.outcome.result import STATUSES
 from comanwalk.runs.columns import (
-    ADDED_COLUMNS,
     ADDED_GROUPS,
     COLUMNS,
     DTYPES,
-    EXTRA_COLUMNS,
-    STATUSES,
-    TIMING_COLUMNS,
     TRIALS_FILE,
     arrow_schema,
     conform,
@@ -54,23 +51,14 @@ from comanwalk.runs.columns import (
 __all__ = [
     "Run",
     "load_run",
-    "ADDED_COLUMNS",
-    "COLUMNS",
-    "EXTRA_COLUMNS",
     "META_FILE",
-    "STATUSES",
-    "TIMING_COLUMNS",
     "TRIALS_FILE",
     "RunStore",
-    "StoreError",
-    "arrow_schema",
     "atomic_write_bytes",
     "atomic_write_json",
-    "empty_frame",
     "is_empty_dir",
     "read_meta",
     "read_trials",
-    "to_frame",
 ]
 
 META_FILE = "run.json"

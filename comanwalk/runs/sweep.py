@@ -66,35 +66,20 @@ from comanwalk.errors import StoreError, UsageError
 from comanwalk.outcome.criteria import stable_mask
 from comanwalk.runs import learn as lm
 from comanwalk.runs.checks import check_config
-from comanwalk.runs.farm import TrialFn
 from comanwalk.runs.gait_map import (
-    DEFAULT_PERIODS_S,
-    FIGURE_FILE,
     MAP_FILE,
     GaitMap,
-    GaitPick,
-    ModelFit,
-    SpeedEntry,
-    fit_models,
     gait_map,
     is_speed_run,
 )
+from comanwalk.runs.jobs import TrialFn
 from comanwalk.runs.progress import sayer
 from comanwalk.runs.store import is_empty_dir
 from comanwalk.runs.trial import run_trial
 
 __all__ = [
     "DEFAULT_OUT",
-    "DEFAULT_PERIODS_S",
-    "FIGURE_FILE",
-    "MAP_FILE",
-    "GaitMap",
-    "GaitPick",
-    "ModelFit",
-    "SpeedEntry",
     "SweepResult",
-    "fit_models",
-    "gait_map",
     "parse_speeds",
     "speed_dir",
     "sweep",

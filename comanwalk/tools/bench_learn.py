@@ -29,7 +29,8 @@ import time
 from pathlib import Path
 
 from comanwalk import config as cfgmod
-from comanwalk.runs.farm import Farm, TrialJob, trial_seed
+from comanwalk.runs.farm import Farm
+from comanwalk.runs.jobs import TrialJob, trial_seed
 
 
 def _jobs(cfg: cfgmod.Config, n: int) -> list[TrialJob]:
@@ -89,7 +90,8 @@ def learn_throughput(cfg: cfgmod.Config, workers: int, n: int) -> tuple[float, f
 
 def full_experiment(cfg: cfgmod.Config) -> dict:
     """Wall time and outcome of the full default experiment (120 trials at 0.05 m/s)."""
-    from comanwalk.runs.learn import learn, stable_mask
+    from comanwalk.outcome.criteria import stable_mask
+    from comanwalk.runs.learn import learn
 
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()

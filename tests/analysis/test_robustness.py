@@ -17,12 +17,23 @@ from support import invoke, short, store_run
 
 from comanwalk import config as cfgmod
 from comanwalk.analysis import robustness as rb
+from comanwalk.analysis.variants import (
+    NOT_DONE,
+    VARIANTS,
+    Variant,
+    VariantTrial,
+    changes,
+    push_available,
+    push_start_time,
+    resolve_variant,
+    variants_named,
+)
 from comanwalk.errors import UsageError
 from comanwalk.figures.robustness import plot_robustness
 from comanwalk.runs.trial import plan_for, run_trial
 
 SHORT = short({"run": {"speed_mps": 0.05, "workers": 2}})
-BY_NAME = {v.name: v for v in rb.VARIANTS}
+BY_NAME = {v.name: v for v in VARIANTS}
 PUSH = ("push_sagittal", "push_lateral")
 
 
@@ -45,10 +56,10 @@ def _leaves(d, prefix=""):
 
 
 def test_variant_list_is_declarative_and_unique():
-    names = [v.name for v in rb.VARIANTS]
+    names = [v.name for v in VARIANTS]
     assert len(names) == len(set(names)) and names[0] == "baseline"
-    assert rb.VARIANTS[0].overrides == {}
-    for v in rb.VARIANTS:
+    assert VARIANTS[0].overrides == {}
+    for v in VARIANTS:
         assert v.description and isinstance(v.overrides, dict)
     wanted = {
         "spring_390",
@@ -65,19 +76,19 @@ def test_variant_list_is_declarative_and_unique():
     }
     wanted |= {"sole_0.079", "sole_0.079_unplanned"}
     assert wanted <= set(names)
-    assert rb.NOT_DONE == {}  # every variant the issue asks for is offered
+    assert NOT_DONE == {}  # every variant the issue asks for is offered
 
 
-@pytest.mark.parametrize("variant", rb.VARIANTS, ids=lambda v: v.name)
+@pytest.mark.parametrize("variant", VARIANTS, ids=lambda v: v.name)
 def test_each_variant_resolves_and_changes_what_it_says(variant):
     base = cfgmod.Config()
-    cfg, notes = rb.resolve_variant(base, variant)
+    cfg, notes = resolve_variant(base, variant)
     wanted = _leaves(dict(variant.overrides))
     wanted |= {k: _get(base, k) + d for k, d in variant.offsets.items()}
     for key, value in wanted.items():
         got = _get(cfg, key)
         assert (list(got) if isinstance(got, tuple) else got) == pytest.approx(value), key
-    changed = rb.changes(base, cfg)
+    changed = changes(base, cfg)
     assert set(changed) <= set(wanted)  # nothing else moves
     assert {k for k, v in wanted.items() if _get(base, k) != v} <= set(changed)
     # The default 0.25 ms step needs no change; an offset says what it set.
@@ -86,7 +97,7 @@ def test_each_variant_resolves_and_changes_what_it_says(variant):
 
 def test_the_sole_variants_plan_for_and_against_the_robotran_sole():
     base = cfgmod.Config()
-    got = {v.name: rb.resolve_variant(base, v)[0] for v in rb.VARIANTS}
+    got = {v.name: resolve_variant(base, v)[0] for v in VARIANTS}
     planned, unplanned = got["sole_0.079"], got["sole_0.079_unplanned"]
     assert planned.sim.sole_height_m == unplanned.sim.sole_height_m == 0.0793
     # Same leg posture: the CoM 10.7 mm lower over a 10.7 mm shorter foot.
@@ -103,7 +114,7 @@ def test_the_sole_variants_plan_for_and_against_the_robotran_sole():
 
 def test_expected_values_of_the_default_variants():
     base = cfgmod.Config()
-    got = {v.name: rb.resolve_variant(base, v)[0] for v in rb.VARIANTS if v.name not in PUSH}
+    got = {v.name: resolve_variant(base, v)[0] for v in VARIANTS if v.name not in PUSH}
     assert got["spring_390"].sim.actuators.spring_stiffness_nm_per_rad == 390.0
     assert got["spring_415"].sim.actuators.spring_stiffness_nm_per_rad == 415.0
     assert got["camera_staff"].sim.camera_staff and not got["no_camera_staff"].sim.camera_staff
@@ -123,10 +134,10 @@ def test_expected_values_of_the_default_variants():
 
 def test_stiff_ground_caps_a_coarse_timestep():
     base = cfgmod.from_dict(SHORT)  # 0.5 ms: a 1e6 N/m ground chatters there
-    cfg, notes = rb.resolve_variant(base, BY_NAME["ground_k_1e6"])
+    cfg, notes = resolve_variant(base, BY_NAME["ground_k_1e6"])
     assert cfg.sim.timestep_s == 0.00025 and cfg.sim.max_steps == 2 * base.sim.max_steps
     assert notes and "0.25 ms" in notes[0]
-    assert set(rb.changes(base, cfg)) == {
+    assert set(changes(base, cfg)) == {
         "sim.ground.normal_stiffness_n_per_m",
         "sim.timestep_s",
         "sim.max_steps",
@@ -135,12 +146,12 @@ def test_stiff_ground_caps_a_coarse_timestep():
 
 def test_push_start_time_is_mid_swing():
     cfg = cfgmod.Config()
-    t = rb.push_start_time(0.10, 0.06, 0.05, cfg, 2)
+    t = push_start_time(0.10, 0.06, 0.05, cfg, 2)
     # 1 s hold, 0.7 s weight shift, period 2 s, 35 % double support: swing 2 is 3.7-5.0 s.
     assert t == pytest.approx(0.5 * (3.7 + 5.0))
-    assert rb.push_start_time(0.10, 0.06, 0.05, cfg, 2, 0.1) == pytest.approx(4.35 - 0.05)
+    assert push_start_time(0.10, 0.06, 0.05, cfg, 2, 0.1) == pytest.approx(4.35 - 0.05)
     short = cfgmod.from_dict(SHORT)  # one step: clipped to the only swing
-    assert rb.push_start_time(0.10, 0.06, 0.05, short, 2) == pytest.approx(0.5 * (1.0 + 2.3))
+    assert push_start_time(0.10, 0.06, 0.05, short, 2) == pytest.approx(0.5 * (1.0 + 2.3))
 
 
 # ----------------------------------------------------------------------------- gaits, table
@@ -208,7 +219,7 @@ def test_select_gaits_prefers_distinct_clusters(fake_run):
 
 
 def test_table_one_row_per_gait_one_column_per_variant(fake_run, tmp_path):
-    variants = [v for v in rb.VARIANTS if v.name not in PUSH or rb.push_available()]
+    variants = [v for v in VARIANTS if v.name not in PUSH or push_available()]
     res = rb.evaluate_robustness(fake_run, top=3, variants=variants, trial_fn=fake_trial, workers=2)
     assert not (fake_run / "robustness.json").exists()  # computed only: nothing written
     assert res.write_json(tmp_path) == tmp_path / "robustness.json"
@@ -250,11 +261,11 @@ def test_table_one_row_per_gait_one_column_per_variant(fake_run, tmp_path):
 
 
 def test_unavailable_variant_is_reported_not_simulated(fake_run, tmp_path):
-    bogus = rb.Variant("typo", {"sim": {"no_such_setting": 1.0}}, "a variant this version lacks")
+    bogus = Variant("typo", {"sim": {"no_such_setting": 1.0}}, "a variant this version lacks")
     res = rb.evaluate_robustness(
         fake_run,
         trial=1,
-        variants=[rb.VARIANTS[0], bogus],
+        variants=[VARIANTS[0], bogus],
         trial_fn=fake_trial,
         workers=1,
     )
@@ -296,13 +307,13 @@ def test_command_usage_errors(fake_run, tmp_path):
 
 
 def test_variants_by_name_and_the_library_messages(fake_run):
-    chosen = rb.variants_named("mu_0.6, baseline,mu_0.6")
+    chosen = variants_named("mu_0.6, baseline,mu_0.6")
     assert [v.name for v in chosen] == ["mu_0.6", "baseline"]  # in order, each once
-    assert rb.variants_named(["baseline"]) == [rb.VARIANTS[0]]
+    assert variants_named(["baseline"]) == [VARIANTS[0]]
     with pytest.raises(UsageError, match=r"^variants: unknown variant 'mu_9'"):
-        rb.variants_named("mu_9")
+        variants_named("mu_9")
     with pytest.raises(UsageError, match="^variants is empty"):
-        rb.variants_named(" , ")
+        variants_named(" , ")
     with pytest.raises(UsageError, match="^top must be at least 1"):
         rb.evaluate_robustness(fake_run, top=0, trial_fn=fake_trial)
     with pytest.raises(UsageError, match="^variants is empty"):
@@ -329,10 +340,10 @@ def test_real_short_trials_for_a_couple_of_variants(tmp_path):
 
 @pytest.mark.slow
 def test_real_push_changes_the_trial():
-    assert rb.push_available()
+    assert push_available()
     cfg = cfgmod.with_servo(cfgmod.from_dict(SHORT), "compensated")  # 10 cm / 6 cm walks
-    push = rb.Variant("shove", {}, "400 N", push=(0.0, 400.0, 0.0, 0.1), push_at_swing=1)
-    vcfg, _ = rb.resolve_variant(cfg, push)
-    trial = rb.VariantTrial((cfg, vcfg), (None, (1, push.push)))
+    push = Variant("shove", {}, "400 N", push=(0.0, 400.0, 0.0, 0.1), push_at_swing=1)
+    vcfg, _ = resolve_variant(cfg, push)
+    trial = VariantTrial((cfg, vcfg), (None, (1, push.push)))
     calm, shoved = trial(0.10, 0.06, 0.05, cfg, seed=0), trial(0.10, 0.06, 0.05, cfg, seed=1)
     assert not calm["fell"] and shoved["fell"]

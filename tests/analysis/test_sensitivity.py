@@ -20,12 +20,13 @@ from support import invoke, short, store_run
 
 from comanwalk import config as cfgmod
 from comanwalk.analysis import sensitivity as sm
+from comanwalk.analysis.scan import AXES, scan_lines, unit
 from comanwalk.analysis.sensitivity_text import format_summary
 from comanwalk.errors import UsageError
 from comanwalk.figures.sensitivity import plot_sensitivity
 from comanwalk.gait.planner import EXTRA_PARAMETERS, GaitConfig
 from comanwalk.outcome import criteria
-from comanwalk.runs.farm import TrialJob, job_kwargs, trial_seed
+from comanwalk.runs.jobs import TrialJob, job_kwargs, trial_seed
 from comanwalk.runs.trial import run_trial
 
 BOX = ((0.005, 0.15), (0.0, 0.10))
@@ -142,7 +143,7 @@ def test_passes_stable_and_walking():
 def test_scan_finds_the_rectangle_edges_within_the_resolution(resolution, bisections):
     evaluate, calls = evaluator()
     centre = (0.08, 0.05)
-    res, log, recs = sm.scan_lines(
+    res, log, recs = scan_lines(
         [centre], BOX, evaluate, resolution=resolution, bisections=bisections
     )
     assert res[0]["passes"]
@@ -170,7 +171,7 @@ def test_scan_finds_the_rectangle_edges_within_the_resolution(resolution, bisect
 
 def test_scan_stops_at_the_box_edge_and_at_an_infeasible_plan():
     evaluate, _ = evaluator()
-    res, _, _ = sm.scan_lines([(0.02, 0.08)], BOX, evaluate, resolution=0.05, bisections=2)
+    res, _, _ = scan_lines([(0.02, 0.08)], BOX, evaluate, resolution=0.05, bisections=2)
     step, sway = res[0]["axes"]["step_size_m"], res[0]["axes"]["lateral_sway_m"]
     assert sway.interval_m[1] == BOX[1][1] and sway.censored == (False, True)
     assert sway.limited_by[1] == "box edge" and sway.bracket_m[1] is None
@@ -179,14 +180,14 @@ def test_scan_stops_at_the_box_edge_and_at_an_infeasible_plan():
     # Along the step axis from inside RECT, the upper end is a fall, not the planner's limit;
     # with a region reaching the infeasible zone the end says so.
     wide = lambda s, a: box_record(s, a) if s > 0.14 else box_record(0.08, 0.05)  # noqa: E731
-    res, _, _ = sm.scan_lines([(0.08, 0.05)], BOX, evaluator(wide)[0], resolution=0.1)
+    res, _, _ = scan_lines([(0.08, 0.05)], BOX, evaluator(wide)[0], resolution=0.1)
     assert res[0]["axes"]["step_size_m"].limited_by[1].startswith("infeasible")
     assert res[0]["axes"]["step_size_m"].limited_by[0] == "box edge"
 
 
 def test_scan_drops_a_centre_that_does_not_pass_and_uses_the_criterion():
     evaluate, _ = evaluator(lambda s, a: box_record(s, a, walking_sway_max=0.06))
-    res, log, _ = sm.scan_lines(
+    res, log, _ = scan_lines(
         [(0.08, 0.05), (0.13, 0.01)], BOX, evaluate, criterion="walking", resolution=0.05
     )
     assert res[1]["passes"] is False and "axes" not in res[1]
@@ -205,7 +206,7 @@ def test_scan_rejects_bad_arguments():
         ({"criterion": "upright"}, "criterion"),
     ):
         with pytest.raises(UsageError, match=text):
-            sm.scan_lines([(0.08, 0.05)], BOX, evaluate, **kw)
+            scan_lines([(0.08, 0.05)], BOX, evaluate, **kw)
 
 
 def test_the_library_names_its_parameters_and_the_command_its_flags(tmp_path):
@@ -368,9 +369,9 @@ def analytic_run4(path: Path, points) -> Path:
 
 
 def test_the_default_axes_are_the_2d_theta():
-    assert sm.AXES == ("step_size_m", "lateral_sway_m")
-    assert GaitConfig().parameter_names == sm.AXES
-    assert [sm.unit(n) for n in NAMES4] == ["m", "m", "m", "-"]
+    assert AXES == ("step_size_m", "lateral_sway_m")
+    assert GaitConfig().parameter_names == AXES
+    assert [unit(n) for n in NAMES4] == ["m", "m", "m", "-"]
 
 
 @pytest.mark.parametrize("resolution, bisections", [(0.05, 2), (0.1, 3), (0.25, 0)])
@@ -383,7 +384,7 @@ def test_scan_finds_a_3d_box_along_every_axis_within_the_resolution(resolution, 
         return [box4_record(s, a, com) for s, a, com in points]
 
     centre = (0.08, 0.05, 0.48)
-    res, log, recs = sm.scan_lines(
+    res, log, recs = scan_lines(
         [centre], BOX3, evaluate, names=NAMES3, resolution=resolution, bisections=bisections
     )
     assert res[0]["passes"]
@@ -424,7 +425,7 @@ def test_scan_recovers_the_chords_of_an_ellipsoid_in_a_5d_search():
             for p in points
         ]
 
-    res, _, _ = sm.scan_lines(
+    res, _, _ = scan_lines(
         [tuple(start)], gait.bounds, evaluate, names=names, resolution=0.05, bisections=3
     )
     axes = res[0]["axes"]
@@ -443,11 +444,11 @@ def test_scan_recovers_the_chords_of_an_ellipsoid_in_a_5d_search():
 def test_scan_lines_checks_the_dimensions():
     evaluate, _ = evaluator()
     with pytest.raises(UsageError, match="names"):
-        sm.scan_lines([(0.08, 0.05, 0.48)], BOX3, evaluate)  # N-D needs the names
+        scan_lines([(0.08, 0.05, 0.48)], BOX3, evaluate)  # N-D needs the names
     with pytest.raises(UsageError, match="names"):
-        sm.scan_lines([(0.08, 0.05, 0.48)], BOX3, evaluate, names=sm.AXES)
+        scan_lines([(0.08, 0.05, 0.48)], BOX3, evaluate, names=AXES)
     with pytest.raises(UsageError, match="3 coordinates"):
-        sm.scan_lines([(0.08, 0.05)], BOX3, evaluate, names=NAMES3)
+        scan_lines([(0.08, 0.05)], BOX3, evaluate, names=NAMES3)
 
 
 def test_farm_evaluator_builds_jobs_carrying_the_extras():
@@ -544,7 +545,7 @@ def test_scan_sensitivity_of_a_4d_run(run4, tmp_path):
     assert all(p["double_support_fraction"] is not None for p in doc["probes"])
     # The figure: the step × sway projection (probes along step and sway only) and the bars.
     assert list(fig.panels) == ["main", "widths"] and "projection of the 4-D search" in fig.title
-    n_plane = sum(p["role"] != "centre" and p["axis"] in sm.AXES for p in res.probes)
+    n_plane = sum(p["role"] != "centre" and p["axis"] in AXES for p in res.probes)
     assert len(fig.series["probes_pass"]) + len(fig.series["probes_fail"]) == n_plane
     assert n_plane < sum(p["role"] != "centre" for p in res.probes)
     bars = fig.panels["widths"].series

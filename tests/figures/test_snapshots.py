@@ -11,6 +11,7 @@ from PIL import Image
 from comanwalk.config import Config, to_dict
 from comanwalk.errors import UsageError
 from comanwalk.figures import snapshots
+from comanwalk.figures.render import frame_indices, render_frames
 from comanwalk.gait import planner as gait
 from comanwalk.runs.store import RunStore
 from comanwalk.runs.trial import run_trial
@@ -54,7 +55,7 @@ def frames(walk):
     settle = SimConfig().settle_s
     gp = walk[0]
     times = np.linspace(settle + gp.pattern.t_walk_start_s, settle + gp.pattern.t_walk_end_s, 5)
-    return snapshots.render_frames(traces, width=SIZE[0], height=SIZE[1], times=times)
+    return render_frames(traces, width=SIZE[0], height=SIZE[1], times=times)
 
 
 def test_frames_are_rgb_images_showing_the_robot(frames):
@@ -76,15 +77,15 @@ def test_frames_differ_from_one_another(frames):
 
 def test_default_frames_are_spread_over_the_trace(walk):
     _, traces = walk
-    idx = snapshots.frame_indices(traces, 4)
+    idx = frame_indices(traces, 4)
     assert idx[0] == 0 and idx[-1] == len(traces["t"]) - 1 and np.all(np.diff(idx) > 0)
-    one = snapshots.render_frames(traces, 1, width=64, height=80)
+    one = render_frames(traces, 1, width=64, height=80)
     assert len(one) == 1 and one[0].shape == (80, 64, 3)
 
 
 def test_render_refuses_traces_without_poses():
     with pytest.raises(UsageError, match="base_quat"):
-        snapshots.render_frames({"t": np.zeros(3), "base_pos": np.zeros((3, 3))})
+        render_frames({"t": np.zeros(3), "base_pos": np.zeros((3, 3))})
 
 
 def test_strip_and_gif_files(frames, tmp_path):

@@ -22,7 +22,7 @@ from comanwalk.outcome.criteria import (
     stable_mask,
     walking_mask,
 )
-from comanwalk.runs.store import to_frame
+from comanwalk.runs.columns import to_frame
 from comanwalk.runs.trial import run_trial
 from comanwalk.sim.measures import swing_contact
 from comanwalk.sim.schedule import swing_windows

@@ -26,17 +26,14 @@ from comanwalk import config as cfgmod
 from comanwalk.config import Config
 from comanwalk.errors import UsageError
 from comanwalk.figures.compare import plot_compare
+from comanwalk.outcome.criteria import stable_mask
 from comanwalk.runs import compare as cm
 from comanwalk.runs import learn as lm
-from comanwalk.runs.farm import Farm, trial_seed
-from comanwalk.runs.store import (
-    COLUMNS,
-    META_FILE,
-    TRIALS_FILE,
-    arrow_schema,
-    read_meta,
-    read_trials,
-)
+from comanwalk.runs.columns import COLUMNS, arrow_schema
+from comanwalk.runs.compare_table import TABLE_COLUMNS, format_table, run_summary, table
+from comanwalk.runs.farm import Farm
+from comanwalk.runs.jobs import trial_seed
+from comanwalk.runs.store import META_FILE, TRIALS_FILE, read_meta, read_trials
 from comanwalk.search import baselines as bl
 
 AVAILABLE = [m for m in bl.METHODS if bl.missing_library(m) is None]
@@ -246,7 +243,7 @@ def test_compare_runs_every_method_on_the_simulator_and_tabulates(simulated):
     cfg, res = simulated
     assert [r["method"] for r in res.table] == ["rlpf", "random"]
     for row in res.table:
-        assert tuple(row) == cm.TABLE_COLUMNS and row["seeds"] == 1
+        assert tuple(row) == TABLE_COLUMNS and row["seeds"] == 1
         assert 0.0 < row["best_reward"] <= 2000.0  # eq. (4): c1 + c2 at most
         assert row["wall_time_s"] > 0
     lines = res.text.splitlines()
@@ -273,7 +270,7 @@ def test_every_search_is_a_run_directory_with_the_store_schema(simulated):
         assert meta["config"]["run"]["seed"] == 0 and meta["config"]["gait"]["n_steps"] == 1
         pd.testing.assert_frame_equal(df, res.trials[(method, 0)])
         summary = next(r for r in res.runs if r["method"] == method)
-        stable = lm.stable_mask(df)
+        stable = stable_mask(df)
         assert summary["n_stable"] == int(stable.sum())
         assert summary["best_reward"] == df["reward"].max()
     rand = read_trials(cm.run_dir(res.directory, "random", 0))
@@ -363,7 +360,7 @@ def test_a_search_stored_before_a_setting_existed_is_taken_as_finished(tmp_path,
 def test_run_summary_counts_walking_gaits_and_simulated_time():
     """Four trials: a walk (CoT 3.0), a cheaper walk far away (2.5), a creep (foothold 2 cm,
     CoT 1.0: not walking, so not the best walking CoT) and a fall."""
-    from comanwalk.runs.store import to_frame
+    from comanwalk.runs.columns import to_frame
 
     base = {
         "generation": 1,
@@ -423,12 +420,12 @@ def test_run_summary_counts_walking_gaits_and_simulated_time():
             reward=500.0,
         ),
     ]
-    s = cm.run_summary(to_frame(rows), small_cfg())
+    s = run_summary(to_frame(rows), small_cfg())
     assert (s["n_stable"], s["n_walking"]) == (3, 2)
     assert s["walking_share"] == 0.5 and s["walking_clusters"] == 2
     assert s["best_walking_cot"] == 2.5 and s["sim_time_s"] == 24.5
-    row = cm.table(
+    row = table(
         [{**s, "method": "random", "wall_time_s": 1.0, "optimizer_time_s": 0.0}], ["random"]
     )[0]
-    assert tuple(row) == cm.TABLE_COLUMNS and row["best_walking_cot"] == 2.5
-    assert "2.500" in cm.format_table([row], 4)
+    assert tuple(row) == TABLE_COLUMNS and row["best_walking_cot"] == 2.5
+    assert "2.500" in format_table([row], 4)

@@ -9,8 +9,10 @@ import numpy as np
 import pytest
 
 from comanwalk.config import Config
+from comanwalk.errors import FarmError
 from comanwalk.outcome.reward import reward
-from comanwalk.runs.farm import Farm, FarmError, TrialJob, execute, failed_record, trial_seed
+from comanwalk.runs.farm import Farm
+from comanwalk.runs.jobs import TrialJob, execute, failed_record, trial_seed
 
 CFG = Config()
 SPEED = 0.05

@@ -26,10 +26,13 @@ from support import SHORT_TRIAL_TOML, invoke
 
 from comanwalk import config as cfgmod
 from comanwalk.cli.runs import rerun_to_continue
+from comanwalk.errors import StoreError
 from comanwalk.outcome.reward import reward
 from comanwalk.runs import learn as lm
-from comanwalk.runs.farm import trial_seed
-from comanwalk.runs.store import COLUMNS, META_FILE, TIMING_COLUMNS, TRIALS_FILE, read_trials
+from comanwalk.runs.columns import COLUMNS, TIMING_COLUMNS
+from comanwalk.runs.jobs import trial_seed
+from comanwalk.runs.loop import replay
+from comanwalk.runs.store import META_FILE, TRIALS_FILE, read_trials
 from comanwalk.runs.trial import run_trial
 
 REPO = Path(__file__).resolve().parents[2]
@@ -272,7 +275,7 @@ def test_raising_hanging_and_dying_trials_are_rows_and_the_run_completes(tmp_pat
     assert (by.loc[others, "status"] == "ok").all() and (by.loc[others, "error"] == "").all()
     # The failed rows were told to RLPF like any other: the store replays.
     opt = lm.make_optimizer(cfg)
-    lm.replay(opt, df, cfg)
+    replay(opt, df, cfg)
     assert [h.reward for h in opt.history] == df["reward"].tolist()
 
 
@@ -394,7 +397,7 @@ def test_python_m_comanwalk_learn_is_registered():
     ("exc", "code", "words"),
     [
         (KeyboardInterrupt(), 130, "interrupted; rerun the same command"),
-        (lm.StoreError("trials.parquet is corrupt"), 1, "trials.parquet is corrupt; the finished"),
+        (StoreError("trials.parquet is corrupt"), 1, "trials.parquet is corrupt; the finished"),
         (OSError("disk full"), 1, "disk full; the finished generations are stored"),
     ],
 )

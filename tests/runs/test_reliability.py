@@ -18,18 +18,12 @@ import pytest
 from support import TINY_RUN_TOML, store_run
 
 from comanwalk import config as cfgmod
-from comanwalk.errors import ComanwalkError, UsageError
+from comanwalk.errors import ComanwalkError, StoreError, UsageError
 from comanwalk.figures.search import plot_run
 from comanwalk.runs import learn as lm
-from comanwalk.runs.farm import Farm, TrialJob
-from comanwalk.runs.store import (
-    META_FILE,
-    TRIALS_FILE,
-    RunStore,
-    StoreError,
-    atomic_write_bytes,
-    read_trials,
-)
+from comanwalk.runs.farm import Farm
+from comanwalk.runs.jobs import TrialJob
+from comanwalk.runs.store import META_FILE, TRIALS_FILE, RunStore, atomic_write_bytes, read_trials
 
 CLI = [sys.executable, "-m", "comanwalk"]
 
@@ -255,7 +249,7 @@ def test_a_reader_never_mixes_two_versions_of_the_store(tmp_path):
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    from comanwalk.runs.store import ADDED_COLUMNS
+    from comanwalk.runs.columns import ADDED_COLUMNS
 
     table = pq.read_table(new / TRIALS_FILE)
     old = table.drop_columns(list(ADDED_COLUMNS))

@@ -23,8 +23,10 @@ from comanwalk.gait.planner import EXTRA_PARAMETERS, GaitConfig, standing_trajec
 from comanwalk.physics.actuators import ActuatorConfig
 from comanwalk.robot import model
 from comanwalk.runs import learn as lm
-from comanwalk.runs.farm import Farm, TrialJob
-from comanwalk.runs.store import ADDED_GROUPS, COLUMNS, TRIALS_FILE, read_trials
+from comanwalk.runs.columns import COLUMNS
+from comanwalk.runs.farm import Farm
+from comanwalk.runs.jobs import TrialJob
+from comanwalk.runs.store import ADDED_GROUPS, TRIALS_FILE, read_trials
 from comanwalk.runs.trial import REPRODUCED_COLUMNS, resimulate, row_extra, run_trial
 from comanwalk.sim.config import SimConfig
 from comanwalk.sim.world import simulate

@@ -10,8 +10,10 @@ import pandas as pd
 import pyarrow.parquet as pq
 import pytest
 
+from comanwalk.errors import StoreError
 from comanwalk.runs import store as st
-from comanwalk.runs.store import COLUMNS, RunStore, StoreError
+from comanwalk.runs.columns import COLUMNS, EXTRA_COLUMNS, arrow_schema
+from comanwalk.runs.store import RunStore
 
 DESIGN_COLUMNS = [
     "trial",
@@ -69,7 +71,7 @@ def row(trial, generation, **kw):
 
 def test_contract_columns_come_first_in_design_order():
     assert list(COLUMNS[: len(DESIGN_COLUMNS)]) == DESIGN_COLUMNS
-    assert set(st.EXTRA_COLUMNS) <= set(COLUMNS[len(DESIGN_COLUMNS) :])
+    assert set(EXTRA_COLUMNS) <= set(COLUMNS[len(DESIGN_COLUMNS) :])
 
 
 def test_schema_is_the_same_for_zero_one_and_many_rows(tmp_path):
@@ -86,7 +88,7 @@ def test_schema_is_the_same_for_zero_one_and_many_rows(tmp_path):
         schemas.append(pq.read_schema(d / st.TRIALS_FILE).remove_metadata())
         frames.append(pd.read_parquet(d / st.TRIALS_FILE))
     assert schemas[0].equals(schemas[1]) and schemas[1].equals(schemas[2])
-    assert schemas[0].equals(st.arrow_schema())
+    assert schemas[0].equals(arrow_schema())
     dtypes = [f.dtypes.to_dict() for f in frames]
     assert dtypes[0] == dtypes[1] == dtypes[2]
     many = frames[2]

@@ -21,6 +21,7 @@ from comanwalk import config as cfgmod
 from comanwalk.errors import UsageError
 from comanwalk.figures.gait_map import plot_gait_map
 from comanwalk.runs import sweep as sw
+from comanwalk.runs.gait_map import DEFAULT_PERIODS_S, FIGURE_FILE, MAP_FILE, fit_models, gait_map
 from comanwalk.runs.store import META_FILE, TRIALS_FILE, RunStore, read_trials
 
 # --------------------------------------------------------------------------------------------
@@ -135,7 +136,7 @@ def test_speed_dirs_are_named_by_the_exact_speed():
 
 
 def test_gait_map_ranges_and_picks(sweep_dir):
-    gm = sw.gait_map(sweep_dir, write=False)
+    gm = gait_map(sweep_dir, write=False)
     assert gm.speeds == [0.05, 0.10, 0.15]
     assert gm.json_path is None
 
@@ -184,24 +185,24 @@ def test_the_gait_map_draws_into_a_callers_axes_without_writing(sweep_dir):
 
     from comanwalk.figures.gait_map import plot_gait_map
 
-    gm = sw.gait_map(sweep_dir, write=False)
+    gm = gait_map(sweep_dir, write=False)
     assert gm.json_path is None
-    assert not (sweep_dir / sw.MAP_FILE).exists() and not (sweep_dir / sw.FIGURE_FILE).exists()
+    assert not (sweep_dir / MAP_FILE).exists() and not (sweep_dir / FIGURE_FILE).exists()
     fig = Figure()
     ax = fig.subplots()
     data = plot_gait_map(gm, ax=ax)
     assert data.figure is fig and data.path is None and ax.get_title() == data.title
     assert data.series["stable_range"].x.size == 6 and ax.get_legend() is not None
-    assert not (sweep_dir / sw.FIGURE_FILE).exists()
+    assert not (sweep_dir / FIGURE_FILE).exists()
     assert sorted(p.name for p in sweep_dir.iterdir()) == ["v0.05", "v0.1", "v0.15"]
 
 
 def test_gait_map_writes_json_and_a_figure_of_what_it_found(sweep_dir):
-    gm = sw.gait_map(sweep_dir)
-    assert gm.json_path == sweep_dir / sw.MAP_FILE
-    assert not (sweep_dir / sw.FIGURE_FILE).exists()  # the CLI draws it, or the caller
-    figure = plot_gait_map(gm, sweep_dir / sw.FIGURE_FILE)
-    with Image.open(sweep_dir / sw.FIGURE_FILE) as im:
+    gm = gait_map(sweep_dir)
+    assert gm.json_path == sweep_dir / MAP_FILE
+    assert not (sweep_dir / FIGURE_FILE).exists()  # the CLI draws it, or the caller
+    figure = plot_gait_map(gm, sweep_dir / FIGURE_FILE)
+    with Image.open(sweep_dir / FIGURE_FILE) as im:
         assert im.format == "PNG" and im.size[0] > 600 and im.size[1] > 400
     doc = json.loads(gm.json_path.read_text())
     assert doc["format"] == "comanwalk-gait-map" and doc["figure"] == "gait_map.png"
@@ -228,7 +229,7 @@ def test_gait_map_writes_json_and_a_figure_of_what_it_found(sweep_dir):
     assert p.series["efficient_stable"].ids.tolist() == [2]
     assert p.series["no_stable"].x.tolist() == [0.15]
     assert len(p.series["stable_steps"]) == 6 + 3
-    for T in sw.DEFAULT_PERIODS_S:  # the guide lines are L = V·T
+    for T in DEFAULT_PERIODS_S:  # the guide lines are L = V·T
         g = p.series[f"period_{T:g}"]
         np.testing.assert_allclose(g.y, g.x * T)
     f = p.series["fit_constant_period"]
@@ -239,7 +240,7 @@ def test_unfinished_runs_and_mixed_configurations_are_noted(tmp_path):
     out = tmp_path / "sweep"
     make_store(sw.speed_dir(out, 0.05), 0.05, rows_005(), trials=10)
     make_store(sw.speed_dir(out, 0.10), 0.10, rows_010())
-    gm = sw.gait_map(out, write=False)
+    gm = gait_map(out, write=False)
     assert not gm.entry(0.05).finished
     assert any("unfinished: 0.05 m/s (7/10)" in n for n in gm.notes)
     assert any("run.trials" in n for n in gm.notes)  # the budgets differ
@@ -249,7 +250,7 @@ def test_a_sweep_without_any_stable_gait_still_maps(cli, tmp_path):
     out = tmp_path / "sweep"
     make_store(sw.speed_dir(out, 0.15), 0.15, rows_015())
     (sw.speed_dir(out, 0.2)).mkdir()  # not a run (no run.json): ignored
-    gm = sw.gait_map(out)
+    gm = gait_map(out)
     assert gm.speeds == [0.15] and gm.fits == {}
     assert plot_gait_map(gm).panel.series["no_stable"].x.tolist() == [0.15]
     r = cli("--out", out, "--no-run")
@@ -259,29 +260,29 @@ def test_a_sweep_without_any_stable_gait_still_maps(cli, tmp_path):
 
 def test_fit_models_recovers_known_models_and_states_residuals():
     v = np.array([0.03, 0.05, 0.08, 0.1])
-    fits = sw.fit_models(v, 1.6 * v)
+    fits = fit_models(v, 1.6 * v)
     assert fits["constant_period"].params["period_s"] == pytest.approx(1.6)
     assert fits["constant_period"].rms_m == pytest.approx(0.0, abs=1e-12)
     assert fits["line"].params["intercept_m"] == pytest.approx(0.0, abs=1e-12)
     L = np.array([0.06, 0.08, 0.09, 0.11])
-    line = sw.fit_models(v, L)["line"]
+    line = fit_models(v, L)["line"]
     b, a = np.polyfit(v, L, 1)
     assert (line.params["intercept_m"], line.params["slope_s"]) == pytest.approx((a, b))
     np.testing.assert_allclose(line.residuals_m, L - (a + b * v))
     assert line.rms_m == pytest.approx(np.sqrt(np.mean((L - (a + b * v)) ** 2)))
     assert line.dof == 2 and "rms" in line.describe()
     # A period fit's residuals are orthogonal to V (the normal equation).
-    cp = sw.fit_models(v, L)["constant_period"]
+    cp = fit_models(v, L)["constant_period"]
     assert np.dot(cp.residuals_m, v) == pytest.approx(0.0, abs=1e-12)
-    assert set(sw.fit_models([0.05], [0.1])) == {"constant_period"}
-    assert sw.fit_models([], []) == {}
+    assert set(fit_models([0.05], [0.1])) == {"constant_period"}
+    assert fit_models([], []) == {}
 
 
 def test_no_run_redraws_the_map_from_the_stores(cli, sweep_dir):
     before = {p: p.stat().st_mtime_ns for p in sweep_dir.glob("v*/*")}
     r = cli("--out", sweep_dir, "--no-run")
     assert r.exit_code == 0, r.stderr
-    assert (sweep_dir / sw.MAP_FILE).is_file() and (sweep_dir / sw.FIGURE_FILE).is_file()
+    assert (sweep_dir / MAP_FILE).is_file() and (sweep_dir / FIGURE_FILE).is_file()
     lines = r.stdout.splitlines()
     assert lines[0].split()[0] == "V_d_mps" and lines[1].split()[0] == "0.05"
     assert "fit constant_period: L = V * T*" in r.stdout and "residuals [mm]" in r.stdout
@@ -401,11 +402,11 @@ def test_a_real_sweep_runs_each_speed_and_writes_the_map(real_sweep):
         assert len(df) == 4 and set(df["desired_speed_mps"]) == {v}
         cfg = cfgmod.from_dict(json.loads((d / META_FILE).read_text())["config"])
         assert cfg.run.speed_mps == v and cfg.rlpf.n_init == 2 and cfg.run.trials == 4
-    doc = json.loads((out / sw.MAP_FILE).read_text())
+    doc = json.loads((out / MAP_FILE).read_text())
     assert [s["speed_mps"] for s in doc["speeds"]] == [0.05, 0.08]
     assert all(s["trials"] == 4 and s["finished"] for s in doc["speeds"])
-    assert (out / sw.FIGURE_FILE).is_file()
-    assert str(out / sw.MAP_FILE) in r.stdout and "V_d_mps" in r.stdout
+    assert (out / FIGURE_FILE).is_file()
+    assert str(out / MAP_FILE) in r.stdout and "V_d_mps" in r.stdout
     # The map agrees with the stores.
     for s in doc["speeds"]:
         df = read_trials(out / s["directory"])
