@@ -21,8 +21,6 @@ from comanwalk import limits
 from comanwalk.cli.common import guard
 from comanwalk.config import Config
 from comanwalk.errors import FarmError, StoreError, UsageError
-from comanwalk.figures.compare import plot_compare
-from comanwalk.figures.gait_map import plot_gait_map
 from comanwalk.runs import compare, grid, learn, sweep
 from comanwalk.runs.gait_map import FIGURE_FILE, gait_map
 from comanwalk.runs.interrupt import interrupt_code, interrupt_word
@@ -256,6 +254,8 @@ def compare_command(
         chosen = compare.parse_methods(methods)
         compare.seed_list(cfg, seeds)  # refused before anything else is checked
         result = compare.compare(cfg, chosen, seeds, out, progress=sys.stderr, quiet=quiet)
+        from comanwalk.figures.compare import plot_compare  # matplotlib: only when drawing
+
         plot_compare(result.trials, result.methods, cfg, result.directory / compare.FIGURE_FILE)
     if quiet:  # otherwise compare() has said it already
         for note in result.skipped.values():
@@ -339,6 +339,8 @@ def sweep_command(
             )
             base = cfgmod.with_servo(base, servo)
             gm = sweep.sweep(base, speed_list, out, quiet=quiet, progress=sys.stderr).gait_map
+        from comanwalk.figures.gait_map import plot_gait_map  # matplotlib: only when drawing
+
         png_path = out / FIGURE_FILE
         plot_gait_map(gm, png_path)
     _report_map(gm, png_path)
