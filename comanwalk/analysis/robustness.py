@@ -320,13 +320,9 @@ class RobustnessResult:
     def write_json(self, out_dir: str | Path) -> Path:
         """Write :meth:`to_json` to ``out_dir``/``robustness.json`` (atomically; the directory
         is created) and return the path."""
-        from comanwalk.runs.store import atomic_write_json
+        from comanwalk.runs.store import write_json_into
 
-        out_dir = Path(out_dir)
-        out_dir.mkdir(parents=True, exist_ok=True)
-        path = out_dir / JSON_FILE
-        atomic_write_json(path, self.to_json())
-        return path
+        return write_json_into(out_dir, JSON_FILE, self.to_json())
 
 
 def _simulate(base, gaits, resolved: ResolvedVariants, *, trial_fn, workers, progress):

@@ -56,6 +56,7 @@ __all__ = [
     "RunStore",
     "atomic_write_bytes",
     "atomic_write_json",
+    "write_json_into",
     "is_empty_dir",
     "read_meta",
     "read_trials",
@@ -136,6 +137,16 @@ def atomic_write_json(path: str | Path, obj) -> None:
     """Write ``obj`` as indented JSON, atomically (non-finite floats are refused)."""
     text = json.dumps(obj, indent=2, allow_nan=False, sort_keys=False) + "\n"
     atomic_write_bytes(path, text.encode())
+
+
+def write_json_into(directory: str | Path, name: str, obj) -> Path:
+    """Write ``obj`` as ``directory/name`` (atomically, :func:`atomic_write_json`; the
+    directory is created) and return the path."""
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    path = directory / name
+    atomic_write_json(path, obj)
+    return path
 
 
 def _parquet_bytes(df: pd.DataFrame) -> bytes:
