@@ -12,13 +12,33 @@ from comanwalk.cli import analysis, figures, runs, simulate
 app = typer.Typer(
     add_completion=False,
     no_args_is_help=True,
+    # Help texts are printed as written: rich markup would take the units in brackets
+    # ("[m/s]") for style tags and drop them.
+    rich_markup_mode=None,
+    context_settings={"help_option_names": ["-h", "--help"]},
     help="Find stable walking gaits for the compliant humanoid COMAN by global policy search "
     "(RLPF) in a PyBullet simulation (Dallali et al. 2012).",
 )
 
 
+def _print_version(value: bool) -> None:
+    if value:
+        from comanwalk import __version__
+
+        typer.echo(f"comanwalk {__version__}")
+        raise typer.Exit()
+
+
 @app.callback()
-def _root() -> None:
+def _root(
+    version: bool = typer.Option(
+        False,
+        "--version",
+        callback=_print_version,
+        is_eager=True,
+        help="Print the version and exit.",
+    ),
+) -> None:
     """comanwalk: stable walking gaits for COMAN by RLPF in PyBullet."""
 
 

@@ -73,3 +73,25 @@ def test_simulate_servo_flag_and_json_fields():
         assert "swing_contact_fraction" in rec
     # The springs sag with the paper servo and are pre-deflected with the compensated one.
     assert out["paper"]["max_trunk_tilt_rad"] > 10 * out["compensated"]["max_trunk_tilt_rad"]
+
+
+@pytest.mark.parametrize("command", ["simulate", "snapshots", "pattern", "grid", "learn"])
+def test_help_shows_the_units_in_brackets(command):
+    """Help texts are printed as written: "[m/s]" is not taken for markup and dropped."""
+    from support import invoke
+
+    r = invoke(command, "-h")
+    assert r.exit_code == 0, r.output
+    assert "[m/s]" in r.output or "m/s" in r.output and "V_d ." not in r.output
+    if command in ("simulate", "snapshots", "pattern", "grid"):
+        assert "Desired speed V_d [m/s]" in " ".join(r.output.split())
+
+
+def test_version_and_short_help():
+    from support import invoke
+
+    from comanwalk import __version__
+
+    r = invoke("--version")
+    assert r.exit_code == 0 and r.output.strip() == f"comanwalk {__version__}"
+    assert invoke("-h").output == invoke("--help").output
