@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from comanwalk import limits
-from comanwalk.errors import ConfigError, UsageError
+from comanwalk.errors import ConfigError
 from comanwalk.gait.planner import GaitConfig
 from comanwalk.outcome.reward import RewardConfig
 from comanwalk.physics.actuators import SERVO_HELP as _SERVO_HELP
@@ -50,13 +50,20 @@ class RunConfig:
     trial_timeout_s: float = 300.0
 
     def __post_init__(self):
-        check_range("run.speed_mps", self.speed_mps, 0.0, limits.MAX_SPEED_MPS, "m/s")
-        check_count("run.trials", self.trials, 1, limits.MAX_TRIALS)
-        check_count("run.seed", self.seed, 0, 2**63 - 1)
-        check_count("run.batch", self.batch, 1, limits.MAX_TRIALS)
-        check_count("run.workers", self.workers, 1, limits.MAX_WORKERS)
-        check_range(
-            "run.trial_timeout_s", self.trial_timeout_s, 0.0, limits.MAX_TRIAL_TIMEOUT_S, "s"
+        limits.check_range(
+            "run.speed_mps", self.speed_mps, 0.0, limits.MAX_SPEED_MPS, "m/s", error=ConfigError
+        )
+        limits.check_count("run.trials", self.trials, 1, limits.MAX_TRIALS, error=ConfigError)
+        limits.check_count("run.seed", self.seed, 0, 2**63 - 1, error=ConfigError)
+        limits.check_count("run.batch", self.batch, 1, limits.MAX_TRIALS, error=ConfigError)
+        limits.check_count("run.workers", self.workers, 1, limits.MAX_WORKERS, error=ConfigError)
+        limits.check_range(
+            "run.trial_timeout_s",
+            self.trial_timeout_s,
+            0.0,
+            limits.MAX_TRIAL_TIMEOUT_S,
+            "s",
+            error=ConfigError,
         )
         if self.backend not in BACKENDS:
             raise ConfigError(
@@ -83,26 +90,6 @@ EXECUTION = tuple(sorted(f"run.{k}" for k in EXECUTION_KEYS))
 
 #: Where trials run: local worker processes (joblib's loky) or a Dask distributed cluster.
 BACKENDS = ("loky", "dask")
-
-
-def _is_number(v) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-
-
-def check_range(key: str, value, low: float, high: float, unit: str = "") -> None:
-    """:func:`comanwalk.limits.check_range` raising :class:`ConfigError` (``key`` dotted)."""
-    try:
-        limits.check_range(key, value, low, high, unit)
-    except UsageError as exc:
-        raise ConfigError(str(exc)) from None
-
-
-def check_count(key: str, value, low: int, high: int) -> None:
-    """:func:`comanwalk.limits.check_count` raising :class:`ConfigError` (``key`` dotted)."""
-    try:
-        limits.check_count(key, value, low, high)
-    except UsageError as exc:
-        raise ConfigError(str(exc)) from None
 
 
 def to_dict(obj) -> dict:

@@ -30,11 +30,18 @@ MAX_STEPS = 100
 
 
 def check_range(
-    name: str, value, low: float, high: float, unit: str = "", low_open: bool = True
+    name: str,
+    value,
+    low: float,
+    high: float,
+    unit: str = "",
+    low_open: bool = True,
+    error: type[Exception] = UsageError,
 ) -> None:
-    """Raise :class:`~comanwalk.errors.UsageError` (``"<name> must be in (low, high] unit,
-    got value"``) unless ``value`` is a finite number in the range (``low_open``: ``low``
-    itself excluded)."""
+    """Raise ``error`` (``"<name> must be in (low, high] unit, got value"``) unless ``value``
+    is a finite number in the range (``low_open``: ``low`` itself excluded). ``error`` is a
+    :class:`~comanwalk.errors.UsageError` for a request, a
+    :class:`~comanwalk.errors.ConfigError` for a configuration setting."""
     try:
         v = float(value)
     except (TypeError, ValueError):
@@ -43,10 +50,10 @@ def check_range(
     if not ok:
         left = "(" if low_open else "["
         u = f" {unit}" if unit else ""
-        raise UsageError(f"{name} must be in {left}{low:g}, {high:g}]{u}, got {value!r}")
+        raise error(f"{name} must be in {left}{low:g}, {high:g}]{u}, got {value!r}")
 
 
-def check_count(name: str, value, low: int, high: int) -> None:
-    """Raise :class:`~comanwalk.errors.UsageError` unless ``value`` is an integer in [low, high]."""
+def check_count(name: str, value, low: int, high: int, error: type[Exception] = UsageError) -> None:
+    """Raise ``error`` (as :func:`check_range`) unless ``value`` is an integer in [low, high]."""
     if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
-        raise UsageError(f"{name} must be an integer in [{low}, {high}], got {value!r}")
+        raise error(f"{name} must be an integer in [{low}, {high}], got {value!r}")

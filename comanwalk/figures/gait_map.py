@@ -226,17 +226,7 @@ def _finish(ax, panel, gm, entries, xmax, lo_b, hi_b, pad) -> str:
     title = f"Gait map \u2014 {len(entries)} speeds, {each}"
     ax.set_title(title)
     panel.notes.extend(gm.notes)
-    for k, note in enumerate(panel.notes):
-        ax.text(
-            0.0,
-            -0.12 - 0.05 * k,
-            note,
-            transform=ax.transAxes,
-            ha="left",
-            va="top",
-            color=kit.C_REF,
-            fontsize=7.5,
-        )
+    kit.notes_below(ax, panel.notes, top=-0.12, spacing=0.05, fontsize=7.5)
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0))
     return title
 

@@ -268,6 +268,22 @@ def _legend_below(ax, y: float, handles=None) -> None:
     )
 
 
+def notes_below(ax, notes, top: float, spacing: float, fontsize: float) -> None:
+    """Write ``notes`` one per line under the axes, left-aligned, the first with its top at
+    ``top`` and each next ``spacing`` lower (axes fractions, negative below the axes)."""
+    for k, note in enumerate(notes):
+        ax.text(
+            0.0,
+            top - spacing * k,
+            note,
+            transform=ax.transAxes,
+            ha="left",
+            va="top",
+            color=C_REF,
+            fontsize=fontsize,
+        )
+
+
 def new_figure(ax=None, *, figsize=(6.4, 4.8), nrows: int = 1, ncols: int = 1, **subplots_kw):
     """``(figure, axes)``: the axes ``ax`` and its figure if given, else a new off-screen
     :class:`~matplotlib.figure.Figure` of ``figsize`` [in] in :data:`STYLE` with
@@ -309,6 +325,7 @@ __all__ = [
     "finish_panel",
     "line_series",
     "new_figure",
+    "notes_below",
     "reward_clim",
     "save_figure",
     "scatter_series",

@@ -91,17 +91,7 @@ def plot_pareto(
         # The front hugs the lower left, the dominated gaits fill the rest: the legend and the
         # filter notes go outside the axes.
         panel.notes.extend(report.filters if filters is None else filters)
-        for k, note in enumerate(panel.notes):
-            ax.text(
-                0.0,
-                -0.14 - 0.06 * k,
-                note,
-                transform=ax.transAxes,
-                ha="left",
-                va="top",
-                color=kit.C_REF,
-                fontsize=8,
-            )
+        kit.notes_below(ax, panel.notes, top=-0.14, spacing=0.06, fontsize=8)
         ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0))
         kit.finish_panel(ax, panel)
         path = kit.save_figure(fig, out)

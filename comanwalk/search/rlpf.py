@@ -64,6 +64,7 @@ from typing import Any
 
 import numpy as np
 
+from comanwalk import limits
 from comanwalk.errors import ConfigError
 from comanwalk.search.weights import (
     DEFAULT_TRANSFORM,
@@ -81,15 +82,6 @@ __all__ = [
     "RLPFConfig",
     "TrialRecord",
 ]
-
-
-def _is_number(v) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-
-
-def _check_count(key: str, value) -> None:
-    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-        raise ConfigError(f"{key} must be an integer >= 1, got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -117,11 +109,13 @@ class RLPFConfig:
     niching: str | None = None
 
     def __post_init__(self):
-        _check_count("rlpf.n_init", self.n_init)
-        _check_count("rlpf.max_particles", self.max_particles)
-        if not (_is_number(self.noise0) and self.noise0 > 0):
+        limits.check_count("rlpf.n_init", self.n_init, 1, limits.MAX_TRIALS, error=ConfigError)
+        limits.check_count(
+            "rlpf.max_particles", self.max_particles, 1, limits.MAX_TRIALS, error=ConfigError
+        )
+        if not (_is_real(self.noise0) and math.isfinite(self.noise0) and self.noise0 > 0):
             raise ConfigError(f"rlpf.noise0 must be a finite number > 0, got {self.noise0!r}")
-        if not (_is_number(self.decay) and 0 < self.decay <= 1):
+        if not (_is_real(self.decay) and math.isfinite(self.decay) and 0 < self.decay <= 1):
             raise ConfigError(f"rlpf.decay must be in (0, 1], got {self.decay!r}")
         for key, value, table in (
             ("rlpf.transform", self.transform, TRANSFORMS),
