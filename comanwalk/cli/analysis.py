@@ -1,8 +1,6 @@
 """Commands that read a run and compute from it (registered on the app in :mod:`comanwalk.cli`):
 
     comanwalk report RUN_DIR [--out DIR] [--top N] [--max-speed-error F] [--walking-only]
-    comanwalk export RUN_DIR --trial N --out FILE [--format csv|parquet] [--with-feedforward]
-                     [--with-pattern] [--allow-fallen] [--force]
     comanwalk sensitivity RUN_DIR [--cluster K | --max-clusters N] [--resolution F]
                      [--bisect B] [--criterion stable|walking] [--out DIR] [--quiet] [--servo S]
     comanwalk robustness RUN_DIR [--trial N | --top K] [--variants A,B] [--out DIR] [--servo S]
@@ -20,7 +18,7 @@ from pathlib import Path
 
 import typer
 
-from comanwalk.analysis import export, report, robustness, sensitivity
+from comanwalk.analysis import report, robustness, sensitivity
 from comanwalk.analysis.sensitivity_text import format_summary
 from comanwalk.analysis.variants import VARIANTS
 from comanwalk.cli.common import fail, guard, say_flags
@@ -29,7 +27,6 @@ from comanwalk.physics.actuators import SERVO_HELP
 
 __all__ = [
     "COMMANDS",
-    "export_command",
     "report_command",
     "robustness_command",
     "sensitivity_command",
@@ -37,7 +34,6 @@ __all__ = [
 
 #: Each command's parameter names (as the library's messages and notes say them) → its flags.
 REPORT_FLAGS = {"max_speed_error_mps": "--max-speed-error", "walking_only": "--walking-only"}
-EXPORT_FLAGS = {"fmt": "--format", "force=True": "--force", "allow_fallen=True": "--allow-fallen"}
 SENSITIVITY_FLAGS = {
     "criterion": "--criterion",
     "resolution": "--resolution",
@@ -115,46 +111,6 @@ def report_command(
     typer.echo("Clusters of stable gaits (labels as in reward_landscape):")
     typer.echo(report.format_clusters(rep.clusters))
     typer.echo(str(figure.path))
-
-
-# --------------------------------------------------------------------------------------------
-# export
-# --------------------------------------------------------------------------------------------
-
-
-def export_command(
-    run_dir: Path = _RUN_DIR,
-    trial: int = typer.Option(..., "--trial", help="Trial number in the run."),
-    out: Path = typer.Option(..., "--out", help="Output file (.csv or .parquet)."),
-    fmt: str | None = typer.Option(
-        None, "--format", help="csv or parquet (default: from the suffix of --out)."
-    ),
-    with_feedforward: bool = typer.Option(
-        False, "--with-feedforward", help="Add the feed-forward torques <Joint>_ff_Nm."
-    ),
-    with_pattern: bool = typer.Option(
-        False, "--with-pattern", help="Add the planned CoM, ZMP reference and sole positions."
-    ),
-    allow_fallen: bool = typer.Option(
-        False, "--allow-fallen", help="Export a trial that fell in simulation."
-    ),
-    force: bool = typer.Option(False, "--force", help="Replace an existing output file."),
-):
-    """Write a logged gait's joint reference trajectories (re-planned with the run's
-    configuration, not simulated) for use on the robot: time_s, then <Joint>_rad per joint."""
-    res = export.export_trial(
-        run_dir,
-        trial,
-        out,
-        fmt,
-        feedforward=with_feedforward,
-        pattern=with_pattern,
-        force=force,
-        allow_fallen=allow_fallen,
-    )
-    typer.echo(str(res.path))
-    if res.sidecar is not None:
-        typer.echo(str(res.sidecar))
 
 
 # --------------------------------------------------------------------------------------------
@@ -257,7 +213,6 @@ def robustness_command(
 
 COMMANDS = {
     "report": guard(report_command, REPORT_FLAGS),
-    "export": guard(export_command, EXPORT_FLAGS),
     "sensitivity": guard(sensitivity_command, SENSITIVITY_FLAGS),
     "robustness": guard(robustness_command, ROBUSTNESS_FLAGS),
 }

@@ -7,7 +7,7 @@ import sys
 
 import typer
 
-from comanwalk.cli import analysis, figures, runs, simulate
+from comanwalk.cli import analysis, export, figures, runs, simulate
 
 app = typer.Typer(
     add_completion=False,
@@ -42,7 +42,7 @@ def _root(
     """comanwalk: stable walking gaits for COMAN by RLPF in PyBullet."""
 
 
-for _module in (simulate, runs, figures, analysis):
+for _module in (simulate, runs, figures, analysis, export):
     for _name, _command in _module.COMMANDS.items():
         app.command(_name)(_command)
 
