@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: install test learn bench lint reproduce beyond clean
+.PHONY: install test learn bench lint reproduce beyond servos clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -28,6 +28,9 @@ reproduce: $(STAMP)
 
 beyond: $(STAMP)
 	$(BIN)/python -m comanwalk.tools.beyond
+
+servos: $(STAMP)
+	$(BIN)/python -m comanwalk.tools.servos
 
 lint: $(STAMP)
 	$(BIN)/ruff check comanwalk tests

@@ -47,6 +47,11 @@ _LAZY = {
     "plot_pattern": "comanwalk.figures.pattern:plot_pattern",
     "plot_run": "comanwalk.figures.search:plot_run",
     "load_run_data": "comanwalk.figures.rundata:load_run_data",
+    "write_html_report": "comanwalk.figures.html_report:write_html_report",
+    "list_runs": "comanwalk.runs.listing:list_runs",
+    "mirror_run": "comanwalk.runs.optuna_mirror:mirror_run",
+    "config_toml": "comanwalk.config:config_toml",
+    "with_settings": "comanwalk.config:with_settings",
     "ComanwalkError": "comanwalk.errors:ComanwalkError",
 }
 

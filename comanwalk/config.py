@@ -259,6 +259,40 @@ def load(path: str | Path) -> Config:
     return from_dict(data)
 
 
+def config_toml(cfg: Config) -> str:
+    """The resolved configuration as TOML text (tomli-w): every setting of every layer, one
+    table per layer in the order of the dataclasses (``[run]``, …, ``[sim.actuators]``). An
+    unset setting (None; TOML has no null) is the comment ``# key = (unset)``, which reads
+    back as its default, None. :func:`load` of the text gives back ``cfg``.
+
+    Raises:
+        ConfigError: an unset setting whose default is not None (it would not read back).
+    """
+    import tomli_w
+
+    default = to_dict(Config())
+    lines: list[str] = []
+
+    def table(d: dict, path: tuple[str, ...], base) -> None:
+        if path:
+            lines.append(f"\n[{'.'.join(path)}]")
+        for key, value in d.items():
+            if isinstance(value, dict):
+                continue
+            if value is None:
+                if isinstance(base, dict) and base.get(key) is not None:
+                    raise ConfigError(f"{'.'.join((*path, key))} is unset but defaults to a value")
+                lines.append(f"# {key} = (unset)")
+            else:
+                lines.append(tomli_w.dumps({key: value}).rstrip("\n"))
+        for key, value in d.items():
+            if isinstance(value, dict):
+                table(value, (*path, key), base.get(key) if isinstance(base, dict) else None)
+
+    table(to_dict(cfg), (), default)
+    return "\n".join(lines).lstrip("\n") + "\n"
+
+
 #: Help text of every command's ``--servo`` option.
 SERVO_HELP = _SERVO_HELP
 
@@ -272,3 +306,56 @@ def with_servo(cfg: Config, servo: str | None) -> Config:
     if servo is None:
         return cfg
     return with_overrides(cfg, {"sim": {"actuators": {"servo": servo}}})
+
+
+def _setting_value(text: str):
+    """A ``--set`` value as TOML reads it (``0.05``, ``true``, ``[1, 2]``, ``"link"``), else
+    the text itself (so ``servo=link`` needs no quotes)."""
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def parse_settings(pairs: list[str] | tuple[str, ...]) -> dict:
+    """The nested overrides of ``section.key=value`` settings (``--set``), each key checked
+    against the configuration's schema (an unknown key names the closest known one).
+
+    Raises:
+        SettingError: a pair without ``=``, an unknown key, or a key naming a whole section.
+    """
+    import difflib
+
+    from comanwalk.errors import SettingError
+
+    schema = to_dict(Config())
+    over: dict = {}
+    for pair in pairs:
+        key, sep, text = str(pair).partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise SettingError(f"--set expects section.key=value, got {pair!r}")
+        parts = key.split(".")
+        node, where = schema, ""
+        for part in parts:
+            if not isinstance(node, dict) or part not in node:
+                known = sorted(node) if isinstance(node, dict) else []
+                close = difflib.get_close_matches(part, known, n=1)
+                hint = f"; did you mean {where}{close[0]}?" if close else ""
+                raise SettingError(f"unknown setting {key}{hint}")
+            node, where = node[part], f"{where}{part}."
+        if isinstance(node, dict):
+            raise SettingError(f"{key} is a section; set one of its keys ({key}.<key>=value)")
+        target = over
+        for part in parts[:-1]:
+            target = target.setdefault(part, {})
+        target[parts[-1]] = _setting_value(text.strip())
+    return over
+
+
+def with_settings(cfg: Config, pairs: list[str] | tuple[str, ...] | None) -> Config:
+    """``cfg`` with ``section.key=value`` settings applied (:func:`parse_settings`; checked
+    like a configuration file). The Python equivalent of ``--set``."""
+    if not pairs:
+        return cfg
+    return with_overrides(cfg, parse_settings(pairs))

@@ -26,6 +26,11 @@ class ConfigError(ComanwalkError, ValueError):
     """A configuration file or value that cannot be used (the message names the key)."""
 
 
+class SettingError(ConfigError):
+    """A ``section.key=value`` setting (``--set``) naming no key of the configuration; its
+    message names keys as the user types them after ``--set``, not as flags."""
+
+
 class StoreError(ComanwalkError, RuntimeError):
     """A run directory that cannot be used (missing, corrupt, locked, another schema)."""
 

@@ -5,13 +5,12 @@ print, chosen here and argued below, and the experiment files under ``experiment
 servo, and the same two with the compensated servo (an extension, labelled as such in every
 file). :func:`experiment_config` builds one from :class:`comanwalk.config.Config` defaults
 plus the values here; :func:`experiment_toml` writes it out with every setting of every
-layer, and a test keeps the committed files equal to it.
+layer (:func:`comanwalk.config.config_toml`, below a header of comments that say where the
+values come from), and a test keeps the committed files equal to it.
 """
 
 from __future__ import annotations
 
-import json
-import math
 from pathlib import Path
 from typing import Any
 
@@ -117,6 +116,8 @@ _SERVO_NOTE = {
     "paper": '"paper": the paper\'s decentralized PID on the motor positions (§3, §5).',
     "compensated": '"compensated": gravity feed-forward and spring pre-deflection, an\n#'
     '              extension of comanwalk (README "The servo"), NOT the paper\'s servo.',
+    "link": '"link": a PID on the link positions driving the motors through the springs, an\n#'
+    '              extension of comanwalk (README "The servo"), NOT the paper\'s servo.',
 }
 
 
@@ -136,38 +137,6 @@ def experiment_config(key: str) -> Config:
     return cfgmod.with_overrides(Config(), over)
 
 
-def _toml_value(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        if math.isnan(v):
-            return "nan"
-        if math.isinf(v):
-            return "inf" if v > 0 else "-inf"
-        return repr(v)
-    if isinstance(v, str):
-        return json.dumps(v)
-    if isinstance(v, list | tuple):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    raise TypeError(f"cannot write {v!r} to TOML")
-
-
-def _toml_table(d: dict, prefix: str, out: list[str]) -> None:
-    scalars = {k: v for k, v in d.items() if not isinstance(v, dict)}
-    tables = {k: v for k, v in d.items() if isinstance(v, dict)}
-    if prefix:
-        out.append(f"\n[{prefix}]")
-    for k, v in scalars.items():
-        if v is None:
-            out.append(f"# {k} = (unset)")
-        else:
-            out.append(f"{k} = {_toml_value(v)}")
-    for k, v in tables.items():
-        _toml_table(v, f"{prefix}.{k}" if prefix else k, out)
-
-
 def experiment_toml(key: str) -> str:
     """The text of ``experiments/coman_<key>mps.toml``."""
     cfg = experiment_config(key)
@@ -177,9 +146,7 @@ def experiment_toml(key: str) -> str:
         key=key.partition("-")[0],
         servo_note=_SERVO_NOTE[cfg.sim.actuators.servo],
     )
-    out = [text.rstrip()]
-    _toml_table(cfgmod.to_dict(cfg), "", out)
-    return "\n".join(out) + "\n"
+    return f"{text.rstrip()}\n\n{cfgmod.config_toml(cfg)}"
 
 
 def write_experiment_files(directory: str | Path = "experiments") -> list[Path]:

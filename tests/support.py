@@ -133,3 +133,13 @@ def invoke(*args):
     from comanwalk.cli import app
 
     return CliRunner().invoke(app, [str(a) for a in args])
+
+
+def assert_one_line_error(result, *words):
+    """A usage error as the CLI reports it: exit code 2 and one stderr line
+    ``comanwalk: error: …`` holding each of ``words``."""
+    assert result.exit_code == 2, result.output
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("comanwalk: error: "), result.stderr
+    for w in words:
+        assert w in lines[0], lines[0]

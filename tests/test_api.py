@@ -33,6 +33,7 @@ def test_the_readme_example_runs_and_writes_only_what_it_asks(tmp_path, monkeypa
         pytest.skip("the committed reproduction is not here")
     before = sorted(p.name for p in run_dir.iterdir())
     code = _readme_example().replace("/tmp/comanwalk-figs-7-8.png", str(tmp_path / "f.png"))
+    code = code.replace("/tmp/comanwalk-report", str(tmp_path / "page"))
     monkeypatch.chdir(REPO)
     out = io.StringIO()
     with contextlib.redirect_stdout(out):
@@ -41,9 +42,14 @@ def test_the_readme_example_runs_and_writes_only_what_it_asks(tmp_path, monkeypa
     assert printed[0].split()[0] in ("walk", "creep", "shuffle", "stand", "fall")
     assert printed[1].startswith("120 trials;")
     assert "stable," in printed[2] and "walking" in printed[2]
-    best = eval(printed[-1].split(":", 1)[1])  # noqa: S307 - our own print of a tuple
+    line = next(p for p in printed if p.startswith("best θ:"))
+    best = eval(line.split(":", 1)[1])  # noqa: S307 - our own print of a tuple
     assert all(abs(v - 0.3) < 0.1 for v in best)  # RLPF found the maximum of the bowl
     assert (tmp_path / "f.png").stat().st_size > 10_000
+    assert "['[run]', 'speed_mps = 0.05', 'trials = 40']" in printed  # with_settings, config_toml
+    page = (tmp_path / "page" / "report.html").read_text()
+    assert printed[-1] == f"wrote {tmp_path / 'page' / 'report.html'}"
+    assert page.lstrip().lower().startswith("<!doctype html") and "v0.05-seed1" in page
     assert sorted(p.name for p in run_dir.iterdir()) == before  # nothing written into the run
 
 

@@ -100,3 +100,57 @@ def test_with_servo_sets_the_servo_or_refuses_an_unknown_one():
     assert cfgmod.with_servo(cfgmod.Config(), None) == cfgmod.Config()
     with pytest.raises(ConfigError, match="servo"):
         cfgmod.with_servo(cfgmod.Config(), "magic")
+
+
+def _every_setting(d: dict, prefix: str = ""):
+    for k, v in d.items():
+        if isinstance(v, dict):
+            yield from _every_setting(v, f"{prefix}{k}.")
+        else:
+            yield f"{prefix}{k}", v
+
+
+@pytest.mark.parametrize(
+    "over",
+    [
+        {},  # the defaults: scheduler, niching and sole height unset
+        {
+            "run": {"speed_mps": 0.15, "trials": 400, "seed": 7, "scheduler": "tcp://h:8786"},
+            "rlpf": {"niching": "rtr", "noise0": 0.125},
+            "gait": {
+                "sole_height_m": 0.0793,
+                "extra_parameters": ["swing_height_m"],
+                "pattern": {"first_swing": "right"},
+            },
+            "sim": {"pushes": [[1.5, 20.0, 0.0, 0.0, 0.1]], "actuators": {"servo": "compensated"}},
+        },
+    ],
+)
+def test_config_toml_reads_back_as_the_same_configuration(tmp_path, over):
+    import tomllib
+
+    cfg = cfgmod.with_overrides(cfgmod.Config(), over)
+    text = cfgmod.config_toml(cfg)
+    path = tmp_path / "cfg.toml"
+    path.write_text(text)
+    assert cfgmod.load(path) == cfg
+    # Every setting is in the text: set ones as values, unset ones as a comment line.
+    data = dict(_every_setting(tomllib.loads(text)))
+    for key, value in _every_setting(cfgmod.to_dict(cfg)):
+        if value is None:
+            assert key not in data and f"# {key.rsplit('.', 1)[1]} = (unset)" in text
+        else:
+            assert key in data, key
+    assert len(data) + text.count("= (unset)") == len(dict(_every_setting(cfgmod.to_dict(cfg))))
+    # One table per layer, in the order of the dataclasses.
+    heads = [line for line in text.splitlines() if line.startswith("[")]
+    assert heads == [
+        "[run]",
+        "[rlpf]",
+        "[reward]",
+        "[gait]",
+        "[gait.pattern]",
+        "[sim]",
+        "[sim.ground]",
+        "[sim.actuators]",
+    ]

@@ -1,15 +1,19 @@
 """A logged gait's joint reference trajectories as a file for the real robot (CSV or Parquet).
 
-``comanwalk export RUN_DIR --trial N --out FILE`` re-plans trial N's gait θ = (step size,
-lateral sway) at its desired speed with the run's stored configuration
-(``run.json["config"]``, :func:`comanwalk.gait.planner.plan`; nothing is simulated) and writes:
+``comanwalk export RUN_DIR --trial N (--out-file FILE | --out DIR) [--rate-hz R]`` re-plans
+trial N's gait θ = (step size, lateral sway) at its desired speed with the run's stored
+configuration (``run.json["config"]``, :func:`comanwalk.gait.planner.plan`; nothing is simulated),
+resamples it at ``rate_hz`` (default :data:`DEFAULT_RATE_HZ` = 1000 Hz, a robot's servo
+rate) and writes:
 
 ==========================  ======  ============================================================
 column                      unit    what
 ==========================  ======  ============================================================
-``time_s``                  s       the plan's clock, ``k·dt_s`` (t = 0: the first sample)
+``time_s``                  s       the plan's clock, ``k / rate_hz`` (t = 0: the first sample)
 ``<JointName>_rad``         rad     link-side joint reference q_ref, one column per joint in
                                     :data:`comanwalk.robot.model.JOINT_NAMES` order
+``<JointName>_rad_s``       rad/s   its rate dq_ref/dt, the exact derivative of the same curve
+                                    (same joint order)
 ``<JointName>_ff_Nm``       N·m     gravity feed-forward torque τ_ff (``--with-feedforward``)
 ``com_{x,y,z}_m``           m       planned whole-body CoM, world frame (``--with-pattern``)
 ``zmp_ref_{x,y}_m``         m       ZMP reference, world frame (``--with-pattern``)
@@ -17,10 +21,35 @@ column                      unit    what
 ==========================  ======  ============================================================
 
 World frame: x forward, y left, z up, origin on the ground midway between the initial feet.
-The joint columns always come first. The CSV is a plain header line plus one row per
-sample (floats written with the shortest text that reads back to the same double), so any
-tool reads it; its metadata (gait, speed, dt, source run and trial, comanwalk version, the
-resolved configuration) go to a sidecar ``<FILE>.json``. A Parquet file holds the same columns
+The joint positions come first, then the joint rates, then the optional groups.
+
+Resampling. The planner samples the gait every ``dt`` = 5 ms (200 Hz). Each joint's
+position and rate in the file are samples of one curve: the piecewise-cubic Hermite
+interpolant through the plan's positions whose slopes at the plan's samples are the
+central differences (one-sided at the two ends) that the simulator uses as its rate
+reference (:func:`comanwalk.sim.schedule.make_schedule`, ``numpy.gradient``). The rate column
+is that curve's analytic derivative, not a finite difference of the written rows, so the
+two are consistent: integrating ``<Joint>_rad_s`` over time gives back ``<Joint>_rad`` up to
+the integration rule's own error, which vanishes as the rate grows (the trapezoidal rule
+over the rows of a 1 kHz file drifts over the whole plan by 4e-6 rad for a 10 cm step at
+0.05 m/s, 2e-5 rad for 12 cm at 0.15 m/s, 1e-4 rad for the quick 0.2 s steps of 1 cm at
+0.05 m/s; 16× less at 4 kHz, as a second-order rule must; the metadata's
+``velocity_check_rad`` is this drift for the file written). The curve is C¹ (no rate
+jumps), passes through every plan sample exactly, and at every plan sample its rate equals
+the simulator's rate reference exactly; between samples it differs from the simulator's
+linear interpolation of the positions by about ``dt²/8 · |q̈|`` (4e-5 rad for the 10 cm
+step). At a rate that is an integer multiple of 200 Hz every plan sample is a row (at
+200 Hz the rows are the plan's own samples). The feed-forward and pattern columns, which
+have no rate column, are interpolated linearly, as the simulator does for τ_ff; a linear
+interpolant never leaves the range of its neighbouring samples (no sole below the ground).
+``rate_hz`` must lie in [plan rate, :data:`MAX_RATE_HZ`]: below the plan's rate, planned
+samples would be skipped.
+
+The CSV is a plain header line plus one row per sample (floats written with the shortest
+text that reads back to the same double), so any tool reads it; its metadata (gait, speed,
+``rate_hz``, ``dt_s`` = the file's sample period, ``plan_dt_s``, the interpolation, source run
+and trial, comanwalk version, the column list with each column's unit, the resolved
+configuration) go to a sidecar ``<FILE>.json``. A Parquet file holds the same columns
 (float64) and the same metadata as JSON under the schema's key-value metadata key
 ``comanwalk``.
 
@@ -51,21 +80,38 @@ from comanwalk.outcome.criteria import is_stable
 from comanwalk.runs.store import load_run
 
 __all__ = [
+    "DEFAULT_RATE_HZ",
     "FORMAT",
     "FORMATS",
+    "MAX_RATE_HZ",
     "METADATA_KEY",
     "ExportResult",
     "export_trial",
     "infer_format",
+    "check_rate",
+    "joint_samples",
     "read_metadata",
     "sidecar_path",
     "trajectory_frame",
+    "velocity_check",
 ]
 
 FORMATS = ("csv", "parquet")
 #: Value of ``format`` in the metadata.
 FORMAT = "comanwalk-trajectory"
-FORMAT_VERSION = 1
+#: Version 2: rows at ``rate_hz`` (version 1: the plan's 200 Hz samples), joint rate
+#: columns ``<Joint>_rad_s``, ``dt_s`` is the file's sample period (``plan_dt_s`` the plan's).
+FORMAT_VERSION = 2
+#: Sample rate of an export unless asked otherwise [Hz].
+DEFAULT_RATE_HZ = 1000.0
+#: Highest sample rate an export accepts [Hz] (10 kHz: 2.5× the simulator's 4 kHz step).
+MAX_RATE_HZ = 10_000.0
+#: How the rows are made from the plan's samples (repeated in the metadata).
+INTERPOLATION = (
+    "joints: piecewise-cubic Hermite through the plan's samples, slopes = numpy.gradient of "
+    "the plan (the simulator's rate reference); <Joint>_rad_s is its analytic derivative. "
+    "feed-forward and pattern columns: linear"
+)
 #: Key of the metadata in a Parquet file's schema.
 METADATA_KEY = b"comanwalk"
 _SUFFIXES = {".csv": "csv", ".parquet": "parquet", ".pq": "parquet"}
@@ -119,35 +165,139 @@ def infer_format(path: str | Path, fmt: str | None = None) -> str:
     return by_suffix
 
 
-def trajectory_frame(gait_plan, *, feedforward: bool = False, pattern: bool = False):
-    """The table of a :class:`comanwalk.gait.planner.GaitPlan` (columns in the module docstring)."""
+def check_rate(rate_hz, plan_dt_s: float) -> float:
+    """``rate_hz`` as a float, checked: a finite number in [1 / ``plan_dt_s``,
+    :data:`MAX_RATE_HZ`] [Hz].
+
+    Raises:
+        UsageError: ``rate_hz must be in [200, 10000] Hz, got …`` (the message names the
+            parameter).
+    """
+    low = 1.0 / float(plan_dt_s)
+    bad = isinstance(rate_hz, bool) or not isinstance(rate_hz, int | float | np.number)
+    v = math.nan if bad else float(rate_hz)
+    # A rate equal to the plan's up to rounding (1 / 0.005 s) is the plan's rate.
+    if not (math.isfinite(v) and low * (1 - 1e-12) <= v <= MAX_RATE_HZ):
+        raise UsageError(
+            f"rate_hz must be in [{low:g}, {MAX_RATE_HZ:g}] Hz (from the plan's sample rate to "
+            f"the largest accepted), got {rate_hz!r}"
+        )
+    return v
+
+
+def _sample_grid(n_plan: int, plan_dt_s: float, rate_hz: float):
+    """``(t, i, s)`` of the output rows: time ``k / rate_hz`` [s] for every k with
+    t ≤ the plan's duration, the plan interval ``i`` holding it and the fraction ``s`` ∈ [0, 1]
+    of that interval (exactly 0 at a plan sample when the rate is a multiple of the plan's)."""
+    ratio = rate_hz * plan_dt_s  # output samples per plan interval
+    if abs(ratio - round(ratio)) < 1e-9:
+        ratio = float(round(ratio))
+    k = np.arange(int(math.floor((n_plan - 1) * ratio + 1e-9)) + 1)
+    u = k / ratio  # position on the plan's grid, in samples
+    i = np.minimum(np.floor(u).astype(np.int64), n_plan - 2)
+    return k / rate_hz, i, u - i
+
+
+def _linear(values: np.ndarray, i: np.ndarray, s: np.ndarray) -> np.ndarray:
+    w = s[:, None]
+    return values[i] * (1.0 - w) + values[i + 1] * w
+
+
+def _hermite(y: np.ndarray, h: float, i: np.ndarray, s: np.ndarray):
+    """Positions and rates at (interval ``i``, fraction ``s``) of the piecewise-cubic Hermite
+    curve through the rows of ``y`` (sampled every ``h`` [s]) with slopes
+    ``numpy.gradient(y, h)``."""
+    m = np.gradient(y, h, axis=0)  # the simulator's rate reference at the samples
+    y0, y1, m0, m1 = y[i], y[i + 1], m[i], m[i + 1]
+    s = s[:, None]
+    s2, s3 = s * s, s * s * s
+    # Hermite basis: exactly (1, 0, 0, 0) at s = 0 and (0, 0, 1, 0) at s = 1, so the plan's
+    # samples come back bit for bit.
+    q = (2 * s3 - 3 * s2 + 1) * y0 + (s3 - 2 * s2 + s) * h * m0
+    q = q + (3 * s2 - 2 * s3) * y1 + (s3 - s2) * h * m1
+    # d/dt = (1/h) d/ds, written so that it is exactly m0 at s = 0 and m1 at s = 1.
+    dq = (6 * s - 6 * s2) * ((y1 - y0) / h) + (3 * s2 - 4 * s + 1) * m0 + (3 * s2 - 2 * s) * m1
+    return q, dq
+
+
+def joint_samples(trajectory, rate_hz: float = DEFAULT_RATE_HZ):
+    """The joint references of a :class:`~comanwalk.gait.trajectory.JointTrajectory`
+    resampled at ``rate_hz`` [Hz]: ``(t [s], q [rad], dq [rad/s])``, shapes (M,), (M, 15),
+    (M, 15).
+
+    ``q`` and ``dq`` are samples of one C¹ piecewise-cubic Hermite curve and of its analytic
+    derivative; the curve passes through every plan sample with slope ``numpy.gradient`` of
+    the plan (module docstring).
+
+    Raises:
+        UsageError: a rate outside [plan rate, :data:`MAX_RATE_HZ`].
+    """
+    y, h = np.asarray(trajectory.q_ref, dtype=float), float(trajectory.dt_s)
+    t, i, s = _sample_grid(y.shape[0], h, check_rate(rate_hz, h))
+    return (t, *_hermite(y, h, i, s))
+
+
+def trajectory_frame(
+    gait_plan,
+    *,
+    rate_hz: float = DEFAULT_RATE_HZ,
+    feedforward: bool = False,
+    pattern: bool = False,
+) -> pd.DataFrame:
+    """The table of a :class:`comanwalk.gait.planner.GaitPlan` at ``rate_hz`` [Hz] (columns
+    and interpolation in the module docstring).
+
+    Raises:
+        UsageError: a rate outside [plan rate, :data:`MAX_RATE_HZ`].
+    """
     from comanwalk.robot.model import JOINT_NAMES
 
     traj = gait_plan.trajectory
-    q = np.asarray(traj.q_ref, dtype=float)
-    n = q.shape[0]
-    cols: dict[str, np.ndarray] = {"time_s": np.arange(n) * traj.dt_s}  # the simulator's grid
+    y, h = np.asarray(traj.q_ref, dtype=float), float(traj.dt_s)
+    t, i, s = _sample_grid(y.shape[0], h, check_rate(rate_hz, h))
+    q, dq = _hermite(y, h, i, s)
+    cols: dict[str, np.ndarray] = {"time_s": t}
     for j, name in enumerate(JOINT_NAMES):
         cols[f"{name}_rad"] = q[:, j]
+    for j, name in enumerate(JOINT_NAMES):
+        cols[f"{name}_rad_s"] = dq[:, j]
     if feedforward:
-        tau = np.asarray(traj.tau_ff, dtype=float)
+        tau = _linear(np.asarray(traj.tau_ff, dtype=float), i, s)
         for j, name in enumerate(JOINT_NAMES):
             cols[f"{name}_ff_Nm"] = tau[:, j]
     if pattern:
         pat = gait_plan.pattern
+        com, zmp = _linear(pat.com, i, s), _linear(pat.zmp_ref, i, s)
         for k, axis in enumerate("xyz"):
-            cols[f"com_{axis}_m"] = pat.com[:, k]
+            cols[f"com_{axis}_m"] = com[:, k]
         for k, axis in enumerate("xy"):
-            cols[f"zmp_ref_{axis}_m"] = pat.zmp_ref[:, k]
+            cols[f"zmp_ref_{axis}_m"] = zmp[:, k]
         for side, sole in (("left", pat.left_foot), ("right", pat.right_foot)):
+            sole = _linear(sole, i, s)
             for k, axis in enumerate("xyz"):
                 cols[f"{side}_sole_{axis}_m"] = sole[:, k]
     return pd.DataFrame({k: np.asarray(v, dtype=np.float64) for k, v in cols.items()})
 
 
+def velocity_check(frame: pd.DataFrame) -> float:
+    """Largest |q(t_k) − q(0) − ∫₀^t_k dq dt| over the joints and rows of an exported table,
+    the integral by the trapezoidal rule over the rows [rad]: how well the rate columns
+    integrate back to the position columns."""
+    from comanwalk.robot.model import JOINT_NAMES
+
+    t = frame["time_s"].to_numpy()
+    q = frame[[f"{n}_rad" for n in JOINT_NAMES]].to_numpy()
+    dq = frame[[f"{n}_rad_s" for n in JOINT_NAMES]].to_numpy()
+    steps = 0.5 * (dq[1:] + dq[:-1]) * np.diff(t)[:, None]
+    integral = q[0] + np.vstack([np.zeros((1, q.shape[1])), np.cumsum(steps, axis=0)])
+    return float(np.abs(integral - q).max())
+
+
 def _unit(column: str) -> str:
     if column == "time_s":
         return "s"
+    if column.endswith("_rad_s"):
+        return "rad/s"
     if column.endswith("_rad"):
         return "rad"
     return "N*m" if column.endswith("_Nm") else "m"
@@ -182,8 +332,10 @@ _LOGGED = (
 )
 _NOTES = (
     "q_ref is the link-side joint reference in the generated URDF's joint conventions "
-    "(comanwalk/urdf, from iit-coman-ros-pkg); the simulator interpolates linearly "
-    "between rows, holds row 0 for settle_s before t = 0, tracks q_ref with a "
+    "(comanwalk/urdf, from iit-coman-ros-pkg); <Joint>_rad_s is its rate, the analytic "
+    "derivative of the curve the rows sample (see interpolation); the simulator interpolates "
+    "the plan's plan_dt_s samples linearly, holds row 0 for settle_s before t = 0, tracks "
+    "q_ref with a "
     "motor-position PID (servo 'paper', the paper's) or, with servo 'compensated' "
     "(an extension), adds tau_ff to the motor torque and pre-deflects the motor "
     "reference by tau_ff / K_s (and its rate by d/dt tau_ff / K_s)"
@@ -218,8 +370,9 @@ def _replan(row: dict, trial: int, cfg, allow_fallen: bool):
         raise UsageError(f"{where}: {exc}") from None
 
 
-def _metadata(run_dir: Path, meta: dict, trial: int, row: dict, cfg, gp, frame) -> dict:
-    """The metadata written beside (CSV) or into (Parquet) the table."""
+def _metadata(run_dir: Path, meta: dict, trial: int, row: dict, cfg, gp, frame, rate_hz) -> dict:
+    """The metadata written beside (CSV) or into (Parquet) the table (``velocity_check_rad``:
+    :func:`velocity_check` of the table)."""
     from comanwalk import __version__
     from comanwalk import config as cfgmod
     from comanwalk.robot.model import JOINT_NAMES
@@ -239,9 +392,14 @@ def _metadata(run_dir: Path, meta: dict, trial: int, row: dict, cfg, gp, frame) 
         "desired_speed_mps": float(row["desired_speed_mps"]),
         **cfg.gait.pattern_values(),
         "sole_height_m": float(traj.sole_height_m),
-        "dt_s": float(traj.dt_s),
+        "rate_hz": float(rate_hz),
+        "dt_s": 1.0 / float(rate_hz),
+        "plan_dt_s": float(traj.dt_s),
+        "interpolation": INTERPOLATION,
+        "velocity_check_rad": velocity_check(frame),
         "n_samples": int(len(frame)),
-        "duration_s": float(traj.duration_s),
+        "duration_s": float(frame["time_s"].iloc[-1]),
+        "plan_duration_s": float(traj.duration_s),
         "t_walk_start_s": float(traj.t_walk_start_s),
         "travel_time_s": float(traj.travel_time_s),
         "settle_s": float(cfg.sim.settle_s),
@@ -287,6 +445,7 @@ def export_trial(
     pattern: bool = False,
     force: bool = False,
     allow_fallen: bool = False,
+    rate_hz: float = DEFAULT_RATE_HZ,
 ) -> ExportResult:
     """Re-plan logged trial ``trial`` of a run and write its joint references.
 
@@ -299,11 +458,14 @@ def export_trial(
         pattern: add the planned CoM, ZMP reference and sole columns.
         force: replace an existing output (and sidecar).
         allow_fallen: export a trial that fell in simulation (status ``ok``); else refused.
+        rate_hz: the file's sample rate [Hz], from the plan's (200 Hz) to
+            :data:`MAX_RATE_HZ`; joint positions and rates are samples of one C¹ curve
+            (module docstring).
 
     Raises:
         UsageError: no such trial, an infeasible or fallen trial, an existing output, an
-            unknown format (the messages name the parameters: ``fmt``, ``force``,
-            ``allow_fallen``).
+            unknown format, a rate out of range (the messages name the parameters: ``fmt``,
+            ``force``, ``allow_fallen``, ``rate_hz``).
         StoreError: no such run, a corrupt store.
     """
     run_dir, out = Path(run_dir), Path(out)
@@ -316,10 +478,11 @@ def export_trial(
     if out.is_dir():
         raise UsageError(f"{out} is a directory: give a file name")
     run = load_run(run_dir)
+    rate_hz = check_rate(rate_hz, run.config.gait.pattern.dt_s)  # before any planning
     row = _logged_row(run.trials, trial, run_dir)
     cfg, gp = _replan(row, trial, run.config, allow_fallen)
-    frame = trajectory_frame(gp, feedforward=feedforward, pattern=pattern)
-    metadata = _metadata(run_dir, run.meta, trial, row, cfg, gp, frame)
+    frame = trajectory_frame(gp, rate_hz=rate_hz, feedforward=feedforward, pattern=pattern)
+    metadata = _metadata(run_dir, run.meta, trial, row, cfg, gp, frame, rate_hz)
     text = json.dumps(metadata, indent=2, allow_nan=False) + "\n"
     _write(out, side, fmt, frame, text)
     # What a reader gets back (tuples become lists).

@@ -1,20 +1,32 @@
-"""The stable gaits of a run ranked by energy: a table, a Pareto front, a per-cluster summary.
+"""The gaits of a run ranked by energy: a table, a Pareto front, a per-cluster summary, and
+the run's headline numbers.
 
 ``comanwalk report RUN_DIR`` reads the run store alone (no re-simulation) and narrows its
 trials in three steps:
 
 1. **stable**: did not fall and status ``ok`` (the definition of every other command);
-2. optionally **walking** (``--walking-only``): every landed foot within 1 cm of its planned
-   foothold (``foothold_error_m ≤ 0.01``) and no swing foot on the ground for more than a
-   quarter of mid-swing (outcome ``walk`` of :mod:`comanwalk.outcome.criteria`) — what tells a walk
-   from a creep or a shuffle (README, "What walks");
+2. **walking**, by default (``criterion="walking"``): outcome ``walk`` of
+   :mod:`comanwalk.outcome.criteria` — every landed foot within 1 cm of its planned foothold
+   and no swing foot on the ground for more than a quarter of mid-swing, what tells a walk
+   from a creep or a shuffle (README, "What walks"). ``criterion="stable"`` (``--all-stable``)
+   ranks every stable gait instead: creeping gaits then come out cheapest, because a creep
+   covers 2–3 times the planned distance for about the same work, which is why walking is
+   the default;
 3. optionally **on speed** (``--max-speed-error F``): ``|V − V_d| ≤ F`` [m/s].
 
 The remaining gaits with a cost of transport (it is NaN when the CoM advanced less than
 1 mm) are the *candidates*. They are ranked by cost of transport CoT = E / (m g d)
 (:mod:`comanwalk.sim.world`), and their Pareto front of speed error |V − V_d| against CoT
 (both minimized, :func:`pareto_front`) is found. :func:`build_report` computes only; the
-command draws the front to ``pareto.png`` (:func:`comanwalk.figures.report.plot_pareto`).
+command draws the front to ``pareto.png`` (:func:`comanwalk.figures.report.plot_pareto`) and,
+with ``--html``, writes the whole report as one page
+(:func:`comanwalk.figures.html_report.write_html_report`).
+
+:func:`summarize_trials` (:attr:`Report.summary`) gives the numbers the paper's claims are
+checked against, for the whole run whatever the filters: the trials of each outcome, the
+best gait (largest reward), the fastest walking and stable gaits, the walking gait nearest
+the desired speed, the step-size and sway ranges of the stable and the walking gaits, the
+best gait of each stable outcome.
 
 Cluster labels are those of the reward landscape (``comanwalk plot``): the clusters of *all*
 the stable trials of the run (:func:`comanwalk.search.clusters.find_clusters` with the same
@@ -26,6 +38,7 @@ only; smaller ones are ringed there as isolated gaits).
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -33,22 +46,37 @@ import numpy as np
 import pandas as pd
 
 from comanwalk.errors import UsageError
-from comanwalk.outcome.criteria import WALKING_RULE, outcomes, stable_mask, walking_mask
+from comanwalk.outcome.criteria import (
+    OUTCOMES,
+    STABLE_OUTCOMES,
+    WALKING_RULE,
+    check_criterion,
+    outcomes,
+    stable_mask,
+    walking_mask,
+)
 from comanwalk.runs.store import load_run
 from comanwalk.search.clusters import find_clusters
 
 __all__ = [
+    "CANDIDATE_COLUMNS",
+    "DEFAULT_CRITERION",
     "FIGURE_FILE",
     "ClusterSummary",
+    "GaitSummary",
     "Report",
+    "RunSummary",
     "build_report",
     "format_clusters",
     "format_table",
     "pareto_front",
+    "summarize_trials",
 ]
 
 #: The file the command draws the Pareto front to.
 FIGURE_FILE = "pareto.png"
+#: The gaits ranked unless asked otherwise: those that walk (outcome ``walk``).
+DEFAULT_CRITERION = "walking"
 
 
 # --------------------------------------------------------------------------------------------
@@ -94,6 +122,167 @@ def pareto_front(speed_error, cot) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------------------------
+# The run's headline numbers
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass
+class GaitSummary:
+    """One stored trial, in the figures a reader of the report looks for.
+
+    Attributes:
+        trial: its number; outcome: :data:`comanwalk.outcome.criteria.OUTCOMES`.
+        step_size_m, lateral_sway_m: θ [m]; extra: the searched extra gait parameters.
+        speed_mps: achieved speed V [m/s]; speed_error_mps: |V − V_d| [m/s].
+        reward: eq. (4) [points]; cost_of_transport: E/(m g d) [–] (NaN without one);
+        energy_j: motor energy [J]; foothold_error_m: largest landed-foot error [m].
+    """
+
+    trial: int
+    outcome: str
+    step_size_m: float
+    lateral_sway_m: float
+    speed_mps: float
+    speed_error_mps: float
+    reward: float
+    cost_of_transport: float
+    energy_j: float
+    foothold_error_m: float
+    extra: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass
+class RunSummary:
+    """The numbers of a whole run that the paper's claims are read against (no filter).
+
+    Attributes:
+        n_trials: rows in the store; outcome_counts: trials per outcome, every outcome of
+            :data:`~comanwalk.outcome.criteria.OUTCOMES` in order (zeros included).
+        n_stable: did not fall, status ``ok``; n_walking: outcome ``walk``;
+        n_fell: simulated and fell (outcome ``fall``: physical falls only);
+        n_infeasible: plans the planner refused (never simulated);
+        n_not_run: trials that failed or timed out.
+        last_fall_trial: the last trial that physically fell (``None``: none fell).
+        best: the largest reward (ties: the smallest trial); fastest_walking,
+            fastest_stable: the largest achieved speed among the walking / stable gaits;
+            nearest_walking: the walking gait with the smallest |V − V_d| (``None`` when
+            there is no such gait).
+        best_by_outcome: the largest reward of each stable outcome present (walk, creep,
+            shuffle, stand, in that order).
+        stable_step_range_m, walking_step_range_m, stable_sway_range_m,
+            walking_sway_range_m: smallest / largest θ of those gaits [m] (``None``: none).
+    """
+
+    n_trials: int
+    outcome_counts: dict[str, int]
+    n_stable: int
+    n_walking: int
+    n_fell: int
+    n_infeasible: int
+    n_not_run: int
+    last_fall_trial: int | None
+    best: GaitSummary | None
+    fastest_walking: GaitSummary | None
+    fastest_stable: GaitSummary | None
+    nearest_walking: GaitSummary | None
+    best_by_outcome: dict[str, GaitSummary]
+    stable_step_range_m: tuple[float, float] | None
+    walking_step_range_m: tuple[float, float] | None
+    stable_sway_range_m: tuple[float, float] | None
+    walking_sway_range_m: tuple[float, float] | None
+
+
+def _gait(df: pd.DataFrame, i: int, outcome: str, extra_names) -> GaitSummary:
+    r = df.iloc[i]
+
+    def f(col: str) -> float:
+        v = r[col] if col in df.columns else math.nan
+        try:
+            return float(v)
+        except (TypeError, ValueError):
+            return math.nan
+
+    return GaitSummary(
+        trial=int(r["trial"]),
+        outcome=str(outcome),
+        step_size_m=f("step_size_m"),
+        lateral_sway_m=f("lateral_sway_m"),
+        speed_mps=f("speed_mps"),
+        speed_error_mps=abs(f("speed_mps") - f("desired_speed_mps")),
+        reward=f("reward"),
+        cost_of_transport=f("cost_of_transport"),
+        energy_j=f("energy_j"),
+        foothold_error_m=f("foothold_error_m"),
+        extra={n: f(n) for n in extra_names},
+    )
+
+
+def _pick(df, mask, key, outcome, extra_names, *, largest=True) -> GaitSummary | None:
+    """The row of ``mask`` with the largest (or smallest) ``key``, ties to the smaller trial;
+    rows whose key is not finite are skipped."""
+    key = np.asarray(key, dtype=float)
+    rows = np.flatnonzero(np.asarray(mask, dtype=bool) & np.isfinite(key))
+    if rows.size == 0:
+        return None
+    trial = df["trial"].to_numpy(dtype=int)[rows]
+    order = np.lexsort((trial, -key[rows] if largest else key[rows]))
+    i = int(rows[order[0]])
+    return _gait(df, i, outcome[i], extra_names)
+
+
+def _range(values: np.ndarray, mask: np.ndarray) -> tuple[float, float] | None:
+    v = values[mask & np.isfinite(values)]
+    return (float(v.min()), float(v.max())) if v.size else None
+
+
+def summarize_trials(trials: pd.DataFrame, extra_parameters=()) -> RunSummary:
+    """The headline numbers of a trials table (:class:`RunSummary`), every row counted.
+
+    Args:
+        trials: the run's trials (:func:`comanwalk.runs.store.load_run`).
+        extra_parameters: the searched extra gait parameters, copied into each
+            :class:`GaitSummary`.
+    """
+    df = trials.reset_index(drop=True)
+    oc = outcomes(df) if len(df) else np.array([], dtype=str)
+    stable = stable_mask(df) if len(df) else np.zeros(0, dtype=bool)
+    walking = oc == "walk"
+    trial = df["trial"].to_numpy(dtype=int)
+    speed = df["speed_mps"].to_numpy(dtype=float, na_value=math.nan)
+    err = np.abs(speed - df["desired_speed_mps"].to_numpy(dtype=float, na_value=math.nan))
+    reward = df["reward"].to_numpy(dtype=float, na_value=math.nan)
+    step = df["step_size_m"].to_numpy(dtype=float, na_value=math.nan)
+    sway = df["lateral_sway_m"].to_numpy(dtype=float, na_value=math.nan)
+    fell = oc == "fall"
+    extra = tuple(extra_parameters)
+    everything = np.ones(len(df), dtype=bool)
+    by_outcome = {}
+    for name in STABLE_OUTCOMES:
+        g = _pick(df, oc == name, reward, oc, extra)
+        if g is not None:
+            by_outcome[name] = g
+    return RunSummary(
+        n_trials=len(df),
+        outcome_counts={k: int((oc == k).sum()) for k in OUTCOMES},
+        n_stable=int(stable.sum()),
+        n_walking=int(walking.sum()),
+        n_fell=int(fell.sum()),
+        n_infeasible=int((oc == "infeasible").sum()),
+        n_not_run=int(np.isin(oc, ("failed", "timeout")).sum()),
+        last_fall_trial=int(trial[fell].max()) if fell.any() else None,
+        best=_pick(df, everything, reward, oc, extra),
+        fastest_walking=_pick(df, walking, speed, oc, extra),
+        fastest_stable=_pick(df, stable, speed, oc, extra),
+        nearest_walking=_pick(df, walking, err, oc, extra, largest=False),
+        best_by_outcome=by_outcome,
+        stable_step_range_m=_range(step, stable),
+        walking_step_range_m=_range(step, walking),
+        stable_sway_range_m=_range(sway, stable),
+        walking_sway_range_m=_range(sway, walking),
+    )
+
+
+# --------------------------------------------------------------------------------------------
 # The report
 # --------------------------------------------------------------------------------------------
 
@@ -109,6 +298,10 @@ class ClusterSummary:
         step_range_m, sway_range_m: smallest / largest member θ [m].
         best_trial: the candidate with the lowest CoT (``None`` if no candidate).
         best_cot, best_speed_error_mps, best_energy_j: its figures (NaN if no candidate).
+        outcome_counts: members per stable outcome (walk, creep, shuffle, stand; zeros left
+            out).
+        best_reward_trial, best_reward: the member with the largest reward [points] (the one
+            the landscape marks).
     """
 
     label: int
@@ -120,6 +313,14 @@ class ClusterSummary:
     best_cot: float
     best_speed_error_mps: float
     best_energy_j: float
+    outcome_counts: dict[str, int] = field(default_factory=dict)
+    best_reward_trial: int | None = None
+    best_reward: float = math.nan
+
+    @property
+    def n_walking(self) -> int:
+        """Members that walk."""
+        return int(self.outcome_counts.get("walk", 0))
 
 
 @dataclass
@@ -130,6 +331,8 @@ class Report:
         run_dir: the run; speed_mps: its desired speed V_d [m/s]; seed: its seed.
         n_trials: rows in the store; n_stable: stable trials; n_walking: stable trials that
             walk (NaN-free foothold error and swing load within the thresholds).
+        criterion: the gaits ranked: ``"walking"`` (outcome walk, the default) or
+            ``"stable"`` (every stable outcome).
         candidates: the ranked candidates (ascending CoT, ties by trial), columns ``trial``,
             ``step_size_m``, ``lateral_sway_m``, ``speed_mps``, ``speed_error_mps``,
             ``energy_j``, ``cost_of_transport``, ``foothold_error_m``, ``min_cop_margin_m``,
@@ -141,6 +344,7 @@ class Report:
         message: a plain sentence when there is nothing to rank (else "").
         notes: what the filters removed; filters: the notes on the filters alone (the figure
             shows them).
+        summary: the run's headline numbers (:func:`summarize_trials`), every trial counted.
     """
 
     run_dir: Path
@@ -155,6 +359,8 @@ class Report:
     notes: list[str] = field(default_factory=list)
     filters: list[str] = field(default_factory=list)
     seed: int | None = None
+    criterion: str = DEFAULT_CRITERION
+    summary: RunSummary | None = None
 
     @property
     def front(self) -> np.ndarray:
@@ -170,7 +376,8 @@ class Report:
         return f"{speed}, {n} trial{'s' if n != 1 else ''}, seed {self.seed}"
 
 
-_CANDIDATE_COLUMNS = (
+#: The columns of a ranked gait, before the searched extra parameters.
+CANDIDATE_COLUMNS = (
     "trial",
     "step_size_m",
     "lateral_sway_m",
@@ -208,15 +415,25 @@ def _cluster_labels(df: pd.DataFrame, cfg, stable: np.ndarray, eps, min_samples)
     return clusters, label
 
 
-def _filter(stable, walking, err, cot, walking_only, max_speed_error_mps):
+def _mix(oc: np.ndarray, mask: np.ndarray) -> str:
+    """``45 walk, 3 creep``: the stable outcomes of the rows of ``mask`` (zeros left out)."""
+    parts = [f"{int((oc[mask] == k).sum())} {k}" for k in STABLE_OUTCOMES]
+    return ", ".join(p for p in parts if not p.startswith("0 "))
+
+
+def _filter(stable, walking, oc, err, cot, criterion, max_speed_error_mps):
     """The rows kept for ranking, the notes on what was removed, and the filter notes alone."""
+    walking_only = criterion == "walking"
     keep = walking.copy() if walking_only else stable.copy()
     notes = []
+    n_st, n_wk = int(stable.sum()), int(walking.sum())
     if walking_only:
         notes.append(
-            f"walking_only: {int(walking.sum())} of {int(stable.sum())} stable gaits walk "
-            f"({WALKING_RULE})"
+            f"walking gaits only: {n_wk} of {n_st} stable gaits walk ({WALKING_RULE}); "
+            "criterion='stable' ranks them all"
         )
+    elif n_st:
+        notes.append(f"all stable gaits: {n_st} ({_mix(oc, stable)})")
     if max_speed_error_mps is not None:
         before = int(keep.sum())
         keep &= err <= max_speed_error_mps
@@ -261,17 +478,19 @@ def _candidates(df, cfg, keep, err, label) -> tuple[pd.DataFrame, np.ndarray]:
             # searched extra gait parameters (none for the paper's 2-D search)
             **{n: num(n)[rows] for n in cfg.gait.extra_parameters},
         },
-        columns=[*_CANDIDATE_COLUMNS, *cfg.gait.extra_parameters],
+        columns=[*CANDIDATE_COLUMNS, *cfg.gait.extra_parameters],
     )
     front = pareto_front(cand["speed_error_mps"], cand["cost_of_transport"])
     cand.loc[front, "pareto"] = True
     return cand, cand["trial"].to_numpy()[front]
 
 
-def _summaries(clusters, cand: pd.DataFrame) -> list[ClusterSummary]:
+def _summaries(clusters, cand: pd.DataFrame, oc: np.ndarray, label: np.ndarray):
     out = []
     for c in clusters:
         mine = cand[cand["cluster"] == c.label]
+        members = oc[label == c.label]
+        counts = {k: int((members == k).sum()) for k in STABLE_OUTCOMES}
         best = mine.iloc[0] if len(mine) else None  # cand is sorted by CoT
         out.append(
             ClusterSummary(
@@ -284,12 +503,15 @@ def _summaries(clusters, cand: pd.DataFrame) -> list[ClusterSummary]:
                 best_cot=math.nan if best is None else float(best["cost_of_transport"]),
                 best_speed_error_mps=math.nan if best is None else float(best["speed_error_mps"]),
                 best_energy_j=math.nan if best is None else float(best["energy_j"]),
+                outcome_counts={k: n for k, n in counts.items() if n},
+                best_reward_trial=None if c.best_trial is None else int(c.best_trial),
+                best_reward=math.nan if c.best_reward is None else float(c.best_reward),
             )
         )
     return out
 
 
-def _message(run_dir, df, stable, cand, filters) -> str:
+def _message(run_dir, df, stable, walking, cand, criterion, speed_filtered) -> str:
     """Why there is nothing to rank ("" when there is)."""
     n = len(df)
     if n == 0:
@@ -302,54 +524,86 @@ def _message(run_dir, df, stable, cand, filters) -> str:
             f"no stable gait in {run_dir}: every one of its {n} trial{'s' if n != 1 else ''} "
             f"fell or did not run ({', '.join(parts)})"
         )
-    if cand.empty and not filters:
+    n_st = int(stable.sum())
+    if cand.empty and criterion == "walking" and not walking.any():
         return (
-            f"none of the {int(stable.sum())} stable gaits has a cost of transport "
+            f"none of the {n_st} stable gait{'s' if n_st != 1 else ''} walks ({WALKING_RULE}): "
+            "nothing to rank; criterion='stable' ranks every stable gait"
+        )
+    if cand.empty and not speed_filtered:
+        what = "walking" if criterion == "walking" else "stable"
+        n = int(walking.sum()) if criterion == "walking" else n_st
+        return (
+            f"none of the {n} {what} gaits has a cost of transport "
             "(their CoM advanced less than 1 mm): nothing to rank"
         )
     if cand.empty:
-        return f"none of the {int(stable.sum())} stable gaits passes the filters"
+        return f"none of the {n_st} stable gaits passes the filters"
     return ""
+
+
+def _resolve_criterion(criterion: str | None, walking_only: bool | None) -> str:
+    """The criterion asked for, from ``criterion`` or the deprecated ``walking_only``."""
+    if walking_only is not None:
+        warnings.warn(
+            "build_report(walking_only=...) is deprecated: use criterion='walking' (the "
+            "default) or criterion='stable'",
+            DeprecationWarning,
+            stacklevel=3,
+        )
+        old = "walking" if walking_only else "stable"
+        if criterion is not None and criterion != old:
+            raise UsageError(
+                f"criterion={criterion!r} contradicts walking_only={walking_only}: give one"
+            )
+        return old
+    return DEFAULT_CRITERION if criterion is None else check_criterion(criterion)
 
 
 def build_report(
     run_dir: str | Path,
     *,
+    criterion: str | None = None,
     max_speed_error_mps: float | None = None,
-    walking_only: bool = False,
+    walking_only: bool | None = None,
     eps: float = 0.08,
     min_samples: int = 1,
 ) -> Report:
-    """Rank a run's stable gaits by cost of transport and find their Pareto front.
+    """Rank a run's walking (or stable) gaits by cost of transport and find their Pareto front.
 
     Computes only (nothing is written); :func:`comanwalk.figures.report.plot_pareto` draws
-    the front.
+    the front, :func:`comanwalk.figures.html_report.write_html_report` the whole report.
 
     Args:
         run_dir: the run directory (``run.json``, ``trials.parquet``).
+        criterion: the gaits ranked: ``"walking"`` (outcome walk; the default) or
+            ``"stable"`` (every gait that did not fall: walk, creep, shuffle, stand).
         max_speed_error_mps: keep only gaits with ``|V − V_d|`` at most this [m/s].
-        walking_only: keep only walking gaits (see the module docstring).
+        walking_only: deprecated (``True`` is ``criterion="walking"``, ``False`` is
+            ``criterion="stable"``); warns with a :class:`DeprecationWarning`.
         eps, min_samples: the clustering of the stable trials (as ``comanwalk plot``).
 
     Returns:
         The :class:`Report`. With no candidate its ``message`` says why.
 
     Raises:
-        UsageError: a bad filter value (the message names the parameter).
+        UsageError: a bad filter value or criterion (the message names the parameter).
         StoreError: no such run, a corrupt store.
     """
+    criterion = _resolve_criterion(criterion, walking_only)
     if max_speed_error_mps is not None and not (
         math.isfinite(max_speed_error_mps) and max_speed_error_mps >= 0
     ):
         raise UsageError(f"max_speed_error_mps must be ≥ 0 m/s, got {max_speed_error_mps}")
     run_dir = Path(run_dir)
     run = load_run(run_dir)
-    cfg, df = run.config, run.trials
+    cfg, df = run.config, run.trials.reset_index(drop=True)
     stable, walking = stable_mask(df), walking_mask(df)
+    oc = outcomes(df) if len(df) else np.array([], dtype=str)
     err = np.abs(df["speed_mps"].to_numpy(dtype=float) - df["desired_speed_mps"].to_numpy(float))
     cot = df["cost_of_transport"].to_numpy(dtype=float)
     clusters, label = _cluster_labels(df, cfg, stable, eps, min_samples)
-    keep, notes, filters = _filter(stable, walking, err, cot, walking_only, max_speed_error_mps)
+    keep, notes, filters = _filter(stable, walking, oc, err, cot, criterion, max_speed_error_mps)
     cand, front_trials = _candidates(df, cfg, keep, err, label)
     return Report(
         run_dir=run_dir,
@@ -359,11 +613,15 @@ def build_report(
         n_walking=int(walking.sum()),
         candidates=cand,
         front_trials=front_trials,
-        clusters=_summaries(clusters, cand),
-        message=_message(run_dir, df, stable, cand, filters),
+        clusters=_summaries(clusters, cand, oc, label),
+        message=_message(
+            run_dir, df, stable, walking, cand, criterion, max_speed_error_mps is not None
+        ),
         notes=notes,
         filters=filters,
         seed=run.meta.get("seed", cfg.run.seed),
+        criterion=criterion,
+        summary=summarize_trials(df, cfg.gait.extra_parameters),
     )
 
 
@@ -380,11 +638,11 @@ def format_table(candidates: pd.DataFrame, top: int | None = None) -> str:
     """The candidates (already ranked) as aligned plain text, one gait per line.
 
     Columns: rank, trial, step [m], sway [m], the searched extra gait parameters (if any:
-    the candidates' columns after :data:`_CANDIDATE_COLUMNS`), V [m/s], |V − V_d| [m/s],
+    the candidates' columns after :data:`CANDIDATE_COLUMNS`), V [m/s], |V − V_d| [m/s],
     energy [J], cost of transport [–], foothold error [mm], smallest CoP margin [mm],
     cluster, and ``*`` for a gait on the Pareto front.
     """
-    extra = [c for c in candidates.columns if c not in _CANDIDATE_COLUMNS]
+    extra = [c for c in candidates.columns if c not in CANDIDATE_COLUMNS]
     head = (
         "rank",
         "trial",
@@ -432,8 +690,9 @@ def format_clusters(clusters: list[ClusterSummary]) -> str:
     lines = []
     for c in clusters:
         head = (
-            f"C{c.label}: {c.size} stable, step {c.step_range_m[0]:.4f}-{c.step_range_m[1]:.4f}"
-            f" m, sway {c.sway_range_m[0]:.4f}-{c.sway_range_m[1]:.4f} m"
+            f"C{c.label}: {c.size} stable ({c.n_walking} walking), step "
+            f"{c.step_range_m[0]:.4f}-{c.step_range_m[1]:.4f} m, sway "
+            f"{c.sway_range_m[0]:.4f}-{c.sway_range_m[1]:.4f} m"
         )
         if c.best_trial is None:
             lines.append(f"{head}; no candidate")

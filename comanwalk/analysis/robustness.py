@@ -7,7 +7,7 @@ stable gaits first, best cluster first, then the next best stable trials) — un
 
 ``walks``
     outcome ``walk`` of :mod:`comanwalk.outcome.criteria` (every landed foot within 1 cm of its
-    planned foothold, swing feet off the ground): the gaits of ``report --walking-only``;
+    planned foothold, swing feet off the ground): the gaits ``report`` ranks by default;
 ``creeps``
     stable but not walking: the criteria's ``creep`` or ``shuffle`` (a foothold more than
     1 cm off, or a swing foot that stays down);

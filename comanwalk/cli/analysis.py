@@ -1,6 +1,7 @@
 """Commands that read a run and compute from it (registered on the app in :mod:`comanwalk.cli`):
 
-    comanwalk report RUN_DIR [--out DIR] [--top N] [--max-speed-error F] [--walking-only]
+    comanwalk report RUN_DIR [--out DIR] [--top N] [--max-speed-error F] [--all-stable]
+                     [--html [--no-snapshots] [--frames K]]
     comanwalk sensitivity RUN_DIR [--cluster K | --max-clusters N] [--resolution F]
                      [--bisect B] [--criterion stable|walking] [--out DIR] [--quiet] [--servo S]
     comanwalk robustness RUN_DIR [--trial N | --top K] [--variants A,B] [--out DIR] [--servo S]
@@ -21,9 +22,8 @@ import typer
 from comanwalk.analysis import report, robustness, sensitivity
 from comanwalk.analysis.sensitivity_text import format_summary
 from comanwalk.analysis.variants import VARIANTS
-from comanwalk.cli.common import fail, guard, say_flags
+from comanwalk.cli.common import fail, guard, out_dir_option, say_flags, servo_option
 from comanwalk.errors import UsageError
-from comanwalk.physics.actuators import SERVO_HELP
 
 __all__ = [
     "COMMANDS",
@@ -33,7 +33,12 @@ __all__ = [
 ]
 
 #: Each command's parameter names (as the library's messages and notes say them) → its flags.
-REPORT_FLAGS = {"max_speed_error_mps": "--max-speed-error", "walking_only": "--walking-only"}
+REPORT_FLAGS = {
+    "max_speed_error_mps": "--max-speed-error",
+    "criterion='stable'": "--all-stable",
+    "walking_only": "--walking-only",
+    "frames": "--frames",
+}
 SENSITIVITY_FLAGS = {
     "criterion": "--criterion",
     "resolution": "--resolution",
@@ -44,6 +49,17 @@ SENSITIVITY_FLAGS = {
 ROBUSTNESS_FLAGS = {"top": "--top", "trial =": "--trial", "variants": "--variants"}
 
 _RUN_DIR = typer.Argument(..., metavar="RUN_DIR", help="Run directory (trials.parquet, run.json).")
+
+#: Where a command that reads a run writes its files unless --out says (:func:`_out_dir`).
+_IN_THE_RUN = "the run directory"
+
+#: What --servo re-simulates with unless given: the run's stored servo.
+_THE_RUNS_SERVO = "the run's"
+
+#: Frames of each snapshot strip of report.html unless --frames: the library's default
+#: (:data:`comanwalk.figures.html_report.DEFAULT_FRAMES`; not imported here, it loads
+#: matplotlib, which the application does not import at start-up; a test checks they agree).
+_HTML_FRAMES = 4
 
 
 def _out_dir(run_dir: Path, out: Path | None) -> Path:
@@ -65,52 +81,103 @@ def _out_dir(run_dir: Path, out: Path | None) -> Path:
 
 def report_command(
     run_dir: Path = _RUN_DIR,
-    out: Path | None = typer.Option(
-        None, "--out", help="Directory for pareto.png (default: the run directory)."
-    ),
+    out: Path | None = out_dir_option("Directory for pareto.png and report.html.", _IN_THE_RUN),
     top: int = typer.Option(10, "--top", help="Gaits in the table (lowest cost of transport)."),
     max_speed_error: float | None = typer.Option(
         None, "--max-speed-error", help="Keep gaits with |V - V_d| at most this [m/s]."
     ),
+    all_stable: bool = typer.Option(
+        False,
+        "--all-stable",
+        help="Rank every stable gait (walk, creep, shuffle), not only those that walk.",
+    ),
     walking_only: bool = typer.Option(
         False,
         "--walking-only",
-        help="Keep gaits whose outcome is walk (footholds within 1 cm, swing feet off the ground).",
+        help="Deprecated: walking gaits are ranked unless --all-stable (which ranks them all).",
+    ),
+    html: bool = typer.Option(
+        False, "--html", help="Also write report.html: the whole report as one page."
+    ),
+    no_snapshots: bool = typer.Option(
+        False,
+        "--no-snapshots",
+        help="With --html: no snapshot strips (they re-simulate a few gaits, seconds each).",
+    ),
+    frames: int | None = typer.Option(
+        None,
+        "--frames",
+        help="With --html: frames in each snapshot strip.",
+        show_default=str(_HTML_FRAMES),
     ),
 ):
-    """Rank a run's stable gaits by cost of transport: a table of the top N, the best gait of
-    each cluster and the Pareto front of speed error against cost of transport (pareto.png)."""
+    """Rank a run's walking gaits (--all-stable: every stable gait) by cost of transport: a
+    table of the top N, the best gait of each cluster and the Pareto front of speed error
+    against cost of transport (pareto.png); --html also writes report.html (numbers, figures,
+    snapshots of the best gait of each outcome, ranking, clusters, configuration)."""
     if top < 1:
         fail(f"--top must be at least 1, got {top}")
+    if all_stable and walking_only:
+        fail("--all-stable and --walking-only contradict each other: give one")
+    if walking_only:
+        typer.echo(
+            "comanwalk: warning: --walking-only is deprecated: walking gaits are ranked by "
+            "default (--all-stable ranks every stable gait)",
+            err=True,
+        )
+    if not html and (no_snapshots or frames is not None):
+        fail("--no-snapshots and --frames go with --html")
+    out_dir = _out_dir(run_dir, out)
     rep = report.build_report(
-        run_dir, max_speed_error_mps=max_speed_error, walking_only=walking_only
+        run_dir,
+        criterion="stable" if all_stable else "walking",
+        max_speed_error_mps=max_speed_error,
     )
     notes = [say_flags(n, REPORT_FLAGS) for n in rep.notes]
+    filters = [say_flags(n, REPORT_FLAGS) for n in rep.filters]
+    page = None
+    if html:  # first: a page that cannot be written leaves pareto.png as it was
+        from comanwalk.figures.html_report import write_html_report
+
+        page = write_html_report(
+            run_dir,
+            out_dir,
+            report=rep,
+            top=top,
+            snapshots=not no_snapshots,
+            **({} if frames is None else {"frames": frames}),
+            notes=notes,
+            filters=filters,
+            progress=lambda line: typer.echo(f"comanwalk: {line}", err=True),
+        )
+        for note in page.notes:
+            typer.echo(f"comanwalk: warning: {note}", err=True)
     figure = None
     if not rep.candidates.empty:
         from comanwalk.figures.report import plot_pareto
 
-        path = _out_dir(run_dir, out) / report.FIGURE_FILE
-        filters = [say_flags(n, REPORT_FLAGS) for n in rep.filters]
-        figure = plot_pareto(rep, path, filters=filters)
+        figure = plot_pareto(rep, out_dir / report.FIGURE_FILE, filters=filters)
     for note in notes:
         typer.echo(note)
     if rep.message:
-        typer.echo(rep.message)
-        return
-    n = len(rep.candidates)
-    typer.echo(
-        f"{rep.n_stable} stable of {rep.n_trials} trials ({rep.n_walking} walking); "
-        f"{n} ranked by cost of transport, the {min(top, n)} cheapest:"
-    )
-    typer.echo(report.format_table(rep.candidates, top))
-    typer.echo("")
-    front = ", ".join(map(str, rep.front_trials))
-    typer.echo(f"Pareto front (|V - V_d| against CoT), by speed error: trials {front}")
-    typer.echo("")
-    typer.echo("Clusters of stable gaits (labels as in reward_landscape):")
-    typer.echo(report.format_clusters(rep.clusters))
-    typer.echo(str(figure.path))
+        typer.echo(say_flags(rep.message, REPORT_FLAGS))
+    else:
+        n = len(rep.candidates)
+        what = "walking gaits" if rep.criterion == "walking" else "stable gaits"
+        typer.echo(
+            f"{rep.n_stable} stable of {rep.n_trials} trials ({rep.n_walking} walking); "
+            f"{n} {what} ranked by cost of transport, the {min(top, n)} cheapest:"
+        )
+        typer.echo(report.format_table(rep.candidates, top))
+        typer.echo("")
+        front = ", ".join(map(str, rep.front_trials))
+        typer.echo(f"Pareto front (|V - V_d| against CoT), by speed error: trials {front}")
+        typer.echo("")
+        typer.echo("Clusters of stable gaits (labels as in reward_landscape):")
+        typer.echo(report.format_clusters(rep.clusters))
+        typer.echo(str(figure.path))
+    if page is not None:
+        typer.echo(str(page.path))
 
 
 # --------------------------------------------------------------------------------------------
@@ -136,11 +203,9 @@ def sensitivity_command(
         help="stable (did not fall) or walking (outcome 'walk': footholds within 1 cm, swing "
         "feet off the ground).",
     ),
-    out: Path | None = typer.Option(
-        None, "--out", help="Directory for sensitivity.json/.png (default: the run directory)."
-    ),
+    out: Path | None = out_dir_option("Directory for sensitivity.json/.png.", _IN_THE_RUN),
     quiet: bool = typer.Option(False, "--quiet", help="No progress line."),
-    servo: str | None = typer.Option(None, "--servo", help=SERVO_HELP),
+    servo: str | None = servo_option(_THE_RUNS_SERVO),
 ):
     """How far can each gait parameter move before the robot falls? Scans every searched
     parameter (step size, lateral sway and any gait.extra_parameters of the run) from the best
@@ -181,12 +246,10 @@ def robustness_command(
         5, "--top", help="Stable gaits to re-evaluate, best first, distinct clusters first."
     ),
     variants: str | None = typer.Option(
-        None, "--variants", help="Comma-separated variant names (default: all)."
+        None, "--variants", help="Comma-separated variant names.", show_default="all"
     ),
-    out: Path | None = typer.Option(
-        None, "--out", help="Directory for robustness.json/.png (default: the run directory)."
-    ),
-    servo: str | None = typer.Option(None, "--servo", help=SERVO_HELP),
+    out: Path | None = out_dir_option("Directory for robustness.json/.png.", _IN_THE_RUN),
+    servo: str | None = servo_option(_THE_RUNS_SERVO),
 ):
     """Re-simulate stable gaits of a run under model changes (spring stiffness, camera staff,
     ground stiffness and friction, sole height, a 20-step walk, pushes) and print which

@@ -7,7 +7,7 @@ import sys
 
 import typer
 
-from comanwalk.cli import analysis, export, figures, runs, simulate
+from comanwalk.cli import analysis, export, figures, listing, runs, settings, simulate
 
 app = typer.Typer(
     add_completion=False,
@@ -42,9 +42,11 @@ def _root(
     """comanwalk: stable walking gaits for COMAN by RLPF in PyBullet."""
 
 
-for _module in (simulate, runs, figures, analysis, export):
+for _module in (simulate, runs, listing, figures, analysis, export):
     for _name, _command in _module.COMMANDS.items():
         app.command(_name)(_command)
+for _name, _group in settings.GROUPS.items():
+    app.add_typer(_group, name=_name)
 
 
 def main() -> None:  # the console script

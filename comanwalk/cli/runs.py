@@ -18,7 +18,13 @@ import typer
 
 from comanwalk import config as cfgmod
 from comanwalk import limits
-from comanwalk.cli.common import guard
+from comanwalk.cli.common import (
+    config_default,
+    guard,
+    out_dir_option,
+    servo_option,
+    settings_option,
+)
 from comanwalk.config import Config
 from comanwalk.errors import FarmError, StoreError, UsageError
 from comanwalk.runs import compare, grid, learn, sweep
@@ -37,8 +43,15 @@ __all__ = [
     "sweep_command",
 ]
 
+#: Where ``learn`` and ``compare`` store a run unless --out says (:func:`learn.default_out_dir`,
+#: :func:`compare.default_out_dir`; the timestamp is the start's).
+LEARN_OUT = "results/v<speed>-seed<seed>-<timestamp>"
+COMPARE_OUT = "results/compare-<speed>-<timestamp>"
+
 #: The configuration keys the library names in its messages, as the flags that set them.
 RUN_FLAGS = {
+    "optuna_storage": "--optuna-storage",
+    "storage_url": "--optuna-storage",
     "run.speed_mps": "--speed",
     "run.trials": "--trials",
     "run.seed": "--seed",
@@ -98,10 +111,16 @@ def rerun_to_continue(out: Path | None = None):
 
 
 def _learn_config(
-    speed, config: Path | None, out: Path | None, resume: bool, over: dict[str, Any], servo
+    speed,
+    config: Path | None,
+    out: Path | None,
+    resume: bool,
+    over: dict[str, Any],
+    servo,
+    settings: list[str] | None = None,
 ) -> Config:
     """The configuration of ``learn``: ``--config``, else the stored one on ``--resume``,
-    else the default; with the flags' overrides and the servo."""
+    else the default; then the ``--set`` settings, the flags' overrides and the servo."""
     if resume and out is None:
         raise UsageError("--resume needs --out DIR, the run directory to continue")
     stored = None
@@ -117,6 +136,7 @@ def _learn_config(
         if speed is None:
             raise UsageError("--speed is required (or give --config FILE)")
         base = Config()
+    base = cfgmod.with_settings(base, settings)
     run = over.get("run", {})
     if run.get("scheduler") is not None and run.get("backend", base.run.backend) != "dask":
         raise UsageError("--scheduler only applies to --backend dask")
@@ -127,42 +147,73 @@ def learn_command(
     speed: float | None = typer.Option(
         None,
         "--speed",
-        help="Desired walking speed V_d in m/s (required unless --config/--resume).",
+        help="Desired walking speed V_d [m/s] (required unless --config/--resume).",
     ),
-    trials: int | None = typer.Option(None, "--trials", help="Trial budget N (default 120)."),
-    init: int | None = typer.Option(None, "--init", help="Initial uniform trials L (rlpf.n_init)."),
+    trials: int | None = typer.Option(
+        None, "--trials", help="Trial budget N.", show_default=config_default("run.trials")
+    ),
+    init: int | None = typer.Option(
+        None,
+        "--init",
+        help="Initial uniform trials L (rlpf.n_init).",
+        show_default=config_default("rlpf.n_init"),
+    ),
     batch: int | None = typer.Option(
-        None, "--batch", help="Trials per generation B (default 2; never tied to --workers)."
+        None,
+        "--batch",
+        help="Trials per generation B (never tied to --workers).",
+        show_default=config_default("run.batch"),
     ),
-    workers: int | None = typer.Option(None, "--workers", help="Worker processes (default 2)."),
-    seed: int | None = typer.Option(None, "--seed", help="Run seed (default 0)."),
+    workers: int | None = typer.Option(
+        None, "--workers", help="Worker processes.", show_default=config_default("run.workers")
+    ),
+    seed: int | None = typer.Option(
+        None, "--seed", help="Run seed.", show_default=config_default("run.seed")
+    ),
     config: Path | None = typer.Option(
         None, "--config", help="TOML configuration, e.g. experiments/coman_0.05mps.toml."
     ),
-    out: Path | None = typer.Option(
-        None, "--out", help="Run directory (default results/<speed>-<seed>-<timestamp>)."
-    ),
+    out: Path | None = out_dir_option("Run directory.", LEARN_OUT),
     resume: bool = typer.Option(
         False, "--resume", help="Continue the run stored in --out (replays its trials)."
     ),
-    backend: str | None = typer.Option(None, "--backend", help="loky (default) or dask."),
+    backend: str | None = typer.Option(
+        None, "--backend", help="loky or dask.", show_default=config_default("run.backend")
+    ),
     scheduler: str | None = typer.Option(
         None, "--scheduler", help="Dask scheduler address tcp://HOST:PORT (--backend dask)."
     ),
     trial_timeout: float | None = typer.Option(
-        None, "--trial-timeout", help="Wall-clock watchdog per trial in s (default 300)."
+        None,
+        "--trial-timeout",
+        help="Wall-clock watchdog per trial [s].",
+        show_default=config_default("run.trial_timeout_s"),
     ),
     quiet: bool = typer.Option(False, "--quiet", help="Print only the final summary."),
-    servo: str | None = typer.Option(None, "--servo", help=cfgmod.SERVO_HELP),
+    optuna_storage: str | None = typer.Option(
+        None,
+        "--optuna-storage",
+        help="Mirror every stored trial into an Optuna study in this storage, e.g. "
+        "sqlite:///search.db, and watch it live with `optuna-dashboard sqlite:///search.db`.",
+    ),
+    figures: bool = typer.Option(
+        True,
+        "--figures/--no-figures",
+        help="Draw the run's figures into the run directory at the end.",
+    ),
+    servo: str | None = servo_option(),
+    settings: list[str] | None = settings_option(),
     search: str | None = typer.Option(
         None,
         "--search",
         help="Extra gait parameters to search besides step size and sway, comma-separated: "
-        "com_height_m, double_support_fraction, swing_height_m (gait.extra_parameters; boxes "
-        "in the config).",
+        "com_height_m, double_support_fraction, swing_height_m, or none (gait.extra_parameters; "
+        "boxes in the config).",
+        show_default=config_default("gait.extra_parameters"),
     ),
 ):
-    """Learn walking gaits for a desired speed with RLPF; trials are stored in --out."""
+    """Learn walking gaits for a desired speed with RLPF; trials are stored in --out, and at
+    the end its figures and summary.json too."""
     run_over = {
         "speed_mps": speed,
         "trials": trials,
@@ -179,8 +230,8 @@ def learn_command(
     if search is not None:
         names = [n.strip() for n in search.split(",") if n.strip() and n.strip() != "none"]
         over["gait"] = {"extra_parameters": names}
-    cfg = _learn_config(speed, config, out, resume, over, servo)
-    plan = learn.prepare(cfg, out, resume=resume)
+    cfg = _learn_config(speed, config, out, resume, over, servo, settings)
+    plan = learn.prepare(cfg, out, resume=resume, optuna_storage=optuna_storage)
     if plan.finished and not quiet:
         typer.echo(f"comanwalk learn: {plan.directory} is finished; nothing to do", err=True)
     try:
@@ -192,6 +243,22 @@ def learn_command(
         _report_interrupted(plan, str(exc))
         raise typer.Exit(1) from None
     typer.echo(result.summary)
+    _finish_learn(result, figures)
+
+
+def _finish_learn(result: learn.LearnResult, figures: bool) -> None:
+    """After the summary: the figures drawn (unless --no-figures, or nothing ran: a finished
+    run is left as it is), the files written and the commands to look further."""
+    written = []
+    if figures and result.new_trials:
+        from comanwalk.figures.search import plot_run
+
+        written = [fd.path for fd in plot_run(result.directory)]
+    if result.summary_path is not None:
+        written.append(result.summary_path)
+    if written:
+        typer.echo("wrote: " + ", ".join(p.name for p in written) + f" in {result.directory}")
+    typer.echo(learn.next_steps(result.directory, result.trials, result.cfg))
 
 
 def _report_interrupted(
@@ -217,26 +284,30 @@ def _report_interrupted(
 
 def compare_command(
     speed: float | None = typer.Option(
-        None, "--speed", help="Desired walking speed V_d in m/s (required unless --config)."
+        None, "--speed", help="Desired walking speed V_d [m/s] (required unless --config)."
     ),
     trials: int | None = typer.Option(
-        None, "--trials", help="Trial budget of every search (default 120)."
+        None,
+        "--trials",
+        help="Trial budget of every search.",
+        show_default=config_default("run.trials"),
     ),
     seeds: int = typer.Option(
         compare.DEFAULT_SEEDS, "--seeds", help="Seeds per method: run.seed, run.seed + 1, ..."
     ),
-    out: Path | None = typer.Option(
-        None, "--out", help="Comparison directory (default results/compare-<speed>-<timestamp>)."
-    ),
+    out: Path | None = out_dir_option("Comparison directory.", COMPARE_OUT),
     methods: str = typer.Option(
         ",".join(baselines.METHODS), "--methods", help="Comma-separated methods to compare."
     ),
-    workers: int | None = typer.Option(None, "--workers", help="Worker processes (default 2)."),
+    workers: int | None = typer.Option(
+        None, "--workers", help="Worker processes.", show_default=config_default("run.workers")
+    ),
     config: Path | None = typer.Option(
         None, "--config", help="TOML configuration, e.g. experiments/coman_0.05mps.toml."
     ),
     quiet: bool = typer.Option(False, "--quiet", help="Print only the table."),
-    servo: str | None = typer.Option(None, "--servo", help=cfgmod.SERVO_HELP),
+    servo: str | None = servo_option(),
+    settings: list[str] | None = settings_option(),
 ):
     """Compare RLPF with baselines on the same budget, seeds and farm; rerun to continue."""
     with rerun_to_continue(out):
@@ -246,6 +317,7 @@ def compare_command(
             raise UsageError("--speed is required (or give --config FILE)")
         else:
             base = Config()
+        base = cfgmod.with_settings(base, settings)
         run_over = {"speed_mps": speed, "trials": trials, "workers": workers}
         cfg = cfgmod.with_overrides(
             base, {"run": {k: v for k, v in run_over.items() if v is not None}}
@@ -284,24 +356,33 @@ def sweep_command(
     speeds: str | None = typer.Option(
         None,
         "--speeds",
-        help="Comma-separated desired speeds in m/s, e.g. 0.03,0.05,0.08,0.1,0.12,0.15.",
+        help="Comma-separated desired speeds [m/s], e.g. 0.03,0.05,0.08,0.1,0.12,0.15.",
     ),
     trials: int | None = typer.Option(
-        None, "--trials", help="Trial budget of every speed (default 120)."
+        None,
+        "--trials",
+        help="Trial budget of every speed.",
+        show_default=config_default("run.trials"),
     ),
-    seed: int | None = typer.Option(None, "--seed", help="Run seed of every speed (default 0)."),
+    seed: int | None = typer.Option(
+        None, "--seed", help="Run seed of every speed.", show_default=config_default("run.seed")
+    ),
     config: Path | None = typer.Option(
         None,
         "--config",
-        help="TOML configuration of every speed (its speed is replaced); default: the built-in "
-        "one, whose RLPF settings are the 0.05 m/s experiment's.",
+        help="TOML configuration of every speed (its speed is replaced); the built-in one's "
+        "RLPF settings are the 0.05 m/s experiment's.",
+        show_default="the built-in configuration",
     ),
-    out: Path = typer.Option(
-        sweep.DEFAULT_OUT, "--out", help="Sweep directory; speed V is run in <out>/v<V>/."
+    out: Path = out_dir_option(
+        "Sweep directory; speed V is run in <out>/v<V>/.", True, sweep.DEFAULT_OUT
     ),
-    workers: int | None = typer.Option(None, "--workers", help="Worker processes (default 2)."),
+    workers: int | None = typer.Option(
+        None, "--workers", help="Worker processes.", show_default=config_default("run.workers")
+    ),
     quiet: bool = typer.Option(False, "--quiet", help="Print only the gait map."),
-    servo: str | None = typer.Option(None, "--servo", help=cfgmod.SERVO_HELP),
+    servo: str | None = servo_option(),
+    settings: list[str] | None = settings_option(),
     no_run: bool = typer.Option(
         False, "--no-run", help="Only redraw the gait map from the runs stored in --out."
     ),
@@ -320,6 +401,7 @@ def sweep_command(
                     ("--config", config),
                     ("--workers", workers),
                     ("--servo", servo),
+                    ("--set", settings or None),
                 )
                 if value is not None
             ]
@@ -333,6 +415,7 @@ def sweep_command(
                 raise UsageError("--speeds is required, e.g. --speeds 0.03,0.05,0.08,0.1")
             speed_list = sweep.parse_speeds(speeds)
             base = cfgmod.load(config) if config is not None else Config()
+            base = cfgmod.with_settings(base, settings)
             over = {"trials": trials, "seed": seed, "workers": workers}
             base = cfgmod.with_overrides(
                 base, {"run": {k: v for k, v in over.items() if v is not None}}
@@ -350,21 +433,23 @@ def sweep_command(
 
 
 def grid_command(
-    speed: float = typer.Option(0.05, "--speed", help="Desired speed V_d [m/s]."),
+    speed: float = typer.Option(Config().run.speed_mps, "--speed", help="Desired speed V_d [m/s]."),
     n_step: int = typer.Option(20, "--n-step", help="Grid points along the step size."),
     n_sway: int = typer.Option(20, "--n-sway", help="Grid points along the lateral sway."),
-    out: Path = typer.Option(..., "--out", help="Run directory to write (or complete)."),
+    out: Path = out_dir_option("Run directory to write (or complete).", default=...),
     config: Path | None = typer.Option(None, "--config", help="TOML configuration file."),
-    workers: int = typer.Option(2, "--workers", help="Worker processes."),
+    workers: int = typer.Option(Config().run.workers, "--workers", help="Worker processes."),
     chunk: int = typer.Option(10, "--chunk", help="Trials stored per write."),
     resume: bool = typer.Option(False, "--resume", help="Complete a stored grid."),
-    servo: str | None = typer.Option(None, "--servo", help=cfgmod.SERVO_HELP),
+    servo: str | None = servo_option(),
+    settings: list[str] | None = settings_option(),
 ):
     """Simulate a dense grid over the gait box (the ground truth for the RLPF runs)."""
     limits.check_count("--n-step", n_step, 2, limits.MAX_GRID_POINTS)
     limits.check_count("--n-sway", n_sway, 2, limits.MAX_GRID_POINTS)
     limits.check_count("--chunk", chunk, 1, limits.MAX_GRID_POINTS**2)
     cfg = cfgmod.load(config) if config else cfgmod.Config()
+    cfg = cfgmod.with_settings(cfg, settings)
     cfg = cfgmod.with_overrides(cfg, {"run": {"speed_mps": speed, "workers": workers}})
     cfg = cfgmod.with_servo(cfg, servo)
     try:

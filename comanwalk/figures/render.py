@@ -9,12 +9,16 @@ Waist link-frame pose in the world frame; ``traces["q"]``: the 15 joint angles) 
 on a visual-only ground plane (no collision shape; the simulator's contact is its own, see
 :mod:`comanwalk.sim.world`) with a line every 0.1 m across the walking direction, so the
 progress of the feet can be read off the strip. The camera looks from the robot's
-front-right side and follows its x (see :class:`Camera`). The simulator is imported when a
-frame is rendered, not with this module.
+front-right side; it either stays put in the world frame (``"fixed"``, placed by
+:func:`fixed_camera` so that the whole trial is in view and the robot crosses the picture as
+it walks) or keeps the Waist's x at the centre of every frame (``"follow"``). See
+:class:`Camera` and :func:`resolve_camera`. The simulator is imported when a frame is
+rendered, not with this module.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -23,11 +27,27 @@ import numpy as np
 
 from comanwalk.errors import UsageError
 
-__all__ = ["Camera", "add_ground", "frame_indices", "render_frames"]
+__all__ = [
+    "CAMERA_MODES",
+    "Camera",
+    "add_ground",
+    "check_camera",
+    "fixed_camera",
+    "frame_indices",
+    "render_frames",
+    "resolve_camera",
+    "view_targets",
+]
+
+#: The camera modes of :func:`resolve_camera` (and ``comanwalk snapshots --camera``).
+CAMERA_MODES = ("fixed", "follow")
 
 _GROUND_RGBA = (0.86, 0.86, 0.83, 1.0)
 _LINE_RGBA = (0.58, 0.58, 0.56, 1.0)
 _LINE_SPACING_M = 0.1
+#: Room kept around the Waist's path by a fixed camera, in the picture's plane [m]: half the
+#: robot's width with its feet apart, and some air.
+_FIXED_MARGIN_M = 0.3
 
 
 @dataclass(frozen=True)
@@ -54,6 +74,77 @@ class Camera:
     follow_x: bool = True
     target_x_m: float = 0.0
     fov_deg: float = 30.0
+
+    def target(self, base_x_m: float) -> list[float]:
+        """The point looked at, in the world frame [m], when the Waist is at x = ``base_x_m``."""
+        x = float(base_x_m) if self.follow_x else float(self.target_x_m)
+        return [x, float(self.target_y_m), float(self.target_height_m)]
+
+
+def _finite_x_range(traces: Mapping[str, np.ndarray]) -> tuple[float, float]:
+    x = np.asarray(traces["base_pos"], dtype=float)[:, 0]
+    x = x[np.isfinite(x)]
+    return (float(x.min()), float(x.max())) if x.size else (0.0, 0.0)
+
+
+def fixed_camera(
+    x_range_m: tuple[float, float], aspect: float, base: Camera | None = None
+) -> Camera:
+    """A camera fixed in the world frame that keeps a walk along x in view.
+
+    The target is the middle of ``x_range_m`` (the Waist's x over the trial [m]); the view
+    keeps ``base``'s yaw, pitch and field of view, and its distance is lengthened (never
+    shortened) until the path, seen at the yaw's angle and widened by a margin for the
+    robot's own width, fits across a picture of ``aspect`` = width / height.
+    """
+    base = Camera() if base is None else base
+    if not (math.isfinite(aspect) and aspect > 0):
+        raise UsageError(f"aspect must be > 0, got {aspect}")
+    lo, hi = (float(v) for v in x_range_m)
+    half = max(0.0, hi - lo) / 2.0
+    yaw = math.radians(base.yaw_deg)
+    # Half the horizontal field at distance d is d·aspect·tan(fov/2); the end of the path
+    # nearer the camera is up to |sin yaw|·half closer, so it needs that much more distance.
+    tan_half = aspect * math.tan(math.radians(base.fov_deg) / 2.0)
+    across = abs(math.cos(yaw)) * half + _FIXED_MARGIN_M
+    distance = max(base.distance_m, across / tan_half + abs(math.sin(yaw)) * half)
+    return dataclasses.replace(
+        base, distance_m=distance, follow_x=False, target_x_m=(lo + hi) / 2.0
+    )
+
+
+def check_camera(camera: Camera | str | None) -> None:
+    """Raise :class:`UsageError` unless ``camera`` is a :class:`Camera`, ``None`` or a name in
+    :data:`CAMERA_MODES`."""
+    if camera is not None and not isinstance(camera, Camera) and camera not in CAMERA_MODES:
+        raise UsageError(f"camera must be one of {', '.join(CAMERA_MODES)}; got {camera!r}")
+
+
+def resolve_camera(
+    camera: Camera | str | None, traces: Mapping[str, np.ndarray], width: int, height: int
+) -> Camera:
+    """The :class:`Camera` of ``camera``: itself if it is one; ``"follow"`` (or ``None``) is
+    :class:`Camera()` (the Waist's x at the centre of each frame); ``"fixed"`` is
+    :func:`fixed_camera` over the Waist's x range in the whole of ``traces``, so every
+    render of one trial at one aspect (a strip, a video) shares one world-frame view.
+
+    Raises:
+        UsageError: a name that is not in :data:`CAMERA_MODES`.
+    """
+    check_camera(camera)
+    if isinstance(camera, Camera):
+        return camera
+    if camera == "fixed":
+        return fixed_camera(_finite_x_range(traces), int(width) / int(height))
+    return Camera()
+
+
+def view_targets(
+    traces: Mapping[str, np.ndarray], idx: Sequence[int], camera: Camera
+) -> np.ndarray:
+    """(n, 3) points looked at in the frames of trace samples ``idx``, world frame [m]."""
+    base_x = np.asarray(traces["base_pos"], dtype=float)[np.asarray(idx, dtype=int), 0]
+    return np.array([camera.target(x) for x in base_x], dtype=float).reshape(-1, 3)
 
 
 def frame_indices(
@@ -88,7 +179,7 @@ def add_ground(pb, cid: int, x_range: tuple[float, float]) -> None:
     lo = math.floor(x_range[0] / _LINE_SPACING_M) - 10
     hi = math.ceil(x_range[1] / _LINE_SPACING_M) + 15
     piece = 0.2  # [m]
-    ys = np.arange(-0.7, 0.71, piece)
+    ys = np.arange(-1.5, 1.51, piece)  # 16 pieces: as many as one visual shape array holds
     for k in range(lo, hi + 1):  # one body per line (a visual shape array holds ≤ 16 shapes)
         lines = pb.createVisualShapeArray(
             shapeTypes=[pb.GEOM_BOX] * len(ys),
@@ -105,7 +196,7 @@ def render_frames(
     n_frames: int = 6,
     width: int = 320,
     height: int = 400,
-    camera: Camera | None = None,
+    camera: Camera | str | None = "fixed",
     *,
     times: Sequence[float] | None = None,
     camera_staff: bool = False,
@@ -116,12 +207,17 @@ def render_frames(
         traces: ``TrialResult.traces`` (needs ``t``, ``base_pos``, ``base_quat``, ``q``).
         n_frames: frames evenly spread over the trace (ignored when ``times`` is given).
         width, height: image size [px].
-        camera: the view (default :class:`Camera()`).
+        camera: the view: a :class:`Camera`, or ``"fixed"`` / ``"follow"`` (see
+            :func:`resolve_camera`; ``None`` is ``"follow"``).
         times: trace times of the frames [s] (the nearest samples are used).
         camera_staff: render the model with the Xtion staff (as simulated).
 
     Returns:
         One (height, width, 3) uint8 RGB image per frame.
+
+    Raises:
+        UsageError: traces without the poses, an image under 16 × 16 px, an unknown camera,
+            a frame whose state is not finite.
     """
     from scipy.spatial.transform import Rotation
 
@@ -133,12 +229,13 @@ def render_frames(
             raise UsageError(f"the traces lack {key!r} (simulate with traces=True)")
     if int(width) < 16 or int(height) < 16:
         raise UsageError(f"image size {width}x{height} is too small (min 16x16)")
-    camera = Camera() if camera is None else camera
+    camera = resolve_camera(camera, traces, width, height)
     idx = frame_indices(traces, n_frames, times)
     base_pos = np.asarray(traces["base_pos"], dtype=float)
     base_quat = np.asarray(traces["base_quat"], dtype=float)
     q = np.asarray(traces["q"], dtype=float)
-    x = base_pos[idx, 0]
+    targets = view_targets(traces, idx, camera)
+    x = np.concatenate([base_pos[idx, 0], targets[:, 0]])
     x = x[np.isfinite(x)]
     x_range = (float(x.min()), float(x.max())) if x.size else (0.0, 0.0)
 
@@ -151,14 +248,13 @@ def render_frames(
             camera.fov_deg, width / height, 0.05, 30.0, physicsClientId=cid
         )
         frames = []
-        for k in idx:
+        for k, target in zip(idx, targets, strict=True):
             if not (np.isfinite(base_pos[k]).all() and np.isfinite(q[k]).all()):
                 raise UsageError(f"the state at t = {traces['t'][k]:.3f} s is not finite")
             rot = Rotation.from_quat(base_quat[k]).as_matrix()
             world.set_state(base_pos[k], rot, q[k])
-            tx = float(base_pos[k, 0]) if camera.follow_x else camera.target_x_m
             view = pb.computeViewMatrixFromYawPitchRoll(
-                [tx, camera.target_y_m, camera.target_height_m],
+                target.tolist(),
                 camera.distance_m,
                 camera.yaw_deg,
                 camera.pitch_deg,

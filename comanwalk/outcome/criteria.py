@@ -69,6 +69,7 @@ __all__ = [
     "WALKING_RULE",
     "WALKING_THRESHOLDS",
     "check_criterion",
+    "closest_walking",
     "describe",
     "is_stable",
     "outcome_of",
@@ -152,6 +153,16 @@ def stable_mask(trials: pd.DataFrame) -> np.ndarray:
 def walking_mask(trials: pd.DataFrame) -> np.ndarray:
     """Walking trials: outcome ``walk``."""
     return outcomes(trials) == "walk"
+
+
+def closest_walking(trials: pd.DataFrame, speed_mps: float) -> int | None:
+    """Row position of the walking trial whose speed is closest to V_d = ``speed_mps``
+    [m/s] (the earliest on ties), or None when none walks."""
+    walking = walking_mask(trials) if len(trials) else np.zeros(0, dtype=bool)
+    if not walking.any():
+        return None
+    error = np.abs(trials["speed_mps"].to_numpy(dtype=float) - float(speed_mps))
+    return int(np.argmin(np.where(walking, error, np.inf)))
 
 
 def is_stable(row: Mapping) -> bool:

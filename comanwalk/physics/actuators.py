@@ -23,7 +23,8 @@ second line is integrated here (semi-implicit Euler at the simulator's timestep)
   stiffness (1.05e4 N·m/rad, the middle of the source's 8.4e3–1.3e4) with a small damper.
 * **Decentralized PID** on each motor position (the paper's "decentralized PID"):
   τ_m = sat(K_p (q_m,ref − q_m) + K_d (q̇_m,ref − q̇_m) + K_i ∫(q_m,ref − q_m) dt + τ_ff),
-  saturated at ±50 N·m (an assumption: the URDF's value, marked fake by its authors).
+  saturated at ±50 N·m (an assumption: the URDF's value, marked fake by its authors). The
+  link servo puts the same PID on the link positions instead (below).
 * **Servo** (``ActuatorConfig.servo``, one of :data:`SERVOS`):
 
   - ``"paper"`` — the paper's servo (§3, §5): a decentralized PID on the *motor* positions
@@ -37,10 +38,81 @@ second line is integrated here (semi-implicit Euler at the simulator's timestep)
     position error, carries the load and the link settles on its reference. Its D term
     tracks the derivative of that reference, q̇_m,ref = q̇_ref + τ̇_ff / K_s; without it the
     D term resists every change of pre-deflection with time constant ≈ K_d / K_p.
+  - ``"link"`` — an extension, the link-position servo the paper proposes in §5
+    ("designing the servo controllers to control the link positions"): the PID acts on the
+    link angle q (on COMAN the link encoder across the spring), and the motor is driven
+    so that the link tracks q_ref. No model feed-forward: the load is found by feedback.
 
   K_i (``ki_nm_per_rad_s``): the paper says PID and prints no gains; the value used is
   chosen by a standing-drift and tracking study (``python -m comanwalk.tools.bench_servo``,
   README "The servo").
+
+**The link servo, derived from eq. (1).** Take one series-elastic joint and lump what the
+rest of the robot does to its link (the M q̈ + C q̇ + G of the other joints, the ground) into
+a load torque τ_L [N·m]; with the deflection δ = q_m − q [rad] the two lines of eq. (1) read
+
+.. math::
+
+    I \\ddot q = \\tau_s + \\tau_L, \\qquad \\tau_s = K_s \\delta + B_s \\dot\\delta
+
+    J \\ddot q_m + B_m \\dot q_m + \\tau_s = \\tau_m
+
+The link is moved by the spring torque τ_s alone, so a link-position PID must command a
+spring torque, τ_d = K_p e + K_d ė + K_i ∫e dt with e = q_ref − q (decentralized: the PID
+stands in for the unknown load of each joint). The spring delivers τ_d at the deflection
+δ_d = τ_d / K_s, and the motor is taken there by the paper's motor PD acting on the
+deflection error, with the quasi-static motor torque τ_d (at rest the second line is
+τ_m = τ_s) as feed-forward: τ_m = τ_d + K_p (δ_d − δ) − K_d δ̇. Collected,
+
+.. math::
+
+    \\tau_m = G \\big(K_p e + K_d \\dot e + K_i \\textstyle\\int e\\,dt\\big)
+              - K_p (q_m - q) - K_d (\\dot q_m - \\dot q), \\qquad G = 1 + K_p / K_s
+
+the paper's motor PD tracking the moving motor reference q_m,ref = q + (1/K_s + 1/K_p) τ_d,
+q̇_m,ref = q̇: the measured link plus the deflection that makes the spring deliver τ_d plus
+the motor's own servo sag under it. (K_l, if set, adds to the link PID's derivative gain:
+τ_d gets (K_d + K_l) ė.)
+
+*Torque limit.* At rest τ_m = τ_s, so the spring can hold no more than the motor's limit:
+the PID's demand is saturated, |τ_d| ≤ τ_max, before it enters the deflection loop (the
+set-point limit that is the usual anti-windup of a cascade; τ_m is then saturated as with
+every servo). Without it a demand beyond the limit holds the motor in saturation, the
+deflection loop no longer damps the link, and the joint falls into a bang-bang oscillation
+(measured walking at 0.15 m/s, steps of 5, 10 and 14 cm: motors saturated in 50, 23 and 7 %
+of the steps, 6, 5 and 3 % with the limit). Below the limit the law is linear; on one
+joint:
+
+* at rest τ_m = τ_s = K_s δ, so K_s δ = τ_d: the spring carries what the PID asks for; a
+  constant load is held with ∫e constant, hence e = 0 — the link on its reference, the
+  spring deflected by −τ_L / K_s (the paper servo with K_i leaves the link τ_L / K_s off);
+  without K_i the link error is −τ_L / K_p (link stiffness K_p, where the paper servo gives
+  K_s K_p / (K_s + K_p), 286 N·m/rad);
+* the paper servo, τ_m = K_p (e − δ) + K_d (ė − δ̇) + K_i ∫(e − δ) dt, has the same form with
+  link gains K_s K_p / (K_s + K_p) and K_s K_d / (K_s + K_p) and its integral on the motor
+  error: the link servo is the same PID measuring the link instead of the motor;
+* the direct law τ_m = K_p e + K_d ė + K_i ∫e is not usable: with B_s ≈ 0 its closed loop,
+  J I s⁴ + B_m I s³ + K_s (J + I) s² + K_s (B_m + K_d) s + K_s K_p (K_i = 0), is stable only
+  for K_d < B_m I / J (0.43 N·m·s/rad for I = 0.3 kg·m²), because the link is damped only
+  through the spring. The motor-side K_d δ̇ of the deflection loop is what damps it.
+
+*Gains.* The link servo uses the servo's own K_p, K_d, K_i (``kp_nm_per_rad``,
+``kd_nms_per_rad``, ``ki_nm_per_rad_s``) in its link PID and K_p, K_d in its deflection
+loop. Criterion: one set of PID gains for every servo, so that the paper and link servos
+differ only in what their PID measures and a comparison isolates link-position control;
+not chosen from any walking result. They are accepted because the design model
+(:func:`closed_loop_model`: one joint of eq. (1) with COMAN's J, B_m, K_s, B_s, a link inertia
+I from 0.005 to 10 kg·m², free or loaded by an upright-pendulum gravity stiffness
+k_g = I g / l with l = 0.42 m, the standing CoM's height above the ankles) is stable
+everywhere with every closed-loop damping ratio ≥ 0.03 (worst: the link's mode on its
+spring, ζ ≈ 0.04 at I ≈ 0.3 kg·m²), and so is its discretization at the simulator's 0.25 ms
+(``tests/physics/test_link_servo.py``). On the same model the paper servo loses stability
+at the heaviest pendulum (I = 10 kg·m², k_g = 234 N·m/rad, close to the 286 N·m/rad it gives
+the link between its integral's corner and the spring mode).
+
+*Stiff joints.* The harmonic drive's deflection (≤ 5 mrad at the 50 N·m limit) has no
+sensor and the link is the motor to within it, so ``"link"`` means the paper's motor servo
+there, bit for bit (feeding back the stiff drive's link side would only excite its fast mode).
 
 Energy (:meth:`SeriesElasticActuators.energy`): the positive motor mechanical work
 ∫ Σ max(0, τ_m q̇_m) dt and the copper losses ∫ Σ R (τ_m / (N K_t))² dt of the RBE 1211
@@ -56,12 +128,15 @@ import numpy as np
 from comanwalk.errors import ConfigError
 from comanwalk.robot import model
 
-#: Servo laws: the paper's motor-position PID and comanwalk's spring-compensating extension.
-SERVOS = ("paper", "compensated")
+#: Servo laws: the paper's motor-position PID and comanwalk's two extensions, the
+#: spring-compensating servo and the link-position servo.
+SERVOS = ("paper", "compensated", "link")
 #: Help text of every command's ``--servo`` option.
 SERVO_HELP = (
-    "Joint servo: 'paper' (the paper's motor-position PID, the default) or 'compensated' "
-    "(an extension: gravity feed-forward and spring pre-deflection). Sets sim.actuators.servo."
+    "Joint servo: 'paper' (the paper's motor-position PID), 'compensated' "
+    "(an extension: gravity feed-forward and spring pre-deflection) or 'link' (an "
+    "extension: the PID on the link angles, the paper's §5 proposal). Sets "
+    "sim.actuators.servo."
 )
 
 
@@ -82,14 +157,22 @@ class ActuatorConfig:
             by ``python -m comanwalk.tools.bench_servo`` for the paper servo (the largest K_i of
             its scan that stands 5 s without drift or oscillation and lowers the walking
             motor tracking error by ≥ 10 %; 3000 oscillates standing). The same gain is used
-            with the compensated servo, where it changes nothing measurable.
+            with the compensated servo, where it changes nothing measurable. With the link
+            servo K_p, K_d and K_i are the gains of the PID on the link error of the
+            series-elastic joints (module docstring).
         link_damping_nms_per_rad: K_l, a velocity gain on the link side,
             τ_m += K_l (q̇_ref − q̇) on the series-elastic joints: damps the link's
             oscillation on its spring, which a motor-position servo alone damps weakly
-            (B_s is tiny).
+            (B_s is tiny). With the link servo it adds to its link PID's K_d.
         torque_limit_nm: motor torque saturation |τ_m| ≤ limit.
-        servo: ``"paper"`` (motor-position PID, q_m,ref = q_ref) or ``"compensated"``
-            (τ_ff added and the motor reference pre-deflected by τ_ff / K_s: an extension).
+        servo: ``"paper"`` (motor-position PID, q_m,ref = q_ref), ``"compensated"`` (τ_ff
+            added and the motor reference pre-deflected by τ_ff / K_s: an extension) or
+            ``"link"`` (the PID on the link angle of the series-elastic joints, driving the
+            motor through a spring-deflection loop: an extension).
+        velocity_feedforward: whether the D terms act on the rate error (q̇_ref − q̇, the
+            reference rate fed forward; the default) or on the measured rate alone (−q̇:
+            the reference rate not fed forward). The paper does not say which; the servo
+            study varies it (``comanwalk.tools.servos``).
     """
 
     spring_stiffness_nm_per_rad: float = model.SPRING_STIFFNESS_NM_PER_RAD
@@ -104,11 +187,17 @@ class ActuatorConfig:
     link_damping_nms_per_rad: float = 0.0
     torque_limit_nm: float = model.MOTOR_TORQUE_LIMIT_NM
     servo: str = "paper"
+    velocity_feedforward: bool = True
 
     @property
     def compensated(self) -> bool:
         """Whether the servo compensates the springs (the extension, not the paper's)."""
         return self.servo == "compensated"
+
+    @property
+    def link(self) -> bool:
+        """Whether the servo is the link-position servo (an extension, not the paper's)."""
+        return self.servo == "link"
 
     def __post_init__(self):
         if self.servo not in SERVOS:
@@ -159,7 +248,10 @@ class SeriesElasticActuators:
         τ_m = sat(u_k − G s),  τ_s = K_B (s − y),  s⁺ = Φ s + Γ (τ_m − τ_s)
 
     with y = (q, q̇) the link state and u_k the servo input, which depends on the reference
-    only and is precomputed for a whole trajectory by :meth:`servo_input`.
+    only and is precomputed for a whole trajectory by :meth:`servo_input`. On its joints the
+    link servo instead computes the PID's spring-torque demand
+    τ_d = sat(u_k − K_p q − (K_d + K_l) q̇ + K_i z), z the integral of q_ref − q, and
+    τ_m = sat(G τ_d − K_p (q_m − q) − K_d (q̇_m − q̇)) with G = 1 + K_p / K_s (module docstring).
 
     Args:
         cfg: parameters.
@@ -190,6 +282,11 @@ class SeriesElasticActuators:
         self._kl = kl
         self._h = np.hstack([np.zeros((n, n)), np.diag(kl)])
         self._kb = np.hstack([np.diag(self.k), np.diag(self.b)])
+        # Link servo: its joints (the series-elastic ones), the deflection loop's gain
+        # G = 1 + K_p/K_s on the PID's demand, and the PID's derivative gain K_d + K_l.
+        self.link_joints = np.asarray(series_elastic, dtype=bool) & cfg.link
+        self._gain = np.where(self.link_joints, 1.0 + cfg.kp_nm_per_rad / self.k, 1.0)
+        self._kdl = cfg.kd_nms_per_rad + kl
         self._phi = np.block([[eye, self.dt * decay * eye], [np.zeros((n, n)), decay * eye]])
         self._gamma = np.vstack([self.dt**2 * inv_j * eye, self.dt * inv_j * eye])
         self.limit = cfg.torque_limit_nm
@@ -220,7 +317,9 @@ class SeriesElasticActuators:
 
         Paper servo: q_m,ref = q_ref, q̇_m,ref = q̇_ref (``tau_ff`` and ``dtau_ff`` unused).
         Compensated servo: q_m,ref = q_ref + τ_ff / K_s and q̇_m,ref = q̇_ref + τ̇_ff / K_s,
-        with ``dtau_ff`` = τ̇_ff [N·m/s] (None: zero, a constant feed-forward)."""
+        with ``dtau_ff`` = τ̇_ff [N·m/s] (None: zero, a constant feed-forward).
+        Link servo: the paper's u, K_p q_ref + (K_d + K_l) q̇_ref, which on the series-elastic
+        joints is the reference part of the link PID's demand (``tau_ff`` unused)."""
         cfg = self.cfg
         q_ref = np.asarray(q_ref, dtype=float)
         u = (cfg.kd_nms_per_rad + self._kl) * np.asarray(dq_ref, dtype=float)
@@ -232,7 +331,9 @@ class SeriesElasticActuators:
         return u + cfg.kp_nm_per_rad * q_ref
 
     def motor_reference(self, q_ref, tau_ff) -> np.ndarray:
-        """q_m,ref [rad]: q_ref with the paper servo, q_ref + τ_ff / K_s compensated."""
+        """The position the integral term integrates the error to [rad]: q_m,ref = q_ref
+        with the paper servo, q_ref + τ_ff / K_s compensated; with the link servo q_ref (the
+        link's reference on the series-elastic joints, the motor's on the stiff ones)."""
         q_ref = np.asarray(q_ref, dtype=float)
         if self.cfg.compensated:
             return q_ref + np.asarray(tau_ff, dtype=float) / self.k
@@ -261,16 +362,19 @@ class SeriesElasticActuators:
         Args:
             y: (2n,) link positions [rad] then velocities [rad/s] at the start of the step.
             u: (n,) servo input from :meth:`servo_input`.
-            qm_ref: (n,) motor reference from :meth:`motor_reference`; needed only for the
-                integral term (K_i > 0).
+            qm_ref: (n,) reference of the integral term from :meth:`motor_reference`; needed
+                only for the integral term (K_i > 0).
         """
         s = self.s
-        tau = u - self._g @ s
-        if self.cfg.link_damping_nms_per_rad:
-            tau -= self._h @ y
-        if qm_ref is not None and self.cfg.ki_nm_per_rad_s:
-            self.integral += (qm_ref - s[: self.n]) * self.dt
-            tau = tau + self.cfg.ki_nm_per_rad_s * self.integral
+        if self.cfg.link:
+            tau = self._link_servo(y, u, qm_ref)
+        else:
+            tau = u - self._g @ s
+            if self.cfg.link_damping_nms_per_rad:
+                tau -= self._h @ y
+            if qm_ref is not None and self.cfg.ki_nm_per_rad_s:
+                self.integral += (qm_ref - s[: self.n]) * self.dt
+                tau = tau + self.cfg.ki_nm_per_rad_s * self.integral
         np.clip(tau, -self.limit, self.limit, out=tau)
         tau_s = self._kb @ (s - y)
         self.s = self._phi @ s + self._gamma @ (tau - tau_s)
@@ -280,6 +384,23 @@ class SeriesElasticActuators:
             self._log_dqm[self._k] = self.s[self.n :]
         self._k += 1
         return tau_s
+
+    def _link_servo(self, y, u, qm_ref) -> np.ndarray:
+        """τ_m of the link servo before its final saturation (n,) [N·m]: the paper's law on
+        the stiff joints, on the series-elastic ones the PID's saturated spring-torque demand
+        through the deflection loop (the order of operations is the compiled loop's)."""
+        cfg, n, s = self.cfg, self.n, self.s
+        kp, kd, ki = cfg.kp_nm_per_rad, cfg.kd_nms_per_rad, cfg.ki_nm_per_rad_s
+        q, dq, qm, dqm = y[:n], y[n:], s[:n], s[n:]
+        motor = u - (kp * qm + kd * dqm)
+        demand = u - (kp * q + self._kdl * dq)
+        if qm_ref is not None and ki:
+            self.integral += (qm_ref - np.where(self.link_joints, q, qm)) * self.dt
+            motor = motor + ki * self.integral
+            demand = demand + ki * self.integral
+        np.clip(demand, -self.limit, self.limit, out=demand)
+        link = self._gain * demand - (kp * (qm - q) + kd * (dqm - dq))
+        return np.where(self.link_joints, link, motor)
 
     def step(self, q, dq, q_ref, dq_ref, tau_ff, dtau_ff=None) -> np.ndarray:
         """Convenience form of :meth:`step_link` taking the reference directly."""
@@ -314,3 +435,56 @@ def two_inertia_mode(
     inv = 1.0 / motor_inertia_kgm2 + 1.0 / link_inertia_kgm2
     omega = np.sqrt(k_nm_per_rad * inv)
     return float(omega / (2.0 * np.pi)), float(b_nms_per_rad * inv / (2.0 * omega))
+
+
+def closed_loop_model(
+    cfg: ActuatorConfig,
+    link_inertia_kgm2: float,
+    gravity_stiffness_nm_per_rad: float = 0.0,
+    series_elastic: bool = True,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The continuous closed loop of one joint of eq. (1) under the paper or link servo,
+    below the torque limits: ẋ = A x + B w (the design model of the module docstring).
+
+    State x = (q [rad], q̇ [rad/s], q_m [rad], q̇_m [rad/s], z [rad·s]), z the integral of the
+    servo's position error (q_ref − q_m for the paper servo and the stiff joints, q_ref − q
+    for the link servo); input w = (q_ref [rad], q̇_ref [rad/s], τ_L [N·m]), τ_L a load torque
+    on the link. The link is a rigid inertia ``link_inertia_kgm2`` [kg·m²] about the joint
+    axis, loaded by τ_L and by a linearized upright-pendulum gravity torque k_g q, with
+    k_g = ``gravity_stiffness_nm_per_rad`` [N·m/rad] (0: no gravity):
+    I q̈ = K_s (q_m − q) + B_s (q̇_m − q̇) + k_g q + τ_L. ``series_elastic`` picks the spring
+    (K_s, B_s) or the stiff drive, where the link servo is the paper's.
+
+    Raises:
+        ConfigError: the compensated servo (its feed-forward is not a feedback law) or a
+            non-positive inertia.
+    """
+    if cfg.compensated:
+        raise ConfigError("closed_loop_model covers the paper and link servos, not 'compensated'")
+    if not (np.isfinite(link_inertia_kgm2) and link_inertia_kgm2 > 0):
+        raise ConfigError(f"link_inertia_kgm2 must be a positive number, got {link_inertia_kgm2!r}")
+    se = np.array([bool(series_elastic)])
+    k, b = float(cfg.stiffness(se)[0]), float(cfg.damping(se)[0])
+    j, bm, inv_i = cfg.motor_inertia_kgm2, cfg.motor_damping_nms_per_rad, 1.0 / link_inertia_kgm2
+    kp, kd, ki = cfg.kp_nm_per_rad, cfg.kd_nms_per_rad, cfg.ki_nm_per_rad_s
+    kl = cfg.link_damping_nms_per_rad if series_elastic else 0.0
+    a = np.zeros((5, 5))
+    bw = np.zeros((5, 3))
+    a[0, 1] = a[2, 3] = 1.0
+    a[1] = [(gravity_stiffness_nm_per_rad - k) * inv_i, -b * inv_i, k * inv_i, b * inv_i, 0.0]
+    bw[1, 2] = inv_i
+    if cfg.link and series_elastic:
+        g = 1.0 + kp / k
+        # τ_m = G (K_p e + (K_d + K_l) ė + K_i z) − K_p (q_m − q) − K_d (q̇_m − q̇)
+        tau_x = [kp - g * kp, kd - g * (kd + kl), -kp, -kd, g * ki]
+        tau_w = [g * kp, g * (kd + kl), 0.0]
+        a[4, 0], bw[4, 0] = -1.0, 1.0
+    else:
+        # τ_m = K_p (q_ref − q_m) + K_d (q̇_ref − q̇_m) + K_l (q̇_ref − q̇) + K_i z
+        tau_x = [0.0, -kl, -kp, -kd, ki]
+        tau_w = [kp, kd + kl, 0.0]
+        a[4, 2], bw[4, 0] = -1.0, 1.0
+    # J q̈_m = τ_m − B_m q̇_m − K_s (q_m − q) − B_s (q̇_m − q̇)
+    a[3] = (np.array(tau_x) - np.array([-k, -b, k, b + bm, 0.0])) / j
+    bw[3] = np.array(tau_w) / j
+    return a, bw

@@ -40,9 +40,17 @@ the gait's extra parameters ``com_height_m``, ``double_support_fraction`` and
 ``cost_of_transport_walk`` (walk start to last touchdown) and the swing measures
 ``swing_contact_fraction`` and ``swing_mean_load_n``
 (:class:`comanwalk.outcome.result.TrialResult`).
-Stores written before a group of these existed are read with NaN there
-(:data:`ADDED_GROUPS`). Text columns are never null ("" means none);
-float columns use NaN for "not measured".
+Text columns are never null ("" means none); float columns use NaN for "not measured".
+
+Versions. The schema has a version (:data:`SCHEMA_VERSION`, 3), recorded in ``run.json`` as
+``"schema_version"``: 1 is the 20 contract columns and the first 9 extra measurements
+(29 columns), 2 added the gait's extra parameters (32), 3 the outcome group (38). A reader
+gives a store of any version every current column: a group the file lacks
+(:data:`ADDED_GROUPS`) is filled with NaN or "" (:data:`FILL`), and ``outcome`` is derived
+from the row by the rule of its time (:data:`DERIVED`), so that tables of runs of different
+versions concatenate. A ``run.json`` without ``schema_version`` (every run stored before the
+version was recorded) says nothing: its file's columns tell which groups it lacks. The file is
+not rewritten by reading; resuming such a run stores the filled values with the new rows.
 """
 
 from __future__ import annotations
@@ -66,9 +74,15 @@ __all__ = [
     "DTYPES",
     "EXTRA_COLUMNS",
     "TIMING_COLUMNS",
+    "DERIVED",
+    "FILL",
+    "SCHEMA_VERSION",
     "arrow_schema",
+    "check_schema_version",
+    "columns_to_fill",
     "conform",
     "empty_frame",
+    "fill_older",
     "to_frame",
 ]
 
@@ -150,9 +164,9 @@ _EXTRA = [(name, _KINDS[name]) for name in _EXTRA_NAMES]
 assert set(_CONTRACT_NAMES + _EXTRA_NAMES) == set(_KINDS), set(_KINDS) ^ set(
     _CONTRACT_NAMES + _EXTRA_NAMES
 )
-#: Groups of columns added after the first stores were written, oldest first: a store
-#: without a group is read with NaN there (and, for ``outcome``, the outcome that
-#: :func:`comanwalk.outcome.criteria.outcome_of` gives its row by the rule of its time).
+#: Groups of columns added after the first stores were written, oldest first; group ``i``
+#: (0-based) came with schema version ``i + 2`` (:data:`SCHEMA_VERSION`). A store without a
+#: group is read with :data:`FILL` there.
 ADDED_GROUPS: tuple[tuple[str, ...], ...] = (
     # the gait's extra parameters, always recorded with the value the trial used
     ("com_height_m", "double_support_fraction", "swing_height_m"),
@@ -167,6 +181,13 @@ ADDED_GROUPS: tuple[tuple[str, ...], ...] = (
     ),
 )
 ADDED_COLUMNS: tuple[str, ...] = tuple(c for g in ADDED_GROUPS for c in g)
+#: The version of the trial-row schema this comanwalk writes, recorded in ``run.json`` as
+#: ``"schema_version"``. Version 1 is the contract and the first extra measurements
+#: (29 columns); each later version added one group of :data:`ADDED_GROUPS` (version 2: the
+#: gait's extra parameters, 32 columns; version 3: the outcome, walking-phase energy and swing
+#: contact measures, 38 columns = :data:`COLUMNS`). A ``run.json`` without the key was written
+#: before the version was recorded: its file may lack any whole group, which is then filled.
+SCHEMA_VERSION: int = 1 + len(ADDED_GROUPS)
 
 #: Column names in order: DESIGN.md's contract, then :data:`EXTRA_COLUMNS`.
 COLUMNS: tuple[str, ...] = tuple(name for name, _ in _CONTRACT + _EXTRA)
@@ -177,6 +198,20 @@ EXTRA_COLUMNS: tuple[str, ...] = tuple(name for name, _ in _EXTRA)
 TIMING_COLUMNS: tuple[str, ...] = ("wall_time_s",)
 
 DTYPES = {name: kind[0] for name, kind in _CONTRACT + _EXTRA}
+#: What a reader puts in a column that an older store lacks: NaN for a number ("not
+#: measured", the convention of every float column) and "" for text. Exception: ``outcome``
+#: (:data:`DERIVED`), a classification and not a measurement, is derived from the row's stored
+#: measures by the rule of their time (:func:`comanwalk.outcome.criteria.outcome_of`: without
+#: ``swing_contact_fraction`` a stood trial shuffles when ``max_swing_load_n`` ≥ 1 N).
+FILL: dict[str, float | str] = {
+    c: math.nan if DTYPES[c] == "float64" else "" for c in ADDED_COLUMNS if c != "outcome"
+}
+#: Added columns that a reader derives from the row instead of filling.
+DERIVED: tuple[str, ...] = ("outcome",)
+# A column added later needs a fill that claims no measurement: NaN or "" (a bool or an
+# integer has none, so such a column must be given one here explicitly).
+assert all(DTYPES[c] in ("float64", "string") for c in ADDED_COLUMNS)
+assert set(FILL) | set(DERIVED) == set(ADDED_COLUMNS)
 _REQUIRED = {name for name, _ in _CONTRACT}
 _NULLABLE = {"parent"}
 
@@ -248,3 +283,68 @@ def conform(df: pd.DataFrame) -> pd.DataFrame:
         detail = f"missing {missing}" if missing else f"unexpected {extra}" if extra else "order"
         raise StoreError(f"{TRIALS_FILE} has other columns than this version writes ({detail})")
     return df.astype(DTYPES)
+
+
+def check_schema_version(recorded) -> int | None:
+    """The ``schema_version`` a ``run.json`` records (``None`` if it records none).
+
+    Raises:
+        StoreError: not a positive integer, or newer than :data:`SCHEMA_VERSION` (a store
+            written by a newer comanwalk, with columns this version does not know).
+    """
+    if recorded is None:
+        return None
+    if isinstance(recorded, bool) or not isinstance(recorded, int) or recorded < 1:
+        raise StoreError(f"schema_version must be a positive integer, got {recorded!r}")
+    if recorded > SCHEMA_VERSION:
+        raise StoreError(
+            f"the trials were written with schema version {recorded}, by a newer comanwalk; "
+            f"this version reads up to {SCHEMA_VERSION}"
+        )
+    return recorded
+
+
+def columns_to_fill(names: Iterable[str], recorded: int | None = None) -> tuple[str, ...]:
+    """The columns of :data:`ADDED_GROUPS` that a store with the columns ``names`` lacks as
+    whole groups (in file order): what a reader fills (:func:`fill_older`).
+
+    ``recorded`` is the ``schema_version`` of its ``run.json`` (``None``: not recorded, any
+    group may be missing). A store that records version ``v`` must hold every group of
+    versions up to ``v``: one that does not is damaged, not old. A group missing only in
+    part is left to :func:`conform`, which refuses it.
+
+    Raises:
+        StoreError: a group missing that the recorded version has, or a bad version.
+    """
+    recorded = check_schema_version(recorded)
+    present = set(names)
+    out: list[str] = []
+    for i, group in enumerate(ADDED_GROUPS):
+        if any(c in present for c in group):
+            continue
+        if recorded is not None and i + 2 <= recorded:
+            raise StoreError(
+                f"{TRIALS_FILE} lacks the columns {', '.join(group)} of schema version "
+                f"{i + 2}, which its run.json records ({recorded})"
+            )
+        out += group
+    return tuple(out)
+
+
+def fill_older(df: pd.DataFrame, columns: Iterable[str]) -> pd.DataFrame:
+    """``df`` (a trials table read from an older store) with ``columns`` added
+    (:data:`FILL`; ``outcome`` derived from each row, :data:`DERIVED`) and the columns in
+    :data:`COLUMNS` order when the set is complete. ``df`` itself is not changed."""
+    columns = list(columns)
+    if not columns:
+        return df
+    out = df.copy()
+    for c in columns:
+        if c not in DERIVED:
+            out[c] = pd.array([FILL[c]] * len(out), dtype=DTYPES[c])
+    if "outcome" in columns:
+        kinds = [outcome_of(r) for r in out.to_dict("records")] if len(out) else []
+        out["outcome"] = pd.array(kinds, dtype=DTYPES["outcome"])
+    if set(out.columns) == set(COLUMNS):
+        out = out[list(COLUMNS)]
+    return out

@@ -240,7 +240,14 @@ def _run_search(
         info["wall_time_s"] = float(info.get("wall_time_s", 0.0)) + wall_s
         return {**meta, "compare": info}
 
-    bar = Progress(run.trials, store.n_trials, progress, enabled=not quiet)
+    bar = Progress(
+        run.trials,
+        store.n_trials,
+        progress,
+        enabled=not quiet,
+        label=f"compare {search.method} seed {search.seed}",
+        speed_mps=run.speed_mps,
+    )
     bar.enabled = bar.enabled and bar.tty  # live line on a terminal only; else one line a run
     try:
         meta = run_generations(opt, get_farm(), store, cfg, meta, bar, on_generation=timed)

@@ -21,6 +21,7 @@ from comanwalk.errors import UsageError
 from comanwalk.runs.farm import Farm
 from comanwalk.runs.jobs import TrialJob, trial_seed
 from comanwalk.runs.loop import stored_rows
+from comanwalk.runs.progress import Progress
 from comanwalk.runs.store import RunStore, is_empty_dir
 
 __all__ = ["grid_points", "run_grid"]
@@ -71,6 +72,9 @@ def run_grid(
     todo = [i for i in range(len(points)) if i + 1 not in done]
     if limit is not None:
         todo = todo[:limit]
+    bar = Progress(
+        len(points), len(points) - len(todo), progress, label="grid", speed_mps=cfg.run.speed_mps
+    )
     store.lock()
     try:
         with Farm(cfg, workers=min(cfg.run.workers, chunk)) as farm:
@@ -89,12 +93,8 @@ def run_grid(
                 ]
                 generation += 1
                 store.append(stored_rows(jobs, farm.run(jobs), generation))
-                n = store.n_trials
-                if progress is not None:
-                    progress.write(f"\rcomanwalk grid: {n}/{len(points)} trials")
-                    progress.flush()
+                bar.update(store.trials)
     finally:
+        bar.close()
         store.unlock()
-        if progress is not None:
-            progress.write("\n")
     return out

@@ -47,11 +47,21 @@ from comanwalk.runs.jobs import TrialFn
 from comanwalk.runs.loop import open_store, replay, run_generations
 from comanwalk.runs.meta import new_meta, timestamped_dir
 from comanwalk.runs.progress import Progress, sayer
-from comanwalk.runs.store import META_FILE, being_written, is_empty_dir, load_run
+from comanwalk.runs.store import (
+    META_FILE,
+    being_written,
+    is_empty_dir,
+    load_run,
+    write_json_into,
+)
 from comanwalk.runs.trial import run_trial
 from comanwalk.search.rlpf import RLPF
 
+#: The run's summary (:func:`summary_record`), written at the end of every session.
+SUMMARY_FILE = "summary.json"
+
 __all__ = [
+    "SUMMARY_FILE",
     "LearnResult",
     "Plan",
     "check_same_run",
@@ -60,8 +70,11 @@ __all__ = [
     "execute",
     "learn",
     "make_optimizer",
+    "stable_clusters",
+    "next_steps",
     "prepare",
     "summary",
+    "summary_record",
 ]
 
 
@@ -79,6 +92,25 @@ def make_optimizer(cfg: Config) -> RLPF:
         seed=cfg.run.seed,
         niching=r.niching,
     )
+
+
+def check_storage_url(url: str) -> None:
+    """Refuse (UsageError) what cannot be an Optuna RDB storage URL (``dialect://...``, e.g.
+    ``sqlite:///search.db``), and (MissingLibraryError) a missing Optuna, before anything
+    is written."""
+    import importlib.util
+
+    from comanwalk.errors import MissingLibraryError
+
+    scheme, sep, rest = str(url).partition("://")
+    if not sep or not scheme or not rest or not scheme.replace("+", "").isalnum():
+        raise UsageError(
+            f"optuna_storage must be an Optuna storage URL such as sqlite:///search.db, got {url!r}"
+        )
+    if importlib.util.find_spec("optuna") is None:
+        raise MissingLibraryError(
+            "optuna_storage needs Optuna: pip install optuna (or make install, which installs it)"
+        )
 
 
 def check_same_run(cfg: Config, stored: dict, directory: Path) -> None:
@@ -100,9 +132,108 @@ def check_same_run(cfg: Config, stored: dict, directory: Path) -> None:
 # ----------------------------------------------------------------------------- summary
 
 
-def summary(trials: pd.DataFrame, cfg: Config, directory: Path | str | None = None) -> str:
-    """The final report: best gait, stable trials, clusters of stable gaits."""
-    from comanwalk.search.clusters import describe, find_clusters
+def _gait(row: pd.Series, names) -> dict:
+    return {n: float(row[n]) for n in names}
+
+
+def _step_range(trials: pd.DataFrame, mask: np.ndarray) -> list[float] | None:
+    if not mask.any():
+        return None
+    steps = trials["step_size_m"].to_numpy(dtype=float)[mask]
+    return [float(steps.min()), float(steps.max())]
+
+
+def stable_clusters(trials: pd.DataFrame, cfg: Config) -> list:
+    """The clusters of the stable trials in the searched parameters
+    (:func:`comanwalk.search.clusters.find_clusters`, normalised by the gait box)."""
+    from comanwalk.search.clusters import find_clusters
+
+    st = trials[stable_mask(trials)]
+    return find_clusters(
+        st[list(cfg.gait.parameter_names)].to_numpy(dtype=float),
+        cfg.gait.bounds,
+        rewards=st["reward"].to_numpy(dtype=float),
+        trial_ids=st["trial"].to_numpy(dtype=int),
+    )
+
+
+def summary_record(
+    trials: pd.DataFrame, cfg: Config, directory: Path | str | None = None, meta: dict | None = None
+) -> dict:
+    """What ``summary.json`` holds: the run's settings, counts per outcome
+    (:mod:`comanwalk.outcome.criteria`), the best gait by reward, the walking gait closest to
+    V_d, the step-size ranges [m] of the stable and walking gaits, the clusters of stable
+    gaits and the run's wall time [s] (all sessions; None for a run stored before it was
+    recorded)."""
+
+    names = list(cfg.gait.parameter_names)
+    n = len(trials)
+    kinds = criteria.outcomes(trials) if n else np.array([], dtype=object)
+    stable = stable_mask(trials) if n else np.zeros(0, dtype=bool)
+    walking = criteria.walking_mask(trials) if n else np.zeros(0, dtype=bool)
+    record: dict[str, Any] = {
+        "directory": None if directory is None else str(directory),
+        "speed_mps": cfg.run.speed_mps,
+        "seed": cfg.run.seed,
+        "servo": cfg.sim.actuators.servo,
+        "trials": n,
+        "budget": cfg.run.trials,
+        "generations": int(trials["generation"].max()) if n else 0,
+        "finished": n >= cfg.run.trials,
+        "wall_time_s": None if meta is None else meta.get("wall_time_s"),
+        "outcomes": {k: int((kinds == k).sum()) for k in criteria.OUTCOMES},
+        "stable": int(stable.sum()),
+        "walking": int(walking.sum()),
+        "stable_step_range_m": _step_range(trials, stable) if n else None,
+        "walking_step_range_m": _step_range(trials, walking) if n else None,
+        "best": None,
+        "best_walking": None,
+        "clusters": [],
+    }
+    if n == 0:
+        return record
+    b = int(np.argmax(trials["reward"].to_numpy(dtype=float)))  # the earliest on ties
+    row = trials.iloc[b]
+    record["best"] = {
+        "trial": int(row["trial"]),
+        **_gait(row, names),
+        "speed_mps": float(row["speed_mps"]),
+        "reward": float(row["reward"]),
+        "outcome": str(kinds[b]),
+    }
+    w = criteria.closest_walking(trials, cfg.run.speed_mps)
+    if w is not None:
+        row = trials.iloc[w]
+        record["best_walking"] = {
+            "trial": int(row["trial"]),
+            **_gait(row, names),
+            "speed_mps": float(row["speed_mps"]),
+            "speed_error_mps": abs(float(row["speed_mps"]) - cfg.run.speed_mps),
+            "reward": float(row["reward"]),
+        }
+    clusters = stable_clusters(trials, cfg)
+    record["clusters"] = [
+        {
+            "label": c.label,
+            "size": c.size,
+            "best_trial": c.best_trial,
+            "best_reward": c.best_reward,
+            "lows": dict(zip(names, map(float, c.lows), strict=True)),
+            "highs": dict(zip(names, map(float, c.highs), strict=True)),
+            "centre": dict(zip(names, map(float, c.centre), strict=True)),
+        }
+        for c in clusters
+    ]
+    return record
+
+
+def summary(
+    trials: pd.DataFrame, cfg: Config, directory: Path | str | None = None, meta: dict | None = None
+) -> str:
+    """The final report: best gait, the walking gait closest to V_d, counts, clusters of
+    stable gaits, wall time."""
+    from comanwalk.runs.progress import format_duration
+    from comanwalk.search.clusters import describe
 
     n = len(trials)
     lines = []
@@ -110,8 +241,10 @@ def summary(trials: pd.DataFrame, cfg: Config, directory: Path | str | None = No
     gens = int(trials["generation"].max()) if n else 0
     servo = cfg.sim.actuators.servo
     servo_note = "" if servo == "paper" else f", {servo} servo (an extension)"
+    wall = None if meta is None else meta.get("wall_time_s")
+    wall_note = "" if wall is None else f" in {format_duration(wall)}"
     lines.append(
-        f"{head}{n}/{cfg.run.trials} trials in {gens} generations at V_d = "
+        f"{head}{n}/{cfg.run.trials} trials in {gens} generations{wall_note} at V_d = "
         f"{cfg.run.speed_mps:g} m/s (seed {cfg.run.seed}, batch {cfg.run.batch}{servo_note})"
     )
     if n == 0:
@@ -131,13 +264,26 @@ def summary(trials: pd.DataFrame, cfg: Config, directory: Path | str | None = No
         f"lateral sway {best['lateral_sway_m']:.4f} m{extras}, speed {best['speed_mps']:.4f} "
         f"m/s, reward {best['reward']:.1f} ({verdict})"
     )
+    w = criteria.closest_walking(trials, cfg.run.speed_mps)
+    if w is None:
+        lines.append("closest walking gait: none of the trials walks")
+    else:
+        row = trials.iloc[w]
+        lines.append(
+            f"closest walking gait: trial {int(row['trial'])}, step size "
+            f"{row['step_size_m']:.4f} m, lateral sway {row['lateral_sway_m']:.4f} m, speed "
+            f"{row['speed_mps']:.4f} m/s (|V - V_d| = "
+            f"{abs(row['speed_mps'] - cfg.run.speed_mps):.4f} m/s)"
+        )
     counts = trials["status"].value_counts()
     others = ", ".join(
         f"{k} {int(counts[k])}" for k in ("infeasible", "failed", "timeout") if k in counts
     )
     fell = int((trials["fell"].to_numpy(dtype=bool) & (trials["status"] == "ok").to_numpy()).sum())
+    walking = int(criteria.walking_mask(trials).sum())
     lines.append(
-        f"stable trials: {int(stable.sum())} of {n} (fell {fell}{', ' + others if others else ''})"
+        f"stable trials: {int(stable.sum())} of {n}, {walking} walking "
+        f"(fell {fell}{', ' + others if others else ''})"
     )
     lines.append(
         "outcomes: "
@@ -145,24 +291,34 @@ def summary(trials: pd.DataFrame, cfg: Config, directory: Path | str | None = No
             f"{int((kinds == k).sum())} {k}" for k in criteria.OUTCOMES if (kinds == k).any()
         )
     )
-    st = trials[stable]
-    clusters = find_clusters(
-        st[list(cfg.gait.parameter_names)].to_numpy(dtype=float),
-        cfg.gait.bounds,
-        rewards=st["reward"].to_numpy(dtype=float),
-        trial_ids=st["trial"].to_numpy(dtype=int),
-    )
+    clusters = stable_clusters(trials, cfg)
     lines.append(f"clusters of stable gaits: {len(clusters)}")
     lines.extend(f"  {line}" for line in describe(clusters, cfg.gait.parameter_names))
     return "\n".join(lines)
+
+
+def next_steps(directory: Path | str, trials: pd.DataFrame, cfg: Config) -> str:
+    """The commands to look further at a run: its figures, its report, a gait's snapshots
+    (the walking gait closest to V_d, else the best by reward)."""
+    d = str(directory)
+    n = len(trials)
+    if n == 0:
+        return f"next: comanwalk learn --resume --out {d}"
+    w = criteria.closest_walking(trials, cfg.run.speed_mps)
+    row = w if w is not None else int(np.argmax(trials["reward"].to_numpy(dtype=float)))
+    trial = int(trials.iloc[row]["trial"])
+    return (
+        f"next: comanwalk plot {d}  |  comanwalk report {d} --html  |  "
+        f"comanwalk snapshots {d} --trial {trial}"
+    )
 
 
 # ----------------------------------------------------------------------------- the run
 
 
 def default_out_dir(cfg: Config, root: str | Path = "results") -> Path:
-    """``results/<speed>-<seed>-<timestamp>`` (a numbered suffix if that exists already)."""
-    return timestamped_dir(root, f"{cfg.run.speed_mps:g}-{cfg.run.seed}")
+    """``results/v<speed>-seed<seed>-<timestamp>`` (a numbered suffix if that exists)."""
+    return timestamped_dir(root, f"v{cfg.run.speed_mps:g}-seed{cfg.run.seed}")
 
 
 @dataclass
@@ -177,6 +333,7 @@ class Plan:
     meta: dict | None  # the stored run.json on resume
     client: Any = None  # a connected distributed.Client for backend dask
     owns_client: bool = False
+    optuna_storage: str | None = None  # an Optuna RDB URL the trials are mirrored to
 
     @property
     def finished(self) -> bool:
@@ -193,6 +350,8 @@ class LearnResult:
     new_trials: int
     finished: bool
     cfg: Config = field(repr=False, default=None)
+    meta: dict | None = field(repr=False, default=None)  # run.json as last written
+    summary_path: Path | None = None  # summary.json (None when nothing ran)
 
 
 def _check_directory(directory: Path, resume: bool) -> bool:
@@ -221,6 +380,7 @@ def prepare(
     *,
     resume: bool = False,
     client: Any = None,
+    optuna_storage: str | None = None,
 ) -> Plan:
     """Validate a run completely, without writing anything.
 
@@ -228,6 +388,9 @@ def prepare(
     (a new run needs a missing or empty one; ``resume`` needs a valid store of the same
     configuration, replayed here, or a missing/empty directory, which starts the run); and,
     for backend ``dask``, connects to the scheduler (unless ``client`` is given).
+    ``optuna_storage`` (an Optuna RDB URL such as ``sqlite:///search.db``) mirrors every
+    stored trial into an Optuna study (:mod:`comanwalk.runs.optuna_mirror`); the store stays
+    the source of truth, and a mirror failure is a warning.
 
     Raises:
         UsageError, ConfigError: For a usage error (settings, directory, scheduler).
@@ -255,7 +418,11 @@ def prepare(
         except FarmError as exc:
             raise UsageError(str(exc)) from None
         owns = True
-    return Plan(cfg, directory, bool(resume and not fresh), opt, trials, meta, client, owns)
+    if optuna_storage is not None:
+        check_storage_url(optuna_storage)
+    return Plan(
+        cfg, directory, bool(resume and not fresh), opt, trials, meta, client, owns, optuna_storage
+    )
 
 
 def execute(
@@ -279,34 +446,76 @@ def execute(
     if progress is None:
         progress = sys.stderr
     cfg, run, directory = plan.cfg, plan.cfg.run, plan.directory
+    say = sayer(progress, quiet)
     if plan.finished:
         close_client(plan)
-        text = summary(plan.trials, cfg, directory)
-        return LearnResult(directory, plan.trials, text, 0, True, cfg)
+        meta = plan.meta
+        text = summary(plan.trials, cfg, directory, meta)
+        return LearnResult(directory, plan.trials, text, 0, True, cfg, meta=meta)
 
+    mirror = None
+    if plan.optuna_storage is not None:
+        from comanwalk.runs.optuna_mirror import OptunaMirror
+
+        mirror = OptunaMirror(plan.optuna_storage, cfg, directory, emit_warnings=False)
+        if not mirror.enabled:  # nothing is stored yet: refuse rather than run unmirrored
+            raise UsageError(f"optuna_storage: {mirror.warnings[0]}")
     n0 = len(plan.trials)
     store, meta = open_store(directory, cfg, n0 if plan.resume else None, lambda: new_meta(cfg))
     verb = f"resuming at trial {n0 + 1}" if n0 else "starting"
     where = f"{run.workers} loky workers" if run.backend == "loky" else f"dask {run.scheduler}"
-    sayer(progress, quiet)(
+    say(
         f"comanwalk learn: {verb}: {run.trials} trials at V_d = {run.speed_mps:g} m/s, "
         f"batch {run.batch}, {where} -> {directory}"
     )
-    bar = Progress(run.trials, n0, progress, enabled=not quiet)
+    if mirror is not None:
+        say(f"comanwalk learn: mirroring trials to the Optuna study {mirror.study_name!r}")
+        if n0:
+            mirror.add(store.trials)
+    bar = Progress(
+        run.trials, n0, progress, enabled=not quiet, label="learn", speed_mps=run.speed_mps
+    )
     try:
         # No more workers than a generation can use.
         workers = min(run.workers, run.batch)
         with Farm(cfg, workers=workers, trial_fn=trial_fn, client=plan.client) as farm:
             bar.update(store.trials)
-            run_generations(plan.optimizer, farm, store, cfg, meta, bar)
+            meta = run_generations(
+                plan.optimizer,
+                farm,
+                store,
+                cfg,
+                meta,
+                bar,
+                on_generation=_add_wall_time,
+                after_store=None if mirror is None else mirror.add,
+            )
+        trials = store.trials
+        record = summary_record(trials, cfg, directory, meta)
+        summary_path = write_json_into(directory, SUMMARY_FILE, record)
     finally:
         bar.close()
         store.unlock()
         close_client(plan)
-    trials = store.trials
+    if mirror is not None:
+        for warning in mirror.warnings:
+            say(f"comanwalk learn: warning: {warning}")
     return LearnResult(
-        directory, trials, summary(trials, cfg, directory), len(trials) - n0, True, cfg
+        directory,
+        trials,
+        summary(trials, cfg, directory, meta),
+        len(trials) - n0,
+        True,
+        cfg,
+        meta=meta,
+        summary_path=summary_path,
     )
+
+
+def _add_wall_time(meta: dict, optimizer_s: float, wall_s: float) -> dict:
+    """``run.json`` with the generation's wall-clock time [s] added to ``wall_time_s`` (the
+    run's wall time over all its sessions)."""
+    return {**meta, "wall_time_s": float(meta.get("wall_time_s", 0.0)) + wall_s}
 
 
 def close_client(plan: Plan) -> None:
@@ -325,7 +534,8 @@ def learn(
     trial_fn: TrialFn = run_trial,
     client: Any = None,
     progress: TextIO | None = None,
+    optuna_storage: str | None = None,
 ) -> LearnResult:
     """Validate (:func:`prepare`) and run (:func:`execute`) a learning run."""
-    plan = prepare(cfg, out_dir, resume=resume, client=client)
+    plan = prepare(cfg, out_dir, resume=resume, client=client, optuna_storage=optuna_storage)
     return execute(plan, trial_fn=trial_fn, progress=progress, quiet=quiet)

@@ -185,13 +185,15 @@ def run_generations(
     meta: dict,
     bar: Progress,
     on_generation: Callable[[dict, float, float], dict] | None = None,
+    after_store: Callable[[pd.DataFrame], object] | None = None,
 ) -> dict:
     """Ask, simulate, tell and store generations until ``opt`` has asked ``run.trials``.
 
     After each generation ``on_generation(meta, optimizer_s, wall_s)`` may update
     ``run.json`` (``optimizer_s``: time in ``ask``/``tell`` [s]; ``wall_s``: the
-    generation's wall-clock time [s]); then the progress is written and ``bar`` updated.
-    Returns the last ``run.json`` written.
+    generation's wall-clock time [s]); then the progress is written, ``after_store`` is
+    given the generation's stored rows (e.g. a mirror to an Optuna study; it must not
+    raise) and ``bar`` updated. Returns the last ``run.json`` written.
     """
     run = cfg.run
     while opt.n_asked < run.trials:
@@ -217,5 +219,7 @@ def run_generations(
             meta = on_generation(meta, t_opt, time.monotonic() - t0)
         meta = progress_meta(meta, store.trials, cfg)
         store.write_meta(meta)
+        if after_store is not None:
+            after_store(store.trials.tail(n))
         bar.update(store.trials)
     return meta

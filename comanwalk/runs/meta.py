@@ -1,7 +1,10 @@
 """Run metadata: what ``run.json`` records about a run besides its trials.
 
 A run directory's ``run.json`` (:mod:`comanwalk.runs.store`) holds the resolved
-configuration, the versions of the packages and of the comanwalk checkout that ran it, one
+configuration, the schema version of its trial rows (``schema_version``,
+:data:`comanwalk.runs.columns.SCHEMA_VERSION`; a ``run.json`` without it was written before
+the version was recorded, and its file's columns say which column groups it lacks), the
+versions of the packages and of the comanwalk checkout that ran it, one
 ``sessions`` entry per invocation (when, where, how many trials were stored before) and a
 ``progress`` block updated after every generation. ``learn`` and ``compare`` build it here;
 ``sweep`` runs ``learn``.
@@ -21,6 +24,7 @@ import pandas as pd
 
 from comanwalk import config as cfgmod
 from comanwalk.config import Config
+from comanwalk.runs.columns import SCHEMA_VERSION
 from comanwalk.runs.store import TRIALS_FILE
 
 __all__ = [
@@ -111,8 +115,9 @@ def session_record(cfg: Config, trials_before: int) -> dict:
 
 def new_meta(cfg: Config, versions: dict[str, str] | None = None, **extra) -> dict:
     """``run.json`` of a new run of ``cfg``: the configuration, the seed, speed and budget,
-    the versions (``versions``, default :func:`package_versions`), the git state and the
-    first session; ``extra`` blocks (``compare``) follow."""
+    the schema version of its rows (:data:`~comanwalk.runs.columns.SCHEMA_VERSION`), the
+    versions (``versions``, default :func:`package_versions`), the git state and the first
+    session; ``extra`` blocks (``compare``) follow."""
     return {
         "config": cfgmod.to_dict(cfg),
         "seed": cfg.run.seed,
@@ -122,6 +127,7 @@ def new_meta(cfg: Config, versions: dict[str, str] | None = None, **extra) -> di
         "versions": package_versions(cfg.run.backend) if versions is None else versions,
         "git": git_state(),
         "columns": f"see comanwalk.runs.store ({TRIALS_FILE})",
+        "schema_version": SCHEMA_VERSION,
         "sessions": [session_record(cfg, 0)],
         **extra,
     }

@@ -1,63 +1,192 @@
-"""The live progress line of a run (``learn``, ``compare``, ``sweep``) on a stream."""
+"""The one progress display of every long command (``learn``, ``compare``, ``sweep``,
+``grid``): trials done of the budget, elapsed time, ETA, trials per minute, the stable and
+walking counts and the best |V − V_d| among the walking gaits so far.
+
+On a terminal it is a live `rich <https://rich.readthedocs.io>`_ bar, redrawn in place (the
+elapsed time ticks between generations); on any other stream (a log file, a pipe, CI) it is a
+plain line every 5 % of the budget, so a log stays short and greppable. ``--quiet`` shows
+nothing. The rate and the ETA count only the trials of this session (a resumed run's stored
+trials cost nothing now).
+
+"Walking" and "stable" are the outcome rules of :mod:`comanwalk.outcome.criteria`.
+"""
 
 from __future__ import annotations
 
+import math
 import time
+from dataclasses import dataclass
 from typing import TextIO
 
+import numpy as np
 import pandas as pd
 
-from comanwalk.outcome.criteria import stable_mask
+from comanwalk.outcome.criteria import stable_mask, walking_mask
 
-__all__ = ["Progress", "sayer"]
+__all__ = ["Progress", "ProgressStats", "format_duration", "sayer", "stats"]
+
+
+def format_duration(seconds: float | None) -> str:
+    """``"42s"``, ``"3m05s"``, ``"1h02m"``; ``"-"`` for an unknown duration."""
+    if seconds is None or not math.isfinite(seconds):
+        return "-"
+    s = max(0, int(round(seconds)))
+    if s < 60:
+        return f"{s}s"
+    if s < 3600:
+        return f"{s // 60}m{s % 60:02d}s"
+    return f"{s // 3600}h{(s % 3600) // 60:02d}m"
+
+
+@dataclass(frozen=True)
+class ProgressStats:
+    """Where a run stands: ``n`` of ``total`` trials, ``elapsed_s`` since this session's
+    start [s], ``rate_per_min`` (trials of this session per minute), ``eta_s`` [s] (None
+    before the first trial of the session), the ``stable`` and ``walking`` counts, and
+    ``best_speed_error_mps``: min |V − V_d| over the walking trials [m/s] (None if none
+    walks or V_d is not known)."""
+
+    n: int
+    total: int
+    elapsed_s: float
+    rate_per_min: float
+    eta_s: float | None
+    stable: int
+    walking: int
+    best_speed_error_mps: float | None
+
+
+def stats(
+    trials: pd.DataFrame, total: int, start: int, elapsed_s: float, speed_mps: float | None
+) -> ProgressStats:
+    """The :class:`ProgressStats` of ``trials`` (the stored rows so far) for a budget of
+    ``total`` trials of which ``start`` were stored before this session."""
+    n = len(trials)
+    new = n - start
+    rate = 60.0 * new / elapsed_s if elapsed_s > 0 and new > 0 else 0.0
+    eta = (total - n) * elapsed_s / new if new > 0 else None
+    walking = walking_mask(trials) if n else np.zeros(0, dtype=bool)
+    best = None
+    if speed_mps is not None and walking.any():
+        speeds = trials["speed_mps"].to_numpy(dtype=float)[walking]
+        best = float(np.min(np.abs(speeds - float(speed_mps))))
+    stable = int(stable_mask(trials).sum()) if n else 0
+    return ProgressStats(n, total, elapsed_s, rate, eta, stable, int(walking.sum()), best)
+
+
+def _counts(s: ProgressStats) -> str:
+    best = "-" if s.best_speed_error_mps is None else f"{s.best_speed_error_mps:.4f} m/s"
+    return f"stable {s.stable} | walking {s.walking} | best |V-V_d| walking {best}"
 
 
 class Progress:
-    """A live progress line on a stream: ``\\r``-updated on a terminal, a few lines otherwise
-    (one every 5 % of ``total`` trials)."""
+    """The progress display of one run of ``total`` trials, ``start`` of them stored before.
 
-    def __init__(self, total: int, start: int, stream: TextIO | None, enabled: bool = True):
+    Args:
+        total: the trial budget.
+        start: trials already stored when this session began.
+        stream: where to draw it (None: nowhere).
+        enabled: False shows nothing (``--quiet``).
+        label: the command and run, e.g. ``"learn"`` or ``"compare tpe seed 2"``.
+        speed_mps: the desired speed V_d [m/s], for the best |V − V_d|.
+    """
+
+    def __init__(
+        self,
+        total: int,
+        start: int,
+        stream: TextIO | None,
+        enabled: bool = True,
+        *,
+        label: str = "trials",
+        speed_mps: float | None = None,
+    ):
         self.total = total
         self.start = start
         self.stream = stream
         self.enabled = enabled and stream is not None
+        self.label = label
+        self.speed_mps = speed_mps
         self.t0 = time.monotonic()
         self.tty = bool(self.enabled and getattr(stream, "isatty", lambda: False)())
         self._last_line = start
-        self._shown = False
+        self._live = None  # the rich display, opened at the first update on a terminal
+        self._task = None
+
+    def stats(self, trials: pd.DataFrame) -> ProgressStats:
+        return stats(trials, self.total, self.start, time.monotonic() - self.t0, self.speed_mps)
 
     def line(self, trials: pd.DataFrame) -> str:
-        n = len(trials)
+        """The plain progress line (the non-terminal display)."""
+        s = self.stats(trials)
         width = 24
-        filled = int(width * n / self.total) if self.total else width
-        best = f"{trials['reward'].max():.1f}" if n else "-"
-        minutes = (time.monotonic() - self.t0) / 60.0
-        rate = (n - self.start) / minutes if minutes > 0 and n > self.start else 0.0
+        filled = int(width * s.n / s.total) if s.total else width
         return (
-            f"[{'#' * filled}{'.' * (width - filled)}] {n}/{self.total} trials | "
-            f"best reward {best} | stable {int(stable_mask(trials).sum())} | "
-            f"{rate:.1f} trials/min"
+            f"{self.label} [{'#' * filled}{'.' * (width - filled)}] {s.n}/{s.total} trials | "
+            f"{format_duration(s.elapsed_s)} elapsed, ETA {format_duration(s.eta_s)} | "
+            f"{s.rate_per_min:.1f} trials/min | {_counts(s)}"
         )
 
+    def _open_live(self):
+        from rich.console import Console
+        from rich.progress import BarColumn, MofNCompleteColumn, TextColumn, TimeElapsedColumn
+        from rich.progress import Progress as RichProgress
+        from rich.text import Text
+
+        class TwoLines(RichProgress):
+            """The bar and its timing on one line, the counts on a second (each fits 80
+            columns)."""
+
+            counts = Text("")
+
+            def get_renderables(self):
+                yield self.make_tasks_table(self.tasks)
+                yield self.counts
+
+        console = Console(file=self.stream, force_terminal=True, highlight=False)
+        self._live = TwoLines(
+            TextColumn("{task.description}"),
+            BarColumn(bar_width=24),
+            MofNCompleteColumn(),
+            TextColumn("trials |"),
+            TimeElapsedColumn(),
+            TextColumn("elapsed | {task.fields[timing]}"),
+            console=console,
+            refresh_per_second=2,
+            transient=False,
+        )
+        self._task = self._live.add_task(
+            self.label, total=self.total, completed=self.start, timing="ETA -"
+        )
+        self._live.start()
+
     def update(self, trials: pd.DataFrame) -> None:
+        """Show the run's state after a generation was stored (``trials``: all stored rows)."""
         if not self.enabled:
             return
         n = len(trials)
         if self.tty:
-            self.stream.write("\r" + self.line(trials) + "\x1b[K")
-            self._shown = True
-        else:
-            step = max(1, round(self.total / 20))
-            if n // step == self._last_line // step and n < self.total:
-                return
-            self.stream.write(self.line(trials) + "\n")
-        self._last_line = n
+            if self._live is None:
+                self._open_live()
+            from rich.text import Text
+
+            s = self.stats(trials)
+            timing = f"ETA {format_duration(s.eta_s)} | {s.rate_per_min:.1f} trials/min"
+            self._live.counts = Text("  " + _counts(s))
+            self._live.update(self._task, completed=n, timing=timing, refresh=True)
+            return
+        step = max(1, round(self.total / 20))
+        if n // step == self._last_line // step and n < self.total:
+            return
+        self.stream.write(self.line(trials) + "\n")
         self.stream.flush()
+        self._last_line = n
 
     def close(self) -> None:
-        if self.enabled and self.tty and self._shown:
-            self.stream.write("\n")
-            self.stream.flush()
+        """End the display (the terminal keeps its last state)."""
+        if self._live is not None:
+            self._live.stop()
+            self._live = None
 
 
 def sayer(stream: TextIO | None, quiet: bool = False):

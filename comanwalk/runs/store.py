@@ -13,7 +13,14 @@ is a run (a missing ``trials.parquet`` then means "no trial stored yet"); afterw
 ``trials.parquet`` is written before ``run.json``, whose progress fields are informative only.
 
 Schema: :mod:`comanwalk.runs.columns` (the one definition of a stored row; its names are
-re-exported here).
+re-exported here). Versions: ``run.json`` records the schema version of the rows
+(``"schema_version"``, :data:`~comanwalk.runs.columns.SCHEMA_VERSION`; absent in runs stored
+before it was recorded). The readers (:func:`read_trials`, :func:`load_run`,
+:meth:`RunStore.open`) give a store of any version every current column, filling the groups
+it lacks (:data:`~comanwalk.runs.columns.FILL`) without rewriting it; a store whose
+``run.json`` records a newer version than this comanwalk's is refused. Appending to an older
+store (resume) rewrites it whole in the current schema, the filled values included, and
+records the current version.
 """
 
 from __future__ import annotations
@@ -35,16 +42,19 @@ import pyarrow.parquet as pq
 
 from comanwalk.config import Config
 from comanwalk.errors import ConfigError, StoreError
-from comanwalk.outcome.criteria import outcome_of
 from comanwalk.outcome.result import STATUSES
-from comanwalk.runs.columns import (
+from comanwalk.runs.columns import (  # the schema's names are re-exported here
     ADDED_GROUPS,
     COLUMNS,
     DTYPES,
+    SCHEMA_VERSION,
     TRIALS_FILE,
     arrow_schema,
+    check_schema_version,
+    columns_to_fill,
     conform,
     empty_frame,
+    fill_older,
     to_frame,
 )
 
@@ -60,6 +70,10 @@ __all__ = [
     "is_empty_dir",
     "read_meta",
     "read_trials",
+    "ADDED_GROUPS",
+    "COLUMNS",
+    "DTYPES",
+    "SCHEMA_VERSION",
 ]
 
 META_FILE = "run.json"
@@ -177,22 +191,37 @@ def read_meta(directory: str | Path) -> dict:
         )
     if not isinstance(meta.get("config"), dict):
         raise StoreError(f"{path} has no configuration")
+    try:
+        check_schema_version(meta.get("schema_version"))
+    except StoreError as exc:
+        raise StoreError(f"{path}: {exc}") from None
     return meta
 
 
 def read_trials(directory: str | Path) -> pd.DataFrame:
-    """``trials.parquet`` of a run directory with the store's dtypes (0 rows if absent).
+    """``trials.parquet`` of a run directory with the store's dtypes and every current
+    column (0 rows if absent); the groups of columns an older store lacks are filled
+    (:func:`comanwalk.runs.columns.fill_older`). Reads the trials file only: use
+    :func:`load_run` to check it against the schema version its ``run.json`` records.
 
     Raises:
         StoreError: If the file is unreadable, has other columns or inconsistent rows.
     """
+    return _read_trials(directory)[0]
+
+
+def _read_trials(
+    directory: str | Path, recorded: int | None = None
+) -> tuple[pd.DataFrame, tuple[str, ...]]:
+    """:func:`read_trials` and the columns it filled; ``recorded`` is the schema version
+    ``run.json`` records (:func:`comanwalk.runs.columns.columns_to_fill`)."""
     path = Path(directory) / TRIALS_FILE
     try:
         # One read of the file: a writer that replaces it meanwhile (every generation) must
         # not give the schema of one version and the rows of the next.
         data = path.read_bytes()
     except FileNotFoundError:
-        return empty_frame()
+        return empty_frame(), ()
     except OSError as exc:
         raise StoreError(f"{path} is unreadable: {' '.join(str(exc).split())}") from None
     try:
@@ -200,24 +229,16 @@ def read_trials(directory: str | Path) -> pd.DataFrame:
         df = pd.read_parquet(io.BytesIO(data))
     except Exception as exc:
         raise StoreError(f"{path} is corrupt: {' '.join(str(exc).split())}") from None
-    expected = arrow_schema()
-    older: list[str] = []
-    for group in ADDED_GROUPS:
-        missing = [c for c in group if c not in schema.names]
-        if len(missing) == len(group):  # written before these columns existed
-            older += missing
-    for c in older:
-        df[c] = "" if DTYPES[c] == "string" else math.nan
-    expected = pa.schema([f for f in expected if f.name not in older])
-    if set(df.columns) == set(COLUMNS):
-        df = df[list(COLUMNS)]
-    if "outcome" in older and len(df):
-        df["outcome"] = [outcome_of(r) for r in df.to_dict("records")]
-    df = conform(df)
+    try:
+        filled = columns_to_fill(schema.names, recorded)
+    except StoreError as exc:
+        raise StoreError(f"{path.parent}: {exc}") from None
+    expected = pa.schema([f for f in arrow_schema() if f.name not in filled])
+    df = conform(fill_older(df, filled))
     if not _same_types(schema, expected):
         raise StoreError(f"{path} has other column types than this version writes")
     _check_rows(df, path)
-    return df
+    return df, filled
 
 
 def _same_types(a: pa.Schema, b: pa.Schema) -> bool:
@@ -262,19 +283,23 @@ class RunStore:
         self.meta = meta
         self._trials = trials
         self._lock_fd: int | None = None
+        # The schema version of the rows in the file: the recorded one (None if run.json
+        # records none) until this store writes the file in the current schema.
+        self._schema_version: int | None = check_schema_version(meta.get("schema_version"))
 
     # -- construction -------------------------------------------------------------------
     @classmethod
     def create(cls, directory: str | Path, meta: Mapping) -> RunStore:
         """Start a run in ``directory`` (created; it must not exist or be empty).
 
-        ``meta`` gets ``format``/``format_version`` and is written to ``run.json``; then an empty
-        ``trials.parquet`` is written.
+        ``meta`` gets ``format``/``format_version`` and the current ``schema_version`` and is
+        written to ``run.json``; then an empty ``trials.parquet`` is written.
         """
         directory = Path(directory)
         if directory.exists() and not is_empty_dir(directory):
             raise StoreError(f"{directory} is not empty")
         meta = {"format": META_FORMAT, "format_version": META_VERSION, **dict(meta)}
+        meta["schema_version"] = SCHEMA_VERSION
         directory.mkdir(parents=True, exist_ok=True)
         store = cls(directory, meta, empty_frame())
         store.lock()
@@ -290,7 +315,7 @@ class RunStore:
         if not directory.is_dir():
             raise StoreError(f"{directory} is not a directory")
         meta = read_meta(directory)
-        return cls(directory, meta, read_trials(directory))
+        return cls(directory, meta, _read_trials(directory, meta.get("schema_version"))[0])
 
     # -- access ---------------------------------------------------------------------------
     @property
@@ -342,12 +367,16 @@ class RunStore:
         frame = new if n == 0 else pd.concat([self._trials, new], ignore_index=True)
         atomic_write_bytes(self.directory / TRIALS_FILE, _parquet_bytes(frame))
         self._trials = frame
+        self._schema_version = SCHEMA_VERSION  # the whole file is now in the current schema
         if meta is not None:
             self.write_meta(meta)
 
     def write_meta(self, meta: Mapping) -> None:
-        """Replace ``run.json`` (``format`` fields kept)."""
+        """Replace ``run.json`` (``format`` fields kept; ``schema_version`` set to the
+        version of the rows in the file, left out while that is unknown)."""
         meta = {**dict(meta), "format": META_FORMAT, "format_version": META_VERSION}
+        if self._schema_version is not None:
+            meta["schema_version"] = self._schema_version
         atomic_write_json(self.directory / META_FILE, meta)
         self.meta = meta
 
@@ -408,13 +437,16 @@ class Run:
         config: the stored configuration read into the current schema (settings added to
             comanwalk after the run was stored take their defaults).
         meta: ``run.json`` as a dict (the configuration as stored under ``"config"``).
-        trials: the trials table, one row per stored trial.
+        trials: the trials table, one row per stored trial, with every current column.
+        filled: the columns of ``trials`` that the store lacks (written before they existed)
+            and that the reader filled (:data:`comanwalk.runs.columns.FILL`): not measured.
     """
 
     directory: Path
     config: Config
     meta: dict
     trials: pd.DataFrame
+    filled: tuple[str, ...] = ()
 
 
 def load_run(run_dir: str | Path, *, need_trials: bool = False) -> Run:
@@ -433,11 +465,12 @@ def load_run(run_dir: str | Path, *, need_trials: bool = False) -> Run:
     if not run_dir.is_dir():
         raise StoreError(f"{run_dir} is not a directory")
     meta = read_meta(run_dir)
-    trials = read_trials(run_dir)  # one read: a running job may append meanwhile
+    # one read: a running job may append meanwhile
+    trials, filled = _read_trials(run_dir, meta.get("schema_version"))
     try:
         cfg = cfgmod.from_dict(meta["config"])
     except ConfigError as exc:
         raise StoreError(f"{run_dir / META_FILE}: {exc}") from None
     if need_trials and len(trials) == 0:
         raise StoreError(f"{run_dir} has no trials yet")
-    return Run(run_dir, cfg, meta, trials)
+    return Run(run_dir, cfg, meta, trials, filled)

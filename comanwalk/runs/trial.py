@@ -206,7 +206,10 @@ def resimulate(run_dir, trial: int) -> tuple[dict, dict, list[str]]:
         seed=None if seed is None or (isinstance(seed, float) and math.isnan(seed)) else int(seed),
         extra=row_extra(row, cfg),
     )
-    diffs = [k for k in REPRODUCED_COLUMNS if k in row and not _same(rec.get(k), row[k])]
+    # Columns the store lacked (written before they were measured) were filled on reading,
+    # not measured: there is nothing to compare them with.
+    measured = [k for k in REPRODUCED_COLUMNS if k in row and k not in stored.filled]
+    diffs = [k for k in measured if not _same(rec.get(k), row[k])]
     return rec, row, diffs
 
 

@@ -1,12 +1,13 @@
 """Clusters of gait parameters (e.g. the stable trials of a run), found reproducibly.
 
-DBSCAN written in numpy, run on range-normalized coordinates ``u = (x − low) / (high − low)``
-so that both gait parameters count alike whatever their units; distances are Euclidean in
-``u``. A point is a *core* point if at least ``min_samples`` points (itself included) lie within
-``eps`` of it; clusters are the connected groups of core points (core points within ``eps`` of
-each other), plus every non-core point within ``eps`` of a core point (a *border* point, given to
-the cluster of its nearest core point, ties to the smaller trial id). Other points are noise and
-belong to no cluster.
+DBSCAN (scikit-learn's :class:`sklearn.cluster.DBSCAN`), run on range-normalized coordinates
+``u = (x − low) / (high − low)`` so that both gait parameters count alike whatever their units;
+distances are Euclidean in ``u``. A point is a *core* point if at least ``min_samples`` points
+(itself included) lie within ``eps`` of it; clusters are the connected groups of core points
+(core points within ``eps`` of each other), plus every non-core point within ``eps`` of a core
+point (a *border* point). scikit-learn gives a border point to the first cluster that reaches
+it; here it goes to the cluster of its nearest core point (ties to the smaller trial id), so the
+result does not depend on the input order. Other points are noise and belong to no cluster.
 
 Defaults: ``eps = 0.08`` (8 % of each range: 1.2 cm of step size, 0.8 cm of lateral sway in the
 default box, a bit more than the learner's late perturbation noise) and ``min_samples = 1``.
@@ -88,7 +89,8 @@ def find_clusters(
         ValueError: On bad shapes, non-finite values, bad bounds, duplicate ids, ``eps ≤ 0`` or
             ``min_samples < 1``; the message names the argument.
 
-    Memory is ``O(n²)`` (a boolean neighbour matrix), fine for the few thousand trials of a run.
+    scikit-learn is imported on the first call (2-4 s here, mostly scipy.stats), not with
+    this module, so that commands that never cluster do not pay for it.
     """
     low, high = check_bounds(bounds)
     d = low.size
@@ -128,32 +130,22 @@ def find_clusters(
     if n == 0:
         return []
 
+    from sklearn.cluster import DBSCAN  # here, not at the top: the import costs seconds
+
     # Canonical order (by trial id) so the result never depends on the input order.
     order = np.argsort(ids, kind="stable")
     ids, x = ids[order].astype(int), x[order]
     r = None if r is None else r[order]
     u = (x - low) / (high - low)
-    dist = np.sqrt(((u[:, None, :] - u[None, :, :]) ** 2).sum(axis=-1))
-    near = dist <= eps
-    core = near.sum(axis=1) >= min_samples
-
-    labels = np.full(n, -1)
-    n_found = 0
-    for seed in np.flatnonzero(core):  # connected components of core points (BFS)
-        if labels[seed] >= 0:
-            continue
-        labels[seed] = n_found
-        frontier = [int(seed)]
-        while frontier:
-            i = frontier.pop()
-            for j in np.flatnonzero(near[i] & core & (labels < 0)):
-                labels[j] = n_found
-                frontier.append(int(j))
-        n_found += 1
-    for i in np.flatnonzero(~core):  # border points: nearest core point, ties to smaller id
-        cand = np.flatnonzero(near[i] & core)
-        if cand.size:
-            labels[i] = labels[cand[np.argmin(dist[i, cand])]]  # cand ascending by id
+    db = DBSCAN(eps=float(eps), min_samples=int(min_samples)).fit(u)
+    labels = db.labels_.copy()
+    core = np.zeros(n, dtype=bool)
+    core[db.core_sample_indices_] = True
+    core_idx = np.flatnonzero(core)  # ascending, so ascending by trial id
+    for i in np.flatnonzero((labels >= 0) & ~core):  # border points: nearest core point
+        dist = np.sqrt(((u[core_idx] - u[i]) ** 2).sum(axis=1))
+        labels[i] = labels[core_idx[np.argmin(dist)]]  # the first minimum: the smaller id
+    n_found = int(labels.max()) + 1 if n else 0
 
     clusters = []
     for lab in range(n_found):
@@ -198,6 +190,9 @@ def describe(
         cluster 0: 12 trials, best 1987.3 (trial 118); step_size_m 0.012-0.031 (mean 0.021),
         lateral_sway_m 0.04-0.08 (mean 0.062)
 
+    A dimension whose smallest and largest member print alike (a cluster of one trial, or
+    an unsearched parameter) shows the one value: ``step_size_m 0.02795``.
+
     Args:
         clusters: As returned by :func:`find_clusters`.
         names: One name per dimension.
@@ -213,11 +208,17 @@ def describe(
         if c.best_reward is not None:
             head += f", best {c.best_reward:.1f} (trial {c.best_trial})"
         dims = ", ".join(
-            f"{name} {lo:.4g}-{hi:.4g} (mean {m:.4g})"
+            f"{name} {_span(lo, hi, m)}"
             for name, lo, hi, m in zip(names, c.lows, c.highs, c.centre, strict=True)
         )
         lines.append(f"{head}; {dims}")
     return lines
+
+
+def _span(low: float, high: float, mean: float) -> str:
+    """``low-high (mean m)``, or the one value when ``low`` and ``high`` print alike."""
+    lo, hi = f"{low:.4g}", f"{high:.4g}"
+    return lo if lo == hi else f"{lo}-{hi} (mean {mean:.4g})"
 
 
 def check_bounds(bounds: Sequence[Sequence[float]]) -> tuple[np.ndarray, np.ndarray]:

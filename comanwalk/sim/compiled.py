@@ -64,6 +64,7 @@ def _kernel_args(world, cfg, act, traces, sched, log_fz, servo_u, qm_ref, corner
             act._gamma[n, 0],
             act.limit,
             1.0 if acfg.link_damping_nms_per_rad else 0.0,
+            1.0 if acfg.link else 0.0,
         ]
     )
     g = cfg.ground
@@ -104,6 +105,8 @@ def _kernel_args(world, cfg, act, traces, sched, log_fz, servo_u, qm_ref, corner
         fz_feet=np.zeros(2),
         act_par=act_par,
         kl=np.ascontiguousarray(act._kl, dtype=float),
+        link_par=np.ascontiguousarray(np.vstack([act._gain, act._kdl]), dtype=float),
+        link_joints=np.ascontiguousarray(act.link_joints, dtype=np.bool_),
         k_s=np.ascontiguousarray(act.k, dtype=float),
         b_s=np.ascontiguousarray(act.b, dtype=float),
         s=act.s,

@@ -7,8 +7,9 @@ this kernel
    server (joint positions and velocities, every link's pose, the feet's velocities),
 2. computes the 8 sole-corner contacts of eqs. (2)–(3) with their stick-slip anchors and
    sums them into one force and one torque per foot (:mod:`comanwalk.physics.ground`),
-3. advances the motor states of eq. (1) with the decentralized motor PID and its
-   saturation (:mod:`comanwalk.physics.actuators`) and logs τ_m and q̇_m for the energy,
+3. advances the motor states of eq. (1) with the decentralized PID of the servo (on the
+   motor positions, or on the link positions with the link servo) and its saturation
+   (:mod:`comanwalk.physics.actuators`) and logs τ_m and q̇_m for the energy,
 4. does the bookkeeping: swing-foot load, foothold errors, and every ``fall_check_every``
    steps the fall checks and the centre-of-pressure margin,
 5. sends the foot wrenches (and a push), the 15 spring torques as **one** command, and
@@ -107,6 +108,8 @@ def run_steps(
     # actuators
     act_par,
     kl,
+    link_par,
+    link_joints,
     k_s,
     b_s,
     s,
@@ -153,8 +156,13 @@ def run_steps(
         corner_fz, corner_xy, fz_feet: last normal force and position of each corner, and
             the normal force of each foot [N, m].
         act_par: (K_p, K_d, K_i, dt·(1 − dt·B_m/J), 1 − dt·B_m/J, dt²/J, dt/J, τ_limit,
-            link damping on) — the coefficients of the actuator update.
+            link damping on, link servo on) — the coefficients of the actuator update.
         kl, k_s, b_s: (15,) link damping, spring stiffness and spring damping per joint.
+        link_par: (2, 15) the link servo's deflection-loop gain G = 1 + K_p/K_s and its
+            link PID's derivative gain K_d + K_l [N·m·s/rad] per joint (unused by the other
+            servos).
+        link_joints: (15,) the joints on which the link servo's PID measures the link (the
+            series-elastic ones; the paper's motor PID on the others).
         s, integral: (30,) motor state (q_m, q̇_m) and (15,) integral of the motor error.
         servo_u, qm_ref: (N, 15) servo input and motor reference per step.
         log_tau, log_dqm: (N, 15) logs of τ_m and q̇_m for the energy.
@@ -186,6 +194,7 @@ def run_steps(
     gam1 = act_par[6]
     limit = act_par[7]
     use_kl = act_par[8] != 0.0
+    link_servo = act_par[9] != 0.0
     kg = ground[0]
     dg = ground[1]
     kf = ground[2]
@@ -355,16 +364,34 @@ def run_steps(
             capi.submit(client, cmd)
 
         # 3. actuators, eq. (1): SeriesElasticActuators.step_link, term by term.
-        for i in range(n):
-            tau[i] = servo_u[k, i] - (kp * s[i] + kd * s[n + i])
-        if use_kl:
+        if link_servo:
+            _link_servo(
+                servo_u[k],
+                y,
+                s,
+                integral,
+                qm_ref,
+                k,
+                kp,
+                kd,
+                ki,
+                limit,
+                dt,
+                link_par,
+                link_joints,
+                tau,
+            )
+        else:
             for i in range(n):
-                tau[i] -= kl[i] * y[n + i]
-        if ki != 0.0 and qm_ref.shape[0] > 0:
-            for i in range(n):
-                integral[i] += (qm_ref[k, i] - s[i]) * dt
-            for i in range(n):
-                tau[i] = tau[i] + ki * integral[i]
+                tau[i] = servo_u[k, i] - (kp * s[i] + kd * s[n + i])
+            if use_kl:
+                for i in range(n):
+                    tau[i] -= kl[i] * y[n + i]
+            if ki != 0.0 and qm_ref.shape[0] > 0:
+                for i in range(n):
+                    integral[i] += (qm_ref[k, i] - s[i]) * dt
+                for i in range(n):
+                    tau[i] = tau[i] + ki * integral[i]
         for i in range(n):
             t = tau[i]
             if t < -limit:
@@ -487,6 +514,34 @@ def run_steps(
         k += 1
     iacc[IA_LAST_STEP] = k if k < k1 else k1 - 1
     return iacc[IA_LAST_STEP]
+
+
+@njit(cache=True, nogil=True)
+def _link_servo(u, y, s, integral, qm_ref, k, kp, kd, ki, limit, dt, link_par, link_joints, tau):
+    """``SeriesElasticActuators._link_servo`` term by term: τ_m before its saturation into
+    ``tau`` (the paper's law on the stiff joints, the saturated link-PID demand through the
+    deflection loop on the others); advances ``integral``."""
+    n = tau.size
+    integrate = ki != 0.0 and qm_ref.shape[0] > 0
+    if integrate:
+        for i in range(n):
+            pos = y[i] if link_joints[i] else s[i]
+            integral[i] += (qm_ref[k, i] - pos) * dt
+    for i in range(n):
+        if link_joints[i]:
+            d = u[i] - (kp * y[i] + link_par[1, i] * y[n + i])
+            if integrate:
+                d = d + ki * integral[i]
+            if d < -limit:
+                d = -limit
+            elif d > limit:
+                d = limit
+            tau[i] = link_par[0, i] * d - (kp * (s[i] - y[i]) + kd * (s[n + i] - y[n + i]))
+        else:
+            t = u[i] - (kp * s[i] + kd * s[n + i])
+            if integrate:
+                t = t + ki * integral[i]
+            tau[i] = t
 
 
 @njit(cache=True, nogil=True)

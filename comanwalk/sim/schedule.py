@@ -88,6 +88,10 @@ def make_schedule(traj: JointTrajectory, cfg: SimConfig, compensated: bool) -> S
     if compensated:  # the rate of the pre-deflection, for the D term
         dtau_ff = _interp_rows(t_plan, grid, np.gradient(traj.tau_ff, traj.dt_s, axis=0))
         dtau_ff[:n_settle] = 0.0
+    if not cfg.actuators.velocity_feedforward:  # the D terms see the measured rates alone
+        dq_ref[:] = 0.0
+        if dtau_ff is not None:
+            dtau_ff[:] = 0.0
 
     step_of = lambda t_s: n_settle + int(round(t_s / dt))  # noqa: E731
     k_walk = min(step_of(traj.t_walk_start_s), n_total - 1)

@@ -4,10 +4,10 @@
 :meth:`comanwalk.sim.world.World.run` (``loop="reference"``) simulates. This module holds the
 fixed set of gaits that shows it — both speeds of the paper, walks, creeps, shuffles,
 falls and infeasible plans, plus the options that take other branches of the loop (a push,
-integral action, link damping, the camera staff) — and compares every measure of a
-:class:`comanwalk.outcome.result.TrialResult` between the two loops.
-``tests/sim/test_kernel.py`` runs a
-sample of it in ``make test``; the whole set runs with::
+integral action, link damping, the camera staff, the compensated and link servos) — and
+compares every measure of a :class:`comanwalk.outcome.result.TrialResult` between the two
+loops. ``tests/sim/test_kernel.py`` runs a sample of it in ``make test``; the whole set runs
+with::
 
     python -m comanwalk.tools.bench_kernel            # all gaits, a table and the largest
     differences
@@ -60,11 +60,13 @@ class Gait:
 
 
 _COMPENSATED = {"sim": {"actuators": {"servo": "compensated"}}}
+_LINK = {"sim": {"actuators": {"servo": "link"}}}
 
 
 def gait_set() -> list[Gait]:
     """The fixed set: 8 step sizes × 2 sways at each of the paper's two speeds (32 gaits,
-    the paper's servo), then 6 gaits with options that exercise the rest of the loop."""
+    the paper's servo), then 10 gaits with options that exercise the rest of the loop
+    (among them 4 with the link servo: both speeds, with link damping, without K_i)."""
     gaits = [
         Gait(v, step, sway)
         for v in (0.05, 0.15)
@@ -85,6 +87,36 @@ def gait_set() -> list[Gait]:
         Gait(0.05, 0.08, 0.05, {"sim": {"camera_staff": True}}, "camera staff"),
         Gait(0.05, 0.10, 0.06, _COMPENSATED, "compensated servo"),
         Gait(0.15, 0.10, 0.05, _COMPENSATED, "compensated servo"),
+        Gait(0.05, 0.05, 0.05, _LINK, "link servo"),
+        Gait(0.15, 0.10, 0.05, _LINK, "link servo at 0.15 m/s"),
+        Gait(
+            0.05,
+            0.03,
+            0.05,
+            {"sim": {"actuators": {"servo": "link", "link_damping_nms_per_rad": 100.0}}},
+            "link servo, K_l 100",
+        ),
+        Gait(
+            0.05,
+            0.10,
+            0.06,
+            {"sim": {"actuators": {"servo": "link", "ki_nm_per_rad_s": 0.0}}},
+            "link servo, K_i 0",
+        ),
+        Gait(
+            0.05,
+            0.03,
+            0.05,
+            {"sim": {"actuators": {"velocity_feedforward": False}}},
+            "no velocity feed-forward",
+        ),
+        Gait(
+            0.05,
+            0.10,
+            0.06,
+            {"sim": {"actuators": {"servo": "compensated", "velocity_feedforward": False}}},
+            "compensated servo, no velocity feed-forward",
+        ),
     ]
     return gaits
 

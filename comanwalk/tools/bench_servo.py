@@ -161,7 +161,9 @@ def format_table(rows: list[dict]) -> str:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m comanwalk.tools.bench_servo", description=__doc__)
     ap.add_argument("--stand", type=float, default=5.0, help="standing time [s]")
-    ap.add_argument("--servo", default="paper", help="paper (default) or compensated")
+    ap.add_argument(
+        "--servo", default="paper", help="paper (default), compensated or link (the same study)"
+    )
     ap.add_argument("--json", help="also write the rows to this JSON file")
     args = ap.parse_args(argv)
     rows = study(stand_s=args.stand, servo=args.servo)

@@ -3,7 +3,8 @@ comanwalk.figures.viewer's checks.
 
 The export store is real but small: one walking row at step 0.10 m, sway 0.06 m, 0.05 m/s
 with the default configuration in run.json, plus an infeasible and a fallen row. Nothing is
-simulated: the export re-plans the gait (~0.15 s).
+simulated: the export re-plans the gait (~0.15 s). The plan is sampled every 5 ms (200 Hz),
+the default export at 1 kHz: every 5th row of a default export is a plan sample.
 """
 
 from __future__ import annotations
@@ -18,15 +19,25 @@ import pytest
 from support import invoke
 
 from comanwalk import __version__, config
-from comanwalk.analysis.export import METADATA_KEY, export_trial, read_metadata
+from comanwalk.analysis.export import (
+    METADATA_KEY,
+    check_rate,
+    export_trial,
+    joint_samples,
+    read_metadata,
+    velocity_check,
+)
 from comanwalk.errors import UsageError
 from comanwalk.figures import viewer
 from comanwalk.gait import planner as gait
 from comanwalk.robot.model import JOINT_NAMES
 from comanwalk.runs.store import RunStore
+from comanwalk.sim.schedule import make_schedule
 
 STEP, SWAY, SPEED = 0.10, 0.06, 0.05
 JOINT_COLUMNS = [f"{n}_rad" for n in JOINT_NAMES]
+RATE_COLUMNS = [f"{n}_rad_s" for n in JOINT_NAMES]
+EVERY = 5  # rows per plan interval at the default 1 kHz (plan: 200 Hz)
 
 
 def row(trial, step, sway, **kw):
@@ -108,21 +119,28 @@ def assert_usage_error(result, *words):
 
 def test_csv_round_trips_the_plan(cli, run_dir, planned, tmp_path):
     out = tmp_path / "gait.csv"
-    r = cli(run_dir, "--trial", 1, "--out", out)
+    r = cli(run_dir, "--trial", 1, "--out-file", out)
     assert r.exit_code == 0, r.output
     assert r.stdout.split() == [str(out), str(out) + ".json"]
     with out.open(newline="") as fh:
         header = next(csv.reader(fh))
-    assert header == ["time_s", *JOINT_COLUMNS]  # a plain header: no comment line
+    assert header == ["time_s", *JOINT_COLUMNS, *RATE_COLUMNS]  # a plain header: no comment
     back = pd.read_csv(out)
     traj = planned.trajectory
-    assert len(back) == traj.q_ref.shape[0]
-    np.testing.assert_allclose(back["time_s"], np.arange(len(back)) * traj.dt_s, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(back[JOINT_COLUMNS].to_numpy(), traj.q_ref, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(back["time_s"], planned.pattern.t, rtol=0, atol=1e-12)
+    n_plan = traj.q_ref.shape[0]
+    assert len(back) == (n_plan - 1) * EVERY + 1  # 1 kHz from t = 0 to the plan's end
+    np.testing.assert_allclose(back["time_s"], np.arange(len(back)) / 1000.0, rtol=0, atol=1e-12)
+    assert back["time_s"].iloc[-1] == pytest.approx(traj.duration_s, abs=1e-12)
+    # Every plan sample is a row, bit for bit; so is the simulator's rate reference there.
+    knots = back.iloc[::EVERY]
+    np.testing.assert_allclose(knots["time_s"], planned.pattern.t, rtol=0, atol=1e-12)
+    assert np.array_equal(knots[JOINT_COLUMNS].to_numpy(), traj.q_ref)
+    assert np.array_equal(
+        knots[RATE_COLUMNS].to_numpy(), np.gradient(traj.q_ref, traj.dt_s, axis=0)
+    )
     # Written as the shortest text of each double: read back exactly by a plain parser.
     exact = np.loadtxt(out, delimiter=",", skiprows=1)
-    assert np.array_equal(exact[:, 1:], traj.q_ref)
+    assert np.array_equal(exact[::EVERY, 1 : 1 + len(JOINT_NAMES)], traj.q_ref)
 
 
 def test_sidecar_holds_the_metadata(run_dir, planned, tmp_path):
@@ -130,7 +148,7 @@ def test_sidecar_holds_the_metadata(run_dir, planned, tmp_path):
     res = export_trial(run_dir, 1, out)
     meta = json.loads((tmp_path / "gait.csv.json").read_text())
     assert meta == res.metadata == read_metadata(out)
-    assert meta["format"] == "comanwalk-trajectory"
+    assert meta["format"] == "comanwalk-trajectory" and meta["format_version"] == 2
     assert meta["comanwalk_version"] == __version__
     assert meta["source_run"] == str(run_dir.resolve()) and meta["trial"] == 1
     assert meta["source_git_commit"] == "abc"
@@ -139,26 +157,38 @@ def test_sidecar_holds_the_metadata(run_dir, planned, tmp_path):
         SWAY,
         SPEED,
     )
-    assert meta["dt_s"] == planned.trajectory.dt_s
-    assert meta["n_samples"] == planned.trajectory.q_ref.shape[0]
+    assert meta["rate_hz"] == 1000.0 and meta["dt_s"] == 0.001
+    assert meta["plan_dt_s"] == planned.trajectory.dt_s == 0.005
+    assert meta["n_samples"] == len(res.frame) == (planned.trajectory.q_ref.shape[0] - 1) * 5 + 1
+    assert meta["duration_s"] == pytest.approx(meta["plan_duration_s"], abs=1e-12)
     assert meta["joint_names"] == list(JOINT_NAMES)
     assert meta["units"]["time_s"] == "s" and meta["units"]["WaistLat_rad"] == "rad"
-    assert meta["columns"] == ["time_s", *JOINT_COLUMNS]
+    assert meta["units"]["WaistLat_rad_s"] == "rad/s"
+    assert set(meta["units"]) == set(meta["columns"])
+    assert meta["columns"] == ["time_s", *JOINT_COLUMNS, *RATE_COLUMNS]
+    assert "Hermite" in meta["interpolation"] and "analytic derivative" in meta["interpolation"]
+    assert meta["velocity_check_rad"] == velocity_check(res.frame) < 1e-5
     assert meta["logged"]["status"] == "ok" and meta["settle_s"] == 0.3
     assert config.from_dict(meta["config"]) == config.Config()
 
 
 def test_parquet_round_trips_with_metadata_in_the_schema(cli, run_dir, planned, tmp_path):
     out = tmp_path / "gait.parquet"
-    r = cli(run_dir, "--trial", 1, "--out", out, "--with-feedforward")
+    r = cli(run_dir, "--trial", 1, "--out-file", out, "--with-feedforward")
     assert r.exit_code == 0, r.output
     assert not (tmp_path / "gait.parquet.json").exists()  # the metadata is in the file
     back = pd.read_parquet(out)
     ff = [f"{n}_ff_Nm" for n in JOINT_NAMES]
-    assert list(back.columns) == ["time_s", *JOINT_COLUMNS, *ff]
+    assert list(back.columns) == ["time_s", *JOINT_COLUMNS, *RATE_COLUMNS, *ff]
     assert all(back[c].dtype == np.float64 for c in back.columns)
-    assert np.array_equal(back[JOINT_COLUMNS].to_numpy(), planned.trajectory.q_ref)
-    assert np.array_equal(back[ff].to_numpy(), planned.trajectory.tau_ff)
+    knots = back.iloc[::EVERY]
+    assert np.array_equal(knots[JOINT_COLUMNS].to_numpy(), planned.trajectory.q_ref)
+    assert np.array_equal(knots[ff].to_numpy(), planned.trajectory.tau_ff)
+    # Between plan samples the torque is interpolated linearly (as the simulator does).
+    tau = planned.trajectory.tau_ff
+    np.testing.assert_allclose(
+        back[ff].to_numpy()[2::EVERY], 0.6 * tau[:-1] + 0.4 * tau[1:], rtol=0, atol=1e-9
+    )
     meta = json.loads(pq.read_schema(out).metadata[METADATA_KEY])
     assert meta["trial"] == 1 and meta["units"]["WaistLat_ff_Nm"] == "N*m"
     assert read_metadata(out) == meta
@@ -167,16 +197,114 @@ def test_parquet_round_trips_with_metadata_in_the_schema(cli, run_dir, planned, 
 def test_pattern_columns_come_after_the_joints(run_dir, planned, tmp_path):
     res = export_trial(run_dir, 1, tmp_path / "g.csv", pattern=True)
     cols = list(res.frame.columns)
-    assert cols[: 1 + len(JOINT_NAMES)] == ["time_s", *JOINT_COLUMNS]
-    assert cols[1 + len(JOINT_NAMES) :][:5] == [
+    n = 1 + 2 * len(JOINT_NAMES)
+    assert cols[:n] == ["time_s", *JOINT_COLUMNS, *RATE_COLUMNS]
+    assert cols[n:][:5] == [
         "com_x_m",
         "com_y_m",
         "com_z_m",
         "zmp_ref_x_m",
         "zmp_ref_y_m",
     ]
-    np.testing.assert_array_equal(res.frame["com_x_m"], planned.pattern.com[:, 0])
-    np.testing.assert_array_equal(res.frame["right_sole_y_m"], planned.pattern.right_foot[:, 1])
+    knots = res.frame.iloc[::EVERY]
+    np.testing.assert_array_equal(knots["com_x_m"], planned.pattern.com[:, 0])
+    np.testing.assert_array_equal(knots["right_sole_y_m"], planned.pattern.right_foot[:, 1])
+    # Linear between samples: a sole never goes below the ground.
+    assert res.frame["left_sole_z_m"].min() >= 0.0 and res.frame["right_sole_z_m"].min() >= 0.0
+
+
+# --------------------------------------------------------------------------------------------
+# Rate and velocities
+# --------------------------------------------------------------------------------------------
+
+
+def test_rates_integrate_back_to_the_positions(planned):
+    """The trapezoidal integral of <Joint>_rad_s gives back <Joint>_rad: within 1e-5 rad
+    over the whole 10.7 s plan at 1 kHz, and the error falls as Δt² (16× at 4 kHz), as it
+    must when the rate is the exact derivative of the positions' curve."""
+    traj = planned.trajectory
+    t, q, dq = joint_samples(traj, 1000.0)
+    assert np.abs(dq).max() > 1.0  # the legs do move [rad/s]
+    steps = 0.5 * (dq[1:] + dq[:-1]) * np.diff(t)[:, None]
+    integral = q[0] + np.vstack([np.zeros((1, q.shape[1])), np.cumsum(steps, axis=0)])
+    err_1k = np.abs(integral - q).max()
+    assert err_1k < 1e-5
+    err_4k = velocity_check(_frame(*joint_samples(traj, 4000.0)))
+    assert velocity_check(_frame(t, q, dq)) == pytest.approx(err_1k, rel=1e-12)
+    assert 12.0 < err_1k / err_4k < 20.0
+    # A rate from the plan's samples (the simulator's reference, linearly interpolated) is
+    # not the derivative of the written curve: its integral drifts 25× more.
+    sched_rate = _frame(
+        t, q, _linear_between_samples(traj, t, np.gradient(traj.q_ref, traj.dt_s, axis=0))
+    )
+    assert velocity_check(sched_rate) > 10 * err_1k
+
+
+def _frame(t, q, dq) -> pd.DataFrame:
+    cols = {"time_s": t}
+    cols.update({c: q[:, j] for j, c in enumerate(JOINT_COLUMNS)})
+    cols.update({c: dq[:, j] for j, c in enumerate(RATE_COLUMNS)})
+    return pd.DataFrame(cols)
+
+
+def _linear_between_samples(traj, t, values):
+    grid = np.arange(values.shape[0]) * traj.dt_s
+    return np.column_stack([np.interp(t, grid, values[:, j]) for j in range(values.shape[1])])
+
+
+def test_resampled_positions_stay_within_50_microradians_of_the_simulators(planned):
+    """Between plan samples the file's curve and the simulator's linear interpolation of the
+    same samples differ by about dt²/8·|q̈| [rad]; at the samples not at all."""
+    traj = planned.trajectory
+    t, q, dq = joint_samples(traj, 4000.0)  # the simulator's default 0.25 ms step
+    sched = make_schedule(traj, config.Config().sim, compensated=False)
+    sim_q = sched.q_ref[sched.n_settle :]  # the plan's clock, one row per physics step
+    assert sim_q.shape == q.shape
+    gap = np.abs(q - sim_q)
+    assert gap[::20].max() < 1e-14  # every 20th step is a plan sample
+    assert 1e-6 < gap.max() < 5e-5
+    # The file's rate matches the simulator's rate reference at the plan samples and stays
+    # close between them [rad/s].
+    sim_dq = sched.dq_ref[sched.n_settle :]
+    assert np.abs(dq - sim_dq)[::20].max() < 1e-12
+    assert np.abs(dq - sim_dq).max() < 5e-3  # of a largest rate of 1.8 rad/s
+
+
+def test_rate_200_hz_writes_the_plans_own_samples(run_dir, planned, tmp_path):
+    res = export_trial(run_dir, 1, tmp_path / "g.parquet", rate_hz=200)
+    traj = planned.trajectory
+    assert np.array_equal(res.frame[JOINT_COLUMNS].to_numpy(), traj.q_ref)
+    assert np.array_equal(
+        res.frame[RATE_COLUMNS].to_numpy(), np.gradient(traj.q_ref, 0.005, axis=0)
+    )
+    assert res.metadata["rate_hz"] == 200.0 and res.metadata["dt_s"] == 0.005
+
+
+def test_a_rate_that_is_not_a_multiple_of_the_plans(run_dir, planned, tmp_path):
+    """At 300 Hz every other plan sample (each 10 ms) is a row; the last row is at the plan's
+    end (10.7 s = 3210 / 300 s)."""
+    res = export_trial(run_dir, 1, tmp_path / "g.csv", rate_hz=300)
+    frame, traj = res.frame, planned.trajectory
+    assert len(frame) == 3211
+    np.testing.assert_allclose(frame["time_s"], np.arange(3211) / 300.0, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(frame[JOINT_COLUMNS].to_numpy()[::3], traj.q_ref[::2], atol=1e-12)
+    assert res.metadata["velocity_check_rad"] < 1e-4
+
+
+@pytest.mark.parametrize("rate", ["0", "-5", "199.5", "nan", "inf", "20000"])
+def test_bad_rates_exit_2(cli, run_dir, tmp_path, rate):
+    out = tmp_path / "x.csv"
+    r = cli(run_dir, "--trial", 1, "--out-file", out, "--rate-hz", rate)
+    assert_usage_error(r, "--rate-hz must be in [200, 10000] Hz", rate)
+    assert not out.exists() and not (tmp_path / "x.csv.json").exists()
+
+
+def test_check_rate_names_its_parameter():
+    assert check_rate(1000, 0.005) == 1000.0 and check_rate(200.0, 0.005) == 200.0
+    assert check_rate(100, 0.01) == 100.0  # a coarser plan allows a lower rate
+    for bad in (True, "1000", None, 150.0, 1e5):
+        with pytest.raises(UsageError, match=r"^rate_hz must be in \[200, 10000\] Hz"):
+            check_rate(bad, 0.005)
 
 
 # --------------------------------------------------------------------------------------------
@@ -187,14 +315,14 @@ def test_pattern_columns_come_after_the_joints(run_dir, planned, tmp_path):
 def test_never_overwrites_without_force(cli, run_dir, tmp_path):
     out = tmp_path / "gait.csv"
     out.write_text("keep me\n")
-    assert_usage_error(cli(run_dir, "--trial", 1, "--out", out), "exists", "--force")
+    assert_usage_error(cli(run_dir, "--trial", 1, "--out-file", out), "exists", "--force")
     assert out.read_text() == "keep me\n" and not (tmp_path / "gait.csv.json").exists()
     # A leftover sidecar alone is protected too.
     out.unlink()
     (tmp_path / "gait.csv.json").write_text("{}")
-    assert_usage_error(cli(run_dir, "--trial", 1, "--out", out), "gait.csv.json", "exists")
+    assert_usage_error(cli(run_dir, "--trial", 1, "--out-file", out), "gait.csv.json", "exists")
     assert not out.exists()
-    r = cli(run_dir, "--trial", 1, "--out", out, "--force")
+    r = cli(run_dir, "--trial", 1, "--out-file", out, "--force")
     assert r.exit_code == 0, r.output
     assert out.read_text().startswith("time_s,")
     assert json.loads((tmp_path / "gait.csv.json").read_text())["trial"] == 1
@@ -210,12 +338,12 @@ def test_never_overwrites_without_force(cli, run_dir, tmp_path):
 )
 def test_bad_trials_exit_2(cli, run_dir, tmp_path, trial, extra, words):
     out = tmp_path / "x.csv"
-    assert_usage_error(cli(run_dir, "--trial", trial, "--out", out, *extra), *words)
+    assert_usage_error(cli(run_dir, "--trial", trial, "--out-file", out, *extra), *words)
     assert not out.exists()
 
 
 def test_a_fallen_trial_exports_when_allowed(cli, run_dir, tmp_path):
-    r = cli(run_dir, "--trial", 3, "--out", tmp_path / "f.parquet", "--allow-fallen")
+    r = cli(run_dir, "--trial", 3, "--out-file", tmp_path / "f.parquet", "--allow-fallen")
     assert r.exit_code == 0, r.output
     assert read_metadata(tmp_path / "f.parquet")["logged"]["fell"] is True
 
@@ -229,7 +357,7 @@ def test_a_fallen_trial_exports_when_allowed(cli, run_dir, tmp_path):
     ],
 )
 def test_format_errors_exit_2(cli, run_dir, tmp_path, name, extra, words):
-    assert_usage_error(cli(run_dir, "--trial", 1, "--out", tmp_path / name, *extra), *words)
+    assert_usage_error(cli(run_dir, "--trial", 1, "--out-file", tmp_path / name, *extra), *words)
 
 
 def test_the_library_names_its_parameters_not_the_flags(run_dir, tmp_path):
@@ -248,16 +376,35 @@ def test_the_library_names_its_parameters_not_the_flags(run_dir, tmp_path):
 
 def test_explicit_format_for_an_unknown_suffix(cli, run_dir, tmp_path):
     out = tmp_path / "gait.dat"
-    r = cli(run_dir, "--trial", 1, "--out", out, "--format", "csv")
+    r = cli(run_dir, "--trial", 1, "--out-file", out, "--format", "csv")
     assert r.exit_code == 0, r.output
     assert out.read_text().startswith("time_s,WaistLat_rad,")
 
 
+def test_out_dir_writes_trial_n_in_the_format_asked(cli, run_dir, tmp_path):
+    """--out DIR (made if missing) gets trial<N>.<format>; --format parquet there, and a
+    second export to the same file is refused (nothing replaced without --force)."""
+    out = tmp_path / "made" / "here"
+    r = cli(run_dir, "--trial", 1, "--out", out, "--format", "parquet")
+    assert r.exit_code == 0, r.output
+    assert r.stdout.split() == [str(out / "trial1.parquet")]
+    assert sorted(p.name for p in out.iterdir()) == ["trial1.parquet"]
+    assert read_metadata(out / "trial1.parquet")["trial"] == 1
+    before = (out / "trial1.parquet").read_bytes()
+    assert_usage_error(cli(run_dir, "--trial", 1, "--out", out, "--format", "parquet"), "--force")
+    assert (out / "trial1.parquet").read_bytes() == before
+    assert_usage_error(cli(run_dir, "--trial", 1, "--out", out, "--format", "xlsx"), "--format")
+    assert sorted(p.name for p in out.iterdir()) == ["trial1.parquet"]
+
+
 def test_not_a_run_exits_2(cli, tmp_path):
-    assert_usage_error(cli(tmp_path / "nope", "--trial", 1, "--out", tmp_path / "a.csv"), "nope")
+    assert_usage_error(
+        cli(tmp_path / "nope", "--trial", 1, "--out-file", tmp_path / "a.csv"), "nope"
+    )
     (tmp_path / "empty").mkdir()
     assert_usage_error(
-        cli(tmp_path / "empty", "--trial", 1, "--out", tmp_path / "a.csv"), "not a comanwalk run"
+        cli(tmp_path / "empty", "--trial", 1, "--out-file", tmp_path / "a.csv"),
+        "not a comanwalk run",
     )
 
 
@@ -320,8 +467,78 @@ def test_a_searched_extra_parameter_shapes_the_exported_trajectory(tmp_path):
         STEP, SWAY, SPEED, config.from_dict({"gait": {"pattern": {"com_height_m": 0.48}}}).gait
     ).trajectory
     back = pq.read_table(tmp_path / "g.parquet").to_pandas()
-    np.testing.assert_allclose(back[JOINT_COLUMNS].to_numpy(), want.q_ref, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(
+        back[JOINT_COLUMNS].to_numpy()[::EVERY], want.q_ref, rtol=0, atol=1e-12
+    )
     default = gait.plan(STEP, SWAY, SPEED, config.Config().gait).trajectory
     assert np.abs(want.q_ref[0] - default.q_ref[0]).max() > 0.02  # 3 cm lower: knees bent more
     assert res.metadata["com_height_m"] == 0.48 and res.metadata["sole_height_m"] == 0.09
     assert res.metadata["config"]["gait"]["pattern"]["com_height_m"] == 0.48
+
+
+# --------------------------------------------------------------------------------------------
+# Which options go together
+# --------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("args", "words"),
+    [
+        ([], ["nothing to export", "--trial N --out DIR (or --out-file FILE)", "--optuna-storage"]),
+        (["--trial", "1"], ["--trial needs --out DIR or --out-file FILE"]),
+        (["--out", "d"], ["--out needs --trial"]),
+        (["--out-file", "a.csv"], ["--out-file needs --trial"]),
+        (
+            ["--trial", "1", "--out", "d", "--out-file", "a.csv"],
+            ["--out DIR or --out-file", "not both"],
+        ),
+        (["--trial", "1", "--out", "a.csv"], ["--out a.csv names a file", "use --out-file a.csv"]),
+        (["--format", "parquet"], ["--format is a trajectory option"]),
+        (["--rate-hz", "500"], ["--rate-hz is a trajectory option"]),
+        (["--with-pattern", "--optuna-storage", "sqlite:///x.db"], ["--with-pattern is a"]),
+        (["--force", "--optuna-storage", "sqlite:///x.db"], ["--force is a trajectory option"]),
+        (["--study-name", "s"], ["--study-name needs --optuna-storage"]),
+    ],
+)
+def test_wrong_option_combinations_exit_2(cli, run_dir, tmp_path, monkeypatch, args, words):
+    monkeypatch.chdir(tmp_path)
+    assert_usage_error(cli(run_dir, *args), *words)
+    assert list(tmp_path.iterdir()) == []  # nothing written, no database made
+
+
+def test_a_trajectory_and_a_mirror_in_one_command(cli, run_dir, tmp_path):
+    optuna = pytest.importorskip("optuna")
+    out, db = tmp_path / "g.parquet", tmp_path / "o.db"
+    r = cli(
+        run_dir,
+        "--trial",
+        1,
+        "--out-file",
+        out,
+        "--rate-hz",
+        500,
+        "--optuna-storage",
+        f"sqlite:///{db}",
+    )
+    assert r.exit_code == 0, r.output
+    assert r.stdout.splitlines() == [str(out), "optuna study run: 3 trial(s) added"]
+    assert read_metadata(out)["rate_hz"] == 500.0
+    study = optuna.load_study(study_name="run", storage=f"sqlite:///{db}")
+    assert sorted(t.user_attrs["trial"] for t in study.trials) == [1, 2, 3]
+
+
+def test_help_documents_the_columns_and_units(cli):
+    r = cli("-h")
+    assert r.exit_code == 0, r.output
+    text = " ".join(r.output.split())
+    for words in (
+        "time_s [s]",
+        "<Joint>_rad [rad]",
+        "<Joint>_rad_s [rad/s]",
+        "<Joint>_ff_Nm [N*m]",
+        "Sample rate of the file [Hz], at least the plan's 200. [default: (1000)]",
+        "--rate-hz",
+        "--optuna-storage",
+        "optuna-dashboard URL",
+    ):
+        assert words in text, words

@@ -11,11 +11,11 @@ CASES = [
     ["learn", "--speed", "-1"],
     ["learn", "--speed", "0.05", "--backend", "spark"],
     ["plot", "/nonexistent/run"],
-    ["simulate", "--stand", "1", "--servo", "link"],
-    ["learn", "--speed", "0.05", "--servo", "link"],
-    ["grid", "--out", "g", "--servo", "link"],
-    ["sweep", "--speeds", "0.05", "--out", "s", "--servo", "link"],
-    ["compare", "--speed", "0.05", "--out", "c", "--servo", "link"],
+    ["simulate", "--stand", "1", "--servo", "nosuch"],
+    ["learn", "--speed", "0.05", "--servo", "nosuch"],
+    ["grid", "--out", "g", "--servo", "nosuch"],
+    ["sweep", "--speeds", "0.05", "--out", "s", "--servo", "nosuch"],
+    ["compare", "--speed", "0.05", "--out", "c", "--servo", "nosuch"],
 ]
 
 

@@ -360,30 +360,41 @@ def test_snapshots_command_argument_errors(run_dir, tmp_path):
     )
 
 
-def test_pattern_command(tmp_path):
+GAIT_ARGS = ("--speed", 0.05, "--step-size", 0.1, "--sway", 0.06)
+
+
+def test_pattern_command(tmp_path, monkeypatch):
     out = tmp_path / "fig4.png"
-    r = invoke("pattern", "--speed", 0.05, "--step-size", 0.1, "--sway", 0.06, "--out", out)
+    r = invoke("pattern", *GAIT_ARGS, "--out-file", out)
     assert r.exit_code == 0, r.output
-    assert out.is_file() and r.stdout.strip() == str(out)
-    assert_usage_error(invoke("pattern", "--speed", 0.05, "--sway", 0.06), "--step-size")
-    assert_usage_error(
-        invoke("pattern", "--speed", 0.05, "--step-size", 0.1, "--sway", 0.06, "--out", "a.gif"),
-        ".png",
-    )
-    assert_usage_error(
-        invoke(
-            "pattern",
-            "--speed",
-            0.05,
-            "--step-size",
-            0.1,
-            "--sway",
-            0.06,
-            "--config",
-            tmp_path / "nope.toml",
-        ),
-        "nope.toml",
-    )
+    assert out.read_bytes().startswith(b"\x89PNG") and r.stdout.strip() == str(out)
+    # --out DIR (made if missing) gets pattern.<format>; the default directory is the current.
+    r = invoke("pattern", *GAIT_ARGS, "--out", tmp_path / "figs", "--format", "pdf")
+    assert r.exit_code == 0, r.output
+    assert (tmp_path / "figs" / "pattern.pdf").read_bytes().startswith(b"%PDF")
+    monkeypatch.chdir(tmp_path / "figs")
+    r = invoke("pattern", *GAIT_ARGS)
+    assert r.exit_code == 0, r.output
+    assert r.stdout.strip() == "pattern.png" and (tmp_path / "figs" / "pattern.png").is_file()
+    assert sorted(p.name for p in (tmp_path / "figs").iterdir()) == ["pattern.pdf", "pattern.png"]
+
+
+@pytest.mark.parametrize(
+    ("args", "words"),
+    [
+        (("--speed", 0.05, "--sway", 0.06), ["--step-size"]),
+        ((*GAIT_ARGS, "--out-file", "a.gif"), ["--out-file must end in", ".png"]),
+        ((*GAIT_ARGS, "--out-file", "a.svg", "--format", "pdf"), ["--format pdf", "a.svg"]),
+        ((*GAIT_ARGS, "--format", "gif"), ["--format must be png, svg or pdf"]),
+        ((*GAIT_ARGS, "--out", "fig4.png"), ["--out fig4.png names a file", "--out-file"]),
+        ((*GAIT_ARGS, "--out", "d", "--out-file", "a.png"), ["not both"]),
+        ((*GAIT_ARGS, "--config", "nope.toml"), ["nope.toml"]),
+    ],
+)
+def test_pattern_command_errors_write_nothing(tmp_path, monkeypatch, args, words):
+    monkeypatch.chdir(tmp_path)
+    assert_usage_error(invoke("pattern", *args), *words)
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_plots_read_a_run_written_by_the_run_store(tmp_path):

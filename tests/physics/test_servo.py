@@ -1,4 +1,5 @@
-"""The two servos of eq. (1): the paper's motor-position PID and the compensated extension."""
+"""The servos of eq. (1): the paper's motor-position PID and the compensated extension (the
+link-position servo has its own tests, test_link_servo.py)."""
 
 import numpy as np
 import pytest
@@ -28,9 +29,10 @@ def test_the_paper_servo_tracks_q_ref_on_the_motors_exactly():
 
 
 def test_the_default_servo_is_the_papers_and_an_unknown_one_is_refused():
-    assert cfgmod.Config().sim.actuators.servo == "paper" and SERVOS == ("paper", "compensated")
-    with pytest.raises(ValueError, match="servo must be one of paper, compensated"):
-        ActuatorConfig(servo="link")
+    assert cfgmod.Config().sim.actuators.servo == "paper"
+    assert SERVOS == ("paper", "compensated", "link")
+    with pytest.raises(ValueError, match="servo must be one of paper, compensated, link"):
+        ActuatorConfig(servo="magic")
 
 
 def test_an_old_store_setting_maps_to_a_servo():

@@ -27,6 +27,7 @@ from support import SHORT_TRIAL_TOML, invoke
 from comanwalk import config as cfgmod
 from comanwalk.cli.runs import rerun_to_continue
 from comanwalk.errors import StoreError
+from comanwalk.outcome import criteria
 from comanwalk.outcome.reward import reward
 from comanwalk.runs import learn as lm
 from comanwalk.runs.columns import COLUMNS, TIMING_COLUMNS
@@ -140,6 +141,52 @@ def test_short_learn_stores_what_rlpf_was_told(reference, short_cfg):
 
     assert "8/8 trials" in progress and "trials/min" in progress and "stable" in progress
     assert "best gait: trial" in res.summary and "clusters of stable gaits:" in res.summary
+
+
+def test_the_end_of_a_run_summary_json_wall_time_and_walking_count(reference, short_cfg):
+    res, _ = reference
+    df = read_trials(res.directory)
+    record = json.loads((res.directory / lm.SUMMARY_FILE).read_text())
+    assert res.summary_path == res.directory / lm.SUMMARY_FILE
+    kinds = criteria.outcomes(df)
+    walking = criteria.walking_mask(df)
+    assert record["trials"] == 8 and record["budget"] == 8 and record["finished"]
+    assert record["outcomes"] == {k: int((kinds == k).sum()) for k in criteria.OUTCOMES}
+    assert sum(record["outcomes"].values()) == 8
+    assert record["walking"] == int(walking.sum())
+    assert record["stable"] == int(criteria.stable_mask(df).sum())
+    assert record["best"]["trial"] == int(df["trial"].iloc[int(df["reward"].to_numpy().argmax())])
+    if walking.any():  # the walking gait closest to V_d, and its step within the walking range
+        err = (df["speed_mps"] - 0.05).abs().where(walking)
+        assert record["best_walking"]["trial"] == int(df["trial"][err.idxmin()])
+        lo, hi = record["walking_step_range_m"]
+        assert lo <= record["best_walking"]["step_size_m"] <= hi
+    else:
+        assert record["best_walking"] is None and "none of the trials walks" in res.summary
+    # The run's wall time is the sum of its generations' and is said in the summary.
+    meta = json.loads((res.directory / META_FILE).read_text())
+    assert 0 < meta["wall_time_s"] == record["wall_time_s"]
+    assert meta["wall_time_s"] >= df.groupby("generation")["wall_time_s"].max().sum() * 0.99
+    assert f"{record['walking']} walking" in res.summary and " generations in " in res.summary
+    assert res.directory.name == "run"
+
+
+def test_learn_command_ends_with_figures_and_the_next_commands(short_toml, tmp_path):
+    out = tmp_path / "run"
+    r = cli("--config", short_toml, "--out", out, "--trials", 4, "--init", 2, "--quiet")
+    assert r.exit_code == 0, r.stderr
+    names = {"reward_vs_trial.png", "reward_landscape.png", "speed_vs_step.png", "summary.json"}
+    assert names <= {p.name for p in out.iterdir()}
+    last = r.stdout.strip().splitlines()[-1]
+    assert last.startswith(f"next: comanwalk plot {out}") and f"comanwalk report {out}" in last
+    trial = json.loads((out / "summary.json").read_text())
+    shown = (trial["best_walking"] or trial["best"])["trial"]
+    assert last.endswith(f"comanwalk snapshots {out} --trial {shown}")
+
+
+def test_default_run_directory_names_speed_and_seed(short_cfg, tmp_path):
+    d = lm.default_out_dir(short_cfg, tmp_path)
+    assert d.parent == tmp_path and d.name.startswith("v0.05-seed3-")
 
 
 def test_one_worker_stores_the_same_trials_as_two(reference, short_cfg, tmp_path):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -11,6 +12,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from comanwalk.errors import StoreError
+from comanwalk.runs import columns as col
 from comanwalk.runs import store as st
 from comanwalk.runs.columns import COLUMNS, EXTRA_COLUMNS, arrow_schema
 from comanwalk.runs.store import RunStore
@@ -222,3 +224,196 @@ def test_run_json_is_written_first_and_a_missing_parquet_means_no_trials(tmp_pat
     again = RunStore.open(tmp_path / "r")
     assert again.n_trials == 0 and again.meta["seed"] == 3
     assert list(again.trials.columns) == list(COLUMNS)
+
+
+# ----------------------------------------------------------------------------- schema versions
+
+COMMITTED = Path(__file__).resolve().parents[2] / "results" / "reproduction" / "v0.05-seed1"
+
+
+def _older_copy(src: Path, dst: Path, groups: tuple[int, ...], version=None) -> Path:
+    """A copy of run ``src`` as an older comanwalk wrote it: the column groups ``groups`` of
+    ADDED_GROUPS left out of trials.parquet, and ``schema_version`` as given (None: absent)."""
+    dst.mkdir()
+    drop = [c for i in groups for c in col.ADDED_GROUPS[i]]
+    table = pq.read_table(src / st.TRIALS_FILE).drop_columns(drop)
+    pq.write_table(table, dst / st.TRIALS_FILE)
+    meta = json.loads((src / st.META_FILE).read_text())
+    meta.pop("schema_version", None)
+    if version is not None:
+        meta["schema_version"] = version
+    (dst / st.META_FILE).write_text(json.dumps(meta))
+    return dst
+
+
+def test_the_schema_versions_and_their_column_counts():
+    assert col.SCHEMA_VERSION == 1 + len(col.ADDED_GROUPS) == 3
+    n3 = len(COLUMNS)
+    n2 = n3 - len(col.ADDED_GROUPS[1])
+    n1 = n2 - len(col.ADDED_GROUPS[0])
+    assert (n1, n2, n3) == (29, 32, 38)
+    # Every fill claims no measurement: NaN for numbers, "" for text, outcome derived.
+    for c in col.ADDED_COLUMNS:
+        if c == "outcome":
+            assert c in col.DERIVED and c not in col.FILL
+        elif col.DTYPES[c] == "float64":
+            assert np.isnan(col.FILL[c])
+        else:
+            assert col.FILL[c] == ""
+
+
+def test_new_runs_record_the_schema_version(tmp_path):
+    from comanwalk import config as cfgmod
+    from comanwalk.runs.meta import new_meta
+
+    cfg = cfgmod.Config()
+    meta = new_meta(cfg, versions={})
+    assert meta["schema_version"] == col.SCHEMA_VERSION
+    RunStore.create(tmp_path / "a", meta).unlock()
+    # A store created with a bare document (as grid does) records it too.
+    RunStore.create(tmp_path / "b", {"config": {}}).unlock()
+    for d in ("a", "b"):
+        assert json.loads((tmp_path / d / st.META_FILE).read_text())["schema_version"] == 3
+
+
+@pytest.mark.skipif(not COMMITTED.exists(), reason="committed run not present")
+def test_a_committed_store_loads_with_every_current_column_and_is_not_rewritten():
+    before = {f: (COMMITTED / f).read_bytes() for f in (st.TRIALS_FILE, st.META_FILE)}
+    run = st.load_run(COMMITTED)
+    assert tuple(run.trials.columns) == COLUMNS and len(run.trials) == 120
+    assert run.filled == ()  # it holds all 38 columns already
+    assert "schema_version" not in run.meta  # stored before the version was recorded
+    assert {f: (COMMITTED / f).read_bytes() for f in before} == before
+
+
+@pytest.mark.skipif(not COMMITTED.exists(), reason="committed run not present")
+@pytest.mark.parametrize(("groups", "n_file"), [((1,), 32), ((0, 1), 29)])
+def test_an_older_store_reads_with_the_documented_fill_values(tmp_path, groups, n_file):
+    old = _older_copy(COMMITTED, tmp_path / "old", groups)
+    assert len(pq.read_schema(old / st.TRIALS_FILE).names) == n_file
+    before = (old / st.TRIALS_FILE).read_bytes()
+    run = st.load_run(old)
+    ref = st.load_run(COMMITTED).trials
+    df = run.trials
+    filled = [c for i in groups for c in col.ADDED_GROUPS[i]]
+    assert tuple(df.columns) == COLUMNS and df.dtypes.to_dict() == ref.dtypes.to_dict()
+    assert sorted(run.filled) == sorted(filled)
+    kept = [c for c in COLUMNS if c not in filled]
+    pd.testing.assert_frame_equal(df[kept], ref[kept], check_exact=True)
+    for c in filled:
+        if c == "outcome":
+            continue
+        assert df[c].isna().all() if col.DTYPES[c] == "float64" else (df[c] == "").all()
+    # outcome: the rule of the store's time, from its own measures (no swing contact fraction:
+    # a stood trial shuffles when its swing load reached 1 N, creeps beyond 10 mm, else walks).
+    ok, fell = ref["status"] == "ok", ref["fell"]
+    stood = ok & ~fell
+    shuffle = stood & ~(ref["max_swing_load_n"] < 1.0)
+    creep = stood & ~shuffle & ~(ref["foothold_error_m"] <= 0.01)
+    expected = np.where(~ok, ref["status"], np.where(fell, "fall", "walk"))
+    expected = np.where(shuffle, "shuffle", np.where(creep, "creep", expected))
+    assert df["outcome"].tolist() == expected.tolist()
+    counts = df["outcome"].value_counts().to_dict()
+    assert sum(counts.values()) == 120 and counts.get("fall", 0) == int((ok & fell).sum())
+    assert (old / st.TRIALS_FILE).read_bytes() == before  # reading never rewrites
+
+
+@pytest.mark.skipif(not COMMITTED.exists(), reason="committed run not present")
+def test_runs_of_different_versions_concatenate(tmp_path):
+    import pyarrow as pa
+
+    old = _older_copy(COMMITTED, tmp_path / "old", (0, 1))
+    new = RunStore.create(tmp_path / "new", {"config": {}})
+    new.append([row(1, 1), row(2, 1)])
+    new.unlock()
+    # As stored, the files do not concatenate: 29 columns against 38.
+    with pytest.raises(pa.ArrowInvalid):
+        pa.concat_tables(
+            [pq.read_table(old / st.TRIALS_FILE), pq.read_table(new.directory / st.TRIALS_FILE)]
+        )
+    a, b = st.load_run(old).trials, st.load_run(new.directory).trials
+    both = pd.concat([a, b], ignore_index=True)
+    assert both.shape == (122, 38) and both.dtypes.to_dict() == b.dtypes.to_dict()
+    assert both["energy_walk_j"].isna().sum() == 120 + 2  # not measured in either
+    assert both["com_height_m"].isna().sum() == 120 + 2
+    tables = [
+        pa.Table.from_pandas(t, schema=col.arrow_schema(), preserve_index=False) for t in (a, b)
+    ]
+    assert pa.concat_tables(tables).num_rows == 122
+
+
+def test_a_store_of_a_newer_or_contradicting_version_is_refused(tmp_path):
+    s = RunStore.create(tmp_path / "r", {"config": {}})
+    s.append([row(1, 1)])
+    s.unlock()
+    meta = json.loads((tmp_path / "r" / st.META_FILE).read_text())
+    (tmp_path / "r" / st.META_FILE).write_text(json.dumps({**meta, "schema_version": 4}))
+    with pytest.raises(StoreError, match="schema version 4, by a newer comanwalk; .* up to 3"):
+        st.load_run(tmp_path / "r")
+    with pytest.raises(StoreError, match="newer comanwalk"):
+        RunStore.open(tmp_path / "r")
+    # A file without the outcome group although run.json records version 3: damaged, not old.
+    old = _older_copy(tmp_path / "r", tmp_path / "damaged", (1,), version=3)
+    with pytest.raises(StoreError, match="lacks the columns outcome, .* schema version 3"):
+        st.load_run(old)
+    # The same file recording version 2 is an older store.
+    old2 = _older_copy(tmp_path / "r", tmp_path / "v2", (1,), version=2)
+    assert st.load_run(old2).filled == col.ADDED_GROUPS[1]
+
+
+def test_appending_to_an_older_store_keeps_its_rows_and_records_the_version(tmp_path):
+    s = RunStore.create(tmp_path / "r", {"config": {}})
+    s.append([row(1, 1, max_swing_load_n=0.5), row(2, 1, max_swing_load_n=3.0)])
+    s.unlock()
+    old = _older_copy(tmp_path / "r", tmp_path / "old", (0, 1))
+    raw = pd.read_parquet(old / st.TRIALS_FILE)
+    store = RunStore.open(old)
+    store.write_meta({**store.meta, "note": 1})  # a new session entry, before any row
+    assert "schema_version" not in json.loads((old / st.META_FILE).read_text())
+    store.append([row(3, 2)], meta=store.meta)
+    store.unlock()
+    assert json.loads((old / st.META_FILE).read_text())["schema_version"] == 3
+    back = st.load_run(old)
+    assert back.filled == () and len(back.trials) == 3
+    pd.testing.assert_frame_equal(
+        back.trials.loc[:1, list(raw.columns)], raw.astype(back.trials[raw.columns].dtypes)
+    )
+    assert back.trials.loc[:1, "energy_walk_j"].isna().all()
+    # derived by the rule of the old store's time (swing load ≥ 1 N shuffles), then stored
+    assert pq.read_table(old / st.TRIALS_FILE).column("outcome").to_pylist()[:2] == [
+        "walk",
+        "shuffle",
+    ]
+
+
+@pytest.mark.slow
+def test_an_older_store_resumes_to_the_run_an_uninterrupted_one_gives(tmp_path):
+    """A 4-trial run stored by an older version (29 columns, no schema_version) after its
+    first generation resumes: its two rows keep their values, the continuation asks and
+    simulates exactly the trials 3-4 of an uninterrupted run."""
+    import io
+
+    import support
+
+    from comanwalk import config as cfgmod
+    from comanwalk.runs import learn as lm
+
+    over = {
+        "run": {"trials": 4, "seed": 0, "batch": 2, "workers": 1},
+        "rlpf": {"n_init": 2, "max_particles": 4},
+    }
+    cfg = cfgmod.from_dict(support.short(over))
+    full = tmp_path / "full"
+    lm.learn(cfg, full, progress=io.StringIO())
+    ref = st.load_run(full).trials
+    part = _older_copy(full, tmp_path / "part", (0, 1))
+    table = pq.read_table(part / st.TRIALS_FILE)
+    pq.write_table(table.slice(0, 2), part / st.TRIALS_FILE)
+    lm.learn(cfg, part, resume=True, progress=io.StringIO())
+    back = st.load_run(part)
+    assert back.meta["schema_version"] == 3 and back.filled == () and len(back.trials) == 4
+    same = [c for c in COLUMNS if c not in col.TIMING_COLUMNS]
+    old_cols = [c for c in same if c not in col.ADDED_COLUMNS]
+    pd.testing.assert_frame_equal(back.trials.loc[:1, old_cols], ref.loc[:1, old_cols])
+    assert back.trials.loc[:1, "swing_contact_fraction"].isna().all()  # filled, not measured
+    pd.testing.assert_frame_equal(back.trials.loc[2:, same], ref.loc[2:, same], check_exact=True)

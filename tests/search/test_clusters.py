@@ -1,11 +1,16 @@
-"""Tests of comanwalk.search.clusters (numpy DBSCAN on range-normalized coordinates)."""
+"""Tests of comanwalk.search.clusters (scikit-learn's DBSCAN on range-normalized
+coordinates), checked against a brute-force reading of the definition."""
 
 from __future__ import annotations
+
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from comanwalk.search.clusters import Cluster, describe, find_clusters
+
+RESULTS = Path(__file__).resolve().parents[2] / "results"
 
 BOX = [(0.005, 0.15), (0.0, 0.10)]  # step size [m], lateral sway [m]
 SPAN = np.array([0.145, 0.10])
@@ -123,12 +128,31 @@ def test_without_rewards_and_ids():
 
 def test_describe():
     pts, ids, rewards = blobs()
-    lines = describe(find_clusters(pts, BOX, rewards=rewards, trial_ids=ids))
+    cl = find_clusters(pts, BOX, rewards=rewards, trial_ids=ids)
+    lines = describe(cl)
     assert len(lines) == 2
-    assert lines[0].startswith("cluster 0: 5 trials, best 1912.0 (trial 113); step_size_m ")
-    assert "lateral_sway_m" in lines[0]
+    lo, hi, mean = cl[0].lows[0], cl[0].highs[0], cl[0].centre[0]
+    assert lines[0].startswith(
+        f"cluster 0: 5 trials, best 1912.0 (trial 113); step_size_m {lo:.4g}-{hi:.4g} "
+        f"(mean {mean:.4g}), lateral_sway_m "
+    )
     with pytest.raises(ValueError, match="^names"):
         describe(find_clusters(pts, BOX), names=("a",))
+
+
+def test_describe_prints_one_value_for_a_single_trial_cluster():
+    pts = np.array([[0.02795, 0.0512], [0.12, 0.09], [0.1205, 0.09]])
+    cl = find_clusters(pts, BOX, rewards=[1990.0, 1500.0, 1400.0], trial_ids=[7, 8, 9])
+    lines = describe(cl)
+    assert lines[0] == (
+        "cluster 0: 1 trial, best 1990.0 (trial 7); step_size_m 0.02795, lateral_sway_m 0.0512"
+    )
+    # Two members with the same sway: one value there, a range for the step size.
+    assert cl[1].members == (8, 9) and cl[1].centre[0] == pytest.approx(0.12025)
+    assert lines[1] == (
+        "cluster 1: 2 trials, best 1500.0 (trial 8); step_size_m 0.12-0.1205 "
+        f"(mean {cl[1].centre[0]:.4g}), lateral_sway_m 0.09"
+    )
 
 
 def test_cluster_is_frozen():
@@ -161,3 +185,85 @@ def test_bad_arguments(kwargs, match):
     args.update(kwargs)
     with pytest.raises(ValueError, match=match):
         find_clusters(args.pop("points"), args.pop("bounds"), **args)
+
+
+# -- against a brute-force reading of the definition ------------------------------------------
+
+
+def brute_force(points, bounds, ids, eps=0.08, min_samples=1) -> list[tuple[int, ...]]:
+    """The members of every cluster by the module docstring's definition, computed without
+    scikit-learn: all pairwise distances in normalized units, core points, connected
+    components of core points (union-find), border points to their nearest core point
+    (ties to the smaller id). Sorted member tuples, sorted."""
+    ids = np.asarray(ids)
+    order = np.argsort(ids)
+    ids, x = ids[order], np.asarray(points, dtype=float)[order]
+    lo, hi = np.asarray(bounds, dtype=float).T
+    u = (x - lo) / (hi - lo)
+    n = len(u)
+    d = np.sqrt(((u[:, None, :] - u[None, :, :]) ** 2).sum(axis=-1))
+    core = (d <= eps).sum(axis=1) >= min_samples
+    parent = list(range(n))
+
+    def root(i):
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    for i in range(n):
+        for j in range(i + 1, n):
+            if core[i] and core[j] and d[i, j] <= eps:
+                parent[root(i)] = root(j)
+    group = {i: root(i) for i in range(n) if core[i]}
+    for i in range(n):
+        if not core[i]:
+            near = [j for j in range(n) if core[j] and d[i, j] <= eps]
+            if near:
+                group[i] = group[min(near, key=lambda j: (d[i, j], j))]
+    members: dict[int, list[int]] = {}
+    for i, g in group.items():
+        members.setdefault(g, []).append(int(ids[i]))
+    return sorted(tuple(sorted(m)) for m in members.values())
+
+
+@pytest.mark.parametrize("min_samples", [1, 2, 3, 5])
+def test_random_points_give_the_brute_force_clusters(min_samples):
+    rng = np.random.default_rng(11)
+    for k in range(5):
+        pts = np.asarray(BOX)[:, 0] + rng.random((120, 2)) * SPAN
+        ids = rng.permutation(np.arange(1, 121))
+        got = find_clusters(pts, BOX, trial_ids=ids, min_samples=min_samples)
+        ref = brute_force(pts, BOX, ids, min_samples=min_samples)
+        assert sorted(c.members for c in got) == ref, k
+        assert sum(c.size for c in got) == sum(len(m) for m in ref)
+
+
+def _committed_runs() -> list[Path]:
+    return sorted(p.parent for p in RESULTS.rglob("run.json")) if RESULTS.is_dir() else []
+
+
+@pytest.mark.skipif(not _committed_runs(), reason="no committed runs")
+def test_the_stable_trials_of_every_committed_run_give_the_brute_force_clusters():
+    """The clusters every command reports (stable trials, eps 0.08, min_samples 1) equal the
+    connected components at distance eps, on every committed store (50 runs, 2-D and 5-D)."""
+    from comanwalk.outcome.criteria import stable_mask
+    from comanwalk.runs.store import load_run
+
+    n_clusters = 0
+    for d in _committed_runs():
+        run = load_run(d)
+        df, cfg = run.trials, run.config
+        st = stable_mask(df)
+        pts = df[list(cfg.gait.parameter_names)].to_numpy(dtype=float)[st]
+        ids = df["trial"].to_numpy(dtype=int)[st]
+        rewards = df["reward"].to_numpy(dtype=float)[st]
+        got = find_clusters(pts, cfg.gait.bounds, rewards=rewards, trial_ids=ids)
+        assert sorted(c.members for c in got) == brute_force(pts, cfg.gait.bounds, ids), d
+        # Sorted by best reward; each best trial is its cluster's highest reward.
+        best = [c.best_reward for c in got]
+        assert best == sorted(best, reverse=True)
+        reward_of = dict(zip(ids.tolist(), rewards.tolist(), strict=True))
+        assert all(c.best_reward == max(reward_of[t] for t in c.members) for c in got)
+        n_clusters += len(got)
+    assert n_clusters > 0

@@ -75,9 +75,10 @@ def _fields(res):
 
 
 #: A sample of the fixed gait set: a fall, a creep at 0.05 m/s, a 0.15 m/s walk that ends
-#: unbalanced, and the loop's other branches (push, integral action, link damping).
+#: unbalanced, and the loop's other branches (push, integral action, link damping, the
+#: link servo).
 SAMPLE = ["V=0.05 L=0.050 A=0.030", "V=0.05 L=0.020 A=0.060", "V=0.15 L=0.070 A=0.060"]
-SAMPLE_NOTES = ["push 30 N", "K_i 200", "K_l 100"]
+SAMPLE_NOTES = ["push 30 N", "K_i 200", "K_l 100", "link servo"]
 
 
 @pytest.mark.slow

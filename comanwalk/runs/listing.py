@@ -1,0 +1,347 @@
+"""The runs stored under a directory, one row each (``comanwalk runs``).
+
+:func:`list_runs` walks a directory tree (symbolic links to directories are not followed,
+hidden directories are skipped) and reads every directory holding a ``run.json`` with the one
+run reader (:func:`comanwalk.runs.store.load_run`): learn runs, the searches of a
+``compare``, the runs of a ``sweep`` and ``grid`` runs alike. Nothing is re-simulated and
+nothing is written. A directory that cannot be read is listed with its error instead of
+stopping the listing.
+
+Columns (:data:`LISTING_COLUMNS`):
+
+======================  ========  ==========================================================
+column                  type      meaning
+======================  ========  ==========================================================
+path                    string    the run directory (``root`` joined with its place below it)
+kind                    string    ``learn``, ``compare`` (a search of ``comanwalk compare``)
+                                  or ``grid``
+method                  string    the search: ``rlpf`` (learn), the compared method, ``grid``
+speed_mps               float64   V_d [m/s]
+seed                    Int64     the run seed
+servo                   string    ``paper`` or an extension (``compensated``, …)
+trials                  Int64     trials stored
+budget                  Int64     trials planned (``run.trials``; a grid: its points)
+finished                boolean   trials ≥ budget
+stable                  Int64     stable trials (:func:`~comanwalk.outcome.criteria.stable_mask`)
+walking                 Int64     walking trials (:func:`~comanwalk.outcome.criteria.walking_mask`)
+fell                    Int64     trials with outcome ``fall`` (simulated and fell)
+infeasible              Int64     trials with outcome ``infeasible`` (the planner refused θ)
+failed                  Int64     trials with outcome ``failed`` or ``timeout``
+best_trial              Int64     the walking trial whose speed is closest to V_d (the
+                                  earliest on ties); null when no trial walks
+best_speed_mps          float64   its achieved speed V [m/s] ("best V"); NaN when none walks
+best_reward_trial       Int64     the trial of the highest reward (the earliest on ties)
+best_reward_speed_mps   float64   its achieved speed V [m/s]
+best_reward             float64   that reward, eq. (4)
+wall_time_s             float64   the run's wall-clock time over all its sessions [s], as
+                                  ``run.json`` records it (learn: ``wall_time_s``; compare:
+                                  ``compare.wall_time_s``); NaN when it records none
+trial_time_s            float64   the trials' own wall-clock times summed [s] (with W
+                                  workers about W times the elapsed time)
+schema_version          Int64     the ``schema_version`` of ``run.json``; null when it
+                                  records none (stored before versions were recorded)
+error                   string    why the run could not be read ("" if it could)
+======================  ========  ==========================================================
+
+"best V" is the speed of the walking gait closest to V_d, not of the best-reward gait: the
+reward (eq. 4) also pays for energy, so its best gait may creep or walk slower than another
+walking gait; both are listed. Rows are sorted by path.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from comanwalk.errors import StoreError, UsageError
+from comanwalk.outcome import criteria
+from comanwalk.runs.store import META_FILE, atomic_write_bytes, load_run
+
+__all__ = [
+    "FORMATS",
+    "LISTING_COLUMNS",
+    "TABLE_HEADERS",
+    "check_output",
+    "find_run_dirs",
+    "list_runs",
+    "listing_csv",
+    "listing_format",
+    "run_row",
+    "table_rows",
+    "write_listing",
+]
+
+#: Columns of :func:`list_runs` and their dtypes, in order.
+LISTING_COLUMNS: dict[str, str] = {
+    "path": "string",
+    "kind": "string",
+    "method": "string",
+    "speed_mps": "float64",
+    "seed": "Int64",
+    "servo": "string",
+    "trials": "Int64",
+    "budget": "Int64",
+    "finished": "boolean",
+    "stable": "Int64",
+    "walking": "Int64",
+    "fell": "Int64",
+    "infeasible": "Int64",
+    "failed": "Int64",
+    "best_trial": "Int64",
+    "best_speed_mps": "float64",
+    "best_reward_trial": "Int64",
+    "best_reward_speed_mps": "float64",
+    "best_reward": "float64",
+    "wall_time_s": "float64",
+    "trial_time_s": "float64",
+    "schema_version": "Int64",
+    "error": "string",
+}
+
+#: File formats of :func:`write_listing` (and the terminal table of the command).
+FORMATS = ("table", "csv", "parquet")
+_SUFFIXES = {".csv": "csv", ".parquet": "parquet"}
+
+#: Headers of the terminal table (:func:`table_rows`), in order (a unit on a second line).
+TABLE_HEADERS = (
+    "path",
+    "V_d\n[m/s]",
+    "seed",
+    "servo",
+    "trials",
+    "walking",
+    "fell",
+    "infeasible",
+    "best V\n[m/s]",
+    "wall\ntime",
+)
+
+
+def find_run_dirs(root: str | Path) -> list[Path]:
+    """Every directory at or below ``root`` holding a ``run.json``, sorted; hidden
+    directories (``.name``) are skipped and symbolic links to directories not followed.
+
+    Raises:
+        UsageError: ``root`` does not exist or is not a directory.
+    """
+    root = Path(root)
+    if not root.exists():
+        raise UsageError(f"{root} does not exist")
+    if not root.is_dir():
+        raise UsageError(f"{root} is not a directory")
+    found = []
+    for here, dirs, files in os.walk(root, followlinks=False):
+        dirs[:] = [d for d in dirs if not d.startswith(".")]
+        if META_FILE in files:
+            found.append(Path(here))
+    return sorted(found)
+
+
+def _wall_time(meta: dict) -> float:
+    for value in (meta.get("wall_time_s"), (meta.get("compare") or {}).get("wall_time_s")):
+        if isinstance(value, int | float) and not isinstance(value, bool):
+            return float(value)
+    return math.nan
+
+
+def _kind(meta: dict) -> tuple[str, str]:
+    if isinstance(meta.get("grid"), dict):
+        return "grid", "grid"
+    if isinstance(meta.get("compare"), dict):
+        return "compare", str(meta["compare"].get("method", ""))
+    return "learn", "rlpf"
+
+
+def run_row(directory: str | Path) -> dict:
+    """The :func:`list_runs` row of one run directory (see the module docstring); a run
+    that cannot be read gives a row with its path and ``error`` only."""
+    directory = Path(directory)
+    row: dict = {c: None for c in LISTING_COLUMNS}
+    row.update(path=str(directory), error="")
+    try:
+        run = load_run(directory)
+    except StoreError as exc:
+        row["error"] = str(exc)
+        return row
+    cfg, meta, df = run.config, run.meta, run.trials
+    kind, method = _kind(meta)
+    grid = meta.get("grid") if kind == "grid" else {}
+    shape = [grid.get(k) for k in ("n_step", "n_sway")]
+    if all(isinstance(v, int) and not isinstance(v, bool) for v in shape):
+        budget = shape[0] * shape[1]  # a grid's budget is its points
+    else:
+        budget = cfg.run.trials
+    n = len(df)
+    kinds = criteria.outcomes(df) if n else np.array([], dtype=str)
+    recorded = meta.get("schema_version")
+    row.update(
+        kind=kind,
+        method=method,
+        speed_mps=cfg.run.speed_mps,
+        seed=cfg.run.seed,
+        servo=cfg.sim.actuators.servo,
+        trials=n,
+        budget=budget,
+        finished=n >= budget,
+        stable=int(criteria.stable_mask(df).sum()) if n else 0,
+        walking=int(criteria.walking_mask(df).sum()) if n else 0,
+        fell=int((kinds == "fall").sum()),
+        infeasible=int((kinds == "infeasible").sum()),
+        failed=int(np.isin(kinds, ("failed", "timeout")).sum()),
+        wall_time_s=_wall_time(meta),
+        trial_time_s=float(df["wall_time_s"].sum()),
+        schema_version=recorded if isinstance(recorded, int) else None,
+    )
+    if n == 0:
+        return row
+    speed = df["speed_mps"].to_numpy(dtype=float)
+    b = int(np.argmax(df["reward"].to_numpy(dtype=float)))  # the first maximum
+    row.update(
+        best_reward_trial=int(df["trial"].iloc[b]),
+        best_reward_speed_mps=float(speed[b]),
+        best_reward=float(df["reward"].iloc[b]),
+    )
+    w = criteria.closest_walking(df, cfg.run.speed_mps)
+    if w is not None:
+        row.update(best_trial=int(df["trial"].iloc[w]), best_speed_mps=float(speed[w]))
+    return row
+
+
+def list_runs(root: str | Path = "results") -> pd.DataFrame:
+    """One row per run directory at or below ``root`` (:func:`find_run_dirs`), with the
+    columns of :data:`LISTING_COLUMNS` (module docstring); zero rows if there is none.
+
+    Raises:
+        UsageError: ``root`` does not exist or is not a directory.
+    """
+    rows = [run_row(d) for d in find_run_dirs(root)]
+    data = {c: [r[c] for r in rows] for c in LISTING_COLUMNS}
+    out = pd.DataFrame(
+        {
+            c: pd.array(v, dtype=t)
+            for (c, t), v in zip(LISTING_COLUMNS.items(), data.values(), strict=True)
+        }
+    )
+    for c in ("speed_mps", "best_speed_mps", "best_reward_speed_mps", "best_reward"):
+        out[c] = out[c].astype("float64")  # None → NaN
+    return out
+
+
+def _number(value, fmt: str) -> str:
+    if value is None or value is pd.NA or (isinstance(value, float) and math.isnan(value)):
+        return "-"
+    return format(value, fmt)
+
+
+def table_rows(df: pd.DataFrame, root: str | Path | None = None) -> list[list[str]]:
+    """The cells of the terminal table (:data:`TABLE_HEADERS`), one list per run: the path
+    (relative to ``root`` if given: ``.`` for ``root`` itself), V_d as given and best V to
+    4 decimals [m/s], trials as done/budget, the wall time as ``1h02m`` (``-``: not
+    recorded); a run that could not be read shows ``unreadable`` in place of its servo and
+    ``-`` for its figures (its ``error`` says why)."""
+    from comanwalk.runs.progress import format_duration
+
+    rows = []
+    for r in df.to_dict("records"):
+        path = r["path"]
+        if root is not None:
+            path = os.path.relpath(path, root)
+        if r["error"]:
+            rows.append([path, "-", "-", "unreadable", *["-"] * (len(TABLE_HEADERS) - 4)])
+            continue
+        wall = r["wall_time_s"]
+        rows.append(
+            [
+                path,
+                _number(r["speed_mps"], "g"),
+                _number(r["seed"], "d"),
+                str(r["servo"]),
+                f"{r['trials']}/{r['budget']}",
+                _number(r["walking"], "d"),
+                _number(r["fell"], "d"),
+                _number(r["infeasible"], "d"),
+                _number(r["best_speed_mps"], ".4f"),
+                format_duration(None if pd.isna(wall) else float(wall)),
+            ]
+        )
+    return rows
+
+
+def listing_format(out: str | Path | None, fmt: str | None) -> str:
+    """The output format: ``fmt`` if given, else the suffix of ``out`` (``.csv``,
+    ``.parquet``), else ``table``.
+
+    Raises:
+        UsageError: an unknown format or suffix, ``table`` with a file, ``parquet`` without
+            one (the messages name ``fmt`` and ``out=FILE``).
+    """
+    if fmt is not None:
+        fmt = str(fmt).lower()
+        if fmt not in FORMATS:
+            raise UsageError(f"fmt must be one of {', '.join(FORMATS)}, got {fmt!r}")
+    elif out is not None:
+        fmt = _SUFFIXES.get(Path(out).suffix.lower())
+        if fmt is None:
+            raise UsageError(
+                f"cannot tell the format of {Path(out).name!r}: name it .csv or .parquet, "
+                "or give fmt csv or parquet"
+            )
+    else:
+        fmt = "table"
+    if fmt == "table" and out is not None:
+        raise UsageError("out=FILE writes csv or parquet, not the table: give fmt csv or parquet")
+    if fmt == "parquet" and out is None:
+        raise UsageError("fmt parquet needs out=FILE")
+    return fmt
+
+
+def listing_csv(df: pd.DataFrame) -> str:
+    """The listing as CSV text (NaN and null as empty fields)."""
+    buf = io.StringIO()
+    df.to_csv(buf, index=False, lineterminator="\n")
+    return buf.getvalue()
+
+
+def check_output(out: str | Path, *, force: bool = False) -> Path:
+    """``out`` as a path, if the listing may be written there (checked before the listing
+    is made, and again when it is written).
+
+    Raises:
+        UsageError: ``out`` is a directory, or exists and ``force`` is not given.
+    """
+    out = Path(out)
+    if out.is_dir():
+        raise UsageError(f"{out} is a directory: give a file name")
+    if not force and (out.exists() or out.is_symlink()):
+        raise UsageError(f"{out} exists: pass force=True to replace it")
+    return out
+
+
+def write_listing(df: pd.DataFrame, out: str | Path, fmt: str, *, force: bool = False) -> Path:
+    """Write the listing to ``out`` as ``fmt`` (``csv`` or ``parquet``), atomically
+    (:func:`comanwalk.runs.store.atomic_write_bytes`); an existing file is never replaced
+    unless ``force``. Returns ``out``.
+
+    Raises:
+        UsageError: ``out`` exists (without ``force``) or is a directory, or another format.
+    """
+    if fmt not in ("csv", "parquet"):
+        raise UsageError(f"fmt must be csv or parquet to write a file, got {fmt!r}")
+    out = check_output(out, force=force)
+    if fmt == "csv":
+        data = listing_csv(df).encode()
+    else:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        buf = io.BytesIO()
+        pq.write_table(pa.Table.from_pandas(df, preserve_index=False), buf)
+        data = buf.getvalue()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_bytes(out, data)
+    return out

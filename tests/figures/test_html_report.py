@@ -1,0 +1,363 @@
+"""Tests of comanwalk.figures.html_report (``comanwalk report RUN --html``): the page is read
+back with html.parser and its numbers compared with those computed here from the store; the
+images are decoded; nothing outside the file is referred to; the configuration round-trips.
+
+The committed run results/reproduction/v0.05-seed1 is read, never written: every page goes to
+a temporary directory."""
+
+from __future__ import annotations
+
+import base64
+import io
+import json
+import math
+import re
+import tomllib
+from html.parser import HTMLParser
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+from support import invoke, store_run, trial_row
+
+from comanwalk import config as cfgmod
+from comanwalk.analysis.report import build_report
+from comanwalk.errors import UsageError
+from comanwalk.figures.html_report import (
+    REPORT_FILE,
+    render_html_report,
+    write_html_report,
+)
+from comanwalk.runs.store import load_run
+
+RUN = Path(__file__).resolve().parents[2] / "results" / "reproduction" / "v0.05-seed1"
+
+
+class Page(HTMLParser):
+    """What a test reads back from a page: data-key → (data-value, text), the images, every
+    tag and the attributes that refer to something, and the text of chosen elements."""
+
+    def __init__(self, text: str):
+        super().__init__(convert_charrefs=True)
+        self.values: dict[str, str | None] = {}
+        self.texts: dict[str, str] = {}
+        self.images: list[dict[str, str]] = []
+        self.tags: list[str] = []
+        self.refs: list[str] = []
+        self.attributes: set[str] = set()
+        self.h1 = ""
+        self._open: list[tuple[str, str | None]] = []
+        self.feed(text)
+        self.close()
+
+    def handle_starttag(self, tag, attrs):
+        a = dict(attrs)
+        self.tags.append(tag)
+        self.attributes |= set(a)
+        for name in ("src", "href", "srcset", "action", "poster", "data"):
+            if name in a:
+                self.refs.append(a[name])
+        if tag == "img":
+            self.images.append(a)
+        if "data-key" in a:
+            self.values[a["data-key"]] = a.get("data-value")
+        self._open.append((tag, a.get("data-key")))
+
+    def handle_endtag(self, tag):
+        while self._open:
+            t, _ = self._open.pop()
+            if t == tag:
+                break
+
+    def handle_data(self, data):
+        for _tag, key in self._open:
+            if key is not None:
+                self.texts[key] = self.texts.get(key, "") + data
+        if any(t == "h1" for t, _ in self._open):
+            self.h1 += data
+
+
+@pytest.fixture(scope="module")
+def committed():
+    """The page of the committed run, without snapshots (read from the store alone)."""
+    res = render_html_report(RUN, snapshots=False)
+    return res, Page(res.html)
+
+
+def floats(value: str) -> list[float]:
+    return [float(v) for v in value.split(",")]
+
+
+# --------------------------------------------------------------------------------------------
+# The numbers
+# --------------------------------------------------------------------------------------------
+
+
+def test_headline_numbers_are_those_of_the_store(committed):
+    """Every count and gait of the page, against pandas on trials.parquet."""
+    _, page = committed
+    v = page.values
+    df = load_run(RUN).trials
+    oc = df["outcome"].astype(str)
+    stable = (~df["fell"].astype(bool)) & (df["status"] == "ok")
+    walk = oc == "walk"
+    assert int(v["n_trials"]) == len(df) == 120
+    assert int(v["n_stable"]) == int(stable.sum()) == 59
+    assert int(v["n_walking"]) == int(walk.sum()) == 1
+    assert int(v["n_fell"]) == int((oc == "fall").sum()) == 60
+    assert int(v["n_infeasible"]) == int((oc == "infeasible").sum()) == 1
+    assert int(v["n_not_run"]) == int(oc.isin(["failed", "timeout"]).sum())
+    for name, n in oc.value_counts().items():
+        assert int(v[f"outcome.{name}"]) == n
+    assert int(v["last_fall_trial"]) == int(df.loc[oc == "fall", "trial"].max())
+
+    def first(frame, by, ascending):
+        return frame.sort_values([by, "trial"], ascending=[ascending, True]).iloc[0]
+
+    err = (df["speed_mps"] - df["desired_speed_mps"]).abs()
+    best = first(df, "reward", False)
+    fastest_walk = first(df[walk], "speed_mps", False)
+    fastest_stable = first(df[stable], "speed_mps", False)
+    nearest = first(df[walk].assign(err=err[walk]), "err", True)
+    for key, row in (
+        ("best", best),
+        ("fastest_walking", fastest_walk),
+        ("fastest_stable", fastest_stable),
+        ("nearest_walking", nearest),
+    ):
+        assert int(v[f"{key}.trial"]) == int(row["trial"]), key
+        assert page.texts[f"{key}.outcome"] == row["outcome"]
+        assert float(v[f"{key}.step_size_m"]) == row["step_size_m"]
+        assert float(v[f"{key}.lateral_sway_m"]) == row["lateral_sway_m"]
+        assert float(v[f"{key}.speed_mps"]) == row["speed_mps"]
+        assert float(v[f"{key}.speed_error_mps"]) == pytest.approx(
+            abs(row["speed_mps"] - row["desired_speed_mps"]), abs=1e-15
+        )
+        assert float(v[f"{key}.reward"]) == row["reward"]
+        # The shown text is the value rounded (SI units in the column heads).
+        assert page.texts[f"{key}.speed_mps"] == f"{row['speed_mps']:.4f}"
+    assert (int(best["trial"]), best["outcome"]) == (118, "shuffle")
+    assert int(fastest_walk["trial"]) == 19
+    for key, mask in (("stable", stable), ("walking", walk)):
+        steps = df.loc[mask, "step_size_m"]
+        sways = df.loc[mask, "lateral_sway_m"]
+        assert floats(v[f"{key}_step_range_m"]) == [steps.min(), steps.max()]
+        assert floats(v[f"{key}_sway_range_m"]) == [sways.min(), sways.max()]
+    # The reproduction script's own summary of the same run agrees.
+    doc = json.loads((RUN.parent / "summary.json").read_text())["runs"][RUN.name]
+    assert floats(v["stable_step_range_m"]) == pytest.approx(doc["stable_step_range_m"])
+    assert int(v["best.trial"]) == doc["best"]["trial"]
+
+
+def test_best_gait_of_each_outcome_is_the_largest_reward_of_that_outcome(committed):
+    _, page = committed
+    df = load_run(RUN).trials
+    shown = {k.split(".")[0][5:] for k in page.values if k.startswith("best_")}
+    assert shown == {"walk", "creep", "shuffle"}  # the stable outcomes of this run
+    for outcome in shown:
+        rows = df[df["outcome"] == outcome].sort_values(["reward", "trial"], ascending=[0, 1])
+        assert int(page.values[f"best_{outcome}.trial"]) == int(rows.iloc[0]["trial"])
+        assert float(page.values[f"best_{outcome}.reward"]) == rows.iloc[0]["reward"]
+
+
+def test_ranking_and_clusters_are_those_of_build_report(committed):
+    res, page = committed
+    v = page.values
+    rep = build_report(RUN)
+    assert res.report.criterion == "walking"
+    cand = rep.candidates
+    assert int(v["n_ranked"]) == len(cand) == 1  # the one walking gait of the run
+    assert int(v["rank1.trial"]) == 19 and page.texts["rank1.outcome"] == "walk"
+    assert float(v["rank1.cost_of_transport"]) == cand.iloc[0]["cost_of_transport"]
+    assert "rank2.trial" not in v
+    assert v["front_trials"] == "19"
+    assert len(rep.clusters) == 4
+    for c in rep.clusters:
+        k = f"C{c.label}"
+        assert int(v[f"{k}.size"]) == c.size
+        assert floats(v[f"{k}.step_range_m"]) == list(c.step_range_m)
+        assert floats(v[f"{k}.sway_range_m"]) == list(c.sway_range_m)
+        assert float(v[f"{k}.best_reward"]) == c.best_reward
+        expect = "none" if c.best_trial is None else str(c.best_trial)
+        assert v[f"{k}.best_trial"] == expect
+    assert sum(int(v[f"C{c.label}.size"]) for c in rep.clusters) == int(v["n_stable"])
+    # Every stable gait: the cheapest is a creep, and the page ranks 59 - 1 (no CoT) of them.
+    every = render_html_report(RUN, criterion="stable", snapshots=False, top=3)
+    p = Page(every.html)
+    assert int(p.values["n_ranked"]) == len(build_report(RUN, criterion="stable").candidates)
+    assert p.texts["rank1.outcome"] == "creep" and "rank4.trial" not in p.values
+
+
+def test_the_configuration_is_the_run_s_and_reads_back(committed):
+    _, page = committed
+    text = page.texts["config_toml"]
+    run = load_run(RUN)
+    back = cfgmod.from_dict(tomllib.loads(text))
+    assert cfgmod.comparable(back, ()) == cfgmod.comparable(run.config, ())
+    assert "speed_mps = 0.05" in text and "seed = 1" in text
+    assert page.texts["meta.versions.pybullet"] == run.meta["versions"]["pybullet"]
+
+
+# --------------------------------------------------------------------------------------------
+# Self-contained
+# --------------------------------------------------------------------------------------------
+
+
+def decode(src: str) -> Image.Image:
+    head, _, data = src.partition(",")
+    assert head == "data:image/png;base64"
+    img = Image.open(io.BytesIO(base64.b64decode(data, validate=True)))
+    img.load()
+    return img
+
+
+def test_figures_are_embedded_and_decode(committed):
+    res, page = committed
+    figs = {a["data-figure"]: decode(a["src"]) for a in page.images if "data-figure" in a}
+    assert list(figs) == res.figures
+    assert res.figures == ["reward_vs_trial", "reward_landscape", "speed_vs_step", "pareto"]
+    for name, img in figs.items():
+        assert img.format == "PNG" and img.width > 600 and img.height > 300, name
+        colours = np.asarray(img.convert("RGB")).reshape(-1, 3)
+        assert len(np.unique(colours[::7], axis=0)) > 50, name  # drawn, not blank
+    assert all(a.get("alt") for a in page.images)
+    assert not any("data-snapshot" in a for a in page.images)  # snapshots=False
+
+
+def test_nothing_outside_the_file_is_referred_to(committed):
+    res, page = committed
+    for ref in page.refs:
+        assert ref.startswith(("data:image/png;base64,", "#")), ref[:60]
+    assert not {"script", "link", "iframe", "object", "embed", "base"} & set(page.tags)
+    assert re.search(r"(?i)\b(?:https?|ftp)://", res.html) is None
+    assert "url(" not in res.html and "@import" not in res.html
+    # Anchors point at sections of the page.
+    ids = set(re.findall(r'\bid="([^"]+)"', res.html))
+    assert {r[1:] for r in page.refs if r.startswith("#")} <= ids
+
+
+def test_text_is_escaped(tmp_path, short_config):
+    """A run directory named like markup shows as text, and adds no element."""
+    name = 'run <b onclick="x">&amp; "q"'
+    d = store_run(tmp_path / name, short_config, [trial_row(1), trial_row(2, fell=True)])
+    res = render_html_report(d, snapshots=False)
+    page = Page(res.html)
+    assert page.h1 == f"comanwalk report \u2014 {name}"
+    assert "onclick" not in page.attributes and "<b onclick" not in res.html
+    assert page.texts["run_dir"] == str(d)
+
+
+# --------------------------------------------------------------------------------------------
+# Snapshots (re-simulation)
+# --------------------------------------------------------------------------------------------
+
+
+def test_the_walking_gait_s_strip_is_a_reproduced_re_simulation(tmp_path):
+    """Trial 19 of the committed run, re-simulated with its stored configuration (one strip,
+    two frames: a few seconds)."""
+    res = write_html_report(RUN, tmp_path, snapshots=True, frames=2, snapshot_outcomes=["walk"])
+    assert res.snapshots == {"walk": 19} and res.notes == []
+    page = Page(res.path.read_text())
+    (strip,) = [a for a in page.images if "data-snapshot" in a]
+    assert (strip["data-snapshot"], strip["data-trial"]) == ("walk", "19")
+    img = np.asarray(decode(strip["src"]).convert("RGB")).astype(int)
+    # Two frames side by side, the robot's blue legs in each half.
+    legs = (img[:, :, 2] - img[:, :, 0]) > 40
+    half = img.shape[1] // 2
+    assert legs[:, :half].sum() > 500 and legs[:, half:].sum() > 500
+    assert 'class="warn"' not in res.path.read_text()  # reproduced the stored trial
+    assert sorted(p.name for p in tmp_path.iterdir()) == [REPORT_FILE]  # no stray strip
+
+
+def test_a_strip_that_does_not_reproduce_the_store_says_so(tmp_path, short_config):
+    """A stored reward that the re-simulation cannot give (1234.5) is flagged on the page."""
+    d = store_run(tmp_path / "run", short_config, [trial_row(1, reward=1234.5)])
+    res = render_html_report(d, frames=1)
+    assert res.snapshots == {"walk": 1}
+    assert len(res.notes) == 1 and "logged 1234.5" in res.notes[0]
+    assert "The re-simulation did not reproduce the stored trial" in res.html
+
+
+# --------------------------------------------------------------------------------------------
+# Files and the command
+# --------------------------------------------------------------------------------------------
+
+
+def test_command_writes_the_page_and_leaves_the_run_untouched(tmp_path):
+    before = {p.name: p.stat().st_mtime_ns for p in RUN.iterdir()}
+    out = tmp_path / "out"
+    r = invoke("report", RUN, "--html", "--no-snapshots", "--out", out)
+    assert r.exit_code == 0, r.output
+    lines = r.stdout.strip().splitlines()
+    assert lines[-1] == str(out / REPORT_FILE) and lines[-2] == str(out / "pareto.png")
+    assert sorted(p.name for p in out.iterdir()) == ["pareto.png", REPORT_FILE]
+    assert {p.name: p.stat().st_mtime_ns for p in RUN.iterdir()} == before
+    page = Page((out / REPORT_FILE).read_text())
+    # The notes on the page name the command's flags.
+    notes = [t for k, t in page.texts.items() if k == "note"]
+    assert notes and "--all-stable ranks them all" in notes[0]
+    assert int(page.values["n_stable"]) == 59
+    # Written again: the earlier page is comanwalk's own, so it is replaced.
+    r = invoke("report", RUN, "--html", "--no-snapshots", "--out", out, "--all-stable")
+    assert r.exit_code == 0, r.output
+    assert "all stable gaits: 59" in (out / REPORT_FILE).read_text()
+
+
+def test_a_report_html_comanwalk_did_not_write_is_never_replaced(tmp_path):
+    mine = tmp_path / REPORT_FILE
+    mine.write_text("<html>my notes</html>")
+    r = invoke("report", RUN, "--html", "--no-snapshots", "--out", tmp_path)
+    assert r.exit_code == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "was not written by comanwalk: not replaced" in lines[0]
+    assert mine.read_text() == "<html>my notes</html>"
+    assert sorted(p.name for p in tmp_path.iterdir()) == [REPORT_FILE]  # nor pareto.png
+    with pytest.raises(UsageError, match="not replaced"):
+        write_html_report(RUN, tmp_path, snapshots=False)
+
+
+@pytest.mark.parametrize(
+    ("args", "words"),
+    [
+        (("--html", "--frames", "0"), ["--frames", "1 to 40"]),
+        (("--html", "--frames", "41"), ["--frames"]),
+        (("--frames", "3"), ["--frames", "--html"]),
+    ],
+)
+def test_bad_options_are_one_line_exit_2(tmp_path, args, words):
+    r = invoke("report", RUN, "--out", tmp_path / "o", *args)
+    assert r.exit_code == 2, r.output
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("comanwalk: error: "), r.stderr
+    for w in words:
+        assert w in lines[0]
+    assert not (tmp_path / "o" / REPORT_FILE).exists()
+
+
+def test_library_checks(tmp_path):
+    with pytest.raises(UsageError, match="^snapshot_outcomes must be among"):
+        render_html_report(RUN, snapshot_outcomes=["fall"])
+    with pytest.raises(UsageError, match="^top must be"):
+        render_html_report(RUN, top=0)
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(UsageError, match="is not a directory"):
+        write_html_report(RUN, tmp_path / "file", snapshots=False)
+
+
+def test_runs_with_nothing_to_rank_still_get_a_page(tmp_path, short_config):
+    empty = store_run(tmp_path / "empty", short_config, [])
+    res = write_html_report(empty, tmp_path / "o1")
+    page = Page(res.path.read_text())
+    assert res.figures == [] and page.images == []
+    assert "has no trial yet" in page.texts["message"]
+    fallen = store_run(
+        tmp_path / "fallen", short_config, [trial_row(1, fell=True, reward=math.exp(-0.25) * 1e3)]
+    )
+    res = write_html_report(fallen, tmp_path / "o2")
+    page = Page(res.path.read_text())
+    assert res.figures == ["reward_vs_trial", "reward_landscape", "speed_vs_step"]  # no Pareto
+    assert int(page.values["n_fell"]) == 1 and int(page.values["n_stable"]) == 0
+    assert page.values["fastest_walking.trial"] is None
+    assert page.texts["fastest_walking.trial"] == "none"
+    assert res.snapshots == {}  # no stable gait: nothing re-simulated

@@ -1,0 +1,92 @@
+"""Tests of comanwalk.runs.progress: the numbers it shows (rate, ETA, counts, the best
+|V - V_d| among walking gaits), the plain lines off a terminal and the live rich bar on one."""
+
+from __future__ import annotations
+
+import io
+
+import pandas as pd
+import pytest
+from support import trial_row
+
+from comanwalk.outcome.criteria import walking_mask
+from comanwalk.runs.progress import Progress, format_duration, stats
+
+# trial_row is a walking 2 cm step at 0.05 m/s; these make one slower walker, one fall, one
+# creep (footholds 4 cm off) and one infeasible plan.
+ROWS = [
+    trial_row(1, speed_mps=0.047),
+    trial_row(2, speed_mps=0.041),
+    trial_row(3, fell=True, fall_reason="pelvis low", reward=10.0),
+    trial_row(4, foothold_error_m=0.04, speed_mps=0.0499),
+    trial_row(5, status="infeasible", reward=0.0, speed_mps=0.0),
+]
+
+
+@pytest.fixture
+def trials() -> pd.DataFrame:
+    return pd.DataFrame(ROWS)
+
+
+def test_stats_count_this_sessions_trials_and_use_the_outcome_rules(trials):
+    walking = walking_mask(trials)
+    assert walking.tolist() == [True, True, False, False, False]  # the rules, not a copy
+    s = stats(trials, total=20, start=1, elapsed_s=120.0, speed_mps=0.05)
+    assert (s.n, s.total, s.stable, s.walking) == (5, 20, 3, 2)
+    assert s.rate_per_min == pytest.approx(2.0)  # 4 new trials in 2 minutes
+    assert s.eta_s == pytest.approx(15 * 30.0)  # 15 left at 30 s each
+    # The creeping trial 4 is closer to V_d but does not walk: the walking best is 0.003.
+    assert s.best_speed_error_mps == pytest.approx(0.003)
+
+
+def test_stats_before_any_new_trial_have_no_eta_and_no_best():
+    s = stats(pd.DataFrame([trial_row(1, fell=True)]), 10, 1, 5.0, 0.05)
+    assert s.eta_s is None and s.rate_per_min == 0.0 and s.best_speed_error_mps is None
+
+
+def test_format_duration():
+    assert [format_duration(x) for x in (None, 0.4, 59.6, 61, 3599, 3720)] == [
+        "-",
+        "0s",
+        "1m00s",
+        "1m01s",
+        "59m59s",
+        "1h02m",
+    ]
+
+
+def test_plain_lines_every_5_percent_with_elapsed_eta_and_counts(trials):
+    buf = io.StringIO()
+    bar = Progress(100, 0, buf, label="learn", speed_mps=0.05)
+    frames = [trials.iloc[:k] for k in range(1, 6)]
+    for f in frames:
+        bar.update(f)  # 1..5 of 100: a line at 5 only
+    bar.close()
+    lines = buf.getvalue().splitlines()
+    assert len(lines) == 1 and lines[-1].startswith("learn [")
+    last = lines[-1]
+    assert "5/100 trials" in last and "elapsed, ETA" in last and "trials/min" in last
+    assert "stable 3 | walking 2 | best |V-V_d| walking 0.0030 m/s" in last
+    assert "\r" not in buf.getvalue() and "\x1b" not in buf.getvalue()
+
+
+class _Terminal(io.StringIO):
+    def isatty(self) -> bool:
+        return True
+
+
+def test_on_a_terminal_a_live_rich_bar_with_the_same_numbers(trials):
+    term = _Terminal()
+    bar = Progress(10, 0, term, label="learn", speed_mps=0.05)
+    bar.update(trials)
+    bar.close()
+    text = term.getvalue()
+    assert "\x1b[" in text  # drawn with terminal control sequences
+    assert "5/10" in text and "walking 2" in text and "0.0030 m/s" in text and "ETA" in text
+
+
+def test_quiet_or_no_stream_shows_nothing(trials):
+    buf = io.StringIO()
+    Progress(10, 0, buf, enabled=False).update(trials)
+    Progress(10, 0, None).update(trials)
+    assert buf.getvalue() == ""
