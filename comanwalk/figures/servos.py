@@ -96,7 +96,10 @@ def plot_sensitivity(
                 for key, lw in (("stable_step_range_m", 1.5), ("walking_step_range_m", 4.0)):
                     rng = r[key]
                     if rng is not None:
-                        axes[1].plot(rng, [y[j] + offset] * 2, lw=lw, color=f"C{k}")
+                        # a marker at each end, so that a range of one step shows too
+                        axes[1].plot(
+                            rng, [y[j] + offset] * 2, lw=lw, color=f"C{k}", marker="|", ms=2 * lw
+                        )
         axes[0].set_yticks(y, variants)
         axes[0].invert_yaxis()
         axes[0].set_xlabel("share of the 8 × 8 grid that walks")

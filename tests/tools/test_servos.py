@@ -64,3 +64,32 @@ def test_each_variant_changes_only_its_own_setting(variant):
     keys = [s.split("=")[0] for s in servos.VARIANTS[variant]]
     assert changed == keys
     assert servos.variant_config("link", variant).sim.actuators.servo == "link"
+
+
+SUMMARY = servos.OUT / "summary.json"
+
+
+@pytest.mark.skipif(not SUMMARY.exists(), reason="the servo study is not committed here")
+def test_the_committed_summary_recomputes_from_its_stores_and_the_doc_quotes_it():
+    """A sample of summary.json recomputed from the committed stores (the link servo's map
+    at 0.05 m/s, one sensitivity grid, one search), and the document's generated tables
+    equal to what summary.json gives."""
+    import json
+
+    from comanwalk.runs.store import load_run
+
+    record = json.loads(SUMMARY.read_text())
+    link = record["maps"]["link"]["0.05"]
+    again = servos.classify(load_run(servos.map_dir("0.05", "link")).trials, 0.05)
+    assert {k: again[k] for k in again} == {k: link[k] for k in again}
+    servo, variants = next(iter(record["sensitivity"].items()))
+    name = next(iter(variants))
+    grid = load_run(servos.sensitivity_dir(servo, name)).trials
+    assert servos.classify(grid, 0.05)["walking"] == variants[name]["walking"]
+    assert len(grid) == servos.SENSITIVITY_GRID[0] * servos.SENSITIVITY_GRID[1]
+    row = record["searches"]["link"][0]
+    search = load_run(servos.search_dir(row["seed"], "link")).trials
+    assert int(servos.criteria.walking_mask(search).sum()) == row["walking_trials"]
+    assert record["winner_0.05"] == servos.winner(record["maps"])
+    doc = servos.DOC.read_text()
+    assert servos.doc_tables(record) in doc
