@@ -59,9 +59,30 @@ def test_quoted_gaits_of_the_beyond_the_paper_runs_reproduce_exactly(run, trial)
     assert not rec["fell"] and rec["foothold_error_m"] <= 0.01
 
 
+#: Of the servo study's 30 sensitivity grids (one per servo and variation, all made by the
+#: same grid command), the sample re-simulated here: the baseline of each servo and the
+#: variation that changes the step loop's inputs (the velocity feed-forward off). The other
+#: variations only change configuration values the re-simulated ones already pass through.
+SENSITIVITY_SAMPLE = ("baseline", "no_velocity_ff")
+
+
+def _sampled(d: Path) -> bool:
+    """Whether the sample test re-simulates run ``d``: every run, except that of the
+    sensitivity grids only :data:`SENSITIVITY_SAMPLE`, and of the comparison's 25 searches
+    (5 methods × 5 seeds, one code path each) one seed per method, a different seed for each
+    method (``test_compare`` checks each method's determinism)."""
+    if d.parent.parent.name == "sensitivity":
+        return d.name in SENSITIVITY_SAMPLE
+    if d.parent.name.startswith("compare-") and "-seed" in d.name:
+        method, _, seed = d.name.rpartition("-seed")
+        methods = sorted(p.name.rpartition("-seed")[0] for p in d.parent.glob("*-seed0"))
+        return method in methods and int(seed) == methods.index(method) % 5
+    return True
+
+
 def _run_dirs() -> list[Path]:
     root = RESULTS.parent
-    return sorted(p.parent for p in root.rglob("trials.parquet"))
+    return [d for d in sorted(p.parent for p in root.rglob("trials.parquet")) if _sampled(d)]
 
 
 def _sample_trial(run_dir: Path) -> int:

@@ -685,14 +685,19 @@ def format_table(candidates: pd.DataFrame, top: int | None = None) -> str:
     return "\n".join(lines)
 
 
+def _span(low: float, high: float) -> str:
+    """``low-high`` [m], or the one value when both print alike (a one-gait cluster)."""
+    lo, hi = f"{low:.4f}", f"{high:.4f}"
+    return lo if lo == hi else f"{lo}-{hi}"
+
+
 def format_clusters(clusters: list[ClusterSummary]) -> str:
     """One line per cluster: size, θ ranges and its cheapest candidate."""
     lines = []
     for c in clusters:
         head = (
             f"C{c.label}: {c.size} stable ({c.n_walking} walking), step "
-            f"{c.step_range_m[0]:.4f}-{c.step_range_m[1]:.4f} m, sway "
-            f"{c.sway_range_m[0]:.4f}-{c.sway_range_m[1]:.4f} m"
+            f"{_span(*c.step_range_m)} m, sway {_span(*c.sway_range_m)} m"
         )
         if c.best_trial is None:
             lines.append(f"{head}; no candidate")

@@ -25,7 +25,7 @@ FIVE_D = "results/beyond/v0.05-5d-seed1"
 
 #: (name, comanwalk arguments), in order.
 STEPS: tuple[tuple[str, tuple[str, ...]], ...] = (
-    ("report", ("report", RUN)),
+    ("report", ("report", RUN, "--all-stable")),
     # The paper's criterion: with the paper's servo almost no gait of these runs walks.
     ("sensitivity", ("sensitivity", RUN, "--criterion", "stable", "--quiet")),
     ("robustness", ("robustness", RUN, "--top", "5")),
@@ -59,7 +59,7 @@ STEPS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ),
     ("5d", ("learn", "--config", "experiments/coman_0.05mps_5d.toml", "--out", FIVE_D, "--quiet")),
     ("5d-plot", ("plot", FIVE_D)),
-    ("5d-report", ("report", FIVE_D)),
+    ("5d-report", ("report", FIVE_D, "--all-stable")),
     ("5d-sensitivity", ("sensitivity", FIVE_D, "--criterion", "stable", "--quiet")),
     (
         "compare",
