@@ -94,25 +94,6 @@ def make_optimizer(cfg: Config) -> RLPF:
     )
 
 
-def check_storage_url(url: str) -> None:
-    """Refuse (UsageError) what cannot be an Optuna RDB storage URL (``dialect://...``, e.g.
-    ``sqlite:///search.db``), and (MissingLibraryError) a missing Optuna, before anything
-    is written."""
-    import importlib.util
-
-    from comanwalk.errors import MissingLibraryError
-
-    scheme, sep, rest = str(url).partition("://")
-    if not sep or not scheme or not rest or not scheme.replace("+", "").isalnum():
-        raise UsageError(
-            f"optuna_storage must be an Optuna storage URL such as sqlite:///search.db, got {url!r}"
-        )
-    if importlib.util.find_spec("optuna") is None:
-        raise MissingLibraryError(
-            "optuna_storage needs Optuna: pip install optuna (or make install, which installs it)"
-        )
-
-
 def check_same_run(cfg: Config, stored: dict, directory: Path) -> None:
     """Refuse (UsageError) if ``cfg`` differs from the stored configuration beyond execution
     (:func:`comanwalk.runs.checks.config_difference`; an unknown stored setting is refused)."""
@@ -158,7 +139,11 @@ def stable_clusters(trials: pd.DataFrame, cfg: Config) -> list:
 
 
 def summary_record(
-    trials: pd.DataFrame, cfg: Config, directory: Path | str | None = None, meta: dict | None = None
+    trials: pd.DataFrame,
+    cfg: Config,
+    directory: Path | str | None = None,
+    meta: dict | None = None,
+    clusters: list | None = None,
 ) -> dict:
     """What ``summary.json`` holds: the run's settings, counts per outcome
     (:mod:`comanwalk.outcome.criteria`), the best gait by reward, the walking gait closest to
@@ -211,7 +196,8 @@ def summary_record(
             "speed_error_mps": abs(float(row["speed_mps"]) - cfg.run.speed_mps),
             "reward": float(row["reward"]),
         }
-    clusters = stable_clusters(trials, cfg)
+    if clusters is None:
+        clusters = stable_clusters(trials, cfg)
     record["clusters"] = [
         {
             "label": c.label,
@@ -228,10 +214,15 @@ def summary_record(
 
 
 def summary(
-    trials: pd.DataFrame, cfg: Config, directory: Path | str | None = None, meta: dict | None = None
+    trials: pd.DataFrame,
+    cfg: Config,
+    directory: Path | str | None = None,
+    meta: dict | None = None,
+    clusters: list | None = None,
 ) -> str:
     """The final report: best gait, the walking gait closest to V_d, counts, clusters of
-    stable gaits, wall time."""
+    stable gaits (``clusters``: :func:`stable_clusters`, computed here if not given), wall
+    time."""
     from comanwalk.runs.progress import format_duration
     from comanwalk.search.clusters import describe
 
@@ -291,7 +282,8 @@ def summary(
             f"{int((kinds == k).sum())} {k}" for k in criteria.OUTCOMES if (kinds == k).any()
         )
     )
-    clusters = stable_clusters(trials, cfg)
+    if clusters is None:
+        clusters = stable_clusters(trials, cfg)
     lines.append(f"clusters of stable gaits: {len(clusters)}")
     lines.extend(f"  {line}" for line in describe(clusters, cfg.gait.parameter_names))
     return "\n".join(lines)
@@ -419,7 +411,9 @@ def prepare(
             raise UsageError(str(exc)) from None
         owns = True
     if optuna_storage is not None:
-        check_storage_url(optuna_storage)
+        from comanwalk.runs.optuna_mirror import check_storage
+
+        check_storage(optuna_storage)
     return Plan(
         cfg, directory, bool(resume and not fresh), opt, trials, meta, client, owns, optuna_storage
     )
@@ -491,7 +485,8 @@ def execute(
                 after_store=None if mirror is None else mirror.add,
             )
         trials = store.trials
-        record = summary_record(trials, cfg, directory, meta)
+        clusters = stable_clusters(trials, cfg)  # once, for the file and the text
+        record = summary_record(trials, cfg, directory, meta, clusters)
         summary_path = write_json_into(directory, SUMMARY_FILE, record)
     finally:
         bar.close()
@@ -503,7 +498,7 @@ def execute(
     return LearnResult(
         directory,
         trials,
-        summary(trials, cfg, directory, meta),
+        summary(trials, cfg, directory, meta, clusters),
         len(trials) - n0,
         True,
         cfg,

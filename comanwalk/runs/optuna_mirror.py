@@ -69,6 +69,7 @@ __all__ = [
     "MAX_FAILURES",
     "MirrorWarning",
     "OptunaMirror",
+    "check_storage",
     "default_study_name",
     "mirror_run",
     "study_summary",
@@ -131,13 +132,15 @@ def _shown(url: str) -> str:
         return "<storage>"
 
 
-def _check_url(storage_url) -> None:
-    """Refuse what cannot be a persistent Optuna RDB storage before touching it.
+def check_storage(storage_url) -> None:
+    """Refuse, before anything is touched, a mirror that cannot run: Optuna missing, or what
+    cannot be a persistent Optuna RDB storage (``learn`` checks this before it starts).
 
     Raises:
         UsageError: not a database URL, an unknown database, an in-memory SQLite database.
-        MissingLibraryError: the database's Python driver is not installed.
+        MissingLibraryError: Optuna or the database's Python driver is not installed.
     """
+    _import_optuna()
     from sqlalchemy.engine import make_url
     from sqlalchemy.exc import ArgumentError, NoSuchModuleError
 
@@ -269,8 +272,8 @@ class OptunaMirror:
         engine_kwargs: Mapping | None = None,
         emit_warnings: bool = True,
     ):
+        check_storage(storage_url)
         optuna = _import_optuna()
-        _check_url(storage_url)
         name = default_study_name(directory) if study_name is None else study_name
         if not isinstance(name, str) or not name.strip():
             raise UsageError(f"study_name must be a non-empty name, got {name!r}")

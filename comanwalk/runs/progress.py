@@ -18,10 +18,9 @@ import time
 from dataclasses import dataclass
 from typing import TextIO
 
-import numpy as np
 import pandas as pd
 
-from comanwalk.outcome.criteria import stable_mask, walking_mask
+from comanwalk.outcome.criteria import closest_walking, stable_mask, walking_mask
 
 __all__ = ["Progress", "ProgressStats", "format_duration", "sayer", "stats"]
 
@@ -65,13 +64,13 @@ def stats(
     new = n - start
     rate = 60.0 * new / elapsed_s if elapsed_s > 0 and new > 0 else 0.0
     eta = (total - n) * elapsed_s / new if new > 0 else None
-    walking = walking_mask(trials) if n else np.zeros(0, dtype=bool)
+    walking = int(walking_mask(trials).sum()) if n else 0
     best = None
-    if speed_mps is not None and walking.any():
-        speeds = trials["speed_mps"].to_numpy(dtype=float)[walking]
-        best = float(np.min(np.abs(speeds - float(speed_mps))))
+    w = None if speed_mps is None else closest_walking(trials, speed_mps)
+    if w is not None:
+        best = abs(float(trials["speed_mps"].iloc[w]) - float(speed_mps))
     stable = int(stable_mask(trials).sum()) if n else 0
-    return ProgressStats(n, total, elapsed_s, rate, eta, stable, int(walking.sum()), best)
+    return ProgressStats(n, total, elapsed_s, rate, eta, stable, walking, best)
 
 
 def _counts(s: ProgressStats) -> str:
