@@ -25,6 +25,8 @@ from __future__ import annotations
 
 import importlib
 
+from comanwalk import _numba_env  # noqa: F401  (numba's environment, before numba loads)
+
 __version__ = "0.1.0"
 
 #: Public name → "module:attribute" it is loaded from on first use.

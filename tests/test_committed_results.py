@@ -3,13 +3,15 @@ the run's stored configuration, gives exactly its logged row (issue "Reproduce",
 against a silent change of the physics: if this fails after an intended model change, rerun
 `make reproduce` and commit the new results).
 
-"Exactly" holds in the float environment that logged the run
-(:func:`comanwalk.runs.trial.float_environment`); on another machine the planner's BLAS products
-and numpy's SIMD functions round differently in the last bit and the numbers agree to
-:data:`comanwalk.runs.trial.CROSS_MACHINE_RTOL` with the same outcome
-(:func:`comanwalk.runs.trial.reproduction_verdict`)."""
+"Exactly" holds on any CPU for a store made with comanwalk's CPU-independent arithmetic
+(:data:`comanwalk.runs.trial.ARITHMETIC` in its ``run.json``). A store logged before it was
+made by arithmetic that rounded by the CPU, and today's plan differs from it in the last bit:
+its re-simulation is checked on what survives chaos, the status, the fall and the outcome
+(:func:`comanwalk.runs.trial.reproduction_verdict`), and each such check says so as a warning
+in the test summary."""
 
 import json
+import warnings
 from pathlib import Path
 
 import pytest
@@ -18,6 +20,13 @@ from comanwalk.runs.store import load_run
 from comanwalk.runs.trial import reproduction_verdict, resimulate
 
 RESULTS = Path(__file__).resolve().parent.parent / "results" / "reproduction"
+
+
+def _say(run, trial: int, note: str) -> None:
+    """A reproduction that was not exact (an older store checked on its outcome) is
+    reported in the test summary, never silently passed."""
+    if note:
+        warnings.warn(f"{run} trial {trial}: {note}", UserWarning, stacklevel=2)
 
 
 @pytest.mark.slow
@@ -38,6 +47,7 @@ def test_best_gait_of_a_committed_run_reproduces_exactly(root, run):
     rec, row, diffs = resimulate(root / run, best["trial"])
     reproduced, note = reproduction_verdict(load_run(root / run).meta, rec, row, diffs)
     assert reproduced, note
+    _say(run, best["trial"], note)
     assert not row["fell"] and not rec["fell"]
     assert rec["outcome"] == row["outcome"] == best["outcome"]
 
@@ -55,6 +65,7 @@ def test_quoted_gaits_of_the_beyond_the_paper_runs_reproduce_exactly(run, trial)
     rec, row, diffs = resimulate(BEYOND / run, trial)
     reproduced, note = reproduction_verdict(load_run(BEYOND / run).meta, rec, row, diffs)
     assert reproduced, note
+    _say(run, trial, note)
     assert not row["fell"] and row["foothold_error_m"] <= 0.01
     assert not rec["fell"] and rec["foothold_error_m"] <= 0.01
 
@@ -107,4 +118,5 @@ def test_a_sample_trial_of_every_committed_run_reproduces(run_dir):
     rec, row, diffs = resimulate(run_dir, trial)
     reproduced, note = reproduction_verdict(load_run(run_dir).meta, rec, row, diffs)
     assert reproduced, f"trial {trial}: {note}"
+    _say(run_dir.relative_to(RESULTS.parent), trial, note)
     assert rec["outcome"] == row["outcome"]

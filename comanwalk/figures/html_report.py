@@ -687,6 +687,8 @@ def _strips(rep: Report, frames: int, which, progress, notes) -> dict:
                 f"Trial {g.trial} re-simulated, {frames} frame{'s' if frames != 1 else ''} "
                 "spread over the walk (t from the start of the plan, x the pelvis position)."
             )
+            if res.reproduced and res.notes:  # an older store, checked on its outcome alone
+                caption += " " + "; ".join(res.notes).capitalize() + "."
             out[outcome] = (res.strip.read_bytes(), caption, warn)
     return out
 

@@ -99,8 +99,8 @@ class SnapshotResult:
         record: the re-simulated trial record (without traces).
         trial: the run's trial number (``None`` for explicit parameters).
         logged: the stored row of that trial (``None`` for explicit parameters).
-        reproduced: whether the re-simulation gave the stored fell/reward (``None`` without a
-            stored row).
+        reproduced: whether the re-simulation reproduced the stored row, by
+            :func:`comanwalk.runs.trial.reproduction_verdict` (``None`` without a stored row).
     """
 
     strip: Path | None
@@ -647,16 +647,12 @@ def snapshots_for_run(
     )
     res.trial, res.logged = number, row
     if "reward" in row and row["reward"] is not None:
-        rec = res.record
-        same_fall = "fell" not in row or bool(row["fell"]) == bool(rec["fell"])
-        res.reproduced = bool(
-            same_fall and math.isclose(rec["reward"], row["reward"], abs_tol=1e-9)
-        )
-        if not res.reproduced:
-            res.notes.append(
-                f"the re-simulation gave reward {rec['reward']:.6g}, fell={rec['fell']}; "
-                f"the run logged {row['reward']:.6g}, fell={row.get('fell')}"
-            )
+        from comanwalk.runs.trial import differing_columns, reproduction_verdict
+
+        diffs = differing_columns(res.record, row, run.filled)
+        res.reproduced, note = reproduction_verdict(run.meta, res.record, row, diffs)
+        if note:
+            res.notes.append(note)
     return res
 
 

@@ -1,7 +1,8 @@
 r"""Walking pattern: footstep plan, ZMP reference, swing-foot paths, CoM by preview control.
 
 Paper §3 (Dallali et al. 2012): the CoM trajectory is generated from a ZMP reference by the
-preview control of the cart-table model (Kajita et al. 2003). This module is pure numpy/scipy;
+preview control of the cart-table model (Kajita et al. 2003). This module is plain numpy
+(elementwise arithmetic only, the same bits on every CPU: :mod:`comanwalk.exact`);
 it knows nothing of the simulator or of the leg kinematics (``ik.py`` and ``gait.py`` consume a
 :class:`Pattern`).
 
@@ -296,10 +297,15 @@ def swing_profile(tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, 
         ``(s, ds/dτ, h, dh/dτ)``.
     """
     tau = np.clip(np.asarray(tau, dtype=float), 0.0, 1.0)
-    s = tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2)
-    ds = 30.0 * tau**2 * (1.0 - tau) ** 2
-    h = 64.0 * tau**3 * (1.0 - tau) ** 3
-    dh = 192.0 * tau**2 * (1.0 - tau) ** 2 * (1.0 - 2.0 * tau)
+    # Powers as products: numpy's ``power`` loop is CPU-dispatched (comanwalk.exact).
+    t2 = tau * tau
+    t3 = t2 * tau
+    om = 1.0 - tau
+    om2 = om * om
+    s = t3 * (10.0 - 15.0 * tau + 6.0 * t2)
+    ds = 30.0 * t2 * om2
+    h = 64.0 * t3 * (om2 * om)
+    dh = 192.0 * t2 * om2 * (1.0 - 2.0 * tau)
     return s, ds, h, dh
 
 

@@ -1,8 +1,11 @@
 r"""ZMP preview control of the cart-table model (paper §3; Kajita et al. 2003).
 
-Pure numpy/scipy: the discretised cart-table model, the preview-control gains from its
-discrete Riccati equation (cached per parameter set), and the CoM it produces for a sampled ZMP
-reference (:func:`simulate_cart_table`, used by :func:`comanwalk.gait.pattern.make_pattern`).
+The discretised cart-table model, the preview-control gains from its discrete Riccati
+equation (cached per parameter set), and the CoM it produces for a sampled ZMP reference
+(:func:`simulate_cart_table`, used by :func:`comanwalk.gait.pattern.make_pattern`). The
+arithmetic of a plan runs in :mod:`comanwalk.gait.preview_kernels` (compiled, explicit sums,
+no BLAS or LAPACK: the same gains and CoM to the last bit on every CPU, :mod:`comanwalk.exact`);
+``scipy.linalg.solve_discrete_are`` remains as a cross-check (``method="scipy"``).
 
 Cart-table model (paper §3, eq. "p = x − z_c/g·ẍ")
     .. math::
@@ -43,7 +46,6 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
-import scipy.linalg
 
 from comanwalk.errors import PatternError
 
@@ -76,8 +78,8 @@ class RiccatiSolution:
         Q_aug: (4, 4) state weight ``diag(q, 0, 0, 0)``.
         R: (1, 1) input weight ``[[r]]``.
         A: (3, 3), B: (3,), C: (3,) cart-table matrices (see the module docstring).
-        method: ``"scipy"`` (``scipy.linalg.solve_discrete_are``) or ``"iterate"``
-            (fixed-point iteration of the Riccati recursion).
+        method: ``"iterate"`` (fixed-point iteration of the Riccati recursion, compiled and
+            CPU-independent) or ``"scipy"`` (``scipy.linalg.solve_discrete_are``, LAPACK).
         iterations: number of recursion steps for ``"iterate"``, 0 for ``"scipy"``.
     """
 
@@ -116,15 +118,59 @@ def _cart_table(zc: float, dt: float, g: float) -> tuple[np.ndarray, np.ndarray,
     return A, B, C
 
 
+def _kernels():
+    from comanwalk.gait import preview_kernels
+
+    return preview_kernels
+
+
 def _riccati_step(P, A, B, Q, R) -> np.ndarray:
-    PB = P @ B
-    S = R + B.T @ PB
-    nxt = A.T @ P @ A - (A.T @ PB) @ np.linalg.solve(S, PB.T @ A) + Q
-    return 0.5 * (nxt + nxt.T)
+    """One step of the Riccati recursion (compiled: CPU-independent)."""
+    out = np.empty(A.shape)
+    _kernels().riccati_step(
+        np.ascontiguousarray(P, dtype=float),
+        np.ascontiguousarray(A),
+        np.ascontiguousarray(B[:, 0]),
+        np.ascontiguousarray(Q),
+        float(R[0, 0]),
+        out,
+    )
+    return out
+
+
+def _riccati_ok_exact(P, A, B, Q, R) -> bool:
+    """The checks of :func:`_riccati_ok` in CPU-independent arithmetic (no eigenvalue
+    solver): finite, symmetric, its equation satisfied, the closed loop stable (the
+    spectral radius of A − B K below 1, shown by repeated squaring)."""
+    if P is None or P.shape != A.shape or not np.all(np.isfinite(P)):
+        return False
+    scale = float(np.abs(P).max())
+    if scale == 0.0 or np.abs(P - P.T).max() > 1e-8 * scale or np.diag(P).min() < 0.0:
+        return False
+    if np.abs(_riccati_step(P, A, B, Q, R) - P).max() > 1e-7 * scale:
+        return False
+    k = np.empty(A.shape[0])
+    _kernels().gains(
+        np.ascontiguousarray(P), A, np.ascontiguousarray(B[:, 0]), float(R[0, 0]), 0, k, np.empty(0)
+    )
+    closed = A - B * k[None, :]
+    return bool(_kernels().spectral_radius_below_one(np.ascontiguousarray(closed), 40))
+
+
+def _solve_with_scipy(A, B, Q, R) -> np.ndarray | None:
+    """``scipy.linalg.solve_discrete_are`` (LAPACK: its last bits depend on the CPU; the
+    cross-check of ``method="scipy"``, never a trial's gains), None where it fails."""
+    import scipy.linalg
+
+    try:
+        return scipy.linalg.solve_discrete_are(A, B, Q, R)
+    except (np.linalg.LinAlgError, ValueError):
+        return None
 
 
 def _riccati_ok(P, A, B, Q, R) -> bool:
-    """Finite, symmetric, positive semi-definite, satisfies its equation, stabilising."""
+    """Finite, symmetric, positive semi-definite, satisfies its equation, stabilising
+    (LAPACK's eigenvalues: the checks of the ``"scipy"`` cross-check only)."""
     if P is None or P.shape != A.shape or not np.all(np.isfinite(P)):
         return False
     scale = float(np.abs(P).max())
@@ -139,16 +185,21 @@ def _riccati_ok(P, A, B, Q, R) -> bool:
 
 
 def _iterate_riccati(A, B, Q, R, tol=1e-13, max_iter=200_000) -> tuple[np.ndarray, int]:
-    """Fixed-point iteration of the Riccati recursion from P = Q until it stops changing."""
-    P = Q.copy()
-    for it in range(1, max_iter + 1):
-        nxt = _riccati_step(P, A, B, Q, R)
-        if not np.all(np.isfinite(nxt)):
-            break
-        if np.abs(nxt - P).max() <= tol * np.abs(nxt).max():
-            return nxt, it
-        P = nxt
-    raise PatternError(f"Riccati iteration did not converge in {max_iter} steps")
+    """Fixed-point iteration of the Riccati recursion from P = Q until it stops changing
+    (compiled: the same P to the last bit on every CPU)."""
+    P = np.empty(A.shape)
+    it = _kernels().riccati_iterate(
+        np.ascontiguousarray(A),
+        np.ascontiguousarray(B[:, 0]),
+        np.ascontiguousarray(Q),
+        float(R[0, 0]),
+        float(tol),
+        int(max_iter),
+        P,
+    )
+    if it < 0:
+        raise PatternError(f"Riccati iteration did not converge in {max_iter} steps")
+    return P, it
 
 
 @functools.lru_cache(maxsize=64)
@@ -156,31 +207,26 @@ def _preview_riccati_cached(zc, dt, q, r, g, method) -> RiccatiSolution:
     A, B, C = _cart_table(zc, dt, g)
     A_aug = np.zeros((4, 4))
     A_aug[0, 0] = 1.0
-    A_aug[0, 1:] = C @ A
+    A_aug[0, 1:] = [(C[0] * A[0, j] + C[1] * A[1, j]) + C[2] * A[2, j] for j in range(3)]
     A_aug[1:, 1:] = A
-    B_aug = np.concatenate(([C @ B], B))[:, None]
+    B_aug = np.array([(C[0] * B[0] + C[1] * B[1]) + C[2] * B[2], *B])[:, None]
     Q_aug = np.zeros((4, 4))
     Q_aug[0, 0] = q
     R = np.array([[r]])
 
-    P, used, iterations = None, method, 0
-    if method in ("auto", "scipy"):
-        try:
-            P = scipy.linalg.solve_discrete_are(A_aug, B_aug, Q_aug, R)
-        except (np.linalg.LinAlgError, ValueError):
-            P = None
+    iterations = 0
+    if method == "scipy":
+        P = _solve_with_scipy(A_aug, B_aug, Q_aug, R)
         used = "scipy"
         if not _riccati_ok(P, A_aug, B_aug, Q_aug, R):
-            if method == "scipy":
-                raise PatternError(
-                    f"scipy.linalg.solve_discrete_are gave no valid solution for "
-                    f"zc={zc}, dt={dt}, q={q}, r={r}"
-                )
-            P = None
-    if P is None:
+            raise PatternError(
+                f"scipy.linalg.solve_discrete_are gave no valid solution for "
+                f"zc={zc}, dt={dt}, q={q}, r={r}"
+            )
+    else:
         P, iterations = _iterate_riccati(A_aug, B_aug, Q_aug, R)
         used = "iterate"
-        if not _riccati_ok(P, A_aug, B_aug, Q_aug, R):
+        if not _riccati_ok_exact(P, A_aug, B_aug, Q_aug, R):
             raise PatternError(
                 f"no stabilising Riccati solution for zc={zc}, dt={dt}, q={q}, r={r}"
             )
@@ -215,10 +261,12 @@ def preview_riccati(
         q: weight of the squared ZMP error [1/m²].
         r: weight of the squared jerk increment.
         g: gravity [m/s²].
-        method: ``"auto"`` tries ``scipy.linalg.solve_discrete_are`` and falls back to the
-            fixed-point iteration when it raises or its result is non-finite, not symmetric
-            positive semi-definite, does not satisfy the equation or is not stabilising;
-            ``"scipy"`` / ``"iterate"`` force one of them.
+        method: ``"auto"`` and ``"iterate"``: the fixed-point iteration of the Riccati
+            recursion from P = Q (compiled; the same bits on every CPU), checked to be
+            finite, symmetric, to satisfy its equation and to stabilise the loop;
+            ``"scipy"``: ``scipy.linalg.solve_discrete_are`` (LAPACK, whose last bits depend
+            on the CPU: a cross-check, never used for a trial), checked the same way with
+            eigenvalues.
 
     Returns:
         The solution with the augmented matrices (arrays are read-only: they are shared).
@@ -236,16 +284,18 @@ def preview_riccati(
 @functools.lru_cache(maxsize=64)
 def _preview_gains_cached(zc, dt, n_preview, q, r, g, method):
     sol = _preview_riccati_cached(zc, dt, q, r, g, method)
-    P, A, B, R = sol.P, sol.A_aug, sol.B_aug, sol.R
-    S = R + B.T @ P @ B
-    K = np.linalg.solve(S, B.T @ P @ A)[0]  # (Gi, Gx)
-    Ac = A - B @ K[None, :]
-    Gd = np.empty(n_preview)
-    v = P[:, 0].copy()  # P · I, I = (1, 0, 0, 0)
-    for j in range(n_preview):  # Gd(j+1) = -S⁻¹ Bᵀ (Acᵀ)^j P I
-        Gd[j] = -(B[:, 0] @ v) / S[0, 0]
-        v = Ac.T @ v
-    return float(K[0]), _readonly(K[1:].copy()), _readonly(Gd)
+    k = np.empty(4)
+    gd = np.empty(n_preview)
+    _kernels().gains(
+        np.ascontiguousarray(sol.P),
+        np.ascontiguousarray(sol.A_aug),
+        np.ascontiguousarray(sol.B_aug[:, 0]),
+        float(sol.R[0, 0]),
+        n_preview,
+        k,
+        gd,
+    )
+    return float(k[0]), _readonly(k[1:].copy()), _readonly(gd)
 
 
 def preview_gains(
@@ -331,7 +381,7 @@ def simulate_cart_table(
     A, B, C = sol.A, sol.B, sol.C
 
     origin = ref2[0].copy()
-    rel = ref2 - origin
+    rel = np.ascontiguousarray(ref2 - origin)
     if x0 is None:
         x = np.zeros((M, 3))
     else:
@@ -340,19 +390,11 @@ def simulate_cart_table(
             raise PatternError("x0 must be finite")
         x[:, 0] -= origin
 
-    # Preview term F[k] = Σ_j Gd[j-1]·p_ref(k+j), reference held at its last value.
-    ext = np.concatenate((rel, np.repeat(rel[-1:], n_preview, axis=0)), axis=0)
-    windows = np.lib.stride_tricks.sliding_window_view(ext[1:], n_preview, axis=0)  # (K, M, N)
-    F = windows @ Gd
-
     xs = np.empty((K, M, 3))
-    e_sum = np.zeros(M)
-    for k in range(K):
-        xs[k] = x
-        e_sum += x @ C - rel[k]
-        u = -Gi * e_sum - x @ Gx - F[k]
-        x = x @ A.T + u[:, None] * B
-    p = xs @ C + origin
+    _kernels().cart_table(
+        rel, Gi, np.ascontiguousarray(Gx), np.ascontiguousarray(Gd), A, B, C, x, xs
+    )
+    p = (xs[:, :, 0] * C[0] + xs[:, :, 1] * C[1]) + xs[:, :, 2] * C[2] + origin
     xs[:, :, 0] += origin
     if squeeze:
         return xs[:, 0, :], p[:, 0]

@@ -242,10 +242,14 @@ class ActuatorConfig:
 class SeriesElasticActuators:
     """Motor states and servo loops of a set of joints (eq. 1, motor side).
 
-    The update is linear in the state s = (q_m, q̇_m) except for the torque saturation, so
-    it is written as a few matrix products (semi-implicit Euler at a fixed ``dt``):
+    The update is linear in the state s = (q_m, q̇_m) except for the torque saturation
+    (semi-implicit Euler at a fixed ``dt``, joint by joint):
 
-        τ_m = sat(u_k − G s),  τ_s = K_B (s − y),  s⁺ = Φ s + Γ (τ_m − τ_s)
+        τ_m = sat(u_k − (K_p q_m + K_d q̇_m)),  τ_s = K_s (q_m − q) + B_s (q̇_m − q̇),
+        q̇_m⁺ = d q̇_m + (dt/J)(τ_m − τ_s),  q_m⁺ = (q_m + dt·d q̇_m) + (dt²/J)(τ_m − τ_s)
+
+    with d = 1 − dt B_m / J. It is written elementwise in the compiled loop's order of
+    operations (no matrix products, which BLAS would round by the CPU: :mod:`comanwalk.exact`).
 
     with y = (q, q̇) the link state and u_k the servo input, which depends on the reference
     only and is precomputed for a whole trajectory by :meth:`servo_input`. On its joints the
@@ -271,24 +275,23 @@ class SeriesElasticActuators:
         self.b = cfg.damping(series_elastic).astype(float)
         n = self.k.size
         self.n = n
-        eye = np.eye(n)
         inv_j = 1.0 / cfg.motor_inertia_kgm2
         decay = 1.0 - self.dt * cfg.motor_damping_nms_per_rad * inv_j
-        self._g = np.hstack([cfg.kp_nm_per_rad * eye, cfg.kd_nms_per_rad * eye])
         # Link damping only where a soft spring separates motor and link: a stiff joint's
         # motor already moves with its link, and feeding back the stiff drive's fast link
         # velocity only excites its mode.
         kl = cfg.link_damping_nms_per_rad * np.asarray(series_elastic, dtype=float)
         self._kl = kl
-        self._h = np.hstack([np.zeros((n, n)), np.diag(kl)])
-        self._kb = np.hstack([np.diag(self.k), np.diag(self.b)])
         # Link servo: its joints (the series-elastic ones), the deflection loop's gain
         # G = 1 + K_p/K_s on the PID's demand, and the PID's derivative gain K_d + K_l.
         self.link_joints = np.asarray(series_elastic, dtype=bool) & cfg.link
         self._gain = np.where(self.link_joints, 1.0 + cfg.kp_nm_per_rad / self.k, 1.0)
         self._kdl = cfg.kd_nms_per_rad + kl
-        self._phi = np.block([[eye, self.dt * decay * eye], [np.zeros((n, n)), decay * eye]])
-        self._gamma = np.vstack([self.dt**2 * inv_j * eye, self.dt * inv_j * eye])
+        # s⁺ = Φ s + Γ v per joint: Φ = [[1, dt·d], [0, d]], Γ = (dt²/J, dt/J).
+        self.decay = decay
+        self.phi_c = self.dt * decay
+        self.gamma_q = self.dt**2 * inv_j
+        self.gamma_dq = self.dt * inv_j
         self.limit = cfg.torque_limit_nm
         self.s = np.zeros(2 * n)
         self.integral = np.zeros(n)
@@ -365,19 +368,22 @@ class SeriesElasticActuators:
             qm_ref: (n,) reference of the integral term from :meth:`motor_reference`; needed
                 only for the integral term (K_i > 0).
         """
-        s = self.s
-        if self.cfg.link:
+        s, n, cfg = self.s, self.n, self.cfg
+        qm, dqm = s[:n], s[n:]
+        if cfg.link:
             tau = self._link_servo(y, u, qm_ref)
         else:
-            tau = u - self._g @ s
-            if self.cfg.link_damping_nms_per_rad:
-                tau -= self._h @ y
-            if qm_ref is not None and self.cfg.ki_nm_per_rad_s:
-                self.integral += (qm_ref - s[: self.n]) * self.dt
-                tau = tau + self.cfg.ki_nm_per_rad_s * self.integral
+            tau = u - (cfg.kp_nm_per_rad * qm + cfg.kd_nms_per_rad * dqm)
+            if cfg.link_damping_nms_per_rad:
+                tau -= self._kl * y[n:]
+            if qm_ref is not None and cfg.ki_nm_per_rad_s:
+                self.integral += (qm_ref - qm) * self.dt
+                tau = tau + cfg.ki_nm_per_rad_s * self.integral
         np.clip(tau, -self.limit, self.limit, out=tau)
-        tau_s = self._kb @ (s - y)
-        self.s = self._phi @ s + self._gamma @ (tau - tau_s)
+        tau_s = self.k * (qm - y[:n]) + self.b * (dqm - y[n:])
+        v = tau - tau_s
+        self.s = np.concatenate([(qm + self.phi_c * dqm) + self.gamma_q * v,
+                                 self.decay * dqm + self.gamma_dq * v])  # fmt: skip
         self.tau_m = tau
         if self._log_tau is not None and self._k < self._log_tau.shape[0]:
             self._log_tau[self._k] = tau
@@ -421,7 +427,9 @@ class SeriesElasticActuators:
         sat = (np.abs(tau) >= self.limit * (1 - 1e-12)).any(axis=1)
         return {
             "positive_work_j": float(self.dt * power[power > 0].sum()),
-            "copper_loss_j": float(self.dt * self._copper * np.einsum("ij,ij->", tau, tau)),
+            # Σ τ² by numpy's pairwise sum (a fixed order on every CPU), not einsum, whose
+            # SIMD accumulators follow the CPU (comanwalk.exact).
+            "copper_loss_j": float(self.dt * self._copper * np.sum(tau * tau)),
             "saturation_fraction": float(sat.mean()),
         }
 

@@ -12,7 +12,8 @@ centre H, the ankle centre A and the foot orientation R_f all in the world frame
    needs a non-zero hip yaw.)
 
 Everything is vectorised over N samples. The left and right legs use the same axes (not
-mirrored), so the same formulas serve both; only the hip centre differs.
+mirrored), so the same formulas serve both; only the hip centre differs. The arithmetic is
+:func:`comanwalk.robot.kernels.leg_ik` (compiled, the same bits on every CPU).
 """
 
 from __future__ import annotations
@@ -22,7 +23,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from comanwalk.robot import model
-from comanwalk.robot.kinematics import rot_x, rot_y
 
 
 @dataclass(frozen=True)
@@ -55,30 +55,30 @@ def leg_ik(
         ankle_pos: (N, 3) ankle centre (Foot link frame origin), world frame [m].
         foot_rot: (N, 3, 3) Foot link orientation (foot → world).
     """
-    l1, l2 = model.THIGH_LENGTH_M, model.SHANK_LENGTH_M
-    pelvis_pos = np.atleast_2d(pelvis_pos)
-    ankle_pos = np.atleast_2d(ankle_pos)
-    pelvis_rot = np.asarray(pelvis_rot).reshape(-1, 3, 3)
-    foot_rot = np.asarray(foot_rot).reshape(-1, 3, 3)
-    hip = pelvis_pos + pelvis_rot @ model.HIP_CENTER_M[side]
-    r = np.einsum("nji,nj->ni", foot_rot, hip - ankle_pos)  # R_fᵀ (H − A)
-    c2 = np.einsum("ni,ni->n", r, r)
-    cos_k = (c2 - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)
-    reachable = np.abs(cos_k) <= 1.0
-    knee = np.arccos(np.clip(cos_k, -1.0, 1.0))
-    x = -l1 * np.sin(knee)
-    z = l1 * np.cos(knee) + l2
-    ank_lat = np.arcsin(np.clip(r[:, 1] / z, -1.0, 1.0))
-    w = z * np.cos(ank_lat)
-    ank_sag = np.arctan2(r[:, 2], r[:, 0]) - np.arctan2(w, x)
-    ank_sag = (ank_sag + np.pi) % (2.0 * np.pi) - np.pi
-    # Thigh (HipYaw child) orientation: R_f (R_y(k) R_x(d) R_y(e))ᵀ
-    r_knee_foot = rot_y(knee) @ rot_x(ank_lat) @ rot_y(ank_sag)
-    m = np.einsum("nji,njk->nik", pelvis_rot, foot_rot @ np.transpose(r_knee_foot, (0, 2, 1)))
-    hip_lat = np.arcsin(np.clip(-m[:, 1, 2], -1.0, 1.0))
-    hip_yaw = np.arctan2(m[:, 1, 0], m[:, 1, 1])
-    hip_sag = np.arctan2(m[:, 0, 2], m[:, 2, 2])
-    q = np.stack([hip_sag, hip_lat, hip_yaw, knee, ank_lat, ank_sag], axis=1)
+    from comanwalk.robot import kernels
+
+    ankle_pos = np.ascontiguousarray(np.atleast_2d(np.asarray(ankle_pos, dtype=float)))
+    n = ankle_pos.shape[0]
+
+    def stack(a, shape):
+        return np.ascontiguousarray(np.broadcast_to(np.asarray(a, dtype=float), shape))
+
+    pelvis_pos = stack(np.atleast_2d(pelvis_pos), (n, 3))
+    pelvis_rot = stack(np.asarray(pelvis_rot, dtype=float).reshape(-1, 3, 3), (n, 3, 3))
+    foot_rot = stack(np.asarray(foot_rot, dtype=float).reshape(-1, 3, 3), (n, 3, 3))
+    q = np.empty((n, 6))
+    reachable = np.empty(n, dtype=bool)
+    kernels.leg_ik(
+        np.asarray(model.HIP_CENTER_M[side], dtype=float),
+        pelvis_pos,
+        pelvis_rot,
+        ankle_pos,
+        foot_rot,
+        model.THIGH_LENGTH_M,
+        model.SHANK_LENGTH_M,
+        q,
+        reachable,
+    )
     return LegIKResult(q=q, reachable=reachable)
 
 

@@ -1,9 +1,13 @@
-"""Forward kinematics, whole-body CoM and quasi-static joint torques of COMAN (pure numpy).
+"""Forward kinematics, whole-body CoM and quasi-static joint torques of COMAN.
 
 All functions are vectorised over a leading batch axis of N configurations (time samples
 of a gait, say). Frames: the world frame has z up; a configuration is the Waist (base)
 link-frame pose in the world frame plus the 15 joint angles in
 :data:`comanwalk.robot.model.JOINT_NAMES` order.
+
+The arithmetic runs in the compiled kernels of :mod:`comanwalk.robot.kernels` (explicit sums
+in a fixed order, scalar ``libm`` calls): the same bits on every CPU, no BLAS, no einsum
+(:mod:`comanwalk.exact`). They load on first use.
 """
 
 from __future__ import annotations
@@ -16,6 +20,12 @@ import numpy as np
 from comanwalk.robot import model
 
 
+def _kernels():
+    from comanwalk.robot import kernels
+
+    return kernels
+
+
 @dataclass(frozen=True)
 class _Tree:
     parent: np.ndarray  # (16,) parent link index, −1 for the base
@@ -23,6 +33,7 @@ class _Tree:
     axis: np.ndarray  # (16, 3) joint axis in the link frame (zeros for the base)
     mass: np.ndarray  # (16,) [kg]
     com: np.ndarray  # (16, 3) CoM in the link frame [m]
+    inertia: np.ndarray  # (16, 3, 3) inertia about the CoM, link-frame axes [kg·m²]
     subtree: np.ndarray  # (15, 16) subtree[j, l] = link l is moved by joint j
 
 
@@ -30,7 +41,7 @@ class _Tree:
 def _tree(camera_staff: bool = False) -> _Tree:
     lks = model.links(camera_staff)
     n = len(lks)
-    parent = np.array([lk.parent for lk in lks])
+    parent = np.array([lk.parent for lk in lks], dtype=np.int64)
     subtree = np.zeros((n - 1, n), dtype=bool)
     for j in range(n - 1):
         child = j + 1
@@ -47,18 +58,21 @@ def _tree(camera_staff: bool = False) -> _Tree:
         axis=np.array([lk.axis for lk in lks]),
         mass=np.array([lk.mass_kg for lk in lks]),
         com=np.array([lk.com_m for lk in lks]),
+        inertia=np.array([lk.inertia_kgm2 for lk in lks]),
         subtree=subtree,
     )
 
 
 def axis_angle_matrix(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
-    """Rotation matrices (N, 3, 3) about a fixed unit ``axis`` by ``angle`` (N,) [rad]."""
-    a = np.asarray(axis, dtype=float)
-    angle = np.asarray(angle, dtype=float)
-    k = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
-    s = np.sin(angle)[..., None, None]
-    c = np.cos(angle)[..., None, None]
-    return np.eye(3) + s * k + (1.0 - c) * (k @ k)
+    """Rotation matrices (N, 3, 3) about a fixed unit ``axis`` by ``angle`` (N,) [rad]:
+    I + sin(θ) K + (1 − cos θ) K², K the cross-product matrix of the axis (a scalar angle
+    gives one (3, 3) matrix)."""
+    a = np.ascontiguousarray(axis, dtype=float).reshape(3)
+    ang = np.asarray(angle, dtype=float)
+    flat = np.ascontiguousarray(ang.reshape(-1))
+    out = np.empty((flat.shape[0], 3, 3))
+    _kernels().axis_rotations(a, flat, out)
+    return out.reshape(ang.shape + (3, 3))
 
 
 def rot_x(a):
@@ -94,7 +108,9 @@ class Frames:
     def joint_axes(self, camera_staff: bool = False) -> np.ndarray:
         """(N, 15, 3) joint axes in the world frame."""
         t = _tree(camera_staff)
-        return np.einsum("nlij,lj->nli", self.rot[:, 1:], t.axis[1:])
+        out = np.empty((self.rot.shape[0], self.rot.shape[1] - 1, 3))
+        _kernels().joint_axes(np.ascontiguousarray(self.rot), t.axis, out)
+        return out
 
 
 def forward_kinematics(
@@ -108,26 +124,29 @@ def forward_kinematics(
         q: (N, 15) joint angles [rad].
     """
     t = _tree(camera_staff)
-    base_pos = np.atleast_2d(np.asarray(base_pos, dtype=float))
-    q = np.atleast_2d(np.asarray(q, dtype=float))
-    base_rot = np.asarray(base_rot, dtype=float).reshape(-1, 3, 3)
+    q = np.ascontiguousarray(np.atleast_2d(np.asarray(q, dtype=float)))
     n = q.shape[0]
+    base_pos = np.ascontiguousarray(
+        np.broadcast_to(np.atleast_2d(np.asarray(base_pos, dtype=float)), (n, 3))
+    )
+    base_rot = np.ascontiguousarray(
+        np.broadcast_to(np.asarray(base_rot, dtype=float).reshape(-1, 3, 3), (n, 3, 3))
+    )
     rot = np.empty((n, 16, 3, 3))
     pos = np.empty((n, 16, 3))
-    rot[:, 0] = base_rot
-    pos[:, 0] = base_pos
-    for i in range(1, 16):
-        p = t.parent[i]
-        pos[:, i] = pos[:, p] + rot[:, p] @ t.origin[i]
-        rot[:, i] = rot[:, p] @ axis_angle_matrix(t.axis[i], q[:, i - 1])
-    com = pos + np.einsum("nlij,lj->nli", rot, t.com)
+    com = np.empty((n, 16, 3))
+    _kernels().forward_kinematics(
+        base_pos, base_rot, q, t.parent, t.origin, t.axis, t.com, rot, pos, com
+    )
     return Frames(rot=rot, pos=pos, com=com)
 
 
 def center_of_mass(frames: Frames, camera_staff: bool = False) -> np.ndarray:
     """(N, 3) whole-body CoM in the world frame [m]."""
-    m = _tree(camera_staff).mass
-    return np.einsum("l,nli->ni", m, frames.com) / m.sum()
+    com = np.ascontiguousarray(frames.com)
+    out = np.empty((com.shape[0], 3))
+    _kernels().center_of_mass(_tree(camera_staff).mass, com, out)
+    return out
 
 
 def link_motion(frames: Frames, dt_s: float) -> dict[str, np.ndarray]:
@@ -140,11 +159,8 @@ def link_motion(frames: Frames, dt_s: float) -> dict[str, np.ndarray]:
     vel = np.gradient(frames.com, dt_s, axis=0)
     acc = np.gradient(vel, dt_s, axis=0)
     rdot = np.gradient(frames.rot, dt_s, axis=0)
-    w = rdot @ np.transpose(frames.rot, (0, 1, 3, 2))  # skew(ω) = Ṙ Rᵀ
-    omega = 0.5 * np.stack(
-        [w[..., 2, 1] - w[..., 1, 2], w[..., 0, 2] - w[..., 2, 0], w[..., 1, 0] - w[..., 0, 1]],
-        axis=-1,
-    )
+    omega = np.empty(frames.pos.shape)
+    _kernels().angular_rates(np.ascontiguousarray(frames.rot), rdot, omega)  # skew(ω) = Ṙ Rᵀ
     alpha = np.gradient(omega, dt_s, axis=0)
     return {"acc": acc, "omega": omega, "alpha": alpha}
 
@@ -178,31 +194,36 @@ def joint_torques(
     """
     t = _tree(camera_staff)
     n = frames.pos.shape[0]
-    link_force = np.zeros((n, 16, 3))
-    link_force[:, :, 2] = -g * t.mass
-    if motion is not None:
-        link_force -= t.mass[None, :, None] * motion["acc"]
-    foot_links = [model.LINK_NAMES.index(model.FOOT_LINKS[s]) for s in ("L", "R")]
-    points = np.concatenate(
-        [frames.com, np.stack([foot_point["L"], foot_point["R"]], axis=1)], axis=1
+    foot_links = np.array([model.LINK_NAMES.index(model.FOOT_LINKS[s]) for s in ("L", "R")])
+    force = np.ascontiguousarray(np.stack([foot_force["L"], foot_force["R"]], axis=1), float)
+    point = np.ascontiguousarray(np.stack([foot_point["L"], foot_point["R"]], axis=1), float)
+    dynamic = motion is not None
+    if dynamic:
+        acc, omega, alpha = (np.ascontiguousarray(motion[k]) for k in ("acc", "omega", "alpha"))
+        inertia = _tree(camera_staff).inertia
+    else:
+        acc = omega = alpha = np.zeros((1, 16, 3))
+        inertia = np.zeros((16, 3, 3))
+    out = np.empty((n, 15))
+    _kernels().joint_torques(
+        np.ascontiguousarray(frames.rot),
+        np.ascontiguousarray(frames.pos),
+        np.ascontiguousarray(frames.com),
+        t.mass,
+        t.subtree,
+        foot_links,
+        force,
+        point,
+        frames.joint_axes(camera_staff),
+        float(g),
+        acc,
+        omega,
+        alpha,
+        inertia,
+        dynamic,
+        out,
     )
-    forces = np.concatenate(
-        [link_force, np.stack([foot_force["L"], foot_force["R"]], axis=1)], axis=1
-    )
-    member = np.concatenate([t.subtree, t.subtree[:, foot_links]], axis=1).astype(float)
-    moment_origin = np.einsum("jp,npi->nji", member, np.cross(points, forces))
-    if motion is not None:
-        inertia = np.array([lk.inertia_kgm2 for lk in model.links(camera_staff)])
-        i_world = frames.rot @ inertia[None] @ np.transpose(frames.rot, (0, 1, 3, 2))
-        w, a = motion["omega"], motion["alpha"]
-        spin = np.einsum("nlij,nlj->nli", i_world, a) + np.cross(
-            w, np.einsum("nlij,nlj->nli", i_world, w)
-        )
-        moment_origin -= np.einsum("jl,nli->nji", t.subtree.astype(float), spin)
-    force_sum = np.einsum("jp,npi->nji", member, forces)
-    joint_pos = frames.pos[:, 1:]
-    moment = moment_origin - np.cross(joint_pos, force_sum)
-    return -np.einsum("nji,nji->nj", frames.joint_axes(camera_staff), moment)
+    return out
 
 
 def static_joint_torques(

@@ -32,6 +32,7 @@ Readings of the source's inconsistencies (see the reference ``.md``):
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -203,7 +204,8 @@ def _lump(m1, c1, i1, m2, c2, i2):
     inertia = np.zeros((3, 3))
     for mi, ci, ii in ((m1, c1, i1), (m2, c2, i2)):
         r = ci - c
-        inertia += ii + mi * (np.dot(r, r) * np.eye(3) - np.outer(r, r))
+        rr = (r[0] * r[0] + r[1] * r[1]) + r[2] * r[2]  # written out: no BLAS (comanwalk.exact)
+        inertia += ii + mi * (rr * np.eye(3) - r[:, None] * r[None, :])
     return m, c, inertia
 
 
@@ -253,7 +255,7 @@ def links(camera_staff: bool = False) -> tuple[Link, ...]:
         else:
             origin = np.array(pj["origin_xyz_m"], dtype=float)
             axis = np.array(pj["axis"], dtype=float)
-            axis = axis / np.linalg.norm(axis)
+            axis = axis / math.sqrt((axis[0] * axis[0] + axis[1] * axis[1]) + axis[2] * axis[2])
             limits = (float(pj["position_limit_rad"][0]), float(pj["position_limit_rad"][1]))
             joint = pj["name"]
         out.append(Link(name, parent, joint, origin, axis, limits, mass, com, inertia))

@@ -54,11 +54,17 @@ VERSIONED = (
 
 def package_versions(backend: str) -> dict[str, str]:
     """Versions of Python and of the packages a run depends on (dask only on the dask
-    backend), and the machine's float environment (:func:`comanwalk.runs.trial.float_environment`:
-    a re-simulation is exact where it is the same)."""
-    from comanwalk.runs.trial import float_environment
+    backend), the arithmetic the trials were made with
+    (:data:`comanwalk.runs.trial.ARITHMETIC`: with it a re-simulation is exact on any CPU) and,
+    for the record, the machine's numerical libraries
+    (:func:`comanwalk.runs.trial.float_environment`)."""
+    from comanwalk.runs.trial import ARITHMETIC, float_environment
 
-    out = {"python": platform.python_version(), "float_environment": float_environment()}
+    out = {
+        "python": platform.python_version(),
+        "arithmetic": ARITHMETIC,
+        "float_environment": float_environment(),
+    }
     for name in VERSIONED:
         if name in ("dask", "distributed") and backend != "dask":
             continue

@@ -206,29 +206,35 @@ def resimulate(run_dir, trial: int) -> tuple[dict, dict, list[str]]:
         seed=None if seed is None or (isinstance(seed, float) and math.isnan(seed)) else int(seed),
         extra=row_extra(row, cfg),
     )
-    # Columns the store lacked (written before they were measured) were filled on reading,
-    # not measured: there is nothing to compare them with.
-    measured = [k for k in REPRODUCED_COLUMNS if k in row and k not in stored.filled]
-    diffs = [k for k in measured if not _same(rec.get(k), row[k])]
-    return rec, row, diffs
+    return rec, row, differing_columns(rec, row, stored.filled)
+
+
+def differing_columns(rec: Mapping, row: Mapping, filled=()) -> list[str]:
+    """The :data:`REPRODUCED_COLUMNS` in which a re-simulated record differs from its logged
+    row. Columns the store lacked (``filled``: written before they were measured, filled
+    on reading) are not compared: there is nothing to compare them with."""
+    measured = [k for k in REPRODUCED_COLUMNS if k in row and k not in filled]
+    return [k for k in measured if not _same(rec.get(k), row[k])]
 
 
 # -- what exact reproduction depends on ----------------------------------------------------
-#: SIMD levels of numpy's run-time dispatch, best first (numpy picks its kernels for sums,
-#: transcendental functions, … by them, and on AVX-512 uses other implementations).
+#: The arithmetic a trial is computed with, recorded in ``run.json`` (``versions.arithmetic``):
+#: since this version every number of a trial is made without BLAS and without numpy's
+#: CPU-dispatched loops (:mod:`comanwalk.exact`), so a store that carries this mark
+#: re-simulates exactly on any x86-64 CPU.
+ARITHMETIC = "cpu-independent-1"
+
+#: SIMD levels of numpy's run-time dispatch, best first (for the record only: since
+#: :data:`ARITHMETIC` no number of a trial depends on them).
 _SIMD_LEVELS = ("AVX512_SPR", "AVX512_ICL", "AVX512_SKX", "AVX512F", "AVX2", "FMA3", "SSE42")
 
 
 def float_environment() -> str:
-    """What decides the last bits of a trial's numbers on this machine, as one line: the
-    architecture, the best SIMD level numpy dispatches to, and the kernel set of its BLAS
-    (e.g. ``"x86_64 AVX2 openblas:Haswell"``).
-
-    A trial is a deterministic function of its configuration on one such environment; on
-    another (an AVX-512 machine, another BLAS kernel set) the planner's matrix products and
-    numpy's transcendental functions round differently in the last bit, and the simulated
-    walk, a chaotic system, carries that difference on (measured: 1e-7 relative in energy
-    and speed on the best gaits of the committed runs).
+    """The machine's numerical libraries as one line: the architecture, the best SIMD level
+    numpy dispatches to, and the kernel set of its BLAS (e.g. ``"x86_64 AVX2
+    openblas:Haswell"``). Recorded in ``run.json``; stores logged before :data:`ARITHMETIC`
+    depended on it in their last bits (the planner's BLAS products and numpy's SIMD
+    transcendental functions), which a chaotic walk carries on to other numbers.
     """
     import platform
 
@@ -260,9 +266,14 @@ def stored_float_environment(meta: Mapping) -> str | None:
     return (meta.get("versions") or {}).get("float_environment")
 
 
-#: Largest relative difference of a reproduced number accepted as "the same trial" when
-#: the row was logged in another float environment (see :func:`float_environment`).
-CROSS_MACHINE_RTOL = 1e-4
+def stored_arithmetic(meta: Mapping) -> str | None:
+    """The :data:`ARITHMETIC` a run's ``run.json`` recorded (None: logged before it)."""
+    return (meta.get("versions") or {}).get("arithmetic")
+
+
+#: Columns that survive a last-bit difference in a chaotic walk as long as the gait is
+#: not at a boundary: what an older store's re-simulation is checked on.
+OUTCOME_COLUMNS = ("status", "fell", "outcome")
 
 
 def largest_relative_difference(rec: Mapping, row: Mapping, columns=REPRODUCED_COLUMNS) -> float:
@@ -288,29 +299,38 @@ def largest_relative_difference(rec: Mapping, row: Mapping, columns=REPRODUCED_C
 def reproduction_verdict(meta: Mapping, rec: Mapping, row: Mapping, diffs: list[str]):
     """Whether a re-simulation reproduces its logged row, and a one-line note.
 
-    In the float environment that logged the row (:func:`float_environment`) the answer is
-    exact equality of the reproduced columns. A row logged elsewhere (or before the
-    environment was recorded) is reproduced when the outcome columns are equal and every
-    number agrees to :data:`CROSS_MACHINE_RTOL`; the note says how close it came.
+    A row of a store made with :data:`ARITHMETIC` must be reproduced exactly, on any CPU.
+    A row logged before (by arithmetic that rounded by the CPU and, since, by another plan
+    to the last bit) is checked on what survives chaos, :data:`OUTCOME_COLUMNS`; the note
+    says so and how far the numbers moved.
 
     Returns:
         (reproduced, note): the note is empty for an exact reproduction.
     """
     if not diffs:
         return True, ""
-    here, there = float_environment(), stored_float_environment(meta)
-    cols = ", ".join(diffs)
-    if there == here:
-        return False, f"the re-simulation differs from the logged row in: {cols}"
-    rel = largest_relative_difference(rec, row)
-    where = f"in another float environment ({there})" if there else "before comanwalk recorded"
-    where += "" if there else " its float environment"
-    if rel <= CROSS_MACHINE_RTOL:
-        return True, (
-            f"the row was logged {where}; here ({here}) {cols} agree to {rel:.1e} relative "
-            "(a re-simulation is exact only in the environment that logged it)"
-        )
-    return False, (
-        f"the re-simulation differs from the logged row in: {cols} (by up to {rel:.1e} "
-        f"relative; the row was logged {where})"
+    first = (*OUTCOME_COLUMNS, "reward")  # what matters most is shown first
+    ordered = [c for c in first if c in diffs] + [c for c in diffs if c not in first]
+    shown = "; ".join(
+        f"{c} logged {_show(row.get(c))}, re-simulated {_show(rec.get(c))}" for c in ordered[:4]
+    ) + ("; …" if len(ordered) > 4 else "")
+    if stored_arithmetic(meta) == ARITHMETIC:
+        return False, f"the re-simulation differs from the logged row: {shown}"
+    there = stored_float_environment(meta) or "not recorded"
+    rel = largest_relative_difference(rec, row, [c for c in diffs if c not in OUTCOME_COLUMNS])
+    changed = [c for c in OUTCOME_COLUMNS if c in row and not _same(rec.get(c), row[c])]
+    where = (
+        f"the row was logged before comanwalk's arithmetic was CPU-independent (float "
+        f"environment {there})"
     )
+    if changed:
+        return False, f"{where}, and its {', '.join(changed)} changed: {shown}"
+    return True, (
+        f"{where}: checked on its outcome alone, which holds ({row.get('outcome')}); "
+        f"{', '.join(diffs)} differ by up to {rel:.1e} relative (rerun the store to check "
+        "it exactly)"
+    )
+
+
+def _show(v) -> str:
+    return f"{v:.6g}" if isinstance(v, float) else repr(v)

@@ -49,6 +49,8 @@ from typing import Any
 
 import numpy as np
 
+from comanwalk.exact import exp_each, power_each
+
 __all__ = ["DEFAULT_TRANSFORM", "NICHING", "TRANSFORMS", "TransformFn", "apply_transform"]
 
 TransformFn = Callable[[np.ndarray], np.ndarray]
@@ -113,11 +115,11 @@ def apply_transform(rewards: np.ndarray, name: str, params: Mapping[str, float])
     if name == "exp":
         if spread == 0.0 or not math.isfinite(spread):
             return np.ones_like(r)
-        return np.exp((r - hi) / (params["temperature"] * spread))
+        return exp_each((r - hi) / (params["temperature"] * spread))  # libm, not numpy's SIMD
     if name == "power":
         if spread == 0.0 or not math.isfinite(spread):
             return np.ones_like(r)
-        return ((r - lo) / spread) ** params["exponent"]
+        return power_each((r - lo) / spread, params["exponent"])
     raise ValueError(f"transform: unknown name {name!r}; choose one of {sorted(TRANSFORMS)}")
 
 

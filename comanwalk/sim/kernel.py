@@ -23,9 +23,9 @@ API issues the same commands with the same numbers, so the engine computes the s
 operations in the same order, so a trial gives bit-identical results (tested on a gait
 set in ``tests/sim/test_kernel.py``). Three details make that hold:
 
-* the actuator products of :class:`comanwalk.physics.actuators.SeriesElasticActuators` are
-  matrix-vector products with two non-zero terms per row; written out as ``a·x + b·y`` they
-  round exactly as the BLAS products do (tested);
+* the actuator update of :class:`comanwalk.physics.actuators.SeriesElasticActuators` is
+  written elementwise there in this kernel's order of operations (no BLAS product, whose
+  rounding would follow the CPU: :mod:`comanwalk.exact`);
 * ``math.hypot`` in CPython is not the C library's ``hypot`` (it differs in the last bit in
   about 0.2 % of cases), so :func:`py_hypot` is CPython's algorithm (``vector_norm`` of
   ``Modules/mathmodule.c``, the 3.10–3.11 form with Veltkamp splitting, and the 3.12+ form

@@ -45,8 +45,8 @@ import os
 import time
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
+from comanwalk.exact import matrix_quaternion, weighted_mean_rows
 from comanwalk.gait.trajectory import JointTrajectory
 from comanwalk.outcome.result import TrialResult
 from comanwalk.physics.actuators import SeriesElasticActuators
@@ -149,7 +149,7 @@ class World:
 
     def set_state(self, base_pos, base_rot, q) -> None:
         """Place the Waist link frame and the joints; all velocities zero."""
-        orn = Rotation.from_matrix(np.asarray(base_rot)).as_quat()
+        orn = matrix_quaternion(base_rot)
         com_pos, com_orn = pb.multiplyTransforms(list(base_pos), list(orn), *self.base_inertial)
         pb.resetBasePositionAndOrientation(self.body, com_pos, com_orn, physicsClientId=self.cid)
         pb.resetBaseVelocity(self.body, [0, 0, 0], [0, 0, 0], physicsClientId=self.cid)
@@ -167,7 +167,7 @@ class World:
         pos, _ = pb.getBasePositionAndOrientation(self.body, physicsClientId=c)
         ls = pb.getLinkStates(self.body, self.joint_ids, physicsClientId=c)
         pts = np.array([pos] + [s[0] for s in ls])
-        return self.masses @ pts / self.masses.sum()
+        return weighted_mean_rows(self.masses, pts)
 
     # -- one trial ----------------------------------------------------------------------
     def run(

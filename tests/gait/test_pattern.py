@@ -52,7 +52,7 @@ def test_gains_are_cached_and_read_only():
 def test_riccati_solution_satisfies_its_equation():
     sol = preview_riccati(KAJITA["zc"], KAJITA["dt"], KAJITA["q"], KAJITA["r"], KAJITA["g"])
     P = sol.P
-    assert sol.method == "scipy"
+    assert sol.method == "iterate"  # the exact (CPU-independent) solver is the default
     assert np.allclose(P, P.T, rtol=0, atol=1e-12 * np.abs(P).max())
     assert np.linalg.eigvalsh(P).min() > -1e-9 * np.abs(P).max()
     # ‖P‖ ≈ 4.1e5; the residual is ≈ 1e-13 of it
@@ -63,7 +63,7 @@ def test_riccati_solution_satisfies_its_equation():
     assert np.abs(rhs - P).max() < 1e-9 * np.abs(P).max()
 
 
-def test_iterative_fallback_matches_scipy():
+def test_the_exact_iteration_matches_scipy():
     args = dict(zc=COMAN_ZC, dt=0.005, n_preview=320)
     Gi_s, Gx_s, Gd_s = preview_gains(**args, method="scipy")
     Gi_i, Gx_i, Gd_i = preview_gains(**args, method="iterate")
@@ -91,17 +91,29 @@ def _dare_asymmetric(A, B, Q, R, *args, **kwargs):
     [(_dare_raises, 0.4321), (_dare_nan, 0.4322), (_dare_asymmetric, 0.4323)],
     ids=["raises", "nan", "non-symmetric"],
 )
-def test_auto_falls_back_when_scipy_fails(monkeypatch, broken, zc):
+def test_the_default_never_uses_scipy_and_the_scipy_cross_check_is_validated(
+    monkeypatch, broken, zc
+):
     # zc values used nowhere else, so the cache cannot answer
     expected = preview_gains(zc, 0.005, 200, method="iterate")
     monkeypatch.setattr(scipy.linalg, "solve_discrete_are", broken)
     Gi, Gx, Gd = preview_gains(zc, 0.005, 200)
     assert preview_riccati(zc, 0.005).method == "iterate"
-    assert Gi == pytest.approx(expected[0], rel=1e-12)
-    np.testing.assert_allclose(Gx, expected[1], rtol=1e-12)
-    np.testing.assert_allclose(Gd, expected[2], rtol=1e-12)
+    assert Gi == expected[0]  # the same computation, to the last bit
+    assert np.array_equal(Gx, expected[1]) and np.array_equal(Gd, expected[2])
     with pytest.raises(PatternError, match="solve_discrete_are"):
         preview_riccati(zc + 1e-5, 0.005, method="scipy")
+
+
+def test_the_exact_stability_check_tells_stable_from_unstable():
+    from comanwalk.gait.preview_kernels import spectral_radius_below_one
+
+    jordan = np.array([[0.95, 50.0], [0.0, 0.95]])  # ρ = 0.95, a large transient
+    assert spectral_radius_below_one(jordan, 40)
+    assert spectral_radius_below_one(np.diag([0.5, -0.999]), 40)
+    assert not spectral_radius_below_one(np.diag([0.5, 1.0]), 40)
+    assert not spectral_radius_below_one(np.array([[0.0, 1.0], [-1.0, 0.0]]), 40)  # |λ| = 1
+    assert not spectral_radius_below_one(np.diag([1.001, 0.1]), 40)
 
 
 def test_scaling_q_and_r_together_leaves_gains_unchanged():

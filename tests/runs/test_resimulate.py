@@ -37,30 +37,34 @@ def test_every_logged_trial_is_reproduced(tmp_path):
     assert bad.exit_code == 2
 
 
-def test_reproduction_verdict_is_exact_at_home_and_close_elsewhere():
-    """In the float environment that logged a row, any difference fails; a row from another
-    environment (or an old run without one) passes only if the outcome is the same and every
-    number agrees to CROSS_MACHINE_RTOL."""
+def test_reproduction_verdict_is_exact_for_cpu_independent_stores_and_outcome_only_before():
+    """A store made with today's CPU-independent arithmetic must be reproduced exactly: any
+    difference fails, whatever machine logged it. A store logged before passes when its
+    status, fall and outcome hold (chaos moves every number), and the note says so."""
     from comanwalk.runs.trial import (
-        CROSS_MACHINE_RTOL,
-        float_environment,
+        ARITHMETIC,
         largest_relative_difference,
         reproduction_verdict,
     )
 
-    row = {"status": "ok", "fell": False, "fall_reason": "", "speed_mps": 0.05, "energy_j": 300.0}
-    near = dict(row, energy_j=300.0 * (1 + 0.5 * CROSS_MACHINE_RTOL))
-    far = dict(row, energy_j=300.0 * (1 + 3 * CROSS_MACHINE_RTOL))
-    fallen = dict(near, fell=True)
-    here = {"versions": {"float_environment": float_environment()}}
-    there = {"versions": {"float_environment": "x86_64 AVX512_SKX openblas:SkylakeX"}}
-    old = {"versions": {}}
-    assert reproduction_verdict(here, row, row, []) == (True, "")
-    assert not reproduction_verdict(here, near, row, ["energy_j"])[0]
-    for meta in (there, old):
-        ok, note = reproduction_verdict(meta, near, row, ["energy_j"])
-        assert ok and "agree to" in note
-        assert not reproduction_verdict(meta, far, row, ["energy_j"])[0]
-        assert not reproduction_verdict(meta, fallen, row, ["energy_j", "fell"])[0]
-    assert largest_relative_difference(far, row) == pytest.approx(3 * CROSS_MACHINE_RTOL, rel=1e-3)
+    row = {"status": "ok", "fell": False, "fall_reason": "", "speed_mps": 0.05,
+           "energy_j": 300.0, "outcome": "walk"}  # fmt: skip
+    near = dict(row, energy_j=300.0 * (1 + 1e-12))
+    far = dict(row, energy_j=330.0)
+    fallen = dict(far, fell=True, outcome="fall")
+    crept = dict(far, outcome="creep")
+    exact = {"versions": {"arithmetic": ARITHMETIC, "float_environment": "x86_64 AVX2 ?"}}
+    older = {"versions": {"float_environment": "x86_64 AVX2 openblas:Haswell"}}
+    oldest = {"versions": {}}
+    assert reproduction_verdict(exact, row, row, []) == (True, "")
+    ok, note = reproduction_verdict(exact, near, row, ["energy_j"])
+    assert not ok and "energy_j" in note
+    for meta in (older, oldest):
+        for rec in (near, far):
+            ok, note = reproduction_verdict(meta, rec, row, ["energy_j"])
+            assert ok and "outcome alone" in note and "CPU-independent" in note
+        assert not reproduction_verdict(meta, fallen, row, ["energy_j", "fell", "outcome"])[0]
+        ok, note = reproduction_verdict(meta, crept, row, ["energy_j", "outcome"])
+        assert not ok and "outcome logged 'walk', re-simulated 'creep'" in note
+    assert largest_relative_difference(far, row) == pytest.approx(30.0 / 330.0)
     assert largest_relative_difference(fallen, row) == float("inf")
