@@ -239,7 +239,7 @@ def render_frames(
     x = x[np.isfinite(x)]
     x_range = (float(x.min()), float(x.max())) if x.size else (0.0, 0.0)
 
-    world = World(camera_staff)
+    world = World(camera_staff, visual=True)
     try:
         cid = world.cid
         world.rebuild(0.001)  # the timestep is irrelevant: nothing is stepped

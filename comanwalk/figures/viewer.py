@@ -102,7 +102,7 @@ def _connect(camera_staff: bool, gui: bool):
     from comanwalk.sim._pybullet import pb
     from comanwalk.sim.world import World
 
-    world = World(camera_staff)  # opens a DIRECT client: swap it for a GUI one
+    world = World(camera_staff, visual=True)  # opens a DIRECT client: swap it for a GUI one
     if not gui:
         return world
     pb.disconnect(world.cid)

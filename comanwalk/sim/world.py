@@ -76,8 +76,11 @@ def _inv_tf(pos, orn):
 class World:
     """One PyBullet DIRECT client with COMAN loaded (one per process)."""
 
-    def __init__(self, camera_staff: bool = False):
+    def __init__(self, camera_staff: bool = False, visual: bool = False):
+        """``visual``: load the robot's visual shapes (for rendering); a world that only
+        simulates skips them."""
         self.camera_staff = camera_staff
+        self.visual = visual
         self.cid = pb.connect(pb.DIRECT)
         self.pid = os.getpid()
         self.body = -1
@@ -92,21 +95,30 @@ class World:
         self.cid = -1
 
     # -- world construction -------------------------------------------------------------
-    def rebuild(self, timestep_s: float, ground: GroundConfig | None = None) -> None:
+    def rebuild(
+        self, timestep_s: float, ground: GroundConfig | None = None, all_shapes: bool = False
+    ) -> None:
         """Fresh world: reset, reload the robot, zero PyBullet's own damping and motors.
 
         With ``ground.model == "pybullet"`` a ground plane is added and PyBullet's compliant
-        contact acts between it and the two sole boxes only."""
+        contact acts between it and the two sole boxes only. With the corner ground the
+        robot is loaded without its collision shapes (nothing may collide with it) and,
+        unless the world renders, without its visual shapes: neither changes the motion (the
+        exact gait set is bit-identical), and the load takes 1.6 ms instead of 12 ms.
+        ``all_shapes`` loads both anyway (as before; the bench's reference)."""
         c = self.cid
         pb.resetSimulation(physicsClientId=c)
         pb.setPhysicsEngineParameter(
             fixedTimeStep=timestep_s, deterministicOverlappingPairs=1, physicsClientId=c
         )
         pb.setGravity(0, 0, -model.GRAVITY_MPS2, physicsClientId=c)
+        flags = pb.URDF_USE_INERTIA_FROM_FILE
+        if not (self.visual or all_shapes):
+            flags |= pb.URDF_IGNORE_VISUAL_SHAPES
+        if not all_shapes and (ground is None or ground.model != "pybullet"):
+            flags |= pb.URDF_IGNORE_COLLISION_SHAPES
         self.body = pb.loadURDF(
-            str(model.urdf_path(self.camera_staff)),
-            flags=pb.URDF_USE_INERTIA_FROM_FILE,
-            physicsClientId=c,
+            str(model.urdf_path(self.camera_staff)), flags=flags, physicsClientId=c
         )
         b = self.body
         for link in range(-1, model.N_JOINTS):

@@ -33,25 +33,27 @@ def bench_simulator(repeats: int = 5, walk_s: float = 4.0) -> dict[str, float]:
     traj = gait.plan(0.10, 0.06, 0.05).trajectory  # a walking trial (contacts change)
     world = sim.get_world(cfg.camera_staff)
     world.run(traj, cfg)  # load the compiled loop
-    full, ref, raw = [], [], []
+    full, ref, raw, raw_before = [], [], [], []
     for i in range(repeats):
         res = world.run(traj, cfg, loop="kernel")
         full.append(1e6 * res.wall_time_s / res.sim_steps)
         if i < max(1, repeats // 2):  # the slow loop fewer times
             res = world.run(traj, cfg, loop="reference")
             ref.append(1e6 * res.wall_time_s / res.sim_steps)
-        world.rebuild(cfg.timestep_s)
-        world.set_state(traj.base_pos[0], traj.base_rot0, traj.q_ref[0])
-        n = int(walk_s / cfg.timestep_s)
-        t0 = time.perf_counter()
-        for _ in range(n):
-            pb.stepSimulation(physicsClientId=world.cid)
-        raw.append(1e6 * (time.perf_counter() - t0) / n)
+        for all_shapes, out in ((False, raw), (True, raw_before)):
+            world.rebuild(cfg.timestep_s, all_shapes=all_shapes)
+            world.set_state(traj.base_pos[0], traj.base_rot0, traj.q_ref[0])
+            n = int(walk_s / cfg.timestep_s)
+            t0 = time.perf_counter()
+            for _ in range(n):
+                pb.stepSimulation(physicsClientId=world.cid)
+            out.append(1e6 * (time.perf_counter() - t0) / n)
     f, p, r = statistics.median(full), statistics.median(ref), statistics.median(raw)
     return {
         "full_us_per_step": f,
         "reference_us_per_step": p,
         "raw_us_per_step": r,
+        "raw_before_us_per_step": statistics.median(raw_before),
         "ratio": f / r,
         "reference_ratio": p / r,
         "real_time_factor": 1e6 * cfg.timestep_s / f,
@@ -164,6 +166,10 @@ def main(argv: list[str] | None = None) -> None:
     print(f"  compiled loop      {s['full_us_per_step']:7.1f} µs/step  ({s['loop']})")
     print(f"  Python loop        {s['reference_us_per_step']:7.1f} µs/step  (loop='reference')")
     print(f"  raw stepSimulation {s['raw_us_per_step']:7.1f} µs/step  (same model and settings)")
+    print(
+        f"  raw step, shapes loaded {s['raw_before_us_per_step']:7.1f} µs/step  (the load "
+        "before collision and visual shapes were skipped)"
+    )
     print(
         f"  ratio              {s['ratio']:7.2f}×   (target ≤ 2.0×; Python loop "
         f"{s['reference_ratio']:.2f}×)"
