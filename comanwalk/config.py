@@ -103,10 +103,11 @@ def plain(d):
 
 
 def comparable(cfg: Config | dict, ignore: tuple[str, ...] | frozenset = EXECUTION) -> dict:
-    """The plain dict of a configuration (a :class:`Config`, or a dict such as a stored
-    ``run.json["config"]``, read into the current schema first so that settings added later
-    take their defaults), without the dotted keys of ``ignore`` (``"run.workers"``, or a
-    whole section such as ``"run"``): what two runs must share to be the same experiment.
+    """The plain dict of a configuration (a :class:`Config`, or a stored ``run.json["config"]``,
+    read into the current schema first by :func:`from_stored`, so that settings added later
+    take the value the store was made with), without the dotted keys of ``ignore``
+    (``"run.workers"``, or a whole section such as ``"run"``): what two runs must share to
+    be the same experiment.
 
     The default leaves out :data:`EXECUTION`, the settings that may change between sessions
     of one run.
@@ -114,7 +115,7 @@ def comparable(cfg: Config | dict, ignore: tuple[str, ...] | frozenset = EXECUTI
     Raises:
         ConfigError: a dict this version cannot read.
     """
-    d = plain(to_dict(cfg if isinstance(cfg, Config) else from_dict(cfg)))
+    d = plain(to_dict(cfg if isinstance(cfg, Config) else from_stored(cfg)))
     for key in ignore:
         *path, last = key.split(".")
         node = d
@@ -229,6 +230,47 @@ def from_dict(data: dict) -> Config:
     """Config from a (possibly partial) nested dict; missing values take their defaults."""
     if isinstance(data, dict):
         data = _migrate(data)
+    return _build(Config, data, "")
+
+
+#: Settings added after stores were first written, with the value that every store written
+#: before the setting existed was made with. A stored configuration (``run.json``, which
+#: holds every setting of its day) that lacks one is read with that value, not with today's
+#: default, so that it still describes the trials it holds.
+STORED_BEFORE: dict[str, object] = {
+    "sim.actuators.drive": "torque",
+    "sim.actuators.voltage_limit_v": 40.0,
+    "sim.actuators.current_limit_a": 50.0,
+    "sim.speed_measure": "hold",
+    "sim.actuators.velocity_feedforward": True,
+}
+
+
+def from_stored(data: dict) -> Config:
+    """Config of a stored run (a complete ``run.json`` configuration): as :func:`from_dict`,
+    except that a setting of :data:`STORED_BEFORE` it lacks takes its value from before the
+    setting existed.
+
+    Raises:
+        ConfigError: a dict this version cannot read.
+    """
+    if not isinstance(data, dict):
+        return from_dict(data)
+    data = _migrate(data)
+    for dotted, value in STORED_BEFORE.items():
+        *path, last = dotted.split(".")
+        chain = [data]
+        for key in path:
+            nxt = chain[-1].get(key) if isinstance(chain[-1], dict) else None
+            if not isinstance(nxt, dict):
+                break
+            chain.append(nxt)
+        else:
+            if last not in chain[-1]:
+                node = {**chain[-1], last: value}
+                for parent, key in zip(reversed(chain[:-1]), reversed(path), strict=True):
+                    node = {**parent, key: node}
+                data = node
     return _build(Config, data, "")
 
 

@@ -107,8 +107,11 @@ _HEADER = """\
 #   [gait]     parameter box step size [0.005, 0.15] m x sway [0.0, 0.10] m (DESIGN.md), 4 steps
 #              per trial (Fig. 6); [gait.pattern]: §3 (ZMP preview control), values in pattern.py.
 #   [sim]      0.25 ms physics step (README "Timestep"), fall thresholds and step budget from
-#              sim.py; [sim.ground]: Table 1 (eqs. 2-3); [sim.actuators]: eq. (1) with the gains
-#              of DESIGN.md's walking prototype, K_i from python -m comanwalk.tools.bench_servo.
+#              sim.py; [sim.ground]: Table 1 (eqs. 2-3); [sim.actuators]: eq. (1) on COMAN's
+#              voltage-driven BLDC motors (paper 2.1; README "The drive": 40 V, 50 A), the
+#              D term on the measured motor rate, K_p = 162 V/rad (1000 N m/rad at stall),
+#              K_d and K_i from python -m comanwalk.tools.bench_servo --drive voltage
+#              --no-velocity-ff. speed_measure "walk": V over the walking window.
 #              servo = {servo_note}
 """
 

@@ -143,3 +143,14 @@ def assert_one_line_error(result, *words):
     assert len(lines) == 1 and lines[0].startswith("comanwalk: error: "), result.stderr
     for w in words:
         assert w in lines[0], lines[0]
+
+
+def compensated_on_the_torque_drive(cfg: cfgmod.Config) -> cfgmod.Config:
+    """``cfg`` with the compensated servo on the torque drive and its gains (both extensions,
+    the setup the committed compensated runs were made with): the one with which the
+    10 cm / 6 cm gait at 0.05 m/s walks."""
+    from comanwalk.physics.actuators import TORQUE_DRIVE
+
+    return cfgmod.with_overrides(
+        cfg, {"sim": {"actuators": {"servo": "compensated", **TORQUE_DRIVE}}}
+    )

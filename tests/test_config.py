@@ -154,3 +154,25 @@ def test_config_toml_reads_back_as_the_same_configuration(tmp_path, over):
         "[sim.ground]",
         "[sim.actuators]",
     ]
+
+
+def test_a_stored_configuration_keeps_the_drive_it_was_made_with():
+    """run.json holds every setting of its day: one written before sim.actuators.drive
+    existed was made with the torque drive and is read so (config.STORED_BEFORE), whatever
+    today's default; a partial user file still takes today's defaults."""
+    import json
+    from pathlib import Path
+
+    from comanwalk import config as cfgmod
+
+    stored = json.loads(
+        (Path(__file__).parent.parent / "results/reproduction/v0.05-seed1/run.json").read_text()
+    )["config"]
+    assert "drive" not in stored["sim"]["actuators"]
+    assert cfgmod.from_stored(stored).sim.actuators.drive == "torque"
+    assert cfgmod.comparable(stored)["sim"]["actuators"]["drive"] == "torque"
+    today = cfgmod.Config().sim.actuators.drive
+    assert cfgmod.from_dict({"sim": {"actuators": {"servo": "link"}}}).sim.actuators.drive == today
+    newer = json.loads(json.dumps(stored))
+    newer["sim"]["actuators"]["drive"] = "voltage"
+    assert cfgmod.from_stored(newer).sim.actuators.drive == "voltage"

@@ -379,6 +379,8 @@ def plan(
     for step in pat.footholds:
         t_check = min(step.t_touchdown_s + 0.5 * f * pat.step_period_s, pat.duration_s)
         checks.append((_SIDE[step.side], t_check, step.x_m, step.y_m))
+    t_td = max((t1 for _, _, t1 in pat.swings), default=pat.t_walk_start_s)
+    advance = _com_x_at(pat, t_td) - _com_x_at(pat, pat.t_walk_start_s)
     traj = JointTrajectory(
         dt_s=pcfg.dt_s,
         q_ref=q,
@@ -388,6 +390,7 @@ def plan(
         desired_speed_mps=float(speed_mps),
         travel_time_s=pat.travel_time_s,
         t_walk_start_s=pat.t_walk_start_s,
+        planned_walk_advance_m=advance,
         swing_intervals=tuple((_SIDE[s], t0, t1) for s, t0, t1 in pat.swings),
         foothold_checks=tuple(checks),
         label=f"step {step_size_m:.4f} m, sway {sway_m:.4f} m, {speed_mps:g} m/s",
@@ -397,3 +400,13 @@ def plan(
 
 
 _SIDE = {"left": "L", "right": "R"}
+
+
+def _com_x_at(pat: Pattern, t_s: float) -> float:
+    """The planned CoM's x at plan time ``t_s`` [m], linear between the pattern's samples
+    (written out: np.interp is not on comanwalk.exact's list of exact operations)."""
+    dt = pat.config.dt_s
+    x = pat.com[:, 0]
+    j = min(max(int(math.floor(t_s / dt)), 0), x.shape[0] - 2)
+    w = (t_s - j * dt) / dt
+    return float(x[j] * (1.0 - w) + x[j + 1] * w)

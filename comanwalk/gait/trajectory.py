@@ -24,6 +24,9 @@ class JointTrajectory:
         desired_speed_mps: V_d (0 for standing).
         travel_time_s: planned CoM travel / V_d [s] (0 for standing: no speed measured).
         t_walk_start_s: plan time at which the walk starts [s].
+        planned_walk_advance_m: the planned CoM's forward advance (world x) from the walk
+            start to the last touchdown [m] (0 for standing): what a perfect tracker
+            advances over the walking window (:func:`comanwalk.sim.measures.measure`).
         swing_intervals: (side, t_start, t_end) of every swing, plan time [s].
         foothold_checks: (side, t_check, x, y): planned ankle position of a landed foot,
             checked at t_check [s] in the world frame [m].
@@ -41,6 +44,7 @@ class JointTrajectory:
     desired_speed_mps: float = 0.0
     travel_time_s: float = 0.0
     t_walk_start_s: float = 0.0
+    planned_walk_advance_m: float = 0.0
     swing_intervals: tuple = ()
     foothold_checks: tuple = ()
     label: str = ""
@@ -49,3 +53,9 @@ class JointTrajectory:
     @property
     def duration_s(self) -> float:
         return (self.q_ref.shape[0] - 1) * self.dt_s
+
+    @property
+    def t_last_touchdown_s(self) -> float:
+        """Plan time of the last touchdown (the end of the last swing) [s]; the walk start
+        for a trajectory without swings."""
+        return max((t1 for _, _, t1 in self.swing_intervals), default=self.t_walk_start_s)

@@ -23,6 +23,13 @@ class TrialResult:
     which ``distance_walk_m`` (CoM travel, world x) and ``cost_of_transport_walk`` are
     measured (NaN when the robot fell).
 
+    Speed (:func:`comanwalk.sim.measures.measure`): ``speed_mps`` is the V that the reward
+    used, by the configuration's ``sim.speed_measure``; ``speed_walk_mps`` and
+    ``speed_hold_mps`` are both measures whatever it says (the walking window's, and the
+    figure of comanwalk before it, which counts the end hold); ``end_speed_mps`` is the
+    whole-body CoM's horizontal speed over the last 0.1 s of the trial [m/s] (NaN if the
+    trial ended before).
+
     The swing measures look at the middle 60 % of every swing (the foot must be off the
     ground there): ``max_swing_load_n`` the largest normal force on a swing foot,
     ``swing_contact_fraction`` the largest fraction, over the swings, of those steps with
@@ -35,6 +42,9 @@ class TrialResult:
     fall_reason: str = ""
     fall_time_s: float = float("nan")
     speed_mps: float = 0.0
+    speed_walk_mps: float = float("nan")
+    speed_hold_mps: float = float("nan")
+    end_speed_mps: float = float("nan")
     distance_m: float = 0.0
     energy_j: float = 0.0
     cost_of_transport: float = float("nan")

@@ -121,6 +121,7 @@ windings behind the 100:1 drives (R = 0.664 Ω, K_t = 0.041 N·m/A).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -131,6 +132,18 @@ from comanwalk.robot import model
 #: Servo laws: the paper's motor-position PID and comanwalk's two extensions, the
 #: spring-compensating servo and the link-position servo.
 SERVOS = ("paper", "compensated", "link")
+#: Motor drives: an ideal torque source, or COMAN's voltage-driven BLDC motor (the module
+#: docstring, "Drive").
+DRIVES = ("torque", "voltage")
+#: The torque drive as comanwalk ran it before the voltage drive, now an extension: the
+#: ideal torque source with the gains chosen for it (K_d 150 N·m·s/rad, K_i 1000 N·m/(rad·s),
+#: the D terms on the rate error): ``ActuatorConfig(**TORQUE_DRIVE)``.
+TORQUE_DRIVE = {
+    "drive": "torque",
+    "kd_nms_per_rad": 150.0,
+    "ki_nm_per_rad_s": 1000.0,
+    "velocity_feedforward": True,
+}
 #: Help text of every command's ``--servo`` option.
 SERVO_HELP = (
     "Joint servo: 'paper' (the paper's motor-position PID), 'compensated' "
@@ -151,13 +164,19 @@ class ActuatorConfig:
         drive_damping_nms_per_rad: B_s of stiff joints.
         motor_inertia_kgm2: J, reflected rotor + wave-generator inertia.
         motor_damping_nms_per_rad: B_m, reflected viscous friction.
-        kp_nm_per_rad: motor-position proportional gain.
-        kd_nms_per_rad: motor-velocity gain.
-        ki_nm_per_rad_s: integral gain on the motor position error. 1000 N·m/(rad·s), chosen
-            by ``python -m comanwalk.tools.bench_servo`` for the paper servo (the largest K_i of
-            its scan that stands 5 s without drift or oscillation and lowers the walking
-            motor tracking error by ≥ 10 %; 3000 oscillates standing). The same gain is used
-            with the compensated servo, where it changes nothing measurable. With the link
+        kp_nm_per_rad: motor-position proportional gain [N·m/rad]; with the voltage drive
+            the demand per radian, i.e. K_p R / (ρ K_t) = 162 V/rad for 1000 N·m/rad (the
+            same stall stiffness). 1000: the walking prototype of the design notes.
+        kd_nms_per_rad: motor-velocity gain [N·m·s/rad] (× 0.162 V/(N·m) with the voltage
+            drive). 100 (16.2 V·s/rad), chosen for the default voltage drive with the D term
+            on the measured rate by ``python -m comanwalk.tools.bench_servo --drive voltage
+            --no-velocity-ff`` (its K_d rule: the best walking tracking among the gains that
+            stand 5 s without drift or oscillation; below 100 the standing pitch oscillates).
+            The torque drive's runs used 150.
+        ki_nm_per_rad_s: integral gain on the motor position error [N·m/(rad·s)]. 0 for the
+            default voltage drive (the same study's K_i rule: no K_i lowers its walking
+            tracking error by 10 %; the first author's later simulator is a PD too). The
+            torque drive's runs used 1000 (the rule's choice there, K_d 150). With the link
             servo K_p, K_d and K_i are the gains of the PID on the link error of the
             series-elastic joints (module docstring).
         link_damping_nms_per_rad: K_l, a velocity gain on the link side,
@@ -170,9 +189,18 @@ class ActuatorConfig:
             ``"link"`` (the PID on the link angle of the series-elastic joints, driving the
             motor through a spring-deflection loop: an extension).
         velocity_feedforward: whether the D terms act on the rate error (q̇_ref − q̇, the
-            reference rate fed forward; the default) or on the measured rate alone (−q̇:
-            the reference rate not fed forward). The paper does not say which; the servo
-            study varies it (``comanwalk.tools.servos``).
+            reference rate fed forward) or on the measured rate alone (−q̇: the reference
+            rate not fed forward; the default, the form of the first author's later
+            simulator of these drives). The paper does not say which (README, "The servo").
+        drive: ``"voltage"`` (the default: the demand sets a PWM voltage on COMAN's BLDC
+            motor, whose current and back-EMF are simulated, as the paper's simulator models
+            the motors, §2.1; module docstring, "Drive") or ``"torque"`` (an extension: the
+            demand is the motor torque, an ideal torque source saturated at
+            ``torque_limit_nm``; the drive of comanwalk's runs before the voltage drive).
+        voltage_limit_v: the voltage drive's supply saturation [V].
+        current_limit_a: the voltage drive's current saturation [A]; the motor torque is
+            then at most ρ K_t times it (205 N·m for 50 A). The torque drive ignores both,
+            the voltage drive ignores ``torque_limit_nm``.
     """
 
     spring_stiffness_nm_per_rad: float = model.SPRING_STIFFNESS_NM_PER_RAD
@@ -182,12 +210,15 @@ class ActuatorConfig:
     motor_inertia_kgm2: float = model.MOTOR_INERTIA_KGM2
     motor_damping_nms_per_rad: float = model.MOTOR_DAMPING_NMS_PER_RAD
     kp_nm_per_rad: float = 1000.0
-    kd_nms_per_rad: float = 150.0
-    ki_nm_per_rad_s: float = 1000.0
+    kd_nms_per_rad: float = 100.0
+    ki_nm_per_rad_s: float = 0.0
     link_damping_nms_per_rad: float = 0.0
     torque_limit_nm: float = model.MOTOR_TORQUE_LIMIT_NM
     servo: str = "paper"
-    velocity_feedforward: bool = True
+    velocity_feedforward: bool = False
+    drive: str = "voltage"
+    voltage_limit_v: float = model.DRIVE_VOLTAGE_LIMIT_V
+    current_limit_a: float = model.DRIVE_CURRENT_LIMIT_A
 
     @property
     def compensated(self) -> bool:
@@ -204,11 +235,17 @@ class ActuatorConfig:
             raise ConfigError(
                 f"sim.actuators.servo must be one of {', '.join(SERVOS)}; got {self.servo!r}"
             )
+        if self.drive not in DRIVES:
+            raise ConfigError(
+                f"sim.actuators.drive must be one of {', '.join(DRIVES)}; got {self.drive!r}"
+            )
         for name in (
             "spring_stiffness_nm_per_rad",
             "drive_stiffness_nm_per_rad",
             "motor_inertia_kgm2",
             "torque_limit_nm",
+            "voltage_limit_v",
+            "current_limit_a",
         ):
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
@@ -292,7 +329,20 @@ class SeriesElasticActuators:
         self.phi_c = self.dt * decay
         self.gamma_q = self.dt**2 * inv_j
         self.gamma_dq = self.dt * inv_j
-        self.limit = cfg.torque_limit_nm
+        # The drive (module docstring, "Drive"): the demand τ [N·m] becomes a voltage
+        # u = τ R / (ρ K_t) (the stall relation: at rest the drive then gives τ), saturated;
+        # the current follows L di/dt = u − R i − K_b ρ q̇_m, integrated exactly over the step
+        # with u and q̇_m held (i⁺ = i∞ + (i − i∞) e^(−R dt/L), i∞ = (u − K_b ρ q̇_m) / R) and
+        # saturated; τ_m = ρ K_t i⁺.
+        self.voltage = cfg.drive == "voltage"
+        self.nm_per_amp = model.GEAR_RATIO * model.MOTOR_TORQUE_CONSTANT_NM_PER_A
+        self.volt_per_nm = model.MOTOR_RESISTANCE_OHM / self.nm_per_amp
+        self.back_emf_v_per_rad_s = model.GEAR_RATIO * model.MOTOR_BACK_EMF_V_PER_RAD_S
+        self.current_decay = math.exp(
+            -model.MOTOR_RESISTANCE_OHM * self.dt / model.MOTOR_INDUCTANCE_H
+        )
+        self.limit = self.nm_per_amp * cfg.current_limit_a if self.voltage else cfg.torque_limit_nm
+        self.current = np.zeros(n)
         self.s = np.zeros(2 * n)
         self.integral = np.zeros(n)
         self.tau_m = np.zeros(n)
@@ -302,6 +352,57 @@ class SeriesElasticActuators:
         self._copper = (
             model.MOTOR_RESISTANCE_OHM
             / (model.GEAR_RATIO * model.MOTOR_TORQUE_CONSTANT_NM_PER_A) ** 2
+        )
+
+    def kernel_arrays(self) -> dict[str, np.ndarray]:
+        """The actuators' law and state as the compiled step loop takes them
+        (:func:`comanwalk.sim.kernel.run_steps`): the one place that packs them, so that a
+        drive or servo added here and in the kernel touches nothing else. The state arrays
+        (``s``, ``integral``, ``current``) are this object's own: the kernel advances them.
+
+        ``act_par`` = (K_p, K_d, K_i, dt·d, d, dt²/J, dt/J, τ_limit, link damping on, servo
+        code, drive code) with d = 1 − dt B_m / J, the codes the indices in :data:`SERVOS` and
+        :data:`DRIVES` (the kernel refuses a code it does not know); ``drive_par`` = (R/(ρK_t)
+        [V/(N·m)], u_max [V], K_b ρ [V·s/rad], R [Ω], e^(−R dt/L), i_max [A], ρ K_t [N·m/A]).
+        """
+        cfg = self.cfg
+        act_par = np.array(
+            [
+                cfg.kp_nm_per_rad,
+                cfg.kd_nms_per_rad,
+                cfg.ki_nm_per_rad_s,
+                self.phi_c,
+                self.decay,
+                self.gamma_q,
+                self.gamma_dq,
+                self.limit,
+                1.0 if cfg.link_damping_nms_per_rad else 0.0,
+                float(SERVOS.index(cfg.servo)),
+                float(DRIVES.index(cfg.drive)),
+            ]
+        )
+        drive_par = np.array(
+            [
+                self.volt_per_nm,
+                cfg.voltage_limit_v,
+                self.back_emf_v_per_rad_s,
+                model.MOTOR_RESISTANCE_OHM,
+                self.current_decay,
+                cfg.current_limit_a,
+                self.nm_per_amp,
+            ]
+        )
+        return dict(
+            act_par=act_par,
+            drive_par=drive_par,
+            kl=np.ascontiguousarray(self._kl, dtype=float),
+            link_par=np.ascontiguousarray(np.vstack([self._gain, self._kdl]), dtype=float),
+            link_joints=np.ascontiguousarray(self.link_joints, dtype=np.bool_),
+            k_s=np.ascontiguousarray(self.k, dtype=float),
+            b_s=np.ascontiguousarray(self.b, dtype=float),
+            s=self.s,
+            integral=self.integral,
+            current=self.current,
         )
 
     @property
@@ -352,6 +453,7 @@ class SeriesElasticActuators:
             pre = np.asarray(tau_ff, dtype=float) / self.k
         self.s = np.concatenate([q + pre, np.zeros(self.n)])
         self.integral = np.zeros(self.n)
+        self.current = np.zeros(self.n)
         self.tau_m = np.zeros(self.n)
         self._k = 0
         self._log_tau = np.zeros((log_steps, self.n)) if log_steps else None
@@ -379,7 +481,10 @@ class SeriesElasticActuators:
             if qm_ref is not None and cfg.ki_nm_per_rad_s:
                 self.integral += (qm_ref - qm) * self.dt
                 tau = tau + cfg.ki_nm_per_rad_s * self.integral
-        np.clip(tau, -self.limit, self.limit, out=tau)
+        if self.voltage:
+            tau = self.drive_voltage(tau, dqm)
+        else:
+            np.clip(tau, -self.limit, self.limit, out=tau)
         tau_s = self.k * (qm - y[:n]) + self.b * (dqm - y[n:])
         v = tau - tau_s
         self.s = np.concatenate([(qm + self.phi_c * dqm) + self.gamma_q * v,
@@ -390,6 +495,18 @@ class SeriesElasticActuators:
             self._log_dqm[self._k] = self.s[self.n :]
         self._k += 1
         return tau_s
+
+    def drive_voltage(self, demand: np.ndarray, dqm: np.ndarray) -> np.ndarray:
+        """The voltage drive over one step: the demand [N·m] as a saturated voltage, the
+        winding current after the step (exact for the held voltage and speed), saturated;
+        returns τ_m = ρ K_t i [N·m] (the compiled loop's order of operations)."""
+        cfg = self.cfg
+        u = np.clip(demand * self.volt_per_nm, -cfg.voltage_limit_v, cfg.voltage_limit_v)
+        i_inf = (u - self.back_emf_v_per_rad_s * dqm) / model.MOTOR_RESISTANCE_OHM
+        cur = i_inf + (self.current - i_inf) * self.current_decay
+        np.clip(cur, -cfg.current_limit_a, cfg.current_limit_a, out=cur)
+        self.current = cur
+        return self.nm_per_amp * cur
 
     def _link_servo(self, y, u, qm_ref) -> np.ndarray:
         """τ_m of the link servo before its final saturation (n,) [N·m]: the paper's law on

@@ -126,9 +126,22 @@ MOTOR_DAMPING_NMS_PER_RAD = 0.2
 #: Peak joint-side motor torque [N·m]: the URDF's 50 N·m, which the repository marks fake.
 #: Assumption: plausible for a size-17 harmonic drive at 100:1.
 MOTOR_TORQUE_LIMIT_NM = 50.0
+#: Harmonic Drive CSD-17-2A reduction ρ (RBE1211_CSD17_CoMan_drive.m).
 GEAR_RATIO = 100.0
+#: Kollmorgen RBE 1211 torque constant K_t [N·m/A] (RBE1211_CSD17_CoMan_drive.m).
 MOTOR_TORQUE_CONSTANT_NM_PER_A = 0.041
+#: Its back-EMF constant K_b [V·s/rad], equal to K_t in SI units (same file).
+MOTOR_BACK_EMF_V_PER_RAD_S = 0.041
+#: Winding resistance R [Ω] (same file).
 MOTOR_RESISTANCE_OHM = 0.664
+#: Winding inductance L [H]: 0.32 mH (same file); L/R = 0.48 ms.
+MOTOR_INDUCTANCE_H = 0.32e-3
+#: Drive supply saturation [V]: ±40 V, a limit of the first author's C simulator of these
+#: drives (ActuatorStruct.c), not a motor rating.
+DRIVE_VOLTAGE_LIMIT_V = 40.0
+#: Drive current saturation [A]: ±50 A, the same simulator's limit (ActuatorStruct.c); at the
+#: joint it caps the motor torque at ρ K_t · 50 A = 205 N·m.
+DRIVE_CURRENT_LIMIT_A = 50.0
 
 # --- Feet (Foot link frame = ankle frame) ---
 ANKLE_HEIGHT_M = 0.09

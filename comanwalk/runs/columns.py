@@ -37,14 +37,15 @@ followed by the extra measurements of the trial record (:data:`EXTRA_COLUMNS`), 
 the gait's extra parameters ``com_height_m``, ``double_support_fraction`` and
 ``swing_height_m`` (the values the trial used, searched or not), then ``outcome`` (one of
 :data:`comanwalk.outcome.criteria.OUTCOMES`), ``energy_walk_j``, ``distance_walk_m``,
-``cost_of_transport_walk`` (walk start to last touchdown) and the swing measures
-``swing_contact_fraction`` and ``swing_mean_load_n``
-(:class:`comanwalk.outcome.result.TrialResult`).
+``cost_of_transport_walk`` (walk start to last touchdown), the swing measures
+``swing_contact_fraction`` and ``swing_mean_load_n``, and the speeds ``speed_walk_mps``,
+``speed_hold_mps`` and ``end_speed_mps`` (:class:`comanwalk.outcome.result.TrialResult`).
 Text columns are never null ("" means none); float columns use NaN for "not measured".
 
-Versions. The schema has a version (:data:`SCHEMA_VERSION`, 3), recorded in ``run.json`` as
+Versions. The schema has a version (:data:`SCHEMA_VERSION`, 4), recorded in ``run.json`` as
 ``"schema_version"``: 1 is the 20 contract columns and the first 9 extra measurements
-(29 columns), 2 added the gait's extra parameters (32), 3 the outcome group (38). A reader
+(29 columns), 2 added the gait's extra parameters (32), 3 the outcome group (38), 4 the
+speed group (41). A reader
 gives a store of any version every current column: a group the file lacks
 (:data:`ADDED_GROUPS`) is filled with NaN or "" (:data:`FILL`), and ``outcome`` is derived
 from the row by the rule of its time (:data:`DERIVED`), so that tables of runs of different
@@ -156,6 +157,9 @@ _EXTRA_NAMES = (
     "cost_of_transport_walk",
     "swing_contact_fraction",
     "swing_mean_load_n",
+    "speed_walk_mps",
+    "speed_hold_mps",
+    "end_speed_mps",
 )
 _KINDS = {**_RECORD_KINDS, **_RUN_KINDS}
 _CONTRACT = [(name, _KINDS[name]) for name in _CONTRACT_NAMES]
@@ -179,13 +183,16 @@ ADDED_GROUPS: tuple[tuple[str, ...], ...] = (
         "swing_contact_fraction",
         "swing_mean_load_n",
     ),
+    # the walking-window speed, the end-hold speed and the CoM speed at the end
+    ("speed_walk_mps", "speed_hold_mps", "end_speed_mps"),
 )
 ADDED_COLUMNS: tuple[str, ...] = tuple(c for g in ADDED_GROUPS for c in g)
 #: The version of the trial-row schema this comanwalk writes, recorded in ``run.json`` as
 #: ``"schema_version"``. Version 1 is the contract and the first extra measurements
 #: (29 columns); each later version added one group of :data:`ADDED_GROUPS` (version 2: the
 #: gait's extra parameters, 32 columns; version 3: the outcome, walking-phase energy and swing
-#: contact measures, 38 columns = :data:`COLUMNS`). A ``run.json`` without the key was written
+#: contact measures, 38 columns; version 4: the two speed measures and the end speed, 41
+#: columns = :data:`COLUMNS`). A ``run.json`` without the key was written
 #: before the version was recorded: its file may lack any whole group, which is then filled.
 SCHEMA_VERSION: int = 1 + len(ADDED_GROUPS)
 

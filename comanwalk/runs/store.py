@@ -468,7 +468,7 @@ def load_run(run_dir: str | Path, *, need_trials: bool = False) -> Run:
     # one read: a running job may append meanwhile
     trials, filled = _read_trials(run_dir, meta.get("schema_version"))
     try:
-        cfg = cfgmod.from_dict(meta["config"])
+        cfg = cfgmod.from_stored(meta["config"])
     except ConfigError as exc:
         raise StoreError(f"{run_dir / META_FILE}: {exc}") from None
     if need_trials and len(trials) == 0:

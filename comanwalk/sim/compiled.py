@@ -3,9 +3,9 @@
 :func:`find_capi` finds, once per :class:`~comanwalk.sim.world.World`, the client's C handle,
 the server's status codes and the joints' state indices (:mod:`comanwalk.sim.capi`);
 :func:`run_compiled` packs the trial's :class:`~comanwalk.sim.schedule.Schedule`, the
-actuators and the ground parameters into the kernel's arrays, runs it in three segments
-(the whole-body CoM is taken in Python at the walk start and the last touchdown, as the
-reference loop does) and unpacks the :class:`~comanwalk.sim.measures.LoopEnd`.
+actuators and the ground parameters into the kernel's arrays, runs it in segments
+(the whole-body CoM is taken in Python at the walk start, the last touchdown and 0.1 s before
+the end, as the reference loop does) and unpacks the :class:`~comanwalk.sim.measures.LoopEnd`.
 """
 
 from __future__ import annotations
@@ -52,21 +52,6 @@ def _kernel_args(world, cfg, act, traces, sched, log_fz, servo_u, qm_ref, corner
 
     _, _, q_index, u_index = world._capi
     n = model.N_JOINTS
-    acfg = act.cfg
-    act_par = np.array(
-        [
-            acfg.kp_nm_per_rad,
-            acfg.kd_nms_per_rad,
-            acfg.ki_nm_per_rad_s,
-            act.phi_c,
-            act.decay,
-            act.gamma_q,
-            act.gamma_dq,
-            act.limit,
-            1.0 if acfg.link_damping_nms_per_rad else 0.0,
-            1.0 if acfg.link else 0.0,
-        ]
-    )
     g = cfg.ground
     ground = np.array(
         [
@@ -103,14 +88,7 @@ def _kernel_args(world, cfg, act, traces, sched, log_fz, servo_u, qm_ref, corner
         corner_fz=np.zeros(8),
         corner_xy=np.zeros((8, 2)),
         fz_feet=np.zeros(2),
-        act_par=act_par,
-        kl=np.ascontiguousarray(act._kl, dtype=float),
-        link_par=np.ascontiguousarray(np.vstack([act._gain, act._kdl]), dtype=float),
-        link_joints=np.ascontiguousarray(act.link_joints, dtype=np.bool_),
-        k_s=np.ascontiguousarray(act.k, dtype=float),
-        b_s=np.ascontiguousarray(act.b, dtype=float),
-        s=act.s,
-        integral=act.integral,
+        **act.kernel_arrays(),
         servo_u=np.ascontiguousarray(servo_u, dtype=float),
         qm_ref=np.zeros((0, n)) if qm_ref is None else np.ascontiguousarray(qm_ref, float),
         log_tau=act._log_tau,
@@ -157,16 +135,24 @@ def run_compiled(
         world, cfg, act, traces, sched, log_fz, servo_u, qm_ref, corners, feet, non_foot
     )
     acc, iacc = args["acc"], args["iacc"]
-    com_start = com_td = None
+    com_start = com_td = com_probe = None
     k = 0
-    k_walk, k_td = sched.k_walk, sched.k_td
-    for k0, k1 in ((0, k_walk), (k_walk, k_td), (k_td, sched.n_total)):
+    k_walk, k_td, k_probe = sched.k_walk, sched.k_td, sched.k_probe
+    segments = ((0, k_walk), (k_walk, k_td), (k_td, k_probe), (k_probe, sched.n_total))
+    for k0, k1 in segments:
         if k0 == k_walk and com_start is None:
             com_start = world.com()
         if k0 == k_td and com_td is None:
             com_td = world.com()
+        if k0 == k_probe and com_probe is None:
+            com_probe = world.com()
         if k1 > k0:
             k = kernel.run_steps(handle, world.body, ok_state, ok_step, k0, k1, **args)
+        if iacc[kernel.IA_ERROR] == kernel.ERR_LAW:
+            raise RuntimeError(
+                f"the compiled loop implements no servo {act.cfg.servo!r} with drive "
+                f"{act.cfg.drive!r} (comanwalk.sim.kernel: KERNEL_SERVOS, KERNEL_DRIVES)"
+            )
         if iacc[kernel.IA_ERROR]:
             raise RuntimeError(
                 "PyBullet answered a command of the compiled loop with an unexpected "
@@ -185,6 +171,7 @@ def run_compiled(
         k_fall=k if fell else -1,
         com_start=com_start,
         com_td=com_td,
+        com_probe=com_probe,
         max_drift=float(acc[kernel.A_MAX_DRIFT]),
         max_yaw=float(acc[kernel.A_MAX_YAW]),
         max_tilt=float(acc[kernel.A_MAX_TILT]),

@@ -10,6 +10,9 @@ from comanwalk.physics.actuators import ActuatorConfig
 from comanwalk.physics.ground import GroundConfig
 from comanwalk.robot import model
 
+#: The achieved-speed measures (:attr:`SimConfig.speed_measure`).
+SPEED_MEASURES = ("walk", "hold")
+
 
 @dataclass(frozen=True)
 class SimConfig:
@@ -32,6 +35,12 @@ class SimConfig:
         fall_check_every: fall checks every this many steps.
         max_steps: simulation-step budget of one trial.
         trace_every: with traces on, record every this many steps.
+        speed_measure: which achieved speed V the trial reports as ``speed_mps`` and the
+            reward uses (:func:`comanwalk.sim.measures.measure`): ``"walk"`` (the default) the
+            CoM's advance over the walking window, from the walk start to the last
+            touchdown, as a fraction of the plan's over the same window, times V_d;
+            ``"hold"`` the CoM's advance to the end of the end hold over the planned travel
+            time (comanwalk's measure before, which counts a lurch during the hold).
         sole_height_m: ankle-to-sole height of the simulated robot [m]: the contact corners
             lie at z = −sole_height_m in the ankle frame. 0.090 m is the URDF's sole box and
             sole frame; the reference data also lists 0.0793 m (Robotran contact points) and
@@ -51,6 +60,7 @@ class SimConfig:
     max_steps: int = 160_000
     trace_every: int = 4
     sole_height_m: float = model.ANKLE_HEIGHT_M
+    speed_measure: str = "walk"
     ground: GroundConfig = field(default_factory=GroundConfig)
     actuators: ActuatorConfig = field(default_factory=ActuatorConfig)
 
@@ -70,6 +80,11 @@ class SimConfig:
         if not (math.isfinite(self.sole_height_m) and 0.05 <= self.sole_height_m <= 0.12):
             raise ConfigError(
                 f"sim.sole_height_m must be in [0.05, 0.12] m, got {self.sole_height_m!r}"
+            )
+        if self.speed_measure not in SPEED_MEASURES:
+            raise ConfigError(
+                f"sim.speed_measure must be one of {', '.join(SPEED_MEASURES)}, got "
+                f"{self.speed_measure!r}"
             )
         if self.ground.model == "pybullet" and self.sole_height_m != model.ANKLE_HEIGHT_M:
             raise ConfigError(

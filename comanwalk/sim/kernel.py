@@ -53,7 +53,14 @@ _memcpy = types.ExternalFunction("memcpy", types.int64(types.int64, types.int64,
 # Fall codes returned in ``iacc[IA_FALL]``.
 FALL_NONE, FALL_BLOWUP, FALL_PELVIS, FALL_TILT, FALL_LINK = 0, 1, 2, 3, 4
 # Error codes in ``iacc[IA_ERROR]``: an engine command answered with an unexpected status.
-ERR_NONE, ERR_STATE, ERR_STEP = 0, 1, 2
+#: ``ERR_LAW``: the actuators named a servo or drive code this kernel does not implement.
+ERR_NONE, ERR_STATE, ERR_STEP, ERR_LAW = 0, 1, 2, 3
+#: The servo and drive codes it implements (indices of ``physics.actuators.SERVOS`` and
+#: ``DRIVES``; ``tests/sim/test_kernel.py`` checks the tuples name every one).
+SERVO_PAPER, SERVO_COMPENSATED, SERVO_LINK = 0, 1, 2
+DRIVE_TORQUE, DRIVE_VOLTAGE = 0, 1
+KERNEL_SERVOS = ("paper", "compensated", "link")
+KERNEL_DRIVES = ("torque", "voltage")
 
 # Layout of the float accumulator ``acc`` (carried across calls of :func:`run_steps`).
 A_MAX_SWING, A_FOOT_ERR, A_MAX_YAW, A_MAX_DRIFT, A_MAX_TILT, A_MIN_MARGIN, A_FALL_VALUE = range(7)
@@ -114,6 +121,8 @@ def run_steps(
     b_s,
     s,
     integral,
+    drive_par,
+    current,
     servo_u,
     qm_ref,
     log_tau,
@@ -155,15 +164,16 @@ def run_steps(
         slip: (8,) sliding distance of each corner so far [m].
         corner_fz, corner_xy, fz_feet: last normal force and position of each corner, and
             the normal force of each foot [N, m].
-        act_par: (K_p, K_d, K_i, dt·(1 − dt·B_m/J), 1 − dt·B_m/J, dt²/J, dt/J, τ_limit,
-            link damping on, link servo on) — the coefficients of the actuator update.
+        act_par, drive_par: the actuators' coefficients, servo and drive codes
+            (:meth:`comanwalk.physics.actuators.SeriesElasticActuators.kernel_arrays`).
         kl, k_s, b_s: (15,) link damping, spring stiffness and spring damping per joint.
         link_par: (2, 15) the link servo's deflection-loop gain G = 1 + K_p/K_s and its
             link PID's derivative gain K_d + K_l [N·m·s/rad] per joint (unused by the other
             servos).
         link_joints: (15,) the joints on which the link servo's PID measures the link (the
             series-elastic ones; the paper's motor PID on the others).
-        s, integral: (30,) motor state (q_m, q̇_m) and (15,) integral of the motor error.
+        s, integral, current: (30,) motor state (q_m, q̇_m), (15,) integral of the motor
+            error and (15,) winding currents of the voltage drive [A].
         servo_u, qm_ref: (N, 15) servo input and motor reference per step.
         log_tau, log_dqm: (N, 15) logs of τ_m and q̇_m for the energy.
         log_fz: (N, 2) log of the feet's normal forces (L, R) [N], for the swing measures.
@@ -194,7 +204,23 @@ def run_steps(
     gam1 = act_par[6]
     limit = act_par[7]
     use_kl = act_par[8] != 0.0
-    link_servo = act_par[9] != 0.0
+    servo_code = int(act_par[9])
+    drive_code = int(act_par[10])
+    link_servo = servo_code == SERVO_LINK
+    if servo_code not in (SERVO_PAPER, SERVO_COMPENSATED, SERVO_LINK) or drive_code not in (
+        DRIVE_TORQUE,
+        DRIVE_VOLTAGE,
+    ):
+        iacc[IA_ERROR] = ERR_LAW
+        return k0
+    voltage = drive_code == DRIVE_VOLTAGE
+    volt_per_nm = drive_par[0]
+    u_max = drive_par[1]
+    back_emf = drive_par[2]
+    r_ohm = drive_par[3]
+    i_decay = drive_par[4]
+    i_max = drive_par[5]
+    nm_per_amp = drive_par[6]
     kg = ground[0]
     dg = ground[1]
     kf = ground[2]
@@ -392,13 +418,29 @@ def run_steps(
                     integral[i] += (qm_ref[k, i] - s[i]) * dt
                 for i in range(n):
                     tau[i] = tau[i] + ki * integral[i]
-        for i in range(n):
-            t = tau[i]
-            if t < -limit:
-                t = -limit
-            elif t > limit:
-                t = limit
-            tau[i] = t
+        if voltage:  # SeriesElasticActuators.drive_voltage, term by term
+            for i in range(n):
+                u = tau[i] * volt_per_nm
+                if u < -u_max:
+                    u = -u_max
+                elif u > u_max:
+                    u = u_max
+                i_inf = (u - back_emf * s[n + i]) / r_ohm
+                c = i_inf + (current[i] - i_inf) * i_decay
+                if c < -i_max:
+                    c = -i_max
+                elif c > i_max:
+                    c = i_max
+                current[i] = c
+                tau[i] = nm_per_amp * c
+        else:
+            for i in range(n):
+                t = tau[i]
+                if t < -limit:
+                    t = -limit
+                elif t > limit:
+                    t = limit
+                tau[i] = t
         for i in range(n):
             tau_s[i] = k_s[i] * (s[i] - y[i]) + b_s[i] * (s[n + i] - y[n + i])
         for i in range(n):

@@ -30,8 +30,8 @@ class LoopEnd:
     Attributes:
         k: the last step simulated (the fall step if the robot fell).
         fell, reason, k_fall: a fall seen by the loop's checks (``k_fall`` −1 without).
-        com_start, com_td: whole-body CoM [m] at the walk start and at the last touchdown
-            (None if not reached).
+        com_start, com_td, com_probe: whole-body CoM [m] at the walk start, at the last
+            touchdown and 0.1 s before the trial's end (None if not reached).
         max_drift: largest |Waist y − planned y| [m] at the fall checks.
         max_yaw, max_tilt: largest |yaw| and trunk tilt [rad] at the fall checks.
         min_margin: smallest CoP margin to the support polygon [m] (inf if never loaded).
@@ -51,6 +51,7 @@ class LoopEnd:
     k_fall: int
     com_start: np.ndarray | None
     com_td: np.ndarray | None
+    com_probe: np.ndarray | None
     max_drift: float
     max_yaw: float
     max_tilt: float
@@ -100,8 +101,20 @@ def measure(
     ``com_end`` is the whole-body CoM after the last step (None if the state is not finite);
     with ``corner_ground`` a trial that ends with the CoM outside the support polygon of the
     loaded corners counts as a fall (the robot is falling, it would hit a threshold given
-    time). Speed: CoM advance over the planned travel time, or over the time walked until a
-    fall; energy and cost of transport per :class:`~comanwalk.outcome.result.TrialResult`.
+    time).
+
+    Speed. A perfect tracker of the plan must score V_d, and the end hold must not count:
+    ``speed_walk_mps`` = V_d · (the CoM's advance from the walk start to the last touchdown)
+    / (the planned CoM's advance over the same window, ``traj.planned_walk_advance_m``). The
+    plain mean speed over that window would not do: the window opens with the weight shift
+    and closes before the CoM reaches the final feet, so a perfect tracker's mean speed
+    there is only 0.47–0.77 V_d (measured on 2–10 cm steps at both speeds) and such a
+    reward would favour overshooting gaits. ``speed_hold_mps`` = the advance to the end of
+    the trial (end hold included) over the planned travel time (comanwalk's earlier
+    measure). ``speed_mps`` is the one ``cfg.speed_measure`` names. After a fall all three
+    are the advance until the fall over the time walked. ``end_speed_mps``: the CoM's
+    horizontal speed over the trial's last 0.1 s. Energy and cost of transport per
+    :class:`~comanwalk.outcome.result.TrialResult`.
     """
     dt = cfg.timestep_s
     k, fell, reason, k_fall = end.k, end.fell, end.reason, end.k_fall
@@ -144,8 +157,21 @@ def measure(
         if fell:
             walked = (k_fall - sched.k_walk) * dt
             result.speed_mps = result.distance_m / walked if walked > 0 else 0.0
+            result.speed_hold_mps = result.speed_walk_mps = result.speed_mps
         else:
-            result.speed_mps = result.distance_m / traj.travel_time_s
+            result.speed_hold_mps = result.distance_m / traj.travel_time_s
+            if end.com_td is not None and traj.planned_walk_advance_m > 0.0:
+                advance = float(end.com_td[0] - com_start[0])
+                ratio = advance / traj.planned_walk_advance_m
+                result.speed_walk_mps = traj.desired_speed_mps * ratio
+            result.speed_mps = (
+                result.speed_walk_mps if cfg.speed_measure == "walk" else result.speed_hold_mps
+            )
+    if com_end is not None and end.com_probe is not None and end.k + 1 > sched.k_probe:
+        span = (end.k + 1 - sched.k_probe) * dt
+        vx = (float(com_end[0]) - float(end.com_probe[0])) / span
+        vy = (float(com_end[1]) - float(end.com_probe[1])) / span
+        result.end_speed_mps = math.hypot(vx, vy)
     weight_n = mass_kg * model.GRAVITY_MPS2
     if result.distance_m > 1e-3:
         result.cost_of_transport = result.energy_j / (weight_n * result.distance_m)

@@ -19,6 +19,9 @@ import numpy as np
 from comanwalk.gait.trajectory import JointTrajectory
 from comanwalk.sim.config import SimConfig
 
+#: The end speed is the whole-body CoM's speed over the trial's last 0.1 s [s].
+END_SPEED_WINDOW_S = 0.1
+
 
 @dataclass
 class Schedule:
@@ -36,6 +39,8 @@ class Schedule:
             (0 while settling), or None for the paper's servo.
         k_walk: step of the walk start.
         k_td: step of the last touchdown (the end of the last swing), ≥ ``k_walk``.
+        k_probe: step 0.1 s (:data:`END_SPEED_WINDOW_S`) before the trial's end, where the
+            whole-body CoM is taken for the end speed (≥ ``k_td``).
         windows: (foot, first step, end step) of the middle of every swing
             (:func:`swing_windows`).
         swing_code: (n_total,) 0, or 1 + the swinging foot (0 L, 1 R) inside a window.
@@ -56,6 +61,7 @@ class Schedule:
     dtau_ff: np.ndarray | None
     k_walk: int
     k_td: int
+    k_probe: int
     windows: list
     swing_code: np.ndarray
     push_at: np.ndarray
@@ -96,8 +102,8 @@ def make_schedule(traj: JointTrajectory, cfg: SimConfig, compensated: bool) -> S
     step_of = lambda t_s: n_settle + int(round(t_s / dt))  # noqa: E731
     k_walk = min(step_of(traj.t_walk_start_s), n_total - 1)
     # The walking phase ends at the last touchdown (the end of the last swing).
-    t_td = max((t1 for _, _, t1 in traj.swing_intervals), default=traj.t_walk_start_s)
-    k_td = min(max(step_of(t_td), k_walk), n_total - 1)
+    k_td = min(max(step_of(traj.t_last_touchdown_s), k_walk), n_total - 1)
+    k_probe = max(n_total - int(round(END_SPEED_WINDOW_S / dt)), k_td)
     windows = swing_windows(traj.swing_intervals, step_of)
     swing_code = np.zeros(n_total, dtype=np.int8)
     for foot, a, e in windows:
@@ -117,6 +123,7 @@ def make_schedule(traj: JointTrajectory, cfg: SimConfig, compensated: bool) -> S
         dtau_ff=dtau_ff,
         k_walk=k_walk,
         k_td=k_td,
+        k_probe=k_probe,
         windows=windows,
         swing_code=swing_code,
         push_at=push_at,

@@ -304,7 +304,7 @@ class World:
             ):
                 rec[key] = []
 
-        com_start = com_td = None
+        com_start = com_td = com_probe = None
         fell, reason, k_fall = False, "", -1
         max_drift = max_yaw = max_tilt = 0.0
         fz_feet = [0.0, 0.0]
@@ -319,6 +319,8 @@ class World:
                 com_start = self.com()
             if k == k_td:
                 com_td = self.com()
+            if k == sched.k_probe:
+                com_probe = self.com()
             js = get_js(b, joint_ids, physicsClientId=c)
             yl = [s[0] for s in js]
             yl += [s[1] for s in js]
@@ -435,6 +437,7 @@ class World:
             k_fall=k_fall,
             com_start=com_start,
             com_td=com_td,
+            com_probe=com_probe,
             max_drift=max_drift,
             max_yaw=max_yaw,
             max_tilt=max_tilt,

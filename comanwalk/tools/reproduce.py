@@ -312,7 +312,7 @@ def summarize(root: Path = OUT) -> dict:
         if not len(df):
             continue
         meta = json.loads((d / "run.json").read_text())
-        cfg = cfgmod.from_dict(meta["config"])
+        cfg = cfgmod.from_stored(meta["config"])
         speed = f"{cfg.run.speed_mps:g}"
         grid_df = grids.get(speed) if d.name.startswith("v") else None
         out[d.name] = summarize_run(df, cfg.gait.bounds, grid_df)

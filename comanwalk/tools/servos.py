@@ -42,6 +42,7 @@ import pandas as pd
 
 from comanwalk import config as cfgmod
 from comanwalk.outcome import criteria
+from comanwalk.physics.actuators import TORQUE_DRIVE
 from comanwalk.robot.model import PROJECT_DIR
 from comanwalk.runs.store import atomic_write_bytes, is_empty_dir, load_run
 
@@ -74,10 +75,17 @@ VARIANTS: dict[str, tuple[str, ...]] = {
     "kp_gazebo_2865": ("sim.actuators.kp_nm_per_rad=2864.79",),
     "kd_50": ("sim.actuators.kd_nms_per_rad=50.0",),
     "kd_300": ("sim.actuators.kd_nms_per_rad=300.0",),
-    "ki_0": ("sim.actuators.ki_nm_per_rad_s=0.0",),
+    # K_i of the torque drive's runs (the default voltage drive's rule gives 0)
+    "ki_1000": ("sim.actuators.ki_nm_per_rad_s=1000.0",),
     "bs_0.0015": ("sim.actuators.spring_damping_nms_per_rad=0.0015",),
     "bs_0.05": ("sim.actuators.spring_damping_nms_per_rad=0.05",),
-    "no_velocity_ff": ("sim.actuators.velocity_feedforward=false",),
+    # the D terms on the rate error, the reference rate fed forward (the default: measured)
+    "velocity_ff": ("sim.actuators.velocity_feedforward=true",),
+    # the ideal torque source with its own gains (an extension: the committed runs' drive)
+    "drive_torque": tuple(
+        f"sim.actuators.{k}={str(v).lower() if isinstance(v, bool) else v}"
+        for k, v in TORQUE_DRIVE.items()
+    ),
     "apex_0.02": ("gait.pattern.swing_height_m=0.02",),
     "apex_0.05": ("gait.pattern.swing_height_m=0.05",),
     "ds_0.2": ("gait.pattern.double_support_fraction=0.2",),

@@ -257,7 +257,9 @@ def test_resampled_positions_stay_within_50_microradians_of_the_simulators(plann
     same samples differ by about dt²/8·|q̈| [rad]; at the samples not at all."""
     traj = planned.trajectory
     t, q, dq = joint_samples(traj, 4000.0)  # the simulator's default 0.25 ms step
-    sched = make_schedule(traj, config.Config().sim, compensated=False)
+    # with the reference rate fed forward (not the default), so the schedule carries it
+    fed = config.with_settings(config.Config(), ["sim.actuators.velocity_feedforward=true"])
+    sched = make_schedule(traj, fed.sim, compensated=False)
     sim_q = sched.q_ref[sched.n_settle :]  # the plan's clock, one row per physics step
     assert sim_q.shape == q.shape
     gap = np.abs(q - sim_q)

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from support import invoke, short, store_run
+from support import compensated_on_the_torque_drive, invoke, short, store_run
 
 from comanwalk import config as cfgmod
 from comanwalk.analysis import robustness as rb
@@ -341,7 +341,7 @@ def test_real_short_trials_for_a_couple_of_variants(tmp_path):
 @pytest.mark.slow
 def test_real_push_changes_the_trial():
     assert push_available()
-    cfg = cfgmod.with_servo(cfgmod.from_dict(SHORT), "compensated")  # 10 cm / 6 cm walks
+    cfg = compensated_on_the_torque_drive(cfgmod.from_dict(SHORT))  # 10 cm / 6 cm walks
     push = Variant("shove", {}, "400 N", push=(0.0, 400.0, 0.0, 0.1), push_at_swing=1)
     vcfg, _ = resolve_variant(cfg, push)
     trial = VariantTrial((cfg, vcfg), (None, (1, push.push)))

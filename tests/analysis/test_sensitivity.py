@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from support import invoke, short, store_run
+from support import compensated_on_the_torque_drive, invoke, short, store_run
 
 from comanwalk import config as cfgmod
 from comanwalk.analysis import sensitivity as sm
@@ -614,7 +614,7 @@ def test_command_usage_errors(box_run, tmp_path):
 def test_tiny_real_run(tmp_path):
     """Two real shortened trials stored as a run; a coarse scan of its best cluster (the
     compensated servo, with which the 10 cm / 6 cm gait walks)."""
-    cfg = cfgmod.with_servo(cfgmod.from_dict(SHORT), "compensated")
+    cfg = compensated_on_the_torque_drive(cfgmod.from_dict(SHORT))  # 10 cm / 6 cm walks
     recs = [run_trial(s, a, 0.05, cfg) for s, a in ((0.10, 0.06), (0.10, 0.0))]
     assert not recs[0]["fell"] and recs[1]["fell"]
     run = store_run(tmp_path / "run", cfg, recs)

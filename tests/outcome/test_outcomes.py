@@ -5,7 +5,7 @@ import math
 
 import numpy as np
 import pytest
-from support import trial_row
+from support import compensated_on_the_torque_drive, trial_row
 
 from comanwalk import config as cfgmod
 from comanwalk.errors import UsageError
@@ -88,7 +88,7 @@ def test_a_walking_trial_logs_its_walking_phase_energy_and_outcome():
     """0.05 m/s, 10 cm steps, 6 cm sway with the compensated servo (a walk): the walking
     phase excludes the 1 s start hold, the 1 s end hold and the 0.3 s settle, so its energy
     is a part of the whole trial's, and its CoM travel is the plan's 4 steps' worth."""
-    cfg = cfgmod.with_servo(cfgmod.Config(), "compensated")
+    cfg = compensated_on_the_torque_drive(cfgmod.Config())  # 10 cm / 6 cm walks
     rec = run_trial(0.10, 0.06, 0.05, cfg)
     assert rec["outcome"] == outcome_of(rec) == "walk"
     assert 0.0 < rec["energy_walk_j"] < rec["energy_j"]

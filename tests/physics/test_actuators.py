@@ -4,10 +4,16 @@ import numpy as np
 import pybullet as pb
 import pytest
 
-from comanwalk.physics.actuators import ActuatorConfig, SeriesElasticActuators, two_inertia_mode
+from comanwalk.physics.actuators import (
+    TORQUE_DRIVE,
+    ActuatorConfig,
+    SeriesElasticActuators,
+    two_inertia_mode,
+)
 
 LINK_INERTIA = 0.05  # [kg m^2] about the joint axis
-CFG = ActuatorConfig(
+CFG = ActuatorConfig(  # eq. (1) alone: the torque drive with no servo (no back-EMF)
+    drive="torque",
     kp_nm_per_rad=0.0,
     kd_nms_per_rad=0.0,
     ki_nm_per_rad_s=0.0,
@@ -101,7 +107,7 @@ def test_free_response_in_pybullet_matches_the_two_inertia_model():
 
 
 def test_pid_tracks_a_step_and_saturates():
-    cfg = ActuatorConfig(servo="paper")
+    cfg = ActuatorConfig(servo="paper", **TORQUE_DRIVE)  # the torque drive's 50 N·m limit
     act = SeriesElasticActuators(cfg, DT, series_elastic=np.array([True]))
     act.reset(np.zeros(1))
     q = dq = 0.0

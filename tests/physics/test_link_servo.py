@@ -10,6 +10,7 @@ from comanwalk import config as cfgmod
 from comanwalk.errors import ConfigError
 from comanwalk.physics.actuators import (
     SERVOS,
+    TORQUE_DRIVE,
     ActuatorConfig,
     SeriesElasticActuators,
     closed_loop_model,
@@ -84,7 +85,7 @@ def test_one_joint_follows_the_two_inertia_closed_loop(servo, q0, rate):
       the residual of the transient is the model's own e(4 s) − e(∞).
     The amplitudes keep |τ_m| below the 50 N·m limit, where the model (no saturation) holds.
     """
-    cfg = ActuatorConfig(servo=servo)
+    cfg = ActuatorConfig(servo=servo, **TORQUE_DRIVE)
     t_end = 4.0
     x = _model_response(cfg, t_end, q0, rate, LOAD)
     q, tau_max = _simulate_joint(cfg, t_end, q0, rate, LOAD)
@@ -125,7 +126,7 @@ def test_the_design_model_is_stable_and_damped():
     """Every closed-loop pole of the link servo's design model has a damping ratio ≥ 0.03
     (the gain criterion of comanwalk.physics.actuators; worst ≈ 0.04, the link's mode on its
     spring near I = 0.3 kg·m²)."""
-    cfg = ActuatorConfig(servo="link")
+    cfg = ActuatorConfig(servo="link", **TORQUE_DRIVE)
     worst = np.inf
     for inertia, k_g in _design_model_range():
         a, _ = closed_loop_model(cfg, inertia, k_g)
@@ -158,7 +159,7 @@ def _one_step_map(cfg, inertia, k_g):
 def test_the_implemented_update_is_stable_at_the_simulators_timestep():
     """The discrete loop actually computed (not the continuous model) has every eigenvalue
     inside the unit circle over the design model's range at dt = 0.25 ms."""
-    cfg = ActuatorConfig(servo="link")
+    cfg = ActuatorConfig(servo="link", **TORQUE_DRIVE)
     radius = max(
         np.abs(np.linalg.eigvals(_one_step_map(cfg, inertia, k_g))).max()
         for inertia, k_g in _design_model_range()
@@ -173,7 +174,7 @@ def test_a_large_step_saturates_and_recovers_without_a_limit_cycle():
     no saturated step in the last second and the error still shrinking. (Without that limit
     the same step holds the motor saturated in 99.6 % of the steps, a bang-bang oscillation
     with link errors up to 0.26 rad, measured with the limit removed.)"""
-    cfg = ActuatorConfig(servo="link")
+    cfg = ActuatorConfig(servo="link", **TORQUE_DRIVE)
     act = SeriesElasticActuators(cfg, DT, series_elastic=np.array([True]))
     act.reset(np.zeros(1))
     q_ref = np.array([0.3])
@@ -216,7 +217,9 @@ def test_a_stiff_joint_keeps_the_papers_motor_servo_bit_for_bit():
 
 def test_link_is_a_servo_of_the_configuration():
     assert "link" in SERVOS
-    cfg = cfgmod.with_servo(cfgmod.Config(), "link")
+    cfg = cfgmod.with_overrides(
+        cfgmod.Config(), {"sim": {"actuators": {"servo": "link", **TORQUE_DRIVE}}}
+    )
     assert cfg.sim.actuators.servo == "link" and cfg.sim.actuators.link
     with pytest.raises(ConfigError, match="compensated"):
         closed_loop_model(ActuatorConfig(servo="compensated"), LINK_INERTIA)
@@ -234,7 +237,9 @@ def test_the_robot_stands_five_seconds_on_the_link_servo():
     1.9 mrad, oscillation 0.17 mrad, tilt 8.4 mrad (in the first tenths of a second, while
     the unloaded springs take the weight), link error 0.009 mrad RMS over the 15 joints
     (paper servo: 8.9 mrad)."""
-    cfg = cfgmod.with_servo(cfgmod.Config(), "link")
+    cfg = cfgmod.with_overrides(
+        cfgmod.Config(), {"sim": {"actuators": {"servo": "link", **TORQUE_DRIVE}}}
+    )
     traj = standing_for(5.0, cfg)
     res = simulate(traj, cfg.sim, traces=True)
     assert res.status == "ok" and not res.fell, res.fall_reason

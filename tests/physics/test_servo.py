@@ -5,7 +5,12 @@ import numpy as np
 import pytest
 
 from comanwalk import config as cfgmod
-from comanwalk.physics.actuators import SERVOS, ActuatorConfig, SeriesElasticActuators
+from comanwalk.physics.actuators import (
+    SERVOS,
+    TORQUE_DRIVE,
+    ActuatorConfig,
+    SeriesElasticActuators,
+)
 from comanwalk.runs.trial import run_standing
 from comanwalk.tools.bench_servo import choose_ki
 
@@ -44,7 +49,7 @@ def test_an_old_store_setting_maps_to_a_servo():
 def _ramp(dtau_given: bool, r=20.0, t_end=2.0):
     """One series-elastic joint, link held at q = 0, a ramp τ_ff = r t [N·m]; returns the
     motor's lag behind its reference e = q_m,ref − q_m [rad] and the D term [N·m] at t_end."""
-    cfg = ActuatorConfig(servo="compensated", ki_nm_per_rad_s=0.0)
+    cfg = ActuatorConfig(servo="compensated", **{**TORQUE_DRIVE, "ki_nm_per_rad_s": 0.0})
     act = SeriesElasticActuators(cfg, DT, series_elastic=np.array([True]))
     act.reset(np.zeros(1), np.zeros(1))
     zero = np.zeros(1)
@@ -77,16 +82,24 @@ def test_the_compensated_d_term_tracks_the_rate_of_the_predeflection():
 
 
 @pytest.mark.parametrize(
-    ("servo", "max_tilt_rad"),
-    [("paper", 0.035), ("compensated", 1e-4)],
+    ("servo", "drive", "max_tilt_rad"),
+    [
+        ("paper", "torque", 0.035),
+        ("paper", "voltage", 0.035),
+        ("compensated", "torque", 1e-4),
+        ("compensated", "voltage", 1e-4),
+    ],
 )
-def test_standing_five_seconds_with_each_servo(servo, max_tilt_rad):
+def test_standing_five_seconds_with_each_servo(servo, drive, max_tilt_rad):
     """The initial posture held for 5 s (measured: paper servo, K_i = 1000, largest trunk
-    tilt 0.025 rad — the springs sag under the robot's weight and the trunk pitches until
-    they carry it; compensated servo 6e-6 rad — the springs are pre-deflected). The bounds
-    are those values with a margin of 40 % (paper) and the compensated servo's settling
-    tolerance (1e-4 rad)."""
-    cfg = cfgmod.with_servo(cfgmod.Config(), servo)
+    tilt 0.025 rad with either drive — the springs sag under the robot's weight and the
+    trunk pitches until they carry it; compensated servo 6e-6 rad with the torque drive and
+    8e-6 rad with the voltage drive — the springs are pre-deflected). The bounds are those
+    values with a margin of 40 % (paper) and the compensated servo's settling tolerance
+    (1e-4 rad)."""
+    cfg = cfgmod.with_settings(
+        cfgmod.with_servo(cfgmod.Config(), servo), [f"sim.actuators.drive={drive}"]
+    )
     rec = run_standing(5.0, cfg)
     assert rec["status"] == "ok" and not rec["fell"]
     assert rec["max_trunk_tilt_rad"] < max_tilt_rad

@@ -132,3 +132,60 @@ def test_the_reference_loop_runs_when_the_kernel_cannot():
 
 def test_warm_up_loads_the_kernel():
     assert sim.warm_up() == "kernel"
+
+
+# -- every servo with every drive ----------------------------------------------------------
+def _servo_drive_pairs():
+    from comanwalk.physics.actuators import DRIVES, SERVOS
+
+    return [(s, d) for s in SERVOS for d in DRIVES]
+
+
+def test_the_kernel_implements_every_servo_and_drive_the_actuators_define():
+    from comanwalk.physics.actuators import DRIVES, SERVOS
+    from comanwalk.sim import kernel
+
+    assert kernel.KERNEL_SERVOS == SERVOS
+    assert kernel.KERNEL_DRIVES == DRIVES
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("servo", "drive"), _servo_drive_pairs())
+def test_every_servo_and_drive_is_bit_identical_in_both_loops(servo, drive):
+    """A 0.05 m/s walk (5 cm steps) with each pair, both D-term forms on the voltage drive:
+    every measure the same in the compiled and the Python loop."""
+    from comanwalk import config as cfgmod
+    from comanwalk.runs.trial import plan_for
+
+    forms = ("true", "false") if drive == "voltage" else ("true",)
+    for ff in forms:
+        cfg = cfgmod.with_settings(
+            cfgmod.Config(),
+            [
+                f"sim.actuators.servo={servo}",
+                f"sim.actuators.drive={drive}",
+                f"sim.actuators.velocity_feedforward={ff}",
+            ],
+        )
+        traj = plan_for(0.05, 0.06, 0.05, cfg).trajectory
+        world = sim.get_world()
+        ref = world.run(traj, cfg.sim, loop="reference")
+        ker = world.run(traj, cfg.sim, loop="kernel")
+        assert _fields(ref) == _fields(ker), (servo, drive, ff)
+
+
+def test_a_law_the_kernel_does_not_know_fails_loudly(monkeypatch):
+    """An actuator code the compiled loop does not implement stops the trial with an error
+    naming the servo and drive, never a silent fallback."""
+    from comanwalk.physics.actuators import SeriesElasticActuators
+
+    original = SeriesElasticActuators.kernel_arrays
+
+    def unknown(self):
+        arrays = original(self)
+        arrays["act_par"][10] = 7.0  # a drive code beyond KERNEL_DRIVES
+        return arrays
+
+    monkeypatch.setattr(SeriesElasticActuators, "kernel_arrays", unknown)
+    with pytest.raises(RuntimeError, match="implements no servo 'paper' with drive 'voltage'"):
+        sim.get_world().run(standing_trajectory(0.1), SimConfig(), loop="kernel")

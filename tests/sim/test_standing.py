@@ -6,7 +6,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from comanwalk.gait import planner as gait
-from comanwalk.physics.actuators import ActuatorConfig
+from comanwalk.physics.actuators import TORQUE_DRIVE, ActuatorConfig
 from comanwalk.robot import kinematics, model
 from comanwalk.sim import world as sim
 from comanwalk.sim.config import SimConfig
@@ -18,7 +18,7 @@ SEA = ["RKneeSag", "LKneeSag", "RAnkSag", "LAnkSag"]
 #: The standing tests hold the planned posture with the compensated servo (the springs
 #: pre-deflected, the links on their references), so that the ground's statics are measured
 #: at a known posture; the paper servo's standing is tested in test_servo.py.
-COMPENSATED = ActuatorConfig(servo="compensated")
+COMPENSATED = ActuatorConfig(servo="compensated", **TORQUE_DRIVE)
 
 
 @pytest.fixture(scope="module")

@@ -21,13 +21,13 @@ import pytest
 
 from comanwalk.gait import planner as gait
 from comanwalk.outcome.criteria import outcome_of
-from comanwalk.physics.actuators import ActuatorConfig
+from comanwalk.physics.actuators import TORQUE_DRIVE, ActuatorConfig
 from comanwalk.sim import world as sim
 from comanwalk.sim.config import SimConfig
 
 V_D = 0.05
 WALKING = [(0.04, 0.05), (0.10, 0.06), (0.12, 0.06)]
-COMPENSATED = SimConfig(actuators=ActuatorConfig(servo="compensated"))
+COMPENSATED = SimConfig(actuators=ActuatorConfig(servo="compensated", **TORQUE_DRIVE))
 
 
 def _run(step, sway, cfg=COMPENSATED):
@@ -80,16 +80,38 @@ def test_pushes_on_the_pelvis():
         SimConfig(pushes=((1.0, 0.0, 1.0, 0.0, 0.0),))
 
 
+#: The paper's servo on the torque drive (an extension now; the setup of the committed runs).
+PAPER_TORQUE = SimConfig(
+    actuators=ActuatorConfig(servo="paper", **TORQUE_DRIVE), speed_measure="hold"
+)
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("sway", [0.03, 0.05])
-def test_the_paper_servo_walks_one_centimetre_steps(sway):
-    """With the paper's servo (the default) 1 cm steps at 0.05 m/s walk: every foothold
-    within 1 cm, swing feet off the ground for all but a few percent of mid-swing (measured:
-    foothold 7.1 / 7.7 mm, contact 3.8 / 3.5 %, V = 0.041 / 0.039 m/s for sway 3 / 5 cm),
-    while the compensated servo's 10 cm / 6 cm walk falls."""
-    r = _run(0.01, sway, SimConfig())
+def test_the_paper_servo_on_the_torque_drive_walks_one_centimetre_steps(sway):
+    """With the paper's servo on the torque drive 1 cm steps at 0.05 m/s walk: every
+    foothold within 1 cm, swing feet off the ground for all but a few percent of mid-swing
+    (measured: foothold 7.1 / 7.7 mm, contact 3.8 / 3.5 %, V = 0.041 / 0.039 m/s for sway
+    3 / 5 cm), while the compensated servo's 10 cm / 6 cm walk falls."""
+    r = _run(0.01, sway, PAPER_TORQUE)
     assert r.status == "ok" and not r.fell, r.fall_reason
     assert outcome_of(r.to_dict()) == "walk"
     assert r.foothold_error_m <= 0.01 and r.swing_contact_fraction < 0.1
     assert 0.6 * V_D < r.speed_mps < 1.2 * V_D
+    assert _run(0.10, 0.06, PAPER_TORQUE).fell
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("sway", "min_contact"), [(0.03, 0.9), (0.05, 0.3)])
+def test_on_the_voltage_drive_one_centimetre_steps_stand_but_drag_their_feet(sway, min_contact):
+    """The default, faithful servo (voltage drive, D on the measured motor rate): the
+    back-EMF's 25 N·m·s/rad and a D term that brakes every commanded motion slow the swing
+    (its 0.13 s against a motor lag of ~0.1 s), so 1 cm steps stay up but the swing foot
+    keeps touching the ground: a shuffle (measured: swing contact 100 % / 45 % of mid-swing
+    for sway 3 / 5 cm, V = 0.035 / 0.036 m/s); 10 cm / 6 cm still falls."""
+    r = _run(0.01, sway, SimConfig())
+    assert r.status == "ok" and not r.fell, r.fall_reason
+    assert outcome_of(r.to_dict()) == "shuffle"
+    assert r.swing_contact_fraction > min_contact
+    assert 0.5 * V_D < r.speed_mps < 1.0 * V_D
     assert _run(0.10, 0.06, SimConfig()).fell

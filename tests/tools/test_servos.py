@@ -62,7 +62,7 @@ def test_each_variant_changes_only_its_own_setting(variant):
 
     walk(base, cfg)
     keys = [s.split("=")[0] for s in servos.VARIANTS[variant]]
-    assert changed == keys
+    assert sorted(changed) == sorted(keys)
     assert servos.variant_config("link", variant).sim.actuators.servo == "link"
 
 
