@@ -243,6 +243,8 @@ STORED_BEFORE: dict[str, object] = {
     "sim.actuators.current_limit_a": 50.0,
     "sim.speed_measure": "hold",
     "sim.actuators.velocity_feedforward": True,
+    "sim.rest_wait_max_s": 0.0,
+    "sim.rest_speed_mps": 0.01,
 }
 
 

@@ -16,7 +16,7 @@ from comanwalk.runs.store import RunStore
 #: The shortened trial as config overrides (the ``gait`` and ``sim`` layers only).
 SHORT_TRIAL: dict = {
     "gait": {"n_steps": 1, "pattern": {"start_hold_s": 0.3, "end_hold_s": 0.2}},
-    "sim": {"timestep_s": 0.0005, "settle_s": 0.1},
+    "sim": {"timestep_s": 0.0005, "settle_s": 0.1, "rest_wait_max_s": 0.0},
 }
 
 #: The same as TOML tables, to append to a file's own ``[run]`` / ``[rlpf]`` tables.
@@ -31,6 +31,7 @@ end_hold_s = 0.2
 [sim]
 timestep_s = 0.0005
 settle_s = 0.1
+rest_wait_max_s = 0.0
 """
 
 

@@ -27,8 +27,8 @@ class TrialResult:
     used, by the configuration's ``sim.speed_measure``; ``speed_walk_mps`` and
     ``speed_hold_mps`` are both measures whatever it says (the walking window's, and the
     figure of comanwalk before it, which counts the end hold); ``end_speed_mps`` is the
-    whole-body CoM's horizontal speed over the last 0.1 s of the trial [m/s] (NaN if the
-    trial ended before).
+    whole-body CoM's horizontal speed over the trial's last 0.1 s window [m/s] (the end hold
+    waits for rest: ``SimConfig.rest_wait_max_s``; NaN if no window was reached).
 
     The swing measures look at the middle 60 % of every swing (the foot must be off the
     ground there): ``max_swing_load_n`` the largest normal force on a swing foot,

@@ -4,8 +4,8 @@
 the server's status codes and the joints' state indices (:mod:`comanwalk.sim.capi`);
 :func:`run_compiled` packs the trial's :class:`~comanwalk.sim.schedule.Schedule`, the
 actuators and the ground parameters into the kernel's arrays, runs it in segments
-(the whole-body CoM is taken in Python at the walk start, the last touchdown and 0.1 s before
-the end, as the reference loop does) and unpacks the :class:`~comanwalk.sim.measures.LoopEnd`.
+(the whole-body CoM is taken in Python at the walk start, the last touchdown and every rest
+sample, as the reference loop does) and unpacks the :class:`~comanwalk.sim.measures.LoopEnd`.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from comanwalk.robot import model
 from comanwalk.sim._pybullet import pb
 from comanwalk.sim.config import SimConfig
 from comanwalk.sim.measures import LoopEnd
-from comanwalk.sim.schedule import Schedule
+from comanwalk.sim.schedule import RestCheck, Schedule
 
 
 def find_capi(world) -> None:
@@ -135,17 +135,18 @@ def run_compiled(
         world, cfg, act, traces, sched, log_fz, servo_u, qm_ref, corners, feet, non_foot
     )
     acc, iacc = args["acc"], args["iacc"]
-    com_start = com_td = com_probe = None
+    com_start = com_td = None
+    rest = RestCheck(sched, cfg)
     k = 0
-    k_walk, k_td, k_probe = sched.k_walk, sched.k_td, sched.k_probe
-    segments = ((0, k_walk), (k_walk, k_td), (k_td, k_probe), (k_probe, sched.n_total))
-    for k0, k1 in segments:
+    k_walk, k_td = sched.k_walk, sched.k_td
+    for k0, k1 in _segments(sched):
         if k0 == k_walk and com_start is None:
             com_start = world.com()
         if k0 == k_td and com_td is None:
             com_td = world.com()
-        if k0 == k_probe and com_probe is None:
-            com_probe = world.com()
+        if rest.due(k0) and rest.sample(k0, world.com()):
+            k = k0 - 1  # at rest: step k0 is not simulated
+            break
         if k1 > k0:
             k = kernel.run_steps(handle, world.body, ok_state, ok_step, k0, k1, **args)
         if iacc[kernel.IA_ERROR] == kernel.ERR_LAW:
@@ -171,7 +172,10 @@ def run_compiled(
         k_fall=k if fell else -1,
         com_start=com_start,
         com_td=com_td,
-        com_probe=com_probe,
+        probe_com=rest.probe_com,
+        probe_k=rest.probe_k,
+        rest_speed_mps=rest.speed_mps,
+        at_rest=rest.at_rest,
         max_drift=float(acc[kernel.A_MAX_DRIFT]),
         max_yaw=float(acc[kernel.A_MAX_YAW]),
         max_tilt=float(acc[kernel.A_MAX_TILT]),
@@ -185,6 +189,15 @@ def run_compiled(
         check_i=int(iacc[kernel.IA_CHECK]),
         rec=_traces(args, sched, traces),
     )
+
+
+def _segments(sched: Schedule) -> list[tuple[int, int]]:
+    """The kernel's calls: up to the walk start, to the last touchdown, to the first rest
+    sample, then one rest window each (the CoM is taken in Python between them)."""
+    bounds = {0, sched.k_walk, sched.k_td, sched.n_total}
+    bounds.update(range(sched.k_rest0, sched.n_total, sched.rest_window))
+    edges = sorted(b for b in bounds if 0 <= b <= sched.n_total)
+    return list(zip(edges[:-1], edges[1:], strict=True))
 
 
 def _fall_reason(code: int, value: float, link_index: int) -> str:

@@ -41,6 +41,14 @@ class SimConfig:
             touchdown, as a fraction of the plan's over the same window, times V_d;
             ``"hold"`` the CoM's advance to the end of the end hold over the planned travel
             time (comanwalk's measure before, which counts a lurch during the hold).
+        rest_speed_mps: the whole-body CoM is at rest when its horizontal speed over a 0.1 s
+            window is below this [m/s]. 0.01: standing 5 s from the initial posture (either
+            drive) stays below 5.8 mm/s after its first 2 s, while walking trials end their
+            1 s end hold at 20–120 mm/s (measured with this code).
+        rest_wait_max_s: the end hold is extended, holding the last reference, until the CoM
+            has been at rest over two consecutive 0.1 s windows, by at most this [s]; the
+            fall and balance checks then judge the robot at rest. 0: no extension (the
+            trials of comanwalk before it).
         sole_height_m: ankle-to-sole height of the simulated robot [m]: the contact corners
             lie at z = −sole_height_m in the ankle frame. 0.090 m is the URDF's sole box and
             sole frame; the reference data also lists 0.0793 m (Robotran contact points) and
@@ -61,6 +69,8 @@ class SimConfig:
     trace_every: int = 4
     sole_height_m: float = model.ANKLE_HEIGHT_M
     speed_measure: str = "walk"
+    rest_speed_mps: float = 0.01
+    rest_wait_max_s: float = 2.0
     ground: GroundConfig = field(default_factory=GroundConfig)
     actuators: ActuatorConfig = field(default_factory=ActuatorConfig)
 
@@ -80,6 +90,14 @@ class SimConfig:
         if not (math.isfinite(self.sole_height_m) and 0.05 <= self.sole_height_m <= 0.12):
             raise ConfigError(
                 f"sim.sole_height_m must be in [0.05, 0.12] m, got {self.sole_height_m!r}"
+            )
+        if not (math.isfinite(self.rest_speed_mps) and 0.0 < self.rest_speed_mps <= 1.0):
+            raise ConfigError(
+                f"sim.rest_speed_mps must be in (0, 1] m/s, got {self.rest_speed_mps!r}"
+            )
+        if not (math.isfinite(self.rest_wait_max_s) and 0.0 <= self.rest_wait_max_s <= 30.0):
+            raise ConfigError(
+                f"sim.rest_wait_max_s must be in [0, 30] s, got {self.rest_wait_max_s!r}"
             )
         if self.speed_measure not in SPEED_MEASURES:
             raise ConfigError(

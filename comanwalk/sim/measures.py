@@ -30,8 +30,12 @@ class LoopEnd:
     Attributes:
         k: the last step simulated (the fall step if the robot fell).
         fell, reason, k_fall: a fall seen by the loop's checks (``k_fall`` −1 without).
-        com_start, com_td, com_probe: whole-body CoM [m] at the walk start, at the last
-            touchdown and 0.1 s before the trial's end (None if not reached).
+        com_start, com_td: whole-body CoM [m] at the walk start and at the last touchdown
+            (None if not reached).
+        probe_com, probe_k: the last CoM sample (x, y) [m] of the rest check and its step
+            (None, −1 without one).
+        rest_speed_mps: the CoM's speed over the last rest window [m/s] (NaN without one).
+        at_rest: whether the trial ended because the robot came to rest.
         max_drift: largest |Waist y − planned y| [m] at the fall checks.
         max_yaw, max_tilt: largest |yaw| and trunk tilt [rad] at the fall checks.
         min_margin: smallest CoP margin to the support polygon [m] (inf if never loaded).
@@ -51,7 +55,10 @@ class LoopEnd:
     k_fall: int
     com_start: np.ndarray | None
     com_td: np.ndarray | None
-    com_probe: np.ndarray | None
+    probe_com: tuple[float, float] | None
+    probe_k: int
+    rest_speed_mps: float
+    at_rest: bool
     max_drift: float
     max_yaw: float
     max_tilt: float
@@ -113,7 +120,9 @@ def measure(
     the trial (end hold included) over the planned travel time (comanwalk's earlier
     measure). ``speed_mps`` is the one ``cfg.speed_measure`` names. After a fall all three
     are the advance until the fall over the time walked. ``end_speed_mps``: the CoM's
-    horizontal speed over the trial's last 0.1 s. Energy and cost of transport per
+    horizontal speed over the trial's last rest window (0.1 s; the end hold waits for
+    rest by up to ``cfg.rest_wait_max_s``, :class:`comanwalk.sim.schedule.Schedule`).
+    Energy and cost of transport per
     :class:`~comanwalk.outcome.result.TrialResult`.
     """
     dt = cfg.timestep_s
@@ -167,11 +176,13 @@ def measure(
             result.speed_mps = (
                 result.speed_walk_mps if cfg.speed_measure == "walk" else result.speed_hold_mps
             )
-    if com_end is not None and end.com_probe is not None and end.k + 1 > sched.k_probe:
-        span = (end.k + 1 - sched.k_probe) * dt
-        vx = (float(com_end[0]) - float(end.com_probe[0])) / span
-        vy = (float(com_end[1]) - float(end.com_probe[1])) / span
-        result.end_speed_mps = math.hypot(vx, vy)
+    if end.at_rest:
+        result.end_speed_mps = end.rest_speed_mps
+    elif com_end is not None and end.probe_com is not None and end.k + 1 > end.probe_k:
+        span = (end.k + 1 - end.probe_k) * dt
+        dx = float(com_end[0]) - end.probe_com[0]
+        dy = float(com_end[1]) - end.probe_com[1]
+        result.end_speed_mps = math.hypot(dx, dy) / span
     weight_n = mass_kg * model.GRAVITY_MPS2
     if result.distance_m > 1e-3:
         result.cost_of_transport = result.energy_j / (weight_n * result.distance_m)

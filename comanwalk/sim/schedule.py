@@ -19,8 +19,9 @@ import numpy as np
 from comanwalk.gait.trajectory import JointTrajectory
 from comanwalk.sim.config import SimConfig
 
-#: The end speed is the whole-body CoM's speed over the trial's last 0.1 s [s].
-END_SPEED_WINDOW_S = 0.1
+#: The CoM's speed at the end, and whether the robot is at rest, are measured over windows
+#: of 0.1 s [s].
+REST_WINDOW_S = 0.1
 
 
 @dataclass
@@ -39,8 +40,13 @@ class Schedule:
             (0 while settling), or None for the paper's servo.
         k_walk: step of the walk start.
         k_td: step of the last touchdown (the end of the last swing), ≥ ``k_walk``.
-        k_probe: step 0.1 s (:data:`END_SPEED_WINDOW_S`) before the trial's end, where the
-            whole-body CoM is taken for the end speed (≥ ``k_td``).
+        k_plan_end: the step after the plan's last sample: where the trial ended before the
+            end hold waited for rest; steps from here on hold the last reference.
+        rest_window: steps of one rest window (:data:`REST_WINDOW_S`).
+        k_rest0: the first step at which the whole-body CoM is sampled for the rest check,
+            two windows before ``k_plan_end``; samples follow every ``rest_window`` steps, and
+            from ``k_plan_end`` on the trial ends (before simulating the step) once the last
+            two windows' speeds are below ``SimConfig.rest_speed_mps``.
         windows: (foot, first step, end step) of the middle of every swing
             (:func:`swing_windows`).
         swing_code: (n_total,) 0, or 1 + the swinging foot (0 L, 1 R) inside a window.
@@ -61,7 +67,9 @@ class Schedule:
     dtau_ff: np.ndarray | None
     k_walk: int
     k_td: int
-    k_probe: int
+    k_plan_end: int
+    rest_window: int
+    k_rest0: int
     windows: list
     swing_code: np.ndarray
     push_at: np.ndarray
@@ -70,12 +78,19 @@ class Schedule:
     plan_base_y: np.ndarray
 
 
+def trial_plan_steps(traj: JointTrajectory, cfg: SimConfig) -> int:
+    """Steps of the plan's clock (its samples at ``cfg.timestep_s``)."""
+    return int(math.floor(traj.duration_s / cfg.timestep_s + 1e-9)) + 1
+
+
 def trial_steps(traj: JointTrajectory, cfg: SimConfig) -> tuple[int, int]:
-    """(settle steps, all steps) of a trial of ``traj`` at ``cfg.timestep_s``."""
+    """(settle steps, most steps) of a trial of ``traj`` at ``cfg.timestep_s``: the settle,
+    the plan and, for a walk (a trajectory with swings), the longest wait for rest
+    (``cfg.rest_wait_max_s``); a stand lasts as long as it was asked to."""
     dt = cfg.timestep_s
     n_settle = int(round(cfg.settle_s / dt))
-    n_plan = int(math.floor(traj.duration_s / dt + 1e-9)) + 1
-    return n_settle, n_settle + n_plan
+    n_wait = int(round(cfg.rest_wait_max_s / dt)) if traj.swing_intervals else 0
+    return n_settle, n_settle + trial_plan_steps(traj, cfg) + n_wait
 
 
 def make_schedule(traj: JointTrajectory, cfg: SimConfig, compensated: bool) -> Schedule:
@@ -103,7 +118,9 @@ def make_schedule(traj: JointTrajectory, cfg: SimConfig, compensated: bool) -> S
     k_walk = min(step_of(traj.t_walk_start_s), n_total - 1)
     # The walking phase ends at the last touchdown (the end of the last swing).
     k_td = min(max(step_of(traj.t_last_touchdown_s), k_walk), n_total - 1)
-    k_probe = max(n_total - int(round(END_SPEED_WINDOW_S / dt)), k_td)
+    k_plan_end = n_settle + trial_plan_steps(traj, cfg)
+    rest_window = max(1, int(round(REST_WINDOW_S / dt)))
+    k_rest0 = max(k_plan_end - 2 * rest_window, 0)
     windows = swing_windows(traj.swing_intervals, step_of)
     swing_code = np.zeros(n_total, dtype=np.int8)
     for foot, a, e in windows:
@@ -123,7 +140,9 @@ def make_schedule(traj: JointTrajectory, cfg: SimConfig, compensated: bool) -> S
         dtau_ff=dtau_ff,
         k_walk=k_walk,
         k_td=k_td,
-        k_probe=k_probe,
+        k_plan_end=k_plan_end,
+        rest_window=rest_window,
+        k_rest0=k_rest0,
         windows=windows,
         swing_code=swing_code,
         push_at=push_at,
@@ -131,6 +150,40 @@ def make_schedule(traj: JointTrajectory, cfg: SimConfig, compensated: bool) -> S
         checks=sorted((step_of(t), side, x, y) for side, t, x, y in traj.foothold_checks),
         plan_base_y=_interp_rows(t_plan, grid, traj.base_pos[:, 1:2])[:, 0],
     )
+
+
+class RestCheck:
+    """The end hold's wait for rest, shared by both step loops: at the sample steps of the
+    schedule (every ``rest_window`` steps from ``k_rest0``) the loop hands in the whole-body
+    CoM, taken before the step is simulated; :meth:`sample` answers whether the trial ends
+    there (from the plan's end on, two windows in a row with the CoM's horizontal speed
+    below ``SimConfig.rest_speed_mps``)."""
+
+    def __init__(self, sched: Schedule, cfg: SimConfig):
+        self.k0, self.window, self.k_end = sched.k_rest0, sched.rest_window, sched.k_plan_end
+        self.span_s = sched.rest_window * cfg.timestep_s
+        self.rest_mps = cfg.rest_speed_mps
+        self.probe_com: tuple[float, float] | None = None
+        self.probe_k = -1
+        self.below = 0
+        self.speed_mps = math.nan
+        self.at_rest = False
+
+    def due(self, k: int) -> bool:
+        """Whether step ``k`` is a sample step."""
+        return k >= self.k0 and (k - self.k0) % self.window == 0
+
+    def sample(self, k: int, com) -> bool:
+        """Take the CoM ``com`` [m] (world frame) at sample step ``k``; True: at rest, the
+        trial ends before step ``k``."""
+        x, y = float(com[0]), float(com[1])
+        if self.probe_com is not None:
+            px, py = self.probe_com
+            self.speed_mps = math.hypot(x - px, y - py) / self.span_s
+            self.below = self.below + 1 if self.speed_mps < self.rest_mps else 0
+        self.probe_com, self.probe_k = (x, y), k
+        self.at_rest = k >= self.k_end and self.below >= 2
+        return self.at_rest
 
 
 def swing_windows(swing_intervals, step_of) -> list[tuple[int, int, int]]:

@@ -57,7 +57,7 @@ from comanwalk.sim._pybullet import pb
 from comanwalk.sim.compiled import find_capi, run_compiled
 from comanwalk.sim.config import SimConfig
 from comanwalk.sim.measures import LoopEnd, measure
-from comanwalk.sim.schedule import make_schedule, trial_steps
+from comanwalk.sim.schedule import RestCheck, make_schedule, trial_steps
 
 #: Implementations of the step loop (:meth:`World.run`).
 LOOPS = ("kernel", "reference")
@@ -304,7 +304,8 @@ class World:
             ):
                 rec[key] = []
 
-        com_start = com_td = com_probe = None
+        com_start = com_td = None
+        rest = RestCheck(sched, cfg)
         fell, reason, k_fall = False, "", -1
         max_drift = max_yaw = max_tilt = 0.0
         fz_feet = [0.0, 0.0]
@@ -319,8 +320,9 @@ class World:
                 com_start = self.com()
             if k == k_td:
                 com_td = self.com()
-            if k == sched.k_probe:
-                com_probe = self.com()
+            if rest.due(k) and rest.sample(k, self.com()):
+                k -= 1  # at rest: step k is not simulated
+                break
             js = get_js(b, joint_ids, physicsClientId=c)
             yl = [s[0] for s in js]
             yl += [s[1] for s in js]
@@ -437,7 +439,10 @@ class World:
             k_fall=k_fall,
             com_start=com_start,
             com_td=com_td,
-            com_probe=com_probe,
+            probe_com=rest.probe_com,
+            probe_k=rest.probe_k,
+            rest_speed_mps=rest.speed_mps,
+            at_rest=rest.at_rest,
             max_drift=max_drift,
             max_yaw=max_yaw,
             max_tilt=max_tilt,

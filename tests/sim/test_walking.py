@@ -61,8 +61,9 @@ def test_zero_sway_falls():
 def test_a_trial_that_ends_leaning_out_of_its_support_is_a_fall():
     """Found in a reproduction run: 0.89 cm steps with 9.6 cm sway end with the trunk at
     0.45 rad and the CoM 22 cm behind the feet, no threshold crossed yet when the plan ends.
-    The end-of-trial balance check must call it a fall."""
-    r = _run(0.008923, 0.095827)
+    The end-of-trial balance check must call it a fall (checked at the plan's end, as that
+    run did: without the wait for rest)."""
+    r = _run(0.008923, 0.095827, replace(COMPENSATED, rest_wait_max_s=0.0))
     assert r.fell
     assert "not balanced at the end" in r.fall_reason
 
@@ -82,7 +83,9 @@ def test_pushes_on_the_pelvis():
 
 #: The paper's servo on the torque drive (an extension now; the setup of the committed runs).
 PAPER_TORQUE = SimConfig(
-    actuators=ActuatorConfig(servo="paper", **TORQUE_DRIVE), speed_measure="hold"
+    actuators=ActuatorConfig(servo="paper", **TORQUE_DRIVE),
+    speed_measure="hold",
+    rest_wait_max_s=0.0,
 )
 
 
