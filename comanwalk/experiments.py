@@ -106,7 +106,7 @@ _HEADER = """\
 #   [reward]   c1 = c2 = 1000, c3 = 100 s^2/m^2: eq. (4), "additive" reading (reward.py).
 #   [gait]     parameter box step size [0.005, 0.15] m x sway [0.0, 0.10] m (DESIGN.md), 4 steps
 #              per trial (Fig. 6); [gait.pattern]: §3 (ZMP preview control), values in pattern.py.
-#   [sim]      0.25 ms physics step (README "Timestep"), fall thresholds and step budget from
+#   [sim]      1/3000 s physics step (README "Timestep"), fall thresholds and step budget from
 #              sim.py; [sim.ground]: Table 1 (eqs. 2-3); [sim.actuators]: eq. (1) on COMAN's
 #              voltage-driven BLDC motors (paper 2.1; README "The drive": 40 V, 50 A), the
 #              D term on the measured motor rate, K_p = 162 V/rad (1000 N m/rad at stall),

@@ -19,8 +19,9 @@ class SimConfig:
     """Simulator settings.
 
     Attributes:
-        timestep_s: physics step [s]. 0.25 ms: the explicit Table-1 contact on this model
-            chattered at 0.5 ms and was steady at 0.25 ms (see README, "Timestep").
+        timestep_s: physics step [s]. 1/3000 s: the explicit Table-1 contact on this model
+            chatters at 0.5 ms; 1/3000 s stands as steadily as 0.25 ms and gives the same
+            outcomes as 0.1 ms on the 44-gait set (README, "Timestep").
         settle_s: time holding the first reference before the plan's clock starts [s].
         camera_staff: mount the Xtion staff (32.05 kg model instead of 31.46 kg).
         min_pelvis_height_m: fall if the Waist frame goes lower [m] (stance ≈ 0.47 m).
@@ -56,7 +57,7 @@ class SimConfig:
             contact uses the URDF's sole box).
     """
 
-    timestep_s: float = 0.00025
+    timestep_s: float = 1.0 / 3000.0
     settle_s: float = 0.3
     camera_staff: bool = False
     min_pelvis_height_m: float = 0.30

@@ -256,19 +256,20 @@ def test_resampled_positions_stay_within_50_microradians_of_the_simulators(plann
     """Between plan samples the file's curve and the simulator's linear interpolation of the
     same samples differ by about dt²/8·|q̈| [rad]; at the samples not at all."""
     traj = planned.trajectory
-    t, q, dq = joint_samples(traj, 4000.0)  # the simulator's default 0.25 ms step
     # with the reference rate fed forward (not the default), so the schedule carries it
     fed = config.with_settings(config.Config(), ["sim.actuators.velocity_feedforward=true"])
+    t, q, dq = joint_samples(traj, 1.0 / fed.sim.timestep_s)  # the simulator's default step
+    stride = int(round(traj.dt_s / fed.sim.timestep_s))  # physics steps per plan sample
     sched = make_schedule(traj, fed.sim, compensated=False)
     sim_q = sched.q_ref[sched.n_settle : sched.k_plan_end]  # the plan's clock, a row per step
     assert sim_q.shape == q.shape
     gap = np.abs(q - sim_q)
-    assert gap[::20].max() < 1e-14  # every 20th step is a plan sample
+    assert gap[::stride].max() < 1e-14  # every stride-th step is a plan sample
     assert 1e-6 < gap.max() < 5e-5
     # The file's rate matches the simulator's rate reference at the plan samples and stays
     # close between them [rad/s].
     sim_dq = sched.dq_ref[sched.n_settle : sched.k_plan_end]
-    assert np.abs(dq - sim_dq)[::20].max() < 1e-12
+    assert np.abs(dq - sim_dq)[::stride].max() < 1e-12
     assert np.abs(dq - sim_dq).max() < 5e-3  # of a largest rate of 1.8 rad/s
 
 

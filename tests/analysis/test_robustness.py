@@ -88,11 +88,20 @@ def test_each_variant_resolves_and_changes_what_it_says(variant):
     for key, value in wanted.items():
         got = _get(cfg, key)
         assert (list(got) if isinstance(got, tuple) else got) == pytest.approx(value), key
+    lowered = variant.max_timestep_s is not None and base.sim.timestep_s > variant.max_timestep_s
+    if lowered:  # a finer step than the default, and a budget scaled to it
+        scale = base.sim.timestep_s / variant.max_timestep_s
+        wanted["sim.timestep_s"] = variant.max_timestep_s
+        wanted["sim.max_steps"] = math.ceil(base.sim.max_steps * scale)
     changed = changes(base, cfg)
     assert set(changed) <= set(wanted)  # nothing else moves
     assert {k for k, v in wanted.items() if _get(base, k) != v} <= set(changed)
-    # The default 0.25 ms step needs no change; an offset says what it set.
-    assert notes == [f"{k} = {_get(cfg, k):.4g}" for k in variant.offsets]
+    # An offset says what it set; a lowered step says so.
+    offsets = [f"{k} = {_get(cfg, k):.4g}" for k in variant.offsets]
+    assert notes[: len(offsets)] == offsets
+    assert len(notes) == len(offsets) + (1 if lowered else 0)
+    if lowered:
+        assert notes[-1].startswith(f"physics step {base.sim.timestep_s * 1e3:g} ms → 0.25 ms")
 
 
 def test_the_sole_variants_plan_for_and_against_the_robotran_sole():

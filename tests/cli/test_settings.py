@@ -52,14 +52,15 @@ def test_config_show_starts_from_a_file(tmp_path):
 
 
 def test_a_setting_reaches_the_simulation():
-    """Doubling the physics step halves the steps of a 0.2 s stand (plus the settling)."""
+    """Halving the physics step doubles the steps of a 0.2 s stand (plus the settling)."""
+    fine_dt = 0.5 * cfgmod.Config().sim.timestep_s
     base = invoke("simulate", "--stand", "0.2", "--json")
-    coarse = invoke("simulate", "--stand", "0.2", "--json", "--set", "sim.timestep_s=0.0005")
-    assert base.exit_code == 0 and coarse.exit_code == 0, coarse.stderr
+    fine = invoke("simulate", "--stand", "0.2", "--json", "--set", f"sim.timestep_s={fine_dt!r}")
+    assert base.exit_code == 0 and fine.exit_code == 0, fine.stderr
     a = json.loads(base.stdout.strip().splitlines()[-1])
-    b = json.loads(coarse.stdout.strip().splitlines()[-1])
+    b = json.loads(fine.stdout.strip().splitlines()[-1])
     assert a["sim_time_s"] == pytest.approx(b["sim_time_s"], abs=1e-3)
-    assert (a["sim_steps"] - 1) == 2 * (b["sim_steps"] - 1)
+    assert 2 * (a["sim_steps"] - 1) == (b["sim_steps"] - 1)
 
 
 @pytest.mark.parametrize(

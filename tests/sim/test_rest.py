@@ -18,7 +18,7 @@ def _check(rest_mps=0.01, window=400, k_rest0=1000, k_end=1800):
 
     sched = Sched()
     sched.k_rest0, sched.rest_window, sched.k_plan_end = k_rest0, window, k_end
-    return RestCheck(sched, SimConfig(rest_speed_mps=rest_mps))
+    return RestCheck(sched, SimConfig(timestep_s=0.00025, rest_speed_mps=rest_mps))  # 0.1 s
 
 
 def test_the_rest_check_ends_after_two_slow_windows_from_the_plans_end_on():
