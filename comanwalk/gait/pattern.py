@@ -84,6 +84,26 @@ _INTERPOLATIONS = ("linear", "spline")
 # --------------------------------------------------------------------------------------------
 
 
+#: Upper and lower bounds of the pattern settings (a plan's arrays grow with their ratios:
+#: a 1e-7 s sample period or a 1e300 s preview horizon would ask for gigabytes, not a gait).
+#: Lower bounds of the settings that must be positive are checked as > 0 first.
+_BOUNDS: dict[str, tuple[float, float]] = {
+    "com_height_m": (0.05, 2.0),
+    "dt_s": (1e-4, 0.05),
+    "preview_time_s": (1e-4, 10.0),
+    "q": (1e-12, 1e12),
+    "r": (1e-15, 1e12),
+    "gravity_mps2": (0.1, 100.0),
+    "swing_height_m": (1e-4, 0.5),
+    "foot_separation_m": (0.01, 1.0),
+    "zmp_offset_x_m": (-0.5, 0.5),
+    "start_hold_s": (0.0, 60.0),
+    "min_transfer_s": (0.0, 60.0),
+    "end_hold_s": (0.0, 60.0),
+    "max_duration_s": (1.0, 3600.0),
+}
+
+
 @dataclass(frozen=True)
 class PatternConfig:
     """Pattern-generator parameters (one frozen dataclass per layer; saved with each run).
@@ -158,6 +178,12 @@ class PatternConfig:
         for name in non_negative:
             if getattr(self, name) < 0.0:
                 raise PatternError(f"PatternConfig.{name} must be >= 0, got {getattr(self, name)}")
+        for name, (lo, hi) in _BOUNDS.items():
+            value = getattr(self, name)
+            if not lo <= value <= hi:
+                raise PatternError(
+                    f"PatternConfig.{name} must be in [{lo:g}, {hi:g}], got {value!r}"
+                )
         if not 0.0 < self.double_support_fraction < 1.0:
             raise PatternError(
                 "PatternConfig.double_support_fraction must be in (0, 1), "

@@ -508,3 +508,35 @@ def test_pattern_is_deterministic():
 def test_module_exports():
     for name in pat.__all__:
         assert hasattr(pat, name)
+
+
+@pytest.mark.parametrize(
+    ("name", "value"),
+    [
+        ("dt_s", 1e-300),
+        ("dt_s", 1e-7),
+        ("dt_s", 0.5),
+        ("preview_time_s", 1e300),
+        ("com_height_m", 50.0),
+        ("end_hold_s", 1e9),
+        ("max_duration_s", 1e9),
+        ("swing_height_m", 3.0),
+        ("zmp_offset_x_m", -2.0),
+    ],
+)
+def test_every_pattern_setting_has_bounds(name, value):
+    """A setting that would ask for a plan of gigabytes (a 1e-7 s sample period, a 1e300 s
+    preview) or of no physical meaning is refused with its name and bounds, before any
+    array is built (issue 25: such values gave a MemoryError or a traceback)."""
+    with pytest.raises(PatternError, match=rf"PatternConfig\.{name} must be in \["):
+        PatternConfig(**{name: value})
+
+
+def test_the_pattern_bounds_refuse_through_the_command_line_in_one_line():
+    from support import assert_one_line_error, invoke
+
+    r = invoke(
+        "simulate", "--speed", "0.05", "--step-size", "0.05", "--sway", "0.06",
+        "--set", "gait.pattern.dt_s=1e-7",
+    )  # fmt: skip
+    assert_one_line_error(r, "gait.pattern", "dt_s must be in [0.0001, 0.05]")
