@@ -143,7 +143,9 @@ def find_run_dirs(root: str | Path) -> list[Path]:
 
 
 def _wall_time(meta: dict) -> float:
-    for value in (meta.get("wall_time_s"), (meta.get("compare") or {}).get("wall_time_s")):
+    compare = meta.get("compare")
+    compare = compare if isinstance(compare, dict) else {}
+    for value in (meta.get("wall_time_s"), compare.get("wall_time_s")):
         if isinstance(value, int | float) and not isinstance(value, bool):
             return float(value)
     return math.nan
@@ -168,11 +170,28 @@ def run_row(directory: str | Path) -> dict:
     except StoreError as exc:
         row["error"] = str(exc)
         return row
+    try:
+        _describe(row, run)
+    except (AttributeError, TypeError, ValueError, OverflowError, KeyError) as exc:
+        # one bad run.json is one unreadable row, never the end of the listing
+        row = {c: None for c in LISTING_COLUMNS}
+        row.update(path=str(directory), error=f"{directory / META_FILE}: unreadable ({exc})")
+    return row
+
+
+#: The largest grid shape a listing believes (points per axis).
+_MAX_GRID_AXIS = 100_000
+
+
+def _describe(row: dict, run) -> None:
+    """Fill ``row`` from a loaded run (raises on a run.json whose fields make no sense)."""
     cfg, meta, df = run.config, run.meta, run.trials
     kind, method = _kind(meta)
     grid = meta.get("grid") if kind == "grid" else {}
     shape = [grid.get(k) for k in ("n_step", "n_sway")]
     if all(isinstance(v, int) and not isinstance(v, bool) for v in shape):
+        if not all(1 <= v <= _MAX_GRID_AXIS for v in shape):
+            raise ValueError(f"grid shape {shape} is out of range")
         budget = shape[0] * shape[1]  # a grid's budget is its points
     else:
         budget = cfg.run.trials
@@ -198,7 +217,7 @@ def run_row(directory: str | Path) -> dict:
         schema_version=recorded if isinstance(recorded, int) else None,
     )
     if n == 0:
-        return row
+        return
     speed = df["speed_mps"].to_numpy(dtype=float)
     b = int(np.argmax(df["reward"].to_numpy(dtype=float)))  # the first maximum
     row.update(
@@ -209,7 +228,6 @@ def run_row(directory: str | Path) -> dict:
     w = criteria.closest_walking(df, cfg.run.speed_mps)
     if w is not None:
         row.update(best_trial=int(df["trial"].iloc[w]), best_speed_mps=float(speed[w]))
-    return row
 
 
 def list_runs(root: str | Path = "results") -> pd.DataFrame:

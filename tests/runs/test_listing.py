@@ -260,3 +260,31 @@ def test_a_missing_directory_and_one_without_runs(tmp_path, cli):
 def test_invoke_is_the_real_application():
     r = invoke("runs", "--help")
     assert r.exit_code == 0 and "--format" in r.stdout and "best V" in r.stdout
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "words"),
+    [
+        ("compare", "x", None),  # not a comparison's record: the run lists as a search
+        ("grid", {"n_step": 10**30, "n_sway": 3}, "grid shape"),
+        ("grid", {"n_step": 0, "n_sway": 3}, "grid shape"),
+    ],
+)
+def test_one_bad_run_json_is_one_unreadable_row(tmp_path, field, value, words):
+    """A run.json whose fields make no sense (found by the second attack: "compare": "x"
+    raised an AttributeError, a grid of 10**30 points an OverflowError, and the listing
+    died) is one row saying so; the good run beside it is listed as usual."""
+    good = store_run(tmp_path / "good", cfgmod.Config(), [trial_row(1)])
+    bad = store_run(tmp_path / "bad", cfgmod.Config(), [trial_row(1)])
+    meta = json.loads((bad / META_FILE).read_text())
+    meta[field] = value
+    (bad / META_FILE).write_text(json.dumps(meta))
+    df = listing.list_runs(tmp_path).set_index("path")
+    assert df.loc[str(good), "error"] == "" and df.loc[str(good), "trials"] == 1
+    r = invoke("runs", str(tmp_path))
+    assert r.exit_code == 0, r.output
+    if words is None:
+        assert df.loc[str(bad), "error"] == "" and df.loc[str(bad), "kind"] == "learn"
+        return
+    assert words in df.loc[str(bad), "error"] and str(bad / META_FILE) in df.loc[str(bad), "error"]
+    assert "unreadable" in r.stdout
