@@ -77,7 +77,7 @@ import pandas as pd
 
 from comanwalk.errors import GaitInfeasible, UsageError
 from comanwalk.outcome.criteria import is_stable
-from comanwalk.runs.store import load_run
+from comanwalk.runs.store import check_replaceable, load_run
 
 __all__ = [
     "DEFAULT_RATE_HZ",
@@ -477,6 +477,9 @@ def export_trial(
                 raise UsageError(f"{p} exists: pass force=True to replace it")
     if out.is_dir():
         raise UsageError(f"{out} is a directory: give a file name")
+    for p in (out, side):
+        if p is not None:
+            check_replaceable(p)
     run = load_run(run_dir)
     rate_hz = check_rate(rate_hz, run.config.gait.pattern.dt_s)  # before any planning
     row = _logged_row(run.trials, trial, run_dir)

@@ -60,7 +60,7 @@ import pandas as pd
 
 from comanwalk.errors import StoreError, UsageError
 from comanwalk.outcome import criteria
-from comanwalk.runs.store import META_FILE, atomic_write_bytes, load_run
+from comanwalk.runs.store import META_FILE, atomic_write_bytes, check_replaceable, load_run
 
 __all__ = [
     "FORMATS",
@@ -330,13 +330,15 @@ def check_output(out: str | Path, *, force: bool = False) -> Path:
     is made, and again when it is written).
 
     Raises:
-        UsageError: ``out`` is a directory, or exists and ``force`` is not given.
+        UsageError: ``out`` is a directory, exists and ``force`` is not given, or is a
+            device, FIFO or socket.
     """
     out = Path(out)
     if out.is_dir():
         raise UsageError(f"{out} is a directory: give a file name")
     if not force and (out.exists() or out.is_symlink()):
         raise UsageError(f"{out} exists: pass force=True to replace it")
+    check_replaceable(out)
     return out
 
 

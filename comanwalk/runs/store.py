@@ -31,6 +31,7 @@ import io
 import json
 import math
 import os
+import stat
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -41,7 +42,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from comanwalk.config import Config
-from comanwalk.errors import ConfigError, StoreError
+from comanwalk.errors import ConfigError, StoreError, UsageError
 from comanwalk.outcome.result import STATUSES
 from comanwalk.runs.columns import (  # the schema's names are re-exported here
     ADDED_GROUPS,
@@ -131,6 +132,19 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
             os.unlink(tmp)
         raise
     _fsync_dir(path.parent)
+
+
+def check_replaceable(path: str | Path) -> None:
+    """Raise :class:`~comanwalk.errors.UsageError` if ``path`` exists and is neither a
+    regular file nor a symbolic link: ``--force`` replaces files (a link itself, never its
+    target: :func:`atomic_write_bytes`), never a device, a FIFO or a socket (as root,
+    ``/dev/null`` would have become a file)."""
+    try:
+        mode = os.lstat(path).st_mode
+    except FileNotFoundError:
+        return
+    if not (stat.S_ISREG(mode) or stat.S_ISLNK(mode)):
+        raise UsageError(f"{path} is not a regular file: --force replaces files only")
 
 
 def json_safe(obj):

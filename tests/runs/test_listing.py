@@ -288,3 +288,31 @@ def test_one_bad_run_json_is_one_unreadable_row(tmp_path, field, value, words):
         return
     assert words in df.loc[str(bad), "error"] and str(bad / META_FILE) in df.loc[str(bad), "error"]
     assert "unreadable" in r.stdout
+
+
+def test_force_replaces_files_never_a_fifo_or_a_device(tmp_path):
+    """--force onto a special file was replacing it with a regular file (as root that would
+    have been /dev/null): the listing and the trajectory export refuse, in one line, and
+    the FIFO is left as it was."""
+    import os
+    import stat
+
+    from comanwalk.analysis.export import export_trial
+
+    store_run(tmp_path / "runs" / "a", cfgmod.Config(), [trial_row(1)])
+    fifo = tmp_path / "pipe.csv"
+    os.mkfifo(fifo)
+    r = invoke(
+        "runs", str(tmp_path / "runs"), "--format", "csv", "--out-file", str(fifo), "--force"
+    )
+    assert r.exit_code == 2 and "is not a regular file" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+    with pytest.raises(UsageError, match="is not a regular file"):
+        export_trial(tmp_path / "runs" / "a", 1, fifo, force=True)
+    assert stat.S_ISFIFO(os.lstat(fifo).st_mode)
+    plain = tmp_path / "plain.csv"
+    plain.write_text("old\n")
+    r = invoke(
+        "runs", str(tmp_path / "runs"), "--format", "csv", "--out-file", str(plain), "--force"
+    )
+    assert r.exit_code == 0 and plain.read_text() != "old\n"  # a file is still replaced
