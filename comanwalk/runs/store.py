@@ -280,6 +280,15 @@ def _check_rows(df: pd.DataFrame, path: Path) -> None:
         raise StoreError(f"{path}: unknown status {bad[0]!r}")
     if not np.all(np.isfinite(df["reward"].to_numpy())):
         raise StoreError(f"{path}: a reward is not finite")
+    for column in ("step_size_m", "lateral_sway_m", "desired_speed_mps"):
+        values = df[column].to_numpy(dtype=float)
+        bad_rows = np.flatnonzero(~np.isfinite(values))
+        if bad_rows.size:
+            i = int(bad_rows[0])
+            raise StoreError(
+                f"{path}: trial {int(df['trial'].iloc[i])} has a non-finite {column} "
+                f"({values[i]!r})"
+            )
 
 
 # ----------------------------------------------------------------------------- the store

@@ -422,3 +422,21 @@ def test_an_older_store_resumes_to_the_run_an_uninterrupted_one_gives(tmp_path):
     pd.testing.assert_frame_equal(back.trials.loc[:1, old_cols], ref.loc[:1, old_cols])
     assert back.trials.loc[:1, "swing_contact_fraction"].isna().all()  # filled, not measured
     pd.testing.assert_frame_equal(back.trials.loc[2:, same], ref.loc[2:, same], check_exact=True)
+
+
+@pytest.mark.parametrize("value", [float("nan"), float("inf")])
+def test_a_store_with_a_non_finite_theta_is_a_one_line_store_error(tmp_path, value):
+    """A trials.parquet whose θ is NaN or inf (found by the second attack: report died with
+    a ValueError traceback, export --optuna-storage silently left trials out) is refused by
+    every reader with the trial and the column named."""
+    from support import assert_one_line_error, invoke, store_run, trial_row
+
+    from comanwalk import config as cfgmod
+
+    d = store_run(tmp_path / "r", cfgmod.Config(), [trial_row(1), trial_row(2)])
+    table = pq.read_table(d / st.TRIALS_FILE).to_pandas()
+    table.loc[1, "lateral_sway_m"] = value
+    table.to_parquet(d / st.TRIALS_FILE, index=False)
+    with pytest.raises(StoreError, match="trial 2 has a non-finite lateral_sway_m"):
+        st.load_run(d)
+    assert_one_line_error(invoke("report", str(d)), "trial 2 has a non-finite lateral_sway_m")
