@@ -27,12 +27,10 @@ def _matmul(a, b, out):
             out[i, j] = acc
 
 
-@njit(cache=True)
-def riccati_step(p, a, b, q, r, out):
-    """out = Aᵀ P A − (Aᵀ P B)(R + Bᵀ P B)⁻¹(Bᵀ P A) + Q, symmetrized, for one input
-    (B (n,), R a scalar)."""
-    n = a.shape[0]
-    pb = np.empty(n)
+@njit(cache=True, inline="always")
+def _pb_and_s(p, b, r, pb):
+    """pb = P B, and returns S = R + Bᵀ P B (one input: B (n,), R a scalar)."""
+    n = b.shape[0]
     for i in range(n):
         acc = 0.0
         for k in range(n):
@@ -41,6 +39,16 @@ def riccati_step(p, a, b, q, r, out):
     s = r
     for i in range(n):
         s += b[i] * pb[i]
+    return s
+
+
+@njit(cache=True)
+def riccati_step(p, a, b, q, r, out):
+    """out = Aᵀ P A − (Aᵀ P B)(R + Bᵀ P B)⁻¹(Bᵀ P A) + Q, symmetrized, for one input
+    (B (n,), R a scalar)."""
+    n = a.shape[0]
+    pb = np.empty(n)
+    s = _pb_and_s(p, b, r, pb)
     apb = np.empty(n)  # Aᵀ P B (= (Bᵀ P A)ᵀ term by term)
     for j in range(n):
         acc = 0.0
@@ -96,14 +104,7 @@ def gains(p, a, b, r, n_preview, k_out, gd_out):
     Gd(j+1) = −(R + Bᵀ P B)⁻¹ Bᵀ (A_cᵀ)ʲ P e₁, A_c = A − B K, into ``gd_out``."""
     n = a.shape[0]
     pb = np.empty(n)
-    for i in range(n):
-        acc = 0.0
-        for k in range(n):
-            acc += p[i, k] * b[k]
-        pb[i] = acc
-    s = r
-    for i in range(n):
-        s += b[i] * pb[i]
+    s = _pb_and_s(p, b, r, pb)
     for j in range(n):
         acc = 0.0
         for i in range(n):
