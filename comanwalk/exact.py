@@ -66,14 +66,6 @@ def total(values: Iterable[float]) -> float:
     return acc
 
 
-def dot(a: Sequence[float], b: Sequence[float]) -> float:
-    """Σ a_i b_i, left to right: a dot product without BLAS."""
-    acc = 0.0
-    for x, y in zip(a, b, strict=True):
-        acc += float(x) * float(y)
-    return acc
-
-
 def weighted_mean_rows(weights: Sequence[float], points: np.ndarray) -> np.ndarray:
     """Σ_i w_i p_i / Σ_i w_i over the rows of ``points`` (M, D), left to right (the
     whole-body CoM from link masses and positions without a BLAS product)."""

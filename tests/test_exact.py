@@ -238,3 +238,23 @@ def test_the_static_check_finds_what_it_forbids(tmp_path, monkeypatch):
     found = " ".join(_violations("bad.py"))
     for what in ("import scipy.linalg", "np.sin", "@ (BLAS)", ".dot (BLAS)", "np.einsum"):
         assert what in found
+
+
+def test_the_quaternion_of_a_rotation_matrix_is_scipys_to_rounding():
+    """comanwalk.exact.matrix_quaternion (Shepperd's method in plain floats, which places the
+    robot's base) against scipy's, on random rotations and the four branches' edge cases."""
+    import numpy as np
+    from scipy.spatial.transform import Rotation
+
+    from comanwalk.exact import matrix_quaternion
+
+    rots = list(Rotation.random(500, random_state=4))
+    rots += [Rotation.from_rotvec(v) for v in np.pi * np.eye(3)]  # 180° about each axis
+    rots += [Rotation.identity()]
+    for r in rots:
+        got = np.array(matrix_quaternion(r.as_matrix()))
+        want = r.as_quat()
+        if np.dot(got, want) < 0:
+            want = -want  # q and -q are one rotation
+        assert np.abs(got - want).max() < 1e-12
+    assert matrix_quaternion(np.eye(3)) == (0.0, 0.0, 0.0, 1.0)
