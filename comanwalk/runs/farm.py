@@ -101,15 +101,17 @@ def _death_text(exc: BaseException) -> str:
 _WATCHER: list[int] = []  # the parent pid this worker watches, once started
 
 
-def watch_parent(interval_s: float = 0.5) -> None:
+def watch_parent(parent_pid: int | None = None, interval_s: float = 0.5) -> None:
     """Make this worker process exit when the process that started it dies (a ``kill -9`` of
     ``comanwalk learn`` leaves no worker behind): a daemon thread compares ``os.getppid()``
     with the parent's pid every ``interval_s`` and calls ``os._exit`` once the worker has
-    been re-parented. Idempotent. The compiled step loop releases the GIL, so the thread
-    runs during a trial too."""
+    been re-parented. ``parent_pid`` is the pid the pool's creator handed over: reading
+    ``os.getppid()`` here instead would watch the adoptive parent (pid 1) forever if the
+    creator died while the worker was starting. Idempotent. The compiled step loop releases
+    the GIL, so the thread runs during a trial too."""
     if _WATCHER:
         return
-    parent = os.getppid()
+    parent = os.getppid() if parent_pid is None else int(parent_pid)
     _WATCHER.append(parent)
 
     def watch() -> None:
@@ -147,7 +149,10 @@ class _LokyPool:
             from joblib.externals import loky
 
             self._ex = loky.ProcessPoolExecutor(
-                max_workers=self.workers, env=dict(_WORKER_ENV), initializer=watch_parent
+                max_workers=self.workers,
+                env=dict(_WORKER_ENV),
+                initializer=watch_parent,
+                initargs=(os.getpid(),),
             )
             futs = [self._ex.submit(_warmup) for _ in range(self.workers)]
             loky.wait(futs, timeout=_WARMUP_TIMEOUT_S)

@@ -4,6 +4,7 @@ input has a range, leftovers of a killed first write do not lock a directory, re
 mix two versions of the store, outputs never follow symbolic links, and errors are one line.
 """
 
+import contextlib
 import os
 import signal
 import subprocess
@@ -358,3 +359,35 @@ def test_an_unwritable_out_is_one_line_saying_nothing_was_stored(args, tmp_path)
     errors = [ln for ln in r.stderr.splitlines() if ln.startswith("comanwalk: error")]
     assert r.returncode == 1 and len(errors) == 1, r.stderr
     assert "nothing was stored" in errors[0] and "Traceback" not in r.stderr
+
+
+@pytest.mark.slow
+def test_a_kill_9_while_the_pool_starts_leaves_no_worker(tmp_path):
+    """kill -9 of learn while its loky workers are still starting (found by the second
+    attack: each worker then read os.getppid() after its parent had gone and watched pid 1
+    for ever). The workers are given their parent's pid and exit within seconds."""
+    toml = tmp_path / "tiny.toml"
+    toml.write_text(TINY_RUN_TOML)
+    proc = subprocess.Popen(
+        [*CLI, "learn", "--config", str(toml), "--out", str(tmp_path / "run"), "--quiet"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
+    children = []
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and len(children) < 2:
+            children = [c.pid for c in psutil.Process(proc.pid).children(recursive=True)]
+            time.sleep(0.01)
+        assert len(children) >= 2, "the pool did not start"
+        os.kill(proc.pid, signal.SIGKILL)  # the workers are still importing comanwalk
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    left = _gone_within(children, 15)
+    for pid in left:  # never leave them to the next test
+        with contextlib.suppress(psutil.Error):
+            psutil.Process(pid).kill()
+    assert left == [], f"workers of the killed run still alive: {left}"
