@@ -245,6 +245,7 @@ STORED_BEFORE: dict[str, object] = {
     "sim.actuators.velocity_feedforward": True,
     "sim.rest_wait_max_s": 0.0,
     "sim.rest_speed_mps": 0.01,
+    "sim.start": "reference",
 }
 
 

@@ -647,10 +647,11 @@ def snapshots_for_run(
     )
     res.trial, res.logged = number, row
     if "reward" in row and row["reward"] is not None:
-        from comanwalk.runs.trial import differing_columns, reproduction_verdict
+        from comanwalk.runs.trial import as_stored, differing_columns, reproduction_verdict
 
-        diffs = differing_columns(res.record, row, run.filled)
-        res.reproduced, note = reproduction_verdict(run.meta, res.record, row, diffs)
+        rec = as_stored(res.record, run.filled)
+        diffs = differing_columns(rec, row, run.filled)
+        res.reproduced, note = reproduction_verdict(run.meta, rec, row, diffs)
         if note:
             res.notes.append(note)
     return res

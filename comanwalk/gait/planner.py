@@ -378,7 +378,12 @@ def plan(
     checks = []
     for step in pat.footholds:
         t_check = min(step.t_touchdown_s + 0.5 * f * pat.step_period_s, pat.duration_s)
-        checks.append((_SIDE[step.side], t_check, step.x_m, step.y_m))
+        # The other foot's planned place at the check: the stance foot the step is taken
+        # from, for the step's own error (the walk label, comanwalk.outcome.criteria).
+        i_check = min(int(round(t_check / pcfg.dt_s)), pat.t.size - 1)
+        other = pat.right_foot if _SIDE[step.side] == "L" else pat.left_foot
+        sx, sy = float(other[i_check, 0]), float(other[i_check, 1])
+        checks.append((_SIDE[step.side], t_check, step.x_m, step.y_m, sx, sy))
     t_td = max((t1 for _, _, t1 in pat.swings), default=pat.t_walk_start_s)
     advance = _com_x_at(pat, t_td) - _com_x_at(pat, pat.t_walk_start_s)
     traj = JointTrajectory(

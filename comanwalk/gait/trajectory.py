@@ -28,8 +28,9 @@ class JointTrajectory:
             start to the last touchdown [m] (0 for standing): what a perfect tracker
             advances over the walking window (:func:`comanwalk.sim.measures.measure`).
         swing_intervals: (side, t_start, t_end) of every swing, plan time [s].
-        foothold_checks: (side, t_check, x, y): planned ankle position of a landed foot,
-            checked at t_check [s] in the world frame [m].
+        foothold_checks: (side, t_check, x, y, x_stance, y_stance): planned ankle position
+            of a landed foot, checked at t_check [s], and the other (stance) foot's planned
+            position at that time, world frame [m].
         label: free text for logs.
         sole_height_m: the ankle-to-sole height the plan assumed [m]. If the simulated robot's
             (``SimConfig.sole_height_m``) differs, the robot starts lowered by the difference

@@ -14,10 +14,26 @@ Every trial gets exactly one outcome (:data:`OUTCOMES`, the ``outcome`` column o
     stood, but a swing foot stayed on the ground: over the middle 60 % of some swing it
     touched the ground in more than :data:`SHUFFLE_CONTACT_FRACTION` of the steps.
 ``creep``
-    stood and the swing feet lifted, but a landed foot lies more than
-    :data:`WALKING_FOOTHOLD_ERROR_M` from its planned foothold (the feet slide or land short).
+    stood and the swing feet lifted, but a step missed its plan by more than the step
+    tolerance max(:data:`STEP_TOLERANCE_FLOOR_M`, :data:`STEP_TOLERANCE_FRACTION` × L), L
+    the gait's step size, or a planted foot slid more than :data:`PLANTED_SLIDE_M`.
 ``walk``
-    stood, the swing feet lifted and every landed foot is on its planned foothold.
+    stood, the swing feet lifted, every step landed within its tolerance and no planted foot
+    slid.
+
+**The walk label is per step and scales with it** (schema version 5 on). A step's error
+(``step_error_m``) is where the landed foot lies relative to the stance foot it was taken
+from, against the plan's (world frame, at the check in the middle of the following double
+support): the step itself, not the drift the walk has accumulated before it. The absolute
+distance to the planned foothold (``foothold_error_m``) sums every step's overshoot, so a
+fixed bound on it judges a 9 cm step gait by a tenth of a step and a 2 cm one by half a
+step; it is kept as a measure. A planted foot's sliding (``planted_slide_m``: how far an
+ankle moved between the start of a stance and its lift-off) is measured apart from where it
+landed: a foot can land on its mark and then skate. The thresholds and the table of how
+many trials of the 20 × 20 grids walk under others are in ``docs/reproduction.md``, "What
+walks"; ``python -m comanwalk.tools.walk_thresholds STORE…`` prints that table for any
+store. Rows of older stores (no ``step_error_m``) are labelled by the rule of their time:
+the landed ankle within :data:`WALKING_FOOTHOLD_ERROR_M` of its planned foothold.
 
 ``fell`` stays the paper's bit for the reward (eq. 4): it is true for every outcome of the
 first two lines. The paper judges stability only; the walk / creep / shuffle split is
@@ -68,6 +84,11 @@ __all__ = [
     "WALKING_FOOTHOLD_ERROR_M",
     "WALKING_RULE",
     "WALKING_THRESHOLDS",
+    "PLANTED_SLIDE_M",
+    "STEP_TOLERANCE_FLOOR_M",
+    "STEP_TOLERANCE_FRACTION",
+    "is_walk_step",
+    "step_tolerance_m",
     "check_criterion",
     "closest_walking",
     "describe",
@@ -87,21 +108,45 @@ STABLE_OUTCOMES = ("walk", "creep", "shuffle", "stand")
 #: Criteria a trial can be asked to pass: ``stable`` (an outcome of :data:`STABLE_OUTCOMES`)
 #: and ``walking`` (outcome ``walk``).
 CRITERIA = ("stable", "walking")
-#: Walking: largest landed-foot distance to the planned foothold [m].
+#: Walking, the rule of stores before schema version 5: largest landed-foot distance to
+#: the planned foothold [m].
 WALKING_FOOTHOLD_ERROR_M = 0.01
+#: Walking: a step's error may reach max(this floor [m], :data:`STEP_TOLERANCE_FRACTION` ×
+#: the step size L). The floor is the old absolute bound (what a 5 cm step or shorter is
+#: held to); the fraction lets a long step miss by a fifth of itself.
+STEP_TOLERANCE_FLOOR_M = 0.01
+STEP_TOLERANCE_FRACTION = 0.2
+#: Walking: a planted foot may move this far during one stance [m].
+PLANTED_SLIDE_M = 0.01
 #: Shuffle: a swing foot touching the ground in more than this fraction of the steps of a
 #: swing's middle 60 % (the middle of the measured gap, module docstring).
 SHUFFLE_CONTACT_FRACTION = 0.25
 #: The walking rule in words, for figure labels and summaries.
 WALKING_RULE = (
-    f"foothold ≤ {WALKING_FOOTHOLD_ERROR_M * 1e3:g} mm, swing foot on the ground ≤ "
-    f"{SHUFFLE_CONTACT_FRACTION:.0%} of mid-swing"
+    f"step error ≤ max({STEP_TOLERANCE_FLOOR_M * 1e3:g} mm, {STEP_TOLERANCE_FRACTION:.0%} of "
+    f"the step), planted foot sliding ≤ {PLANTED_SLIDE_M * 1e3:g} mm, swing foot on the "
+    f"ground ≤ {SHUFFLE_CONTACT_FRACTION:.0%} of mid-swing"
 )
 #: The thresholds, for JSON documents.
 WALKING_THRESHOLDS = {
-    "foothold_error_m_max": WALKING_FOOTHOLD_ERROR_M,
+    "step_error_floor_m": STEP_TOLERANCE_FLOOR_M,
+    "step_error_fraction_of_step": STEP_TOLERANCE_FRACTION,
+    "planted_slide_m_max": PLANTED_SLIDE_M,
     "swing_contact_fraction_max": SHUFFLE_CONTACT_FRACTION,
+    "foothold_error_m_max_before_schema_5": WALKING_FOOTHOLD_ERROR_M,
 }
+
+
+def step_tolerance_m(
+    step_size_m: float,
+    floor_m: float = STEP_TOLERANCE_FLOOR_M,
+    fraction: float = STEP_TOLERANCE_FRACTION,
+) -> float:
+    """The error a step of a gait of step size ``step_size_m`` [m] may have and still walk
+    [m]: max(``floor_m``, ``fraction`` × |L|)."""
+    return max(floor_m, fraction * abs(step_size_m))
+
+
 #: The rule of older stores (no contact fraction): swing load at or above this [N].
 LEGACY_SWING_LOAD_N = 1.0
 
@@ -131,9 +176,29 @@ def outcome_of(row: Mapping) -> str:
             return "shuffle"
     elif frac > SHUFFLE_CONTACT_FRACTION:
         return "shuffle"
-    if not foot <= WALKING_FOOTHOLD_ERROR_M:
-        return "creep"
-    return "walk"
+    step = _num(row.get("step_error_m"))
+    if math.isnan(step):  # a store before schema version 5: the rule of its time
+        return "creep" if not foot <= WALKING_FOOTHOLD_ERROR_M else "walk"
+    return "walk" if is_walk_step(row, step) else "creep"
+
+
+def is_walk_step(
+    row: Mapping,
+    step_error_m: float | None = None,
+    floor_m: float = STEP_TOLERANCE_FLOOR_M,
+    fraction: float = STEP_TOLERANCE_FRACTION,
+    slide_m: float = PLANTED_SLIDE_M,
+) -> bool:
+    """Whether a stood trial with lifted swing feet passes the per-step foothold rule (module
+    docstring) under the given thresholds: its ``step_error_m`` within
+    :func:`step_tolerance_m` of its ``step_size_m`` and its ``planted_slide_m`` ≤ ``slide_m``
+    (a missing measure fails)."""
+    step = _num(row.get("step_error_m")) if step_error_m is None else step_error_m
+    slide = _num(row.get("planted_slide_m"))
+    size = _num(row.get("step_size_m"))
+    if not math.isfinite(size):
+        return False
+    return step <= step_tolerance_m(size, floor_m, fraction) and slide <= slide_m
 
 
 def outcomes(trials: pd.DataFrame) -> np.ndarray:
@@ -227,6 +292,17 @@ def describe(row: Mapping) -> str:
             else "shuffles"
         )
     if what == "creep":
+        step = _num(row.get("step_error_m"))
+        if math.isfinite(step):
+            slide = _num(row.get("planted_slide_m"))
+            tol = step_tolerance_m(_num(row.get("step_size_m")))
+            if step > tol or not slide <= PLANTED_SLIDE_M:
+                parts = []
+                if step > tol:
+                    parts.append(f"step off by {step * 1e3:.0f} mm > {tol * 1e3:.0f} mm")
+                if not slide <= PLANTED_SLIDE_M:
+                    parts.append(f"planted foot slid {slide * 1e3:.0f} mm")
+                return f"creeps ({', '.join(parts)})"
         foot = _num(row.get("foothold_error_m"))
         return f"creeps (foothold {foot * 1e3:.0f} mm)" if math.isfinite(foot) else "creeps"
     return {"walk": "walks", "stand": "stands"}.get(what, what)

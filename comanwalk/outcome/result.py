@@ -30,6 +30,14 @@ class TrialResult:
     whole-body CoM's horizontal speed over the trial's last 0.1 s window [m/s] (the end hold
     waits for rest: ``SimConfig.rest_wait_max_s``; NaN if no window was reached).
 
+    Footholds (world frame, at each landing's check in the middle of the double support
+    that follows it): ``foothold_error_m`` the largest distance of a landed ankle from its
+    planned foothold (errors accumulate over the walk), ``step_error_m`` the largest error of
+    one step (the landed foot's position relative to the stance foot's, against the plan's:
+    what the step itself missed by), ``planted_slide_m`` the largest distance a planted foot
+    moved during one stance (from the walk start or its landing's check to its lift-off or
+    the trial's end); NaN when the robot fell before its last check.
+
     The swing measures look at the middle 60 % of every swing (the foot must be off the
     ground there): ``max_swing_load_n`` the largest normal force on a swing foot,
     ``swing_contact_fraction`` the largest fraction, over the swings, of those steps with
@@ -52,6 +60,8 @@ class TrialResult:
     distance_walk_m: float = float("nan")
     cost_of_transport_walk: float = float("nan")
     foothold_error_m: float = float("nan")
+    step_error_m: float = float("nan")
+    planted_slide_m: float = float("nan")
     max_swing_load_n: float = float("nan")
     swing_contact_fraction: float = float("nan")
     swing_mean_load_n: float = float("nan")

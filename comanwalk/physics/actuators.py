@@ -459,6 +459,69 @@ class SeriesElasticActuators:
         self._log_tau = np.zeros((log_steps, self.n)) if log_steps else None
         self._log_dqm = np.zeros((log_steps, self.n)) if log_steps else None
 
+    def reset_at_rest(
+        self,
+        q_ref: np.ndarray,
+        tau_load: np.ndarray,
+        tau_ff: np.ndarray | None = None,
+        log_steps: int = 0,
+    ) -> np.ndarray:
+        """Start at the servo's static equilibrium under a load; returns the link positions
+        (n,) [rad] that go with it.
+
+        Every joint at rest carries ``tau_load`` [N·m] (the quasi-static torque of the initial
+        posture) through its spring, so the motor sits ``tau_load / K`` beyond its link, and
+        the servo holds the motor there with whatever error its law needs at rest (the D terms
+        and the link damping see no motion). Per servo, with τ the load (saturated at the
+        drive's static limit), K the joint's spring and K_p, K_i the servo's gains:
+
+        * ``paper`` (and the stiff joints under ``link``): the motor stands τ / K_p short of
+          its reference, q_m = q_ref − τ / K_p (K_i = 0), or on it with the integral holding
+          τ (K_i > 0: z = τ / K_i); the link sags by τ / K more: q = q_m − τ / K;
+        * ``compensated``: the motor on its pre-deflected reference q_ref + τ_ff / K, off it by
+          (τ − τ_ff) / K_p (or that much in the integral); the link at q_m − τ / K, on its
+          reference when the load is the planned one;
+        * ``link`` (series-elastic joints): the link PID asks for τ, so the link stands
+          τ / K_p short of its reference (K_i = 0) or on it (z = τ / K_i); q_m = q + τ / K.
+
+        With the voltage drive the winding current is the current that gives τ at rest
+        (τ / (ρ K_t)), so neither the current nor the motor moves on the first step. Used by
+        ``SimConfig.start = "rest"``: a settle from undeflected springs drops the robot onto
+        them, and the pelvis pitch rings through the settle into the walk.
+        """
+        cfg = self.cfg
+        q_ref = np.asarray(q_ref, dtype=float)
+        limit = self.limit
+        if self.voltage:
+            limit = min(limit, cfg.voltage_limit_v / self.volt_per_nm)
+        tau = np.clip(np.asarray(tau_load, dtype=float), -limit, limit)
+        kp, ki = cfg.kp_nm_per_rad, cfg.ki_nm_per_rad_s
+        self.reset(q_ref, None, log_steps=log_steps)
+        if cfg.compensated:
+            ff = np.zeros(self.n) if tau_ff is None else np.asarray(tau_ff, dtype=float)
+            target = q_ref + ff / self.k
+            excess = tau - ff
+        else:
+            target = q_ref
+            excess = tau
+        if ki:
+            qm = target.copy()
+            self.integral = excess / ki
+        else:
+            qm = target - excess / kp
+        q = qm - tau / self.k
+        if cfg.link:
+            lj = self.link_joints
+            q_link = q_ref - (0.0 if ki else tau / kp)
+            q = np.where(lj, q_link, q)
+            qm = np.where(lj, q_link + tau / self.k, qm)
+            if ki:
+                self.integral = np.where(lj, tau / ki, self.integral)
+        self.s = np.concatenate([qm, np.zeros(self.n)])
+        if self.voltage:
+            self.current = tau * self.volt_per_nm / model.MOTOR_RESISTANCE_OHM
+        return q
+
     def step_link(
         self, y: np.ndarray, u: np.ndarray, qm_ref: np.ndarray | None = None
     ) -> np.ndarray:

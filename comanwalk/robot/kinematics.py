@@ -12,11 +12,13 @@ in a fixed order, scalar ``libm`` calls): the same bits on every CPU, no BLAS, n
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
 
+from comanwalk.exact import matrix_quaternion
 from comanwalk.robot import model
 
 
@@ -236,3 +238,79 @@ def static_joint_torques(
     """Quasi-static joint torques (N, 15) [N·m] holding a configuration against gravity and
     the given ground forces: :func:`joint_torques` without motion."""
     return joint_torques(frames, foot_force, foot_point, None, g, camera_staff)
+
+
+def base_pose_for_feet(
+    base_pos: np.ndarray,
+    base_rot: np.ndarray,
+    q_from: np.ndarray,
+    q_to: np.ndarray,
+    camera_staff: bool = False,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The Waist pose that keeps the feet where they are when the joints move.
+
+    With the Waist at ``base_pos`` [m] / ``base_rot`` (Waist → world) and joint angles
+    ``q_from`` (15,) [rad] the feet have world poses; this returns the Waist pose (position
+    (3,) [m], rotation (3, 3)) with which joint angles ``q_to`` put them back: for each foot
+    the Waist rotation that restores its orientation, the two averaged (their normalized
+    quaternion sum), then the position that restores the mean of the two foot positions
+    under that rotation. Exact for a change that moves both feet alike relative to the
+    Waist (a symmetric sag of the legs); otherwise the feet's mismatch is split between
+    them. Plain float arithmetic (:mod:`comanwalk.exact`).
+    """
+    feet = [model.LINK_NAMES.index(model.FOOT_LINKS[s]) for s in ("L", "R")]
+    zero, eye = np.zeros(3), np.eye(3)
+    old = forward_kinematics(zero, eye, q_from, camera_staff)
+    new = forward_kinematics(zero, eye, q_to, camera_staff)
+    rb = [[float(base_rot[i][j]) for j in range(3)] for i in range(3)]
+    pb = [float(v) for v in base_pos]
+    quats = []
+    for f in feet:
+        r_world = _mul3(rb, old.rot[0, f])
+        quats.append(matrix_quaternion(_mul3(r_world, _transpose3(new.rot[0, f]))))
+    qa, qb = quats
+    if sum(a * b for a, b in zip(qa, qb, strict=True)) < 0.0:
+        qb = tuple(-v for v in qb)
+    qs = [a + b for a, b in zip(qa, qb, strict=True)]
+    norm = math.sqrt(((qs[0] * qs[0] + qs[1] * qs[1]) + qs[2] * qs[2]) + qs[3] * qs[3])
+    rot = _quat_matrix([v / norm for v in qs])
+    pos = [0.0, 0.0, 0.0]
+    for f in feet:
+        world = _add3(pb, _mulv3(rb, old.pos[0, f]))
+        moved = _mulv3(rot, new.pos[0, f])
+        for i in range(3):
+            pos[i] += 0.5 * (world[i] - moved[i])
+    return np.array(pos), np.array(rot)
+
+
+def _mul3(a, b) -> list[list[float]]:
+    return [
+        [(float(a[i][0]) * float(b[0][j]) + float(a[i][1]) * float(b[1][j]))
+         + float(a[i][2]) * float(b[2][j]) for j in range(3)]
+        for i in range(3)
+    ]  # fmt: skip
+
+
+def _mulv3(a, v) -> list[float]:
+    return [
+        (float(a[i][0]) * float(v[0]) + float(a[i][1]) * float(v[1])) + float(a[i][2]) * float(v[2])
+        for i in range(3)
+    ]
+
+
+def _add3(a, b) -> list[float]:
+    return [float(a[i]) + float(b[i]) for i in range(3)]
+
+
+def _transpose3(a) -> list[list[float]]:
+    return [[float(a[j][i]) for j in range(3)] for i in range(3)]
+
+
+def _quat_matrix(q) -> list[list[float]]:
+    """Rotation matrix of a unit quaternion (x, y, z, w)."""
+    x, y, z, w = (float(v) for v in q)
+    return [
+        [1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - z * w), 2.0 * (x * z + y * w)],
+        [2.0 * (x * y + z * w), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - x * w)],
+        [2.0 * (x * z - y * w), 2.0 * (y * z + x * w), 1.0 - 2.0 * (x * x + y * y)],
+    ]

@@ -39,13 +39,14 @@ the gait's extra parameters ``com_height_m``, ``double_support_fraction`` and
 :data:`comanwalk.outcome.criteria.OUTCOMES`), ``energy_walk_j``, ``distance_walk_m``,
 ``cost_of_transport_walk`` (walk start to last touchdown), the swing measures
 ``swing_contact_fraction`` and ``swing_mean_load_n``, and the speeds ``speed_walk_mps``,
-``speed_hold_mps`` and ``end_speed_mps`` (:class:`comanwalk.outcome.result.TrialResult`).
+``speed_hold_mps`` and ``end_speed_mps``, and the walk label's measures ``step_error_m`` and
+``planted_slide_m`` (:class:`comanwalk.outcome.result.TrialResult`).
 Text columns are never null ("" means none); float columns use NaN for "not measured".
 
-Versions. The schema has a version (:data:`SCHEMA_VERSION`, 4), recorded in ``run.json`` as
+Versions. The schema has a version (:data:`SCHEMA_VERSION`, 5), recorded in ``run.json`` as
 ``"schema_version"``: 1 is the 20 contract columns and the first 9 extra measurements
 (29 columns), 2 added the gait's extra parameters (32), 3 the outcome group (38), 4 the
-speed group (41). A reader
+speed group (41), 5 the step error and the planted feet's sliding (43). A reader
 gives a store of any version every current column: a group the file lacks
 (:data:`ADDED_GROUPS`) is filled with NaN or "" (:data:`FILL`), and ``outcome`` is derived
 from the row by the rule of its time (:data:`DERIVED`), so that tables of runs of different
@@ -160,6 +161,8 @@ _EXTRA_NAMES = (
     "speed_walk_mps",
     "speed_hold_mps",
     "end_speed_mps",
+    "step_error_m",
+    "planted_slide_m",
 )
 _KINDS = {**_RECORD_KINDS, **_RUN_KINDS}
 _CONTRACT = [(name, _KINDS[name]) for name in _CONTRACT_NAMES]
@@ -185,6 +188,8 @@ ADDED_GROUPS: tuple[tuple[str, ...], ...] = (
     ),
     # the walking-window speed, the end-hold speed and the CoM speed at the end
     ("speed_walk_mps", "speed_hold_mps", "end_speed_mps"),
+    # the per-step foothold error and the planted feet's sliding (the walk label)
+    ("step_error_m", "planted_slide_m"),
 )
 ADDED_COLUMNS: tuple[str, ...] = tuple(c for g in ADDED_GROUPS for c in g)
 #: The version of the trial-row schema this comanwalk writes, recorded in ``run.json`` as
@@ -192,7 +197,8 @@ ADDED_COLUMNS: tuple[str, ...] = tuple(c for g in ADDED_GROUPS for c in g)
 #: (29 columns); each later version added one group of :data:`ADDED_GROUPS` (version 2: the
 #: gait's extra parameters, 32 columns; version 3: the outcome, walking-phase energy and swing
 #: contact measures, 38 columns; version 4: the two speed measures and the end speed, 41
-#: columns = :data:`COLUMNS`). A ``run.json`` without the key was written
+#: columns; version 5: the step error and the planted feet's sliding, 43 columns =
+#: :data:`COLUMNS`). A ``run.json`` without the key was written
 #: before the version was recorded: its file may lack any whole group, which is then filled.
 SCHEMA_VERSION: int = 1 + len(ADDED_GROUPS)
 

@@ -50,7 +50,6 @@ def _finish(res: TrialResult, speed_mps: float, cfg: Config) -> dict:
     v = res.speed_mps if ok else 0.0
     rec["speed_mps"] = v
     rec["reward"] = reward(res.fell or not ok, v, speed_mps, cfg.reward)
-    rec["outcome"] = outcome_of(rec)
     return rec
 
 
@@ -99,6 +98,7 @@ def run_trial(
         seed=seed,
         **cfg.gait.pattern_values(),
     )
+    rec["outcome"] = outcome_of(rec)  # after θ: the walk label scales with the step size
     rec["wall_time_s"] = time.perf_counter() - t0
     return rec
 
@@ -141,6 +141,7 @@ def run_standing(duration_s: float, cfg: Config) -> dict:
     res = simulate(standing_for(duration_s, cfg), cfg.sim)
     rec = _finish(res, 0.0, cfg)
     rec["desired_speed_mps"] = 0.0
+    rec["outcome"] = outcome_of(rec)
     return rec
 
 
@@ -206,7 +207,26 @@ def resimulate(run_dir, trial: int) -> tuple[dict, dict, list[str]]:
         seed=None if seed is None or (isinstance(seed, float) and math.isnan(seed)) else int(seed),
         extra=row_extra(row, cfg),
     )
+    rec = as_stored(rec, stored.filled)
     return rec, row, differing_columns(rec, row, stored.filled)
+
+
+#: Measures the outcome rule reads that stores before them lack; a re-simulation of such a
+#: store is labelled without them, by the rule of the store's time.
+_LABEL_INPUTS = ("step_error_m", "planted_slide_m", "swing_contact_fraction")
+
+
+def as_stored(rec: Mapping, filled=()) -> dict:
+    """A re-simulated record as the store it re-simulates would have labelled it: the
+    measures the store lacks (``filled``) that the outcome rule reads are blanked and the
+    outcome derived again (:func:`comanwalk.outcome.criteria.outcome_of` then applies the
+    rule of the store's time: the absolute 1 cm foothold before ``step_error_m``)."""
+    lacking = [c for c in _LABEL_INPUTS if c in filled]
+    if not lacking:
+        return dict(rec)
+    out = {**rec, **{c: math.nan for c in lacking}}
+    out["outcome"] = outcome_of(out)
+    return out
 
 
 def differing_columns(rec: Mapping, row: Mapping, filled=()) -> list[str]:

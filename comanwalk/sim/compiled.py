@@ -69,6 +69,8 @@ def _kernel_args(world, cfg, act, traces, sched, log_fz, servo_u, qm_ref, corner
     acc = np.zeros(kernel.N_ACC)
     acc[kernel.A_MAX_SWING] = 0.0 if sched.windows else math.nan
     acc[kernel.A_FOOT_ERR] = 0.0 if sched.checks else math.nan
+    acc[kernel.A_STEP_ERR] = 0.0 if sched.checks else math.nan
+    acc[kernel.A_SLIDE] = 0.0 if sched.lifts else math.nan
     acc[kernel.A_MIN_MARGIN] = math.inf
     trace_every = cfg.trace_every if traces else 0
     checks = sched.checks
@@ -101,6 +103,14 @@ def _kernel_args(world, cfg, act, traces, sched, log_fz, servo_u, qm_ref, corner
         check_foot=np.array([0 if c[1] == "L" else 1 for c in checks], dtype=np.int64),
         check_x=np.array([c[2] for c in checks], dtype=float),
         check_y=np.array([c[3] for c in checks], dtype=float),
+        check_sx=np.array([c[4] for c in checks], dtype=float),
+        check_sy=np.array([c[5] for c in checks], dtype=float),
+        lift_step=np.array([e[0] for e in sched.lifts], dtype=np.int64),
+        lift_foot=np.array([e[1] for e in sched.lifts], dtype=np.int64),
+        k_walk=int(sched.k_walk),
+        foot_anchor=np.zeros((2, 2)),
+        foot_anchored=np.zeros(2, dtype=np.bool_),
+        foot_last=np.zeros((2, 2)),
         plan_base_y=np.ascontiguousarray(sched.plan_base_y, dtype=float),
         falls=np.array([cfg.min_pelvis_height_m, cfg.max_trunk_tilt_rad, cfg.min_link_height_m]),
         fall_check_every=int(cfg.fall_check_every),
@@ -165,6 +175,14 @@ def run_compiled(
     act.tau_m = act._log_tau[k].copy() if act._log_tau is not None else act.tau_m
     code = int(iacc[kernel.IA_FALL])
     fell = code != kernel.FALL_NONE
+    slide = float(acc[kernel.A_SLIDE])
+    if not fell and k_walk <= k:  # the feet still planted at the end (as the reference loop)
+        anchor, last = args["foot_anchor"], args["foot_last"]
+        for fi in (0, 1):
+            if args["foot_anchored"][fi]:
+                d = math.hypot(float(last[fi, 0]) - float(anchor[fi, 0]),
+                               float(last[fi, 1]) - float(anchor[fi, 1]))  # fmt: skip
+                slide = max(slide, d)
     return LoopEnd(
         k=k,
         fell=fell,
@@ -185,6 +203,8 @@ def run_compiled(
         corner_xy=[(float(a), float(b)) for a, b in args["corner_xy"]],
         y=args["y"],
         foot_err=float(acc[kernel.A_FOOT_ERR]),
+        step_err=float(acc[kernel.A_STEP_ERR]),
+        planted_slide=slide,
         max_swing=float(acc[kernel.A_MAX_SWING]),
         check_i=int(iacc[kernel.IA_CHECK]),
         rec=_traces(args, sched, traces),

@@ -12,6 +12,8 @@ from comanwalk.robot import model
 
 #: The achieved-speed measures (:attr:`SimConfig.speed_measure`).
 SPEED_MEASURES = ("walk", "hold")
+#: How a trial's initial state is made (:attr:`SimConfig.start`).
+STARTS = ("rest", "reference")
 
 
 @dataclass(frozen=True)
@@ -50,6 +52,16 @@ class SimConfig:
             has been at rest over two consecutive 0.1 s windows, by at most this [s]; the
             fall and balance checks then judge the robot at rest. 0: no extension (the
             trials of comanwalk before it).
+        start: the initial state. ``"rest"`` (the default): every joint starts at its servo's
+            static equilibrium under the initial posture's quasi-static load, the plan's
+            feed-forward torque of its first sample (springs deflected by τ / K, motors
+            where the servo holds them, the voltage drive's current flowing; the link
+            angles are what that equilibrium gives, and the Waist is placed so that the
+            feet stay on their planned places:
+            :meth:`comanwalk.physics.actuators.SeriesElasticActuators.reset_at_rest`).
+            ``"reference"``: links and motors on the first reference with the springs
+            undeflected (compensated servo: pre-deflected), comanwalk's start before; the
+            robot then drops onto its springs and rings through the settle.
         sole_height_m: ankle-to-sole height of the simulated robot [m]: the contact corners
             lie at z = −sole_height_m in the ankle frame. 0.090 m is the URDF's sole box and
             sole frame; the reference data also lists 0.0793 m (Robotran contact points) and
@@ -72,6 +84,7 @@ class SimConfig:
     speed_measure: str = "walk"
     rest_speed_mps: float = 0.01
     rest_wait_max_s: float = 2.0
+    start: str = "rest"
     ground: GroundConfig = field(default_factory=GroundConfig)
     actuators: ActuatorConfig = field(default_factory=ActuatorConfig)
 
@@ -100,6 +113,8 @@ class SimConfig:
             raise ConfigError(
                 f"sim.rest_wait_max_s must be in [0, 30] s, got {self.rest_wait_max_s!r}"
             )
+        if self.start not in STARTS:
+            raise ConfigError(f"sim.start must be one of {', '.join(STARTS)}, got {self.start!r}")
         if self.speed_measure not in SPEED_MEASURES:
             raise ConfigError(
                 f"sim.speed_measure must be one of {', '.join(SPEED_MEASURES)}, got "

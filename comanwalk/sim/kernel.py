@@ -63,11 +63,12 @@ KERNEL_SERVOS = ("paper", "compensated", "link")
 KERNEL_DRIVES = ("torque", "voltage")
 
 # Layout of the float accumulator ``acc`` (carried across calls of :func:`run_steps`).
-A_MAX_SWING, A_FOOT_ERR, A_MAX_YAW, A_MAX_DRIFT, A_MAX_TILT, A_MIN_MARGIN, A_FALL_VALUE = range(7)
-N_ACC = 7
+(A_MAX_SWING, A_FOOT_ERR, A_MAX_YAW, A_MAX_DRIFT, A_MAX_TILT, A_MIN_MARGIN, A_FALL_VALUE,
+ A_STEP_ERR, A_SLIDE) = range(9)  # fmt: skip
+N_ACC = 9
 # Layout of the integer accumulator ``iacc``.
-IA_CHECK, IA_FALL, IA_FALL_LINK, IA_LAST_STEP, IA_ERROR, IA_TRACE = range(6)
-N_IACC = 6
+IA_CHECK, IA_FALL, IA_FALL_LINK, IA_LAST_STEP, IA_ERROR, IA_TRACE, IA_LIFT = range(7)
+N_IACC = 7
 
 # Columns of one trace sample (see :func:`run_steps`).
 TRACE_COLUMNS = {
@@ -136,6 +137,14 @@ def run_steps(
     check_foot,
     check_x,
     check_y,
+    check_sx,
+    check_sy,
+    lift_step,
+    lift_foot,
+    k_walk,
+    foot_anchor,
+    foot_anchored,
+    foot_last,
     plan_base_y,
     falls,
     fall_check_every,
@@ -180,7 +189,13 @@ def run_steps(
         swing_code, push_at: per step: 0/1/2 (no swing / L / R in its middle) and the index
             of the active push or −1.
         push_forces: (P, 3) push forces [N], world frame.
-        check_step, check_foot, check_x, check_y: the planned footholds, sorted.
+        check_step, check_foot, check_x, check_y: the planned footholds, sorted;
+            check_sx, check_sy: the stance foot's planned position at each check [m].
+        lift_step, lift_foot: the lift-offs (step, foot 0 L / 1 R), sorted.
+        k_walk: the walk-start step, where both feet are anchored.
+        foot_anchor, foot_anchored: (2, 2) where each foot's stance began [m] and (2,)
+            whether it is planted; foot_last: (2, 2) the feet's (x, y) at the last step
+            read [m] (for the sliding of the feet still planted at the end).
         plan_base_y: per step, the planned lateral Waist position [m].
         falls: (min pelvis height, max trunk tilt, min link height) [m, rad, m].
         fall_check_every, trace_every: check falls / record a trace sample every so many
@@ -467,11 +482,43 @@ def run_steps(
             if f > acc[A_MAX_SWING]:
                 acc[A_MAX_SWING] = f
         ic = iacc[IA_CHECK]
+        n_lift = lift_step.size
+        if k == k_walk and n_lift > 0:
+            for fi in range(2):
+                foot_anchor[fi, 0] = foot_buf[fi, capi.LS_LINK_POS]
+                foot_anchor[fi, 1] = foot_buf[fi, capi.LS_LINK_POS + 1]
+                foot_anchored[fi] = True
+        il = iacc[IA_LIFT]
+        while il < n_lift and lift_step[il] <= k:
+            fi = lift_foot[il]
+            if foot_anchored[fi]:
+                fb = foot_buf[fi]
+                e = py_hypot(
+                    fb[capi.LS_LINK_POS] - foot_anchor[fi, 0],
+                    fb[capi.LS_LINK_POS + 1] - foot_anchor[fi, 1],
+                )
+                if e > acc[A_SLIDE]:
+                    acc[A_SLIDE] = e
+                foot_anchored[fi] = False
+            il += 1
+        iacc[IA_LIFT] = il
         while ic < n_checks and check_step[ic] <= k:
-            fb = foot_buf[check_foot[ic]]
+            fi = check_foot[ic]
+            fb = foot_buf[fi]
+            ob = foot_buf[1 - fi]
             e = py_hypot(fb[capi.LS_LINK_POS] - check_x[ic], fb[capi.LS_LINK_POS + 1] - check_y[ic])
             if e > acc[A_FOOT_ERR]:
                 acc[A_FOOT_ERR] = e
+            ex = (fb[capi.LS_LINK_POS] - ob[capi.LS_LINK_POS]) - (check_x[ic] - check_sx[ic])
+            ey = (fb[capi.LS_LINK_POS + 1] - ob[capi.LS_LINK_POS + 1]) - (
+                check_y[ic] - check_sy[ic]
+            )
+            e = py_hypot(ex, ey)
+            if e > acc[A_STEP_ERR]:
+                acc[A_STEP_ERR] = e
+            foot_anchor[fi, 0] = fb[capi.LS_LINK_POS]
+            foot_anchor[fi, 1] = fb[capi.LS_LINK_POS + 1]
+            foot_anchored[fi] = True
             ic += 1
         iacc[IA_CHECK] = ic
         if trace_now:
@@ -554,6 +601,9 @@ def run_steps(
             iacc[IA_ERROR] = ERR_STEP
             break
         k += 1
+    for fi in range(2):
+        foot_last[fi, 0] = foot_buf[fi, capi.LS_LINK_POS]
+        foot_last[fi, 1] = foot_buf[fi, capi.LS_LINK_POS + 1]
     iacc[IA_LAST_STEP] = k if k < k1 else k1 - 1
     return iacc[IA_LAST_STEP]
 

@@ -44,6 +44,11 @@ class LoopEnd:
         corner_xy: the last step's (x, y) of each sole corner [m].
         y: the last link state (q, q̇).
         foot_err: largest foothold error [m] of the checks passed (NaN without checks).
+        step_err: largest error of a step [m]: the landed foot's position relative to the
+            stance foot's at the check, against the plan's (NaN without checks).
+        planted_slide: largest distance [m] a planted foot moved between the start of its
+            stance (walk start, or its landing's check) and its lift-off or the trial's end
+            (NaN without swings).
         max_swing: largest normal force on a swing foot [N] (NaN without swings).
         check_i: foothold checks passed.
         rec: the traces (dict of arrays or lists), or None.
@@ -68,6 +73,8 @@ class LoopEnd:
     corner_xy: list
     y: np.ndarray
     foot_err: float
+    step_err: float
+    planted_slide: float
     max_swing: float
     check_i: int
     rec: dict | None
@@ -145,6 +152,8 @@ def measure(
     result.swing_contact_fraction = frac
     result.swing_mean_load_n = mean_load
     result.foothold_error_m = end.foot_err
+    result.step_error_m = end.step_err
+    result.planted_slide_m = end.planted_slide
     com_start = end.com_start
     if com_start is None:
         com_start = com_end if com_end is not None else np.zeros(3)
@@ -160,6 +169,8 @@ def measure(
         result.fall_time_s = k_fall * dt
         if end.check_i < len(sched.checks):
             result.foothold_error_m = float("nan")
+            result.step_error_m = float("nan")
+        result.planted_slide_m = float("nan")
     if com_end is not None:
         result.distance_m = float(com_end[0] - com_start[0])
     if traj.travel_time_s > 0:

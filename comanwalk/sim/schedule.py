@@ -52,8 +52,15 @@ class Schedule:
         swing_code: (n_total,) 0, or 1 + the swinging foot (0 L, 1 R) inside a window.
         push_at: (n_total,) index of the push acting at a step, −1 for none.
         push_forces: the pushes' forces (fx, fy, fz) [N], world frame.
-        checks: (step, side, x, y) foothold checks, sorted by step: the planned ankle
-            position [m] (world frame) of a landed foot.
+        checks: (step, side, x, y, x_stance, y_stance) foothold checks, sorted by step: the
+            planned ankle position [m] (world frame) of a landed foot and the stance foot's
+            planned position then. At a check the loop measures the foot's distance to its
+            planned foothold (accumulated over the walk), the step's own error (the landed
+            foot relative to the stance foot, against the plan's) and takes the foot's
+            position as the anchor of its stance, for its sliding.
+        lifts: (step, foot) of every lift-off (foot 0 L, 1 R), sorted: where a planted
+            foot's sliding since its anchor is measured. Both feet are anchored at
+            ``k_walk``.
         plan_base_y: (n_total,) planned Waist y [m] (world frame), for the lateral drift.
     """
 
@@ -75,6 +82,7 @@ class Schedule:
     push_at: np.ndarray
     push_forces: list
     checks: list
+    lifts: list
     plan_base_y: np.ndarray
 
 
@@ -147,7 +155,10 @@ def make_schedule(traj: JointTrajectory, cfg: SimConfig, compensated: bool) -> S
         swing_code=swing_code,
         push_at=push_at,
         push_forces=[tuple(map(float, p[1:4])) for p in cfg.pushes],
-        checks=sorted((step_of(t), side, x, y) for side, t, x, y in traj.foothold_checks),
+        checks=sorted((step_of(c[1]), c[0], *c[2:]) for c in traj.foothold_checks),
+        lifts=sorted(
+            (step_of(t0), 0 if side == "L" else 1) for side, t0, _ in traj.swing_intervals
+        ),
         plan_base_y=_interp_rows(t_plan, grid, traj.base_pos[:, 1:2])[:, 0],
     )
 

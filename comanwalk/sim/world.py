@@ -58,6 +58,7 @@ from comanwalk.sim.compiled import find_capi, run_compiled
 from comanwalk.sim.config import SimConfig
 from comanwalk.sim.measures import LoopEnd, measure
 from comanwalk.sim.schedule import RestCheck, make_schedule, trial_steps
+from comanwalk.sim.start import rest_state
 
 #: Implementations of the step loop (:meth:`World.run`).
 LOOPS = ("kernel", "reference")
@@ -219,9 +220,15 @@ class World:
         sink = self.mass_kg * model.GRAVITY_MPS2 / (8 * cfg.ground.normal_stiffness_n_per_m)
         sink += traj.sole_height_m - cfg.sole_height_m  # soles on the ground if plan ≠ robot
         base0 = np.array(traj.base_pos[0], dtype=float) - [0.0, 0.0, sink]
-        self.set_state(base0, traj.base_rot0, q_ref[0])
         act = SeriesElasticActuators(cfg.actuators, cfg.timestep_s)
-        act.reset(q_ref[0], tau_ff[0], log_steps=n_total)
+        if cfg.start == "rest":  # the whole robot's equilibrium on its servos
+            pos0, rot0, q0, _ = rest_state(
+                act, q_ref[0], tau_ff[0], base0, traj.base_rot0, cfg.camera_staff, n_total
+            )
+            self.set_state(pos0, rot0, q0)
+        else:
+            self.set_state(base0, traj.base_rot0, q_ref[0])
+            act.reset(q_ref[0], tau_ff[0], log_steps=n_total)
         servo_u = act.servo_input(q_ref, sched.dq_ref, tau_ff, sched.dtau_ff)
         qm_ref = act.motor_reference(q_ref, tau_ff) if cfg.actuators.ki_nm_per_rad_s else None
 
@@ -272,6 +279,10 @@ class World:
         push_forces, checks, plan_base_y = sched.push_forces, sched.checks, sched.plan_base_y
         check_i = 0
         foot_err = 0.0 if checks else float("nan")
+        step_err = 0.0 if checks else float("nan")
+        lifts, lift_i = sched.lifts, 0
+        slide = 0.0 if lifts else float("nan")
+        foot_anchor: list = [None, None]  # where each planted foot's stance began (x, y)
         max_swing = 0.0 if sched.windows else float("nan")
         anchors: list = [None] * 8
         torques = pb.TORQUE_CONTROL
@@ -394,10 +405,25 @@ class World:
                 f = fz_feet[0] if code == 1 else fz_feet[1]
                 if f > max_swing:
                     max_swing = f
+            if k == k_walk and lifts:
+                foot_anchor = [ls[0][4][:2], ls[1][4][:2]]
+            while lift_i < len(lifts) and lifts[lift_i][0] <= k:
+                fi = lifts[lift_i][1]
+                a = foot_anchor[fi]
+                if a is not None:
+                    lp = ls[fi][4]
+                    slide = max(slide, math.hypot(lp[0] - a[0], lp[1] - a[1]))
+                    foot_anchor[fi] = None
+                lift_i += 1
             while check_i < len(checks) and checks[check_i][0] <= k:
-                _, side, x_plan, y_plan = checks[check_i]
-                lp = ls[0 if side == "L" else 1][4]
+                _, side, x_plan, y_plan, sx_plan, sy_plan = checks[check_i]
+                fi = 0 if side == "L" else 1
+                lp, op = ls[fi][4], ls[1 - fi][4]
                 foot_err = max(foot_err, math.hypot(lp[0] - x_plan, lp[1] - y_plan))
+                ex = (lp[0] - op[0]) - (x_plan - sx_plan)
+                ey = (lp[1] - op[1]) - (y_plan - sy_plan)
+                step_err = max(step_err, math.hypot(ex, ey))
+                foot_anchor[fi] = lp[:2]
                 check_i += 1
             if traces and k % cfg.trace_every == 0:
                 bp, bo = pb.getBasePositionAndOrientation(b, physicsClientId=c)
@@ -432,6 +458,12 @@ class World:
                     if m < min_margin:
                         min_margin = m
             step_sim(physicsClientId=c)
+        if not fell and k_walk <= k:
+            for fi in (0, 1):  # the feet still planted at the end
+                a = foot_anchor[fi]
+                if a is not None:
+                    lp = ls[fi][4]
+                    slide = max(slide, math.hypot(lp[0] - a[0], lp[1] - a[1]))
         return LoopEnd(
             k=k,
             fell=fell,
@@ -452,6 +484,8 @@ class World:
             corner_xy=corner_xy,
             y=y,
             foot_err=foot_err,
+            step_err=step_err,
+            planted_slide=slide,
             max_swing=max_swing,
             check_i=check_i,
             rec=rec,

@@ -121,10 +121,10 @@ def gait_set() -> list[Gait]:
     return gaits
 
 
-def outcome(res: TrialResult) -> str:
-    """walk / creep / shuffle / fall / infeasible of one result (see
-    :mod:`comanwalk.outcome.criteria`)."""
-    return outcome_of(res.to_dict())
+def outcome(res: TrialResult, step_size_m: float) -> str:
+    """walk / creep / shuffle / fall / infeasible of one result of a gait of step size
+    ``step_size_m`` [m] (see :mod:`comanwalk.outcome.criteria`)."""
+    return outcome_of({**res.to_dict(), "step_size_m": step_size_m})
 
 
 def _same(a, b) -> bool:
@@ -155,8 +155,8 @@ def compare(gait: Gait, traces: bool = False) -> dict:
             diffs[f.name] = abs(a - b) if isinstance(a, float) else (a, b)
     out = {
         "gait": gait,
-        "outcome": outcome(ref),
-        "outcome_kernel": outcome(ker),
+        "outcome": outcome(ref, gait.step_size_m),
+        "outcome_kernel": outcome(ker, gait.step_size_m),
         "diffs": diffs,
         "us_ref": 1e6 * ref.wall_time_s / ref.sim_steps,
         "us_kernel": 1e6 * ker.wall_time_s / ker.sim_steps,

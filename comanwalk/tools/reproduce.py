@@ -133,6 +133,92 @@ def run_all(servos=tuple(OUTS), workers: int = 2) -> dict[str, float]:
     return times
 
 
+# ------------------------------------------------------- what decides the 0.15 m/s result
+#: The 0.15 m/s grid of the paper's servo on each drive × D-term form (issue: the drive
+#: study), each with the gains the written rule of ``python -m comanwalk.tools.bench_servo``
+#: chose for it (README, "The drive"). The default, voltage drive with the D term on the
+#: measured rate, is ``grid-v0.15-20x20`` itself.
+DRIVE_GRIDS: dict[str, dict] = {
+    "voltage-error": {"drive": "voltage", "velocity_feedforward": True,
+                      "kd_nms_per_rad": 400.0, "ki_nm_per_rad_s": 3000.0},
+    "torque-error": {"drive": "torque", "velocity_feedforward": True,
+                     "kd_nms_per_rad": 600.0, "ki_nm_per_rad_s": 3000.0},
+    "torque-measured": {"drive": "torque", "velocity_feedforward": False,
+                        "kd_nms_per_rad": 100.0, "ki_nm_per_rad_s": 0.0},
+}  # fmt: skip
+#: The voltage drive's current limit either side of the chosen 50 A (ρ K_t · 50 A = 205 N·m at
+#: the joint): 12.2 A is the old 50 N·m cap (the URDF's effort), 100 A twice the C simulator's.
+LIMIT_GRIDS: dict[str, dict] = {
+    "current-12.2A": {"current_limit_a": 12.2},
+    "current-100A": {"current_limit_a": 100.0},
+}
+#: The persistence check: the best stable gaits of each reproduction run re-simulated with
+#: this many steps instead of the paper's 4.
+PERSIST_STEPS = 8
+PERSIST_TOP = 10
+
+
+def _study_dir(name: str) -> Path:
+    return OUT / "v0.15-drive" / f"{name}-{GRID[0]}x{GRID[1]}"
+
+
+def run_studies(workers: int = 2) -> dict[str, float]:
+    """The 0.15 m/s grids of :data:`DRIVE_GRIDS` and :data:`LIMIT_GRIDS` (resumable)."""
+    from comanwalk.runs.grid import run_grid
+
+    times = {}
+    base = cfgmod.load(experiment_file("0.15", "paper"))
+    for name, act in {**DRIVE_GRIDS, **LIMIT_GRIDS}.items():
+        cfg = cfgmod.with_overrides(base, {"run": {"workers": workers}, "sim": {"actuators": act}})
+        out = _study_dir(name)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        t0 = time.perf_counter()
+        run_grid(cfg, out, *GRID, resume=_resume(out), progress=None)
+        times[f"paper/v0.15-drive/{out.name}"] = time.perf_counter() - t0
+        print(f"grid {out} ({times[f'paper/v0.15-drive/{out.name}']:.0f} s)", flush=True)
+    return times
+
+
+def persistence(root: Path = OUT, top: int = PERSIST_TOP, n_steps: int = PERSIST_STEPS) -> dict:
+    """The ``top`` best stable gaits (by reward) of every seeded run under ``root``,
+    re-simulated with ``n_steps`` steps: each "persists" (the same outcome), "falls", or
+    "changes outcome" (to the outcome named). Written to ``<root>/persistence.json``."""
+    from comanwalk.runs.trial import row_extra, run_trial
+
+    doc: dict = {"n_steps": n_steps, "top": top, "runs": {}}
+    for d in _dirs(root):
+        if "-seed" not in d.name:
+            continue
+        df = read_trials(d)
+        meta = json.loads((d / "run.json").read_text())
+        cfg = cfgmod.from_stored(meta["config"])
+        long = cfgmod.with_overrides(cfg, {"gait": {"n_steps": n_steps}})
+        stable = df[stable_mask(df)].sort_values(["reward", "trial"], ascending=[False, True])
+        rows = []
+        for _, r in stable.head(top).iterrows():
+            row = r.to_dict()
+            rec = run_trial(
+                row["step_size_m"],
+                row["lateral_sway_m"],
+                row["desired_speed_mps"],
+                long,
+                extra=row_extra(row, cfg),
+            )
+            was, now = str(row["outcome"]), str(rec["outcome"])
+            verdict = (
+                "persists" if now == was else ("falls" if now == "fall" else "changes outcome")
+            )
+            rows.append({"trial": int(row["trial"]), "outcome_4": was, "outcome_8": now,
+                         "speed_4_mps": _f(row["speed_mps"]), "speed_8_mps": _f(rec["speed_mps"]),
+                         "verdict": verdict})  # fmt: skip
+        counts = {v: sum(1 for x in rows if x["verdict"] == v)
+                  for v in ("persists", "falls", "changes outcome")}  # fmt: skip
+        doc["runs"][d.name] = {"gaits": rows, "counts": counts}
+        print(f"{d.name}: {counts}", flush=True)
+    atomic_write_bytes(root / "persistence.json", (json.dumps(doc, indent=1) + "\n").encode())
+    return doc
+
+
 def figures(servos=tuple(OUTS)) -> None:
     """Figs. 7-10 for every run and grid, and Fig. 6 snapshots of each run's best gait."""
     from comanwalk.figures.search import plot_run
@@ -307,7 +393,7 @@ def summarize(root: Path = OUT) -> dict:
     for speed in SPEEDS:
         g = root / f"grid-v{speed}-{GRID[0]}x{GRID[1]}"
         grids[speed] = read_trials(g) if (g / "trials.parquet").exists() else None
-    for d in _dirs(root):
+    for d in _dirs(root) + _dirs(root / "v0.15-drive"):
         df = read_trials(d)
         if not len(df):
             continue
@@ -315,9 +401,18 @@ def summarize(root: Path = OUT) -> dict:
         cfg = cfgmod.from_stored(meta["config"])
         speed = f"{cfg.run.speed_mps:g}"
         grid_df = grids.get(speed) if d.name.startswith("v") else None
-        out[d.name] = summarize_run(df, cfg.gait.bounds, grid_df)
-        out[d.name]["servo"] = cfg.sim.actuators.servo
-        out[d.name]["desired_speed_mps"] = cfg.run.speed_mps
+        name = d.name if d.parent == root else f"{d.parent.name}/{d.name}"
+        out[name] = summarize_run(df, cfg.gait.bounds, grid_df)
+        out[name]["servo"] = cfg.sim.actuators.servo
+        out[name]["desired_speed_mps"] = cfg.run.speed_mps
+        act = cfg.sim.actuators
+        out[name]["drive"] = {
+            "drive": act.drive,
+            "d_term": "rate error" if act.velocity_feedforward else "measured rate",
+            "kd_nms_per_rad": act.kd_nms_per_rad,
+            "ki_nm_per_rad_s": act.ki_nm_per_rad_s,
+            "current_limit_a": act.current_limit_a,
+        }
     return out
 
 
@@ -365,6 +460,9 @@ def main(argv: list[str] | None = None) -> None:
         OUTS[servo].mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     times = {} if "--no-run" in argv else run_all(servos)
+    if "paper" in servos and "--no-run" not in argv:
+        times.update(run_studies())
+        persistence()
     if "--no-figures" not in argv:
         figures(servos)
     for servo in servos:

@@ -172,7 +172,7 @@ def test_walking_gaits_are_ranked_by_default(run_dir):
     assert rep.candidates["trial"].tolist() == WALKING
     assert set(rep.candidates["outcome"]) == {"walk"}
     assert rep.front_trials.tolist() == WALKING_FRONT
-    assert rep.filters[0].startswith("walking gaits only: 5 of 7 stable gaits walk (foothold ")
+    assert rep.filters[0].startswith("walking gaits only: 5 of 7 stable gaits walk (step error ")
     assert rep.filters[0].endswith("criterion='stable' ranks them all")
     same = build_report(run_dir, criterion="walking")
     assert same.candidates["trial"].tolist() == WALKING

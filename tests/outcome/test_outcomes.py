@@ -15,11 +15,13 @@ from comanwalk.outcome.criteria import (
     SHUFFLE_CONTACT_FRACTION,
     describe,
     is_stable,
+    is_walk_step,
     outcome_of,
     outcomes,
     passes,
     passes_mask,
     stable_mask,
+    step_tolerance_m,
     walking_mask,
 )
 from comanwalk.runs.columns import to_frame
@@ -58,6 +60,18 @@ def _row(**kw):
         # an older store: no contact fraction, the 1 N rule of its time
         (_row(swing_contact_fraction=NAN, max_swing_load_n=5.0), "shuffle"),
         (_row(swing_contact_fraction=NAN, max_swing_load_n=0.5), "walk"),
+        # schema 5: the step's own error against max(1 cm, 20 % of L), the planted foot's slide
+        (
+            _row(
+                step_size_m=0.09, step_error_m=0.017, planted_slide_m=0.002, foothold_error_m=0.05
+            ),
+            "walk",
+        ),
+        (_row(step_size_m=0.09, step_error_m=0.019, planted_slide_m=0.002), "creep"),
+        (_row(step_size_m=0.03, step_error_m=0.0099, planted_slide_m=0.002), "walk"),
+        (_row(step_size_m=0.03, step_error_m=0.011, planted_slide_m=0.002), "creep"),
+        (_row(step_size_m=0.09, step_error_m=0.005, planted_slide_m=0.012), "creep"),
+        (_row(step_size_m=0.09, step_error_m=0.005, planted_slide_m=NAN), "creep"),
     ],
 )
 def test_outcome_of_a_row(row, expected):
@@ -132,3 +146,58 @@ def test_row_and_table_forms_of_the_criteria_agree():
     for bad in (lambda: passes(rows[0], "upright"), lambda: passes_mask(df, "upright")):
         with pytest.raises(UsageError, match="^criterion must be one of stable, walking"):
             bad()
+
+
+def test_the_step_tolerance_scales_with_the_step_and_describe_says_what_failed():
+    assert step_tolerance_m(0.02) == 0.01 and step_tolerance_m(0.05) == pytest.approx(0.01)
+    assert step_tolerance_m(0.10) == pytest.approx(0.02)
+    row = _row(step_size_m=0.09, step_error_m=0.03, planted_slide_m=0.015)
+    assert describe(row) == "creeps (step off by 30 mm > 18 mm, planted foot slid 15 mm)"
+    assert is_walk_step(row, floor_m=0.04, slide_m=0.02)  # under looser thresholds
+    assert describe(_row(foothold_error_m=0.014)) == "creeps (foothold 14 mm)"  # an older row
+
+
+@pytest.mark.slow
+def test_the_step_error_and_the_planted_slide_are_what_the_feet_did():
+    """A walk (10 cm steps, compensated servo on the torque drive) traced at every step: the
+    step error recomputed from the traced ankle positions at the checks (the landed foot
+    relative to the stance foot, against the plan's) and the planted slide recomputed from the
+    anchors (walk start, each landing's check) to each lift-off and to the end are the logged
+    values, bit for bit; the walk's steps miss by less than the tolerance and its feet stay
+    put, while the accumulated foothold error is larger than every step's own."""
+    from comanwalk.runs.trial import plan_for
+    from comanwalk.sim.schedule import make_schedule
+    from comanwalk.sim.world import get_world
+
+    cfg = compensated_on_the_torque_drive(cfgmod.Config())
+    cfg = cfgmod.with_overrides(cfg, {"sim": {"trace_every": 1}})
+    traj = plan_for(0.10, 0.06, 0.05, cfg).trajectory
+    res = get_world().run(traj, cfg.sim, traces=True)
+    sched = make_schedule(traj, cfg.sim, cfg.sim.actuators.compensated)
+    feet = res.traces["foot_pos"]  # (N, 2, 3) or (N, 6)
+    feet = np.asarray(feet).reshape(len(feet), 2, 3)
+    step_err, anchors, slide = 0.0, [feet[sched.k_walk, 0, :2], feet[sched.k_walk, 1, :2]], 0.0
+    events = [(k, 0, f, None) for k, f in sched.lifts] + [
+        (c[0], 1, 0 if c[1] == "L" else 1, c) for c in sched.checks
+    ]
+    for k, kind, f, c in sorted(events):
+        pos = feet[k, f, :2]
+        if kind == 0:
+            if anchors[f] is not None:
+                slide = max(slide, math.hypot(*(pos - anchors[f])))
+            anchors[f] = None
+        else:
+            other = feet[k, 1 - f, :2]
+            ex = (pos[0] - other[0]) - (c[2] - c[4])
+            ey = (pos[1] - other[1]) - (c[3] - c[5])
+            step_err = max(step_err, math.hypot(ex, ey))
+            anchors[f] = pos
+    for f in (0, 1):
+        if anchors[f] is not None:
+            slide = max(slide, math.hypot(*(feet[-1, f, :2] - anchors[f])))
+    assert not res.fell and len(sched.checks) >= 4 and len(sched.lifts) == len(sched.checks)
+    assert res.step_error_m == step_err
+    assert res.planted_slide_m == slide
+    assert res.step_error_m < step_tolerance_m(0.10)
+    assert res.planted_slide_m < 0.005
+    assert res.foothold_error_m > res.step_error_m

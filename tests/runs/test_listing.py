@@ -154,7 +154,7 @@ def test_a_tree_of_runs_lists_every_run_once_with_its_figures(tmp_path):
     assert learn["best_trial"] == 2 and learn["best_speed_mps"] == 0.051
     assert learn["best_reward_trial"] == 2 and learn["best_reward"] == 1995.0
     assert learn["trial_time_s"] == 3.0 and math.isnan(learn["wall_time_s"])
-    assert learn["schema_version"] == 4  # stored by this version
+    assert learn["schema_version"] == 5  # stored by this version
     comp = df.loc[str(runs["compare"])]
     assert (comp["kind"], comp["method"], comp["wall_time_s"]) == ("compare", "rlpf", 125.0)
     assert (comp["infeasible"], comp["fell"], comp["walking"]) == (1, 0, 0)

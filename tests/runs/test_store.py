@@ -248,12 +248,13 @@ def _older_copy(src: Path, dst: Path, groups: tuple[int, ...], version=None) -> 
 
 
 def test_the_schema_versions_and_their_column_counts():
-    assert col.SCHEMA_VERSION == 1 + len(col.ADDED_GROUPS) == 4
-    n4 = len(COLUMNS)
+    assert col.SCHEMA_VERSION == 1 + len(col.ADDED_GROUPS) == 5
+    n5 = len(COLUMNS)
+    n4 = n5 - len(col.ADDED_GROUPS[3])
     n3 = n4 - len(col.ADDED_GROUPS[2])
     n2 = n3 - len(col.ADDED_GROUPS[1])
     n1 = n2 - len(col.ADDED_GROUPS[0])
-    assert (n1, n2, n3, n4) == (29, 32, 38, 41)
+    assert (n1, n2, n3, n4, n5) == (29, 32, 38, 41, 43)
     # Every fill claims no measurement: NaN for numbers, "" for text, outcome derived.
     for c in col.ADDED_COLUMNS:
         if c == "outcome":
@@ -275,7 +276,7 @@ def test_new_runs_record_the_schema_version(tmp_path):
     # A store created with a bare document (as grid does) records it too.
     RunStore.create(tmp_path / "b", {"config": {}}).unlock()
     for d in ("a", "b"):
-        assert json.loads((tmp_path / d / st.META_FILE).read_text())["schema_version"] == 4
+        assert json.loads((tmp_path / d / st.META_FILE).read_text())["schema_version"] == 5
 
 
 @pytest.mark.skipif(not COMMITTED.exists(), reason="committed run not present")
@@ -283,13 +284,14 @@ def test_a_committed_store_loads_with_every_current_column_and_is_not_rewritten(
     before = {f: (COMMITTED / f).read_bytes() for f in (st.TRIALS_FILE, st.META_FILE)}
     run = st.load_run(COMMITTED)
     assert tuple(run.trials.columns) == COLUMNS and len(run.trials) == 120
-    assert run.filled == col.ADDED_GROUPS[2]  # it holds 38 columns: the speed group is filled
+    # it holds 38 columns: the speed group and the walk label's group are filled
+    assert run.filled == col.ADDED_GROUPS[2] + col.ADDED_GROUPS[3]
     assert "schema_version" not in run.meta  # stored before the version was recorded
     assert {f: (COMMITTED / f).read_bytes() for f in before} == before
 
 
 @pytest.mark.skipif(not COMMITTED.exists(), reason="committed run not present")
-@pytest.mark.parametrize(("groups", "n_file"), [((1, 2), 32), ((0, 1, 2), 29)])
+@pytest.mark.parametrize(("groups", "n_file"), [((1, 2, 3), 32), ((0, 1, 2, 3), 29)])
 def test_an_older_store_reads_with_the_documented_fill_values(tmp_path, groups, n_file):
     old = _older_copy(COMMITTED, tmp_path / "old", groups)
     assert len(pq.read_schema(old / st.TRIALS_FILE).names) == n_file
@@ -324,18 +326,18 @@ def test_an_older_store_reads_with_the_documented_fill_values(tmp_path, groups, 
 def test_runs_of_different_versions_concatenate(tmp_path):
     import pyarrow as pa
 
-    old = _older_copy(COMMITTED, tmp_path / "old", (0, 1, 2))
+    old = _older_copy(COMMITTED, tmp_path / "old", (0, 1, 2, 3))
     new = RunStore.create(tmp_path / "new", {"config": {}})
     new.append([row(1, 1), row(2, 1)])
     new.unlock()
-    # As stored, the files do not concatenate: 29 columns against 41.
+    # As stored, the files do not concatenate: 29 columns against 43.
     with pytest.raises(pa.ArrowInvalid):
         pa.concat_tables(
             [pq.read_table(old / st.TRIALS_FILE), pq.read_table(new.directory / st.TRIALS_FILE)]
         )
     a, b = st.load_run(old).trials, st.load_run(new.directory).trials
     both = pd.concat([a, b], ignore_index=True)
-    assert both.shape == (122, 41) and both.dtypes.to_dict() == b.dtypes.to_dict()
+    assert both.shape == (122, 43) and both.dtypes.to_dict() == b.dtypes.to_dict()
     assert both["energy_walk_j"].isna().sum() == 120 + 2  # not measured in either
     assert both["com_height_m"].isna().sum() == 120 + 2
     tables = [
@@ -349,35 +351,37 @@ def test_a_store_of_a_newer_or_contradicting_version_is_refused(tmp_path):
     s.append([row(1, 1)])
     s.unlock()
     meta = json.loads((tmp_path / "r" / st.META_FILE).read_text())
-    (tmp_path / "r" / st.META_FILE).write_text(json.dumps({**meta, "schema_version": 5}))
-    with pytest.raises(StoreError, match="schema version 5, by a newer comanwalk; .* up to 4"):
+    (tmp_path / "r" / st.META_FILE).write_text(json.dumps({**meta, "schema_version": 6}))
+    with pytest.raises(StoreError, match="schema version 6, by a newer comanwalk; .* up to 5"):
         st.load_run(tmp_path / "r")
     with pytest.raises(StoreError, match="newer comanwalk"):
         RunStore.open(tmp_path / "r")
-    # A file without the outcome group although run.json records version 4: damaged, not old.
-    old = _older_copy(tmp_path / "r", tmp_path / "damaged", (1,), version=4)
+    # A file without the outcome group although run.json records version 5: damaged, not old.
+    old = _older_copy(tmp_path / "r", tmp_path / "damaged", (1,), version=5)
     with pytest.raises(
         StoreError,
-        match="lacks the columns outcome, .* schema version 3, which its run.json records \\(4\\)",
+        match="lacks the columns outcome, .* schema version 3, which its run.json records \\(5\\)",
     ):
         st.load_run(old)
-    # The same file without the speed group too, recording version 2, is an older store.
-    old2 = _older_copy(tmp_path / "r", tmp_path / "v2", (1, 2), version=2)
-    assert sorted(st.load_run(old2).filled) == sorted(col.ADDED_GROUPS[1] + col.ADDED_GROUPS[2])
+    # The same file without the later groups too, recording version 2, is an older store.
+    old2 = _older_copy(tmp_path / "r", tmp_path / "v2", (1, 2, 3), version=2)
+    assert sorted(st.load_run(old2).filled) == sorted(
+        col.ADDED_GROUPS[1] + col.ADDED_GROUPS[2] + col.ADDED_GROUPS[3]
+    )
 
 
 def test_appending_to_an_older_store_keeps_its_rows_and_records_the_version(tmp_path):
     s = RunStore.create(tmp_path / "r", {"config": {}})
     s.append([row(1, 1, max_swing_load_n=0.5), row(2, 1, max_swing_load_n=3.0)])
     s.unlock()
-    old = _older_copy(tmp_path / "r", tmp_path / "old", (0, 1, 2))
+    old = _older_copy(tmp_path / "r", tmp_path / "old", (0, 1, 2, 3))
     raw = pd.read_parquet(old / st.TRIALS_FILE)
     store = RunStore.open(old)
     store.write_meta({**store.meta, "note": 1})  # a new session entry, before any row
     assert "schema_version" not in json.loads((old / st.META_FILE).read_text())
     store.append([row(3, 2)], meta=store.meta)
     store.unlock()
-    assert json.loads((old / st.META_FILE).read_text())["schema_version"] == 4
+    assert json.loads((old / st.META_FILE).read_text())["schema_version"] == 5
     back = st.load_run(old)
     assert back.filled == () and len(back.trials) == 3
     pd.testing.assert_frame_equal(
@@ -411,12 +415,12 @@ def test_an_older_store_resumes_to_the_run_an_uninterrupted_one_gives(tmp_path):
     full = tmp_path / "full"
     lm.learn(cfg, full, progress=io.StringIO())
     ref = st.load_run(full).trials
-    part = _older_copy(full, tmp_path / "part", (0, 1, 2))
+    part = _older_copy(full, tmp_path / "part", (0, 1, 2, 3))
     table = pq.read_table(part / st.TRIALS_FILE)
     pq.write_table(table.slice(0, 2), part / st.TRIALS_FILE)
     lm.learn(cfg, part, resume=True, progress=io.StringIO())
     back = st.load_run(part)
-    assert back.meta["schema_version"] == 4 and back.filled == () and len(back.trials) == 4
+    assert back.meta["schema_version"] == 5 and back.filled == () and len(back.trials) == 4
     same = [c for c in COLUMNS if c not in col.TIMING_COLUMNS]
     old_cols = [c for c in same if c not in col.ADDED_COLUMNS]
     pd.testing.assert_frame_equal(back.trials.loc[:1, old_cols], ref.loc[:1, old_cols])

@@ -98,7 +98,7 @@ def test_the_paper_servo_on_the_torque_drive_walks_one_centimetre_steps(sway):
     3 / 5 cm), while the compensated servo's 10 cm / 6 cm walk falls."""
     r = _run(0.01, sway, PAPER_TORQUE)
     assert r.status == "ok" and not r.fell, r.fall_reason
-    assert outcome_of(r.to_dict()) == "walk"
+    assert outcome_of({**r.to_dict(), "step_size_m": 0.01}) == "walk"
     assert r.foothold_error_m <= 0.01 and r.swing_contact_fraction < 0.1
     assert 0.6 * V_D < r.speed_mps < 1.2 * V_D
     assert _run(0.10, 0.06, PAPER_TORQUE).fell
@@ -114,7 +114,7 @@ def test_on_the_voltage_drive_one_centimetre_steps_stand_but_drag_their_feet(swa
     for sway 3 / 5 cm, V = 0.035 / 0.036 m/s); 10 cm / 6 cm still falls."""
     r = _run(0.01, sway, SimConfig())
     assert r.status == "ok" and not r.fell, r.fall_reason
-    assert outcome_of(r.to_dict()) == "shuffle"
+    assert outcome_of({**r.to_dict(), "step_size_m": 0.01}) == "shuffle"
     assert r.swing_contact_fraction > min_contact
     assert 0.5 * V_D < r.speed_mps < 1.0 * V_D
     assert _run(0.10, 0.06, SimConfig()).fell
