@@ -66,7 +66,9 @@ def main() -> None:  # the console script
         typer.echo(f"comanwalk: error: {message}", err=True)
         sys.exit(2)
     except typer.Abort:  # Ctrl-C at a prompt
-        sys.exit(130)
+        sys.exit(interrupt_code(None))
     except KeyboardInterrupt as exc:  # pragma: no cover - an interrupt outside a command's own
         sys.exit(interrupt_code(exc))
+    if rc == 130:  # Typer returns 130 for any interrupt that left a command: name it right
+        rc = interrupt_code(None)
     sys.exit(rc if isinstance(rc, int) else 0)

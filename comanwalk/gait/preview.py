@@ -48,6 +48,7 @@ from typing import Literal
 import numpy as np
 
 from comanwalk.errors import PatternError
+from comanwalk.interruptible import call
 
 __all__ = [
     "RiccatiSolution",
@@ -188,7 +189,8 @@ def _iterate_riccati(A, B, Q, R, tol=1e-13, max_iter=200_000) -> tuple[np.ndarra
     """Fixed-point iteration of the Riccati recursion from P = Q until it stops changing
     (compiled: the same P to the last bit on every CPU)."""
     P = np.empty(A.shape)
-    it = _kernels().riccati_iterate(
+    it = call(
+        _kernels().riccati_iterate,
         np.ascontiguousarray(A),
         np.ascontiguousarray(B[:, 0]),
         np.ascontiguousarray(Q),
@@ -286,7 +288,8 @@ def _preview_gains_cached(zc, dt, n_preview, q, r, g, method):
     sol = _preview_riccati_cached(zc, dt, q, r, g, method)
     k = np.empty(4)
     gd = np.empty(n_preview)
-    _kernels().gains(
+    call(
+        _kernels().gains,
         np.ascontiguousarray(sol.P),
         np.ascontiguousarray(sol.A_aug),
         np.ascontiguousarray(sol.B_aug[:, 0]),
@@ -391,9 +394,10 @@ def simulate_cart_table(
         x[:, 0] -= origin
 
     xs = np.empty((K, M, 3))
-    _kernels().cart_table(
-        rel, Gi, np.ascontiguousarray(Gx), np.ascontiguousarray(Gd), A, B, C, x, xs
-    )
+    call(
+        _kernels().cart_table,
+        rel, Gi, np.ascontiguousarray(Gx), np.ascontiguousarray(Gd), A, B, C, x, xs,
+    )  # fmt: skip
     p = (xs[:, :, 0] * C[0] + xs[:, :, 1] * C[1]) + xs[:, :, 2] * C[2] + origin
     xs[:, :, 0] += origin
     if squeeze:

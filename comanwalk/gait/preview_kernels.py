@@ -69,7 +69,7 @@ def riccati_step(p, a, b, q, r, out):
             out[i, j] = 0.5 * (nxt[i, j] + nxt[j, i])
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)  # run by comanwalk.interruptible.call
 def riccati_iterate(a, b, q, r, tol, max_iter, out):
     """Fixed-point iteration of :func:`riccati_step` from P = Q until the largest change is
     at most ``tol`` times the largest entry; P into ``out``. Returns the iterations taken,
@@ -98,7 +98,7 @@ def riccati_iterate(a, b, q, r, tol, max_iter, out):
     return -1
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)  # run by comanwalk.interruptible.call
 def gains(p, a, b, r, n_preview, k_out, gd_out):
     """K = (R + Bᵀ P B)⁻¹ Bᵀ P A into ``k_out`` (n,) and the preview gains
     Gd(j+1) = −(R + Bᵀ P B)⁻¹ Bᵀ (A_cᵀ)ʲ P e₁, A_c = A − B K, into ``gd_out``."""
@@ -154,7 +154,7 @@ def spectral_radius_below_one(m, squarings):
     return False
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)  # run by comanwalk.interruptible.call
 def cart_table(rel, gi, gx, gd, a, b, c, x0, xs):
     """Preview control of the cart-table model on the reference ``rel`` (K, M), taken
     relative to its first row and held at its last row beyond the end; CoM states into

@@ -22,7 +22,7 @@ from comanwalk.runs.farm import Farm
 from comanwalk.runs.jobs import TrialJob, trial_seed
 from comanwalk.runs.loop import stored_rows
 from comanwalk.runs.progress import Progress
-from comanwalk.runs.store import RunStore, is_empty_dir
+from comanwalk.runs.store import RunStore, check_unedited, is_empty_dir
 
 __all__ = ["grid_points", "run_grid"]
 
@@ -61,6 +61,7 @@ def run_grid(
             raise UsageError(f"{out} is not empty; pass resume to complete the grid stored there")
         store = RunStore.open(out)
         meta = store.meta
+        check_unedited(out, meta)
         if meta.get("grid") != spec or cfgmod.comparable(
             meta.get("config", {})
         ) != cfgmod.comparable(cfg):

@@ -17,21 +17,49 @@ class Terminated(KeyboardInterrupt):
     Exit code 143 (128 + SIGTERM) instead of an interrupt's 130."""
 
 
+#: The interrupting signal this process received ("SIGTERM" or "SIGINT"): it names the
+#: interrupt and its exit code; after it both signals are ignored while the job winds down
+#: (a SIGINT after a SIGTERM is still a termination: exit 143; kill -9 still stops it).
+RECEIVED: list[str] = []
+
+
 def install_sigterm_handler() -> None:
-    """Turn SIGTERM into :class:`Terminated` in this (main) process."""
+    """Turn SIGTERM into :class:`Terminated` in this (main) process, and record it and every
+    SIGINT (:data:`RECEIVED`)."""
     import signal
 
-    def handler(signum, frame):
+    def first(name: str) -> None:
+        # The first interrupt winds the job down (the farm stops its workers, the store keeps
+        # what is finished); a second one must not cut that short or change its exit code.
+        RECEIVED.append(name)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    def on_term(signum, frame):
+        first("SIGTERM")
         raise Terminated()
 
-    signal.signal(signal.SIGTERM, handler)
+    def on_int(signum, frame):
+        first("SIGINT")
+        raise KeyboardInterrupt()
+
+    signal.signal(signal.SIGTERM, on_term)
+    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+        signal.signal(signal.SIGINT, on_int)
 
 
-def interrupt_code(exc: BaseException) -> int:
-    """Exit code of an interrupt: 143 for a SIGTERM, 130 for Ctrl-C."""
-    return 143 if isinstance(exc, Terminated) else 130
+def _terminated(exc: BaseException | None) -> bool:
+    if RECEIVED:
+        return RECEIVED[0] == "SIGTERM"
+    return isinstance(exc, Terminated)
 
 
-def interrupt_word(exc: BaseException) -> str:
-    """How the stderr line names the interrupt."""
-    return "terminated (SIGTERM)" if isinstance(exc, Terminated) else "interrupted"
+def interrupt_code(exc: BaseException | None) -> int:
+    """Exit code of an interrupt: 143 for a SIGTERM, 130 for Ctrl-C (by the first signal
+    received, :data:`RECEIVED`)."""
+    return 143 if _terminated(exc) else 130
+
+
+def interrupt_word(exc: BaseException | None) -> str:
+    """How the stderr line names the interrupt (by the first signal received)."""
+    return "terminated (SIGTERM)" if _terminated(exc) else "interrupted"

@@ -50,6 +50,7 @@ from comanwalk.runs.progress import Progress, sayer
 from comanwalk.runs.store import (
     META_FILE,
     being_written,
+    check_unedited,
     is_empty_dir,
     load_run,
     write_json_into,
@@ -398,6 +399,7 @@ def prepare(
     else:
         stored = load_run(directory)
         meta, trials = stored.meta, stored.trials
+        check_unedited(directory, meta)  # run.json is the configuration the rows were made with
         check_same_run(cfg, meta["config"], directory)
         replay(opt, trials, cfg)
         if being_written(directory):  # refused now, not after the start
@@ -453,7 +455,8 @@ def execute(
 
         mirror = OptunaMirror(plan.optuna_storage, cfg, directory, emit_warnings=False)
         if not mirror.enabled:  # nothing is stored yet: refuse rather than run unmirrored
-            raise UsageError(f"optuna_storage: {mirror.warnings[0]}")
+            raise UsageError(f"optuna_storage: {mirror.open_error}; nothing was run")
+        mirror.emit_to(lambda message: say(f"comanwalk learn: warning: {message}"))
     n0 = len(plan.trials)
     store, meta = open_store(directory, cfg, n0 if plan.resume else None, lambda: new_meta(cfg))
     verb = f"resuming at trial {n0 + 1}" if n0 else "starting"
@@ -462,13 +465,18 @@ def execute(
         f"comanwalk learn: {verb}: {run.trials} trials at V_d = {run.speed_mps:g} m/s, "
         f"batch {run.batch}, {where} -> {directory}"
     )
+    feed = None
     if mirror is not None:
+        from comanwalk.runs.optuna_mirror import MirrorThread
+
         say(f"comanwalk learn: mirroring trials to the Optuna study {mirror.study_name!r}")
+        feed = MirrorThread(mirror)  # the database never holds up the search
         if n0:
-            mirror.add(store.trials)
+            feed.submit(store.trials)
     bar = Progress(
         run.trials, n0, progress, enabled=not quiet, label="learn", speed_mps=run.speed_mps
     )
+    finished = False
     try:
         # No more workers than a generation can use.
         workers = min(run.workers, run.batch)
@@ -482,19 +490,19 @@ def execute(
                 meta,
                 bar,
                 on_generation=_add_wall_time,
-                after_store=None if mirror is None else mirror.add,
+                after_store=None if feed is None else feed.submit,
             )
         trials = store.trials
         clusters = stable_clusters(trials, cfg)  # once, for the file and the text
         record = summary_record(trials, cfg, directory, meta, clusters)
         summary_path = write_json_into(directory, SUMMARY_FILE, record)
+        finished = True
     finally:
         bar.close()
         store.unlock()
         close_client(plan)
-    if mirror is not None:
-        for warning in mirror.warnings:
-            say(f"comanwalk learn: warning: {warning}")
+        if feed is not None:  # an interrupt does not wait for the database
+            feed.close(60.0 if finished else 1.0)
     return LearnResult(
         directory,
         trials,

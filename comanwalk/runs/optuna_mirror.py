@@ -122,6 +122,30 @@ def _import_optuna():
     return optuna
 
 
+#: SQLite waits at most this long for a lock another connection holds [s] (sqlite3's own
+#: default is 5 s, and Optuna retries: a database locked by another program stalled a run's
+#: loop for ~50 s per generation); after it the write fails, is warned about at once and is
+#: retried with the next generation's rows.
+SQLITE_LOCK_TIMEOUT_S = 1.0
+#: Attempts at opening a storage whose first use races another process's (two runs creating
+#: the same new SQLite file at once: "UNIQUE constraint failed: alembic_version").
+OPEN_ATTEMPTS = 4
+
+
+def masked(url) -> str:
+    """``url`` as text with the password of its user-info part (``user:password@``) hidden,
+    whether or not the URL parses: every message that names a storage URL shows this."""
+    text = str(url)
+    at = text.rfind("@")
+    if at < 0:
+        return text
+    start = text.rfind("/", 0, at) + 1  # the user-info begins after the last / before the @
+    userinfo = text[start:at]
+    if ":" not in userinfo:
+        return text
+    return text[:start] + userinfo.split(":", 1)[0] + ":***" + text[at:]
+
+
 def _shown(url: str) -> str:
     """``url`` with any password hidden (for messages)."""
     try:
@@ -129,7 +153,7 @@ def _shown(url: str) -> str:
 
         return make_url(url).render_as_string(hide_password=True)
     except Exception:  # noqa: BLE001 - only for display
-        return "<storage>"
+        return masked(url)
 
 
 def check_storage(storage_url) -> None:
@@ -146,13 +170,20 @@ def check_storage(storage_url) -> None:
 
     example = "e.g. sqlite:///optuna.db"
     if not isinstance(storage_url, str) or not storage_url.strip():
-        raise UsageError(f"storage_url must be a database URL ({example}), got {storage_url!r}")
+        raise UsageError(
+            f"storage_url must be a database URL ({example}), got {masked(storage_url)!r}"
+        )
     try:
         url = make_url(storage_url)
-    except ArgumentError:
+        port = url.port  # a port that is not a number fails here or in make_url
+    except (ArgumentError, ValueError, TypeError) as exc:
+        why = " ".join(str(exc).split()) if not isinstance(exc, ArgumentError) else ""
+        why = masked(why).replace(storage_url, masked(storage_url)) if why else ""
         raise UsageError(
-            f"storage_url must be a database URL ({example}), got {storage_url!r}"
+            f"storage_url must be a database URL ({example}), got {masked(storage_url)!r}"
+            + (f" ({why})" if why else "")
         ) from None
+    del port
     try:
         dialect = url.get_dialect()
     except NoSuchModuleError:
@@ -161,8 +192,8 @@ def check_storage(storage_url) -> None:
         ) from None
     if url.get_backend_name() == "sqlite" and url.database in (None, "", ":memory:"):
         raise UsageError(
-            f"storage_url {storage_url!r} is an in-memory database, lost at exit: give a file, "
-            "sqlite:///FILE.db"
+            f"storage_url {_shown(storage_url)!r} is an in-memory database, lost at exit: give "
+            "a file, sqlite:///FILE.db"
         )
     try:
         dialect.import_dbapi()
@@ -170,6 +201,30 @@ def check_storage(storage_url) -> None:
         raise MissingLibraryError(
             f"storage_url needs the {url.drivername} driver, which is not installed ({exc})"
         ) from None
+
+
+def _open_storage(optuna, storage_url: str, engine_kwargs: Mapping | None):
+    """Optuna's RDB storage of ``storage_url``: SQLite with a short lock wait
+    (:data:`SQLITE_LOCK_TIMEOUT_S`, unless ``engine_kwargs`` sets its own), and a first use
+    that loses a race with another process's (both creating the schema of a new file) tried
+    again, up to :data:`OPEN_ATTEMPTS` times."""
+    import time
+
+    kwargs = dict(engine_kwargs or {})
+    if storage_url.startswith("sqlite"):
+        connect = dict(kwargs.get("connect_args") or {})
+        connect.setdefault("timeout", SQLITE_LOCK_TIMEOUT_S)
+        kwargs["connect_args"] = connect
+    for attempt in range(OPEN_ATTEMPTS):
+        try:
+            return optuna.storages.RDBStorage(storage_url, engine_kwargs=kwargs)
+        except Exception as exc:  # noqa: BLE001 - retried only when it is the schema race
+            text = _one_line(exc)
+            race = "alembic_version" in text or "already exists" in text
+            if not race or attempt == OPEN_ATTEMPTS - 1:
+                raise
+            time.sleep(0.2 * (attempt + 1))
+    raise AssertionError("unreachable")  # pragma: no cover
 
 
 def _one_line(exc: BaseException) -> str:
@@ -270,7 +325,7 @@ class OptunaMirror:
         study_name: str | None = None,
         *,
         engine_kwargs: Mapping | None = None,
-        emit_warnings: bool = True,
+        emit_warnings=True,
     ):
         check_storage(storage_url)
         optuna = _import_optuna()
@@ -299,9 +354,7 @@ class OptunaMirror:
         verbosity = optuna.logging.get_verbosity()
         optuna.logging.set_verbosity(optuna.logging.WARNING)  # no "A new study created" line
         try:
-            storage = optuna.storages.RDBStorage(
-                storage_url, engine_kwargs=dict(engine_kwargs or {})
-            )
+            storage = _open_storage(optuna, storage_url, engine_kwargs)
             try:  # an existing study is opened by reading only
                 study = optuna.load_study(study_name=name, storage=storage)
             except KeyError:
@@ -326,9 +379,21 @@ class OptunaMirror:
 
     # ------------------------------------------------------------------------- internals
 
+    def emit_to(self, tell) -> None:
+        """From now on hand every warning to ``tell(message)`` as it happens (besides
+        :attr:`warnings`)."""
+        self._emit = tell
+
+    @property
+    def open_error(self) -> str | None:
+        """Why the study could not be opened (None if it was)."""
+        return self._open_error
+
     def _warn(self, message: str) -> None:
         self.warnings.append(message)
-        if self._emit:
+        if callable(self._emit):  # told as it happens (learn prints it at once)
+            self._emit(message)
+        elif self._emit:
             warnings.warn(message, MirrorWarning, stacklevel=3)
 
     def _adopt(self, optuna, study) -> None:
@@ -343,7 +408,10 @@ class OptunaMirror:
 
         where = f"study {self.study_name!r} in {_shown(self.storage_url)}"
         if study.directions != [optuna.study.StudyDirection.MAXIMIZE]:
-            raise UsageError(f"{where} does not maximize one value: give another study_name")
+            raise UsageError(
+                f"{where} does not maximize one value: mirror into another study (export "
+                "RUN_DIR --optuna-storage URL --study-name NAME) or another storage"
+            )
         attrs = study.user_attrs
         if attrs.get("format") == FORMAT:
             mine = cfgmod.comparable(self._summary["config"])
@@ -355,12 +423,14 @@ class OptunaMirror:
             if diff is not None:
                 raise UsageError(
                     f"{where} mirrors another experiment (run {attrs.get('run_directory')}; "
-                    f"{diff} differs): give another study_name"
+                    f"{diff} differs): mirror into another study (export RUN_DIR "
+                    "--optuna-storage URL --study-name NAME) or another storage"
                 )
             return
         if study.get_trials(deepcopy=False):
             raise UsageError(
-                f"{where} already holds trials not mirrored by comanwalk: give another study_name"
+                f"{where} already holds trials not mirrored by comanwalk: mirror into another "
+                "study (export RUN_DIR --optuna-storage URL --study-name NAME) or another storage"
             )
         for key, value in self._summary.items():
             study.set_user_attr(key, value)
@@ -541,3 +611,48 @@ def mirror_run(
             f"again to complete the study ({added} written now; trials already there are skipped)"
         )
     return mirror.study_name, added
+
+
+class MirrorThread:
+    """An :class:`OptunaMirror` fed from a helper thread, so that the run's loop never waits
+    for the database: :meth:`submit` hands a generation's rows over and returns at once, the
+    thread writes them (a locked database costs the thread its lock timeouts and Optuna's
+    retries, ~10 s per generation, not the search), and :meth:`close` waits for what is
+    queued up to ``timeout_s`` and names how many trials it left unmirrored."""
+
+    def __init__(self, mirror: OptunaMirror):
+        import queue
+        import threading
+
+        self.mirror = mirror
+        self._queue: queue.Queue = queue.Queue()
+        self._thread = threading.Thread(target=self._work, name="optuna-mirror", daemon=True)
+        self._thread.start()
+
+    def _work(self) -> None:
+        while True:
+            rows = self._queue.get()
+            try:
+                if rows is None:
+                    return
+                self.mirror.add(rows)
+            except Exception as exc:  # noqa: BLE001 - a row the mirror refuses: warn, go on
+                self.mirror._warn(f"Optuna mirror: {_one_line(exc)}")
+            finally:
+                self._queue.task_done()
+
+    def submit(self, rows) -> None:
+        """Queue stored rows for the study (a list of row dicts or a table); returns at once."""
+        self._queue.put(list(rows.to_dict("records")) if hasattr(rows, "to_dict") else list(rows))
+
+    def close(self, timeout_s: float = 60.0) -> None:
+        """Wait up to ``timeout_s`` [s] for the queued rows, then stop the thread; rows still
+        queued or pending are named in a warning with the command that mirrors them later."""
+        self._queue.put(None)
+        self._thread.join(timeout_s)
+        left = self._queue.qsize() + self.mirror.n_pending
+        if self._thread.is_alive() or self.mirror.n_pending:
+            self.mirror._warn(
+                f"Optuna mirror: {left} stored trial(s) are not in the study yet; mirror them "
+                "with: comanwalk export RUN_DIR --optuna-storage URL"
+            )

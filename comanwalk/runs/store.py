@@ -177,21 +177,126 @@ def write_json_into(directory: str | Path, name: str, obj) -> Path:
     return path
 
 
-def _parquet_bytes(df: pd.DataFrame) -> bytes:
+#: Key of the configuration the rows were made with, in ``trials.parquet``'s metadata.
+CONFIG_KEY = b"comanwalk.config"
+
+
+def _parquet_bytes(df: pd.DataFrame, config: Mapping | None = None) -> bytes:
+    """The rows as Parquet; ``config`` (the run's configuration) is written into the file's
+    metadata (:data:`CONFIG_KEY`): the fingerprint a resume checks ``run.json`` against."""
     table = pa.Table.from_pandas(df, schema=arrow_schema(), preserve_index=False)
+    if config is not None:
+        text = json.dumps(json_safe(dict(config)), sort_keys=True)
+        kept = dict(table.schema.metadata or {})  # pandas' own record of the dtypes stays
+        table = table.replace_schema_metadata({**kept, CONFIG_KEY: text.encode()})
     buf = io.BytesIO()
     pq.write_table(table, buf)
     return buf.getvalue()
 
 
+def trials_config(directory: str | Path) -> dict | None:
+    """The configuration a run's rows were made with, as ``trials.parquet`` records it
+    (None: the file records none, as every store before the fingerprint, or is absent).
+
+    Raises:
+        StoreError: the file or its record is unreadable.
+    """
+    path = Path(directory) / TRIALS_FILE
+    try:
+        meta = pq.read_schema(pa.BufferReader(read_regular(path, MAX_TRIALS_BYTES))).metadata or {}
+    except FileNotFoundError:
+        return None
+    except StoreError:
+        raise
+    except Exception as exc:
+        raise StoreError(f"{path} is corrupt: {' '.join(str(exc).split())}") from None
+    if CONFIG_KEY not in meta:
+        return None
+    try:
+        doc = json.loads(meta[CONFIG_KEY])
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise StoreError(f"{path}: its configuration record is corrupt ({exc})") from None
+    if not isinstance(doc, dict):
+        raise StoreError(f"{path}: its configuration record is not a configuration")
+    return doc
+
+
+def check_unedited(directory: str | Path, meta: Mapping) -> None:
+    """Refuse to continue a run whose ``run.json`` configuration is not the one its rows were
+    made with (edited by hand since): a resume would mix two configurations in one store.
+    Settings that may change between sessions (``comanwalk.config.EXECUTION``) are not
+    compared; a store without the fingerprint (written before it) is not checked.
+
+    Raises:
+        StoreError: naming the first setting that differs and both values.
+    """
+    from comanwalk import config as cfgmod
+
+    made = trials_config(directory)
+    if made is None:
+        return
+    try:
+        then = cfgmod.comparable(made)
+        now = cfgmod.comparable(meta.get("config", {}))
+    except ConfigError as exc:
+        raise StoreError(f"{Path(directory) / META_FILE}: {exc}") from None
+    key = cfgmod.first_difference(then, now)
+    if key:
+        raise StoreError(
+            f"{Path(directory) / META_FILE} was edited after its trials were made: {key} is "
+            f"{json.dumps(cfgmod.lookup(now, key))} there but the trials were made with "
+            f"{json.dumps(cfgmod.lookup(then, key))}; put it back, or start a new run"
+        )
+
+
 # ----------------------------------------------------------------------------- reading
+
+#: The largest ``run.json`` and ``trials.parquet`` a reader takes [bytes]: a 400-trial store is
+#: ~0.1 MB and a million trials ~0.3 GB, so these only stop a name that leads somewhere else
+#: (a link to ``/dev/zero`` would otherwise be read until memory runs out).
+MAX_META_BYTES = 64 * 2**20
+MAX_TRIALS_BYTES = 2**30
+
+
+def read_regular(path: str | Path, max_bytes: int) -> bytes:
+    """The bytes of ``path``, which must be (or link to) a regular file of at most
+    ``max_bytes``. It is opened without blocking, so a FIFO of that name is refused at once
+    instead of waiting for a writer, and its type and size are checked on the open file.
+
+    Raises:
+        FileNotFoundError: no such file.
+        StoreError: not a regular file, or larger than ``max_bytes``.
+        OSError: it cannot be read.
+    """
+    path = Path(path)
+    fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            raise StoreError(f"{path} is not a regular file")
+        if st.st_size > max_bytes:
+            raise StoreError(f"{path} is {st.st_size} bytes, more than a comanwalk store holds "
+                             f"({max_bytes})")  # fmt: skip
+        chunks, left = [], max_bytes + 1
+        while left > 0:
+            chunk = os.read(fd, min(left, 1 << 20))
+            if not chunk:
+                break
+            chunks.append(chunk)
+            left -= len(chunk)
+        data = b"".join(chunks)
+        if len(data) > max_bytes:  # grew while it was read
+            raise StoreError(f"{path} is larger than a comanwalk store holds ({max_bytes} bytes)")
+        return data
+    finally:
+        os.close(fd)
 
 
 def read_meta(directory: str | Path) -> dict:
     """``run.json`` of a run directory, checked to be a comanwalk run document."""
     path = Path(directory) / META_FILE
     try:
-        meta = json.loads(path.read_text())
+        meta = json.loads(read_regular(path, MAX_META_BYTES).decode())
     except FileNotFoundError:
         raise StoreError(f"{directory} is not a comanwalk run (no {META_FILE})") from None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
@@ -233,7 +338,7 @@ def _read_trials(
     try:
         # One read of the file: a writer that replaces it meanwhile (every generation) must
         # not give the schema of one version and the rows of the next.
-        data = path.read_bytes()
+        data = read_regular(path, MAX_TRIALS_BYTES)
     except FileNotFoundError:
         return empty_frame(), ()
     except OSError as exc:
@@ -328,7 +433,9 @@ class RunStore:
         store.lock()
         store.cleanup_temp_files()
         atomic_write_json(directory / META_FILE, meta)
-        atomic_write_bytes(directory / TRIALS_FILE, _parquet_bytes(store._trials))
+        atomic_write_bytes(
+            directory / TRIALS_FILE, _parquet_bytes(store._trials, meta.get("config"))
+        )
         return store
 
     @classmethod
@@ -388,7 +495,8 @@ class RunStore:
         if gens != {self.n_generations + 1}:
             raise StoreError(f"rows must all belong to generation {self.n_generations + 1}")
         frame = new if n == 0 else pd.concat([self._trials, new], ignore_index=True)
-        atomic_write_bytes(self.directory / TRIALS_FILE, _parquet_bytes(frame))
+        config = (meta if meta is not None else self.meta).get("config")
+        atomic_write_bytes(self.directory / TRIALS_FILE, _parquet_bytes(frame, config))
         self._trials = frame
         self._schema_version = SCHEMA_VERSION  # the whole file is now in the current schema
         if meta is not None:
