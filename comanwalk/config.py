@@ -295,6 +295,14 @@ def with_overrides(cfg: Config, overrides: dict) -> Config:
 def load(path: str | Path) -> Config:
     """Read a TOML configuration file."""
     path = Path(path)
+    if path.is_dir():
+        hint = (
+            f" (a run directory: its configuration is in {path / 'run.json'}; "
+            f"comanwalk learn --resume --out {path} continues it)"
+            if (path / "run.json").is_file()
+            else ""
+        )
+        raise ConfigError(f"config file {path} is a directory, not a TOML file{hint}")
     if not path.is_file():
         raise ConfigError(f"config file {path} does not exist")
     try:
@@ -353,6 +361,17 @@ def with_servo(cfg: Config, servo: str | None) -> Config:
     return with_overrides(cfg, {"sim": {"actuators": {"servo": servo}}})
 
 
+def _leaf_paths(schema: dict, prefix: str = "") -> list[str]:
+    """Every setting's dotted key in a configuration dict, in order."""
+    out = []
+    for k, v in schema.items():
+        if isinstance(v, dict):
+            out += _leaf_paths(v, f"{prefix}{k}.")
+        else:
+            out.append(f"{prefix}{k}")
+    return out
+
+
 def _setting_value(text: str):
     """A ``--set`` value as TOML reads it (``0.05``, ``true``, ``[1, 2]``, ``"link"``), else
     the text itself (so ``servo=link`` needs no quotes)."""
@@ -384,9 +403,12 @@ def parse_settings(pairs: list[str] | tuple[str, ...]) -> dict:
         node, where = schema, ""
         for part in parts:
             if not isinstance(node, dict) or part not in node:
-                known = sorted(node) if isinstance(node, dict) else []
-                close = difflib.get_close_matches(part, known, n=1)
-                hint = f"; did you mean {where}{close[0]}?" if close else ""
+                leaves = _leaf_paths(schema)
+                # The key written without its section (ground.model for sim.ground.model),
+                # else the closest whole key.
+                close = [k for k in leaves if k.endswith("." + key)]
+                close = close or difflib.get_close_matches(key, leaves, n=1)
+                hint = f"; did you mean {close[0]}?" if close else ""
                 raise SettingError(f"unknown setting {key}{hint}")
             node, where = node[part], f"{where}{part}."
         if isinstance(node, dict):

@@ -35,6 +35,11 @@ class StoreError(ComanwalkError, RuntimeError):
     """A run directory that cannot be used (missing, corrupt, locked, another schema)."""
 
 
+class BusyError(StoreError):
+    """The run directory is being written by another comanwalk process (its lock is held):
+    nothing of this process was stored there, and a ``--resume`` now would be refused too."""
+
+
 class FarmError(ComanwalkError, RuntimeError):
     """The farm itself cannot run (no backend, no workers); never raised for a bad trial."""
 

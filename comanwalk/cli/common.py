@@ -102,9 +102,20 @@ FILE_SUFFIXES = frozenset(
 )
 
 
+def _plain_path(value):
+    """A path a table can show on one line: no newline or other control character (refused
+    with a usage error: a run directory so named would break every one-row-per-run list)."""
+    if value is not None and any(ord(c) < 32 or ord(c) == 127 for c in str(value)):
+        raise typer.BadParameter(f"{str(value)!r} holds a newline or control character")
+    return value
+
+
 def out_dir_option(help: str, show_default: str | bool = False, default=None):
     """An ``--out DIR`` option (``help`` must say it is a directory)."""
-    return typer.Option(default, "--out", metavar="DIR", help=help, show_default=show_default)
+    return typer.Option(
+        default, "--out", metavar="DIR", help=help, show_default=show_default,
+        callback=_plain_path,
+    )  # fmt: skip
 
 
 def out_file_option(help: str):
@@ -159,6 +170,15 @@ def say_flags(message: str, flags: Mapping[str, str]) -> str:
     return message
 
 
+def _set_keys(kwargs: Mapping) -> set[str]:
+    """The configuration keys a command's ``--set`` pairs name (its list of ``k=v`` texts)."""
+    keys = set()
+    for value in kwargs.values():
+        if isinstance(value, list | tuple) and value and all(isinstance(v, str) for v in value):
+            keys.update(v.partition("=")[0].strip() for v in value if "=" in v)
+    return keys
+
+
 def guard(fn: Callable, flags: Mapping[str, str] | None = None) -> Callable:
     """``fn`` with comanwalk's errors turned into one stderr line and exit code 2.
 
@@ -172,7 +192,10 @@ def guard(fn: Callable, flags: Mapping[str, str] | None = None) -> Callable:
             return fn(*args, **kwargs)
         except USER_ERRORS as exc:
             message = str(exc) if not isinstance(exc, OSError) else _os_message(exc)
-            fail(message if isinstance(exc, SettingError) else say_flags(message, flags))
+            # A key the user set with --set is named as they typed it, not as a flag.
+            typed = _set_keys(kwargs)
+            shown = {k: v for k, v in flags.items() if k not in typed}
+            fail(message if isinstance(exc, SettingError) else say_flags(message, shown))
 
     return command
 
@@ -181,6 +204,13 @@ def _os_message(exc: OSError) -> str:
     if exc.filename is not None and exc.strerror:
         return f"{exc.filename}: {exc.strerror}"
     return str(exc)
+
+
+def error_text(exc: BaseException) -> str:
+    """An error as one line: an OS error as ``PATH: what went wrong`` (not Python's
+    ``[Errno 20] …``), anything else as its message."""
+    text = _os_message(exc) if isinstance(exc, OSError) else str(exc)
+    return " ".join(text.split())
 
 
 def json_line(record: Mapping) -> str:

@@ -20,13 +20,14 @@ from comanwalk import config as cfgmod
 from comanwalk import limits
 from comanwalk.cli.common import (
     config_default,
+    error_text,
     guard,
     out_dir_option,
     servo_option,
     settings_option,
 )
 from comanwalk.config import Config
-from comanwalk.errors import FarmError, StoreError, UsageError
+from comanwalk.errors import BusyError, FarmError, StoreError, UsageError
 from comanwalk.runs import compare, grid, learn, sweep
 from comanwalk.runs.gait_map import FIGURE_FILE, gait_map
 from comanwalk.runs.interrupt import interrupt_code, interrupt_word
@@ -95,7 +96,7 @@ def rerun_to_continue(out: Path | None = None):
         )
         raise typer.Exit(interrupt_code(exc)) from None
     except (StoreError, FarmError, OSError) as exc:
-        text = " ".join(str(exc).split())
+        text = error_text(exc)
         if _stores_anything(out) is False:
             typer.echo(f"comanwalk: error: {text}; nothing was stored", err=True)
         else:
@@ -233,14 +234,23 @@ def learn_command(
     cfg = _learn_config(speed, config, out, resume, over, servo, settings)
     plan = learn.prepare(cfg, out, resume=resume, optuna_storage=optuna_storage)
     if plan.finished and not quiet:
-        typer.echo(f"comanwalk learn: {plan.directory} is finished; nothing to do", err=True)
+        more = (
+            f"; to mirror its trials into the study: comanwalk export {plan.directory} "
+            "--optuna-storage URL"
+            if optuna_storage is not None
+            else ""
+        )
+        typer.echo(f"comanwalk learn: {plan.directory} is finished; nothing to do{more}", err=True)
     try:
         result = learn.execute(plan, progress=sys.stderr, quiet=quiet)
     except KeyboardInterrupt as exc:
         _report_interrupted(plan, interrupted=interrupt_word(exc))
         raise typer.Exit(interrupt_code(exc)) from None
+    except BusyError as exc:  # lost a simultaneous start: nothing of ours is stored there
+        typer.echo(f"comanwalk: error: {error_text(exc)}", err=True)
+        raise typer.Exit(2) from None
     except (StoreError, FarmError, OSError) as exc:
-        _report_interrupted(plan, str(exc))
+        _report_interrupted(plan, error_text(exc))
         raise typer.Exit(1) from None
     typer.echo(result.summary)
     _finish_learn(result, figures)

@@ -60,6 +60,12 @@ __all__ = [
 READINGS = ("additive", "gated")
 
 
+#: The largest reward constant accepted: the paper's are 1000 and 100 s²/m², and with
+#: constants up to 1e150 the sum c1 + c2 and the exponent c3 (V_d − V)² stay finite (at
+#: 1e308 a stable trial's reward overflowed to inf and the trial was stored as failed).
+MAX_CONSTANT = 1e150
+
+
 @dataclass(frozen=True)
 class RewardConfig:
     """Coefficients of eq. (4) (paper values as defaults).
@@ -93,6 +99,11 @@ class RewardConfig:
             raise ConfigError(f"reward.c2 must be >= 0, got {self.c2!r}")
         if self.c3_s2_per_m2 <= 0:
             raise ConfigError(f"reward.c3_s2_per_m2 must be > 0, got {self.c3_s2_per_m2!r}")
+        for name in ("c1", "c2", "c3_s2_per_m2"):  # so that c1 + c2 and c3 ΔV² stay finite
+            if getattr(self, name) > MAX_CONSTANT:
+                raise ConfigError(
+                    f"reward.{name} must be at most {MAX_CONSTANT:g}, got {getattr(self, name)!r}"
+                )
         if self.reading not in READINGS:
             raise ConfigError(f"reward.reading must be one of {READINGS}, got {self.reading!r}")
 

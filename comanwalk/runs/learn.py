@@ -352,7 +352,7 @@ def _check_directory(directory: Path, resume: bool) -> bool:
     if directory.exists() and not directory.is_dir():
         raise UsageError(f"out_dir {directory} exists and is not a directory")
     fresh = not directory.exists() or is_empty_dir(directory)
-    if not fresh and not resume and (directory / META_FILE).exists() and being_written(directory):
+    if not fresh and being_written(directory):
         raise UsageError(
             f"out_dir {directory} is being written by another comanwalk process; wait for it "
             "or choose another directory"

@@ -195,6 +195,16 @@ def check_storage(storage_url) -> None:
             f"storage_url {_shown(storage_url)!r} is an in-memory database, lost at exit: give "
             "a file, sqlite:///FILE.db"
         )
+    if url.get_backend_name() == "sqlite":  # the mirror writes: say so before Optuna fails
+        import os
+
+        db = Path(url.database)
+        where = db if db.exists() else db.parent
+        if where.exists() and not os.access(where, os.W_OK):
+            raise UsageError(
+                f"storage_url {_shown(storage_url)!r}: {where} is read-only, and the mirror "
+                "writes every trial to it"
+            )
     try:
         dialect.import_dbapi()
     except ImportError as exc:
@@ -367,9 +377,10 @@ class OptunaMirror:
         except UsageError:
             raise
         except Exception as exc:  # noqa: BLE001 - the storage's own failure: warn, disable
-            self._open_error = (
-                f"cannot open study {name!r} in {_shown(storage_url)} ({_one_line(exc)})"
-            )
+            why = _one_line(exc)
+            if "Record does not exist" in why:  # Optuna's words for a write it could not make
+                why = f"the study could not be created: is the database read-only? ({why})"
+            self._open_error = f"cannot open study {name!r} in {_shown(storage_url)} ({why})"
             self._warn(f"Optuna mirror disabled: {self._open_error}; the run store is unaffected")
             return
         finally:

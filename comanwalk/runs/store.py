@@ -42,7 +42,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from comanwalk.config import Config
-from comanwalk.errors import ConfigError, StoreError, UsageError
+from comanwalk.errors import BusyError, ConfigError, StoreError, UsageError
 from comanwalk.outcome.result import STATUSES
 from comanwalk.runs.columns import (  # the schema's names are re-exported here
     ADDED_GROUPS,
@@ -425,12 +425,17 @@ class RunStore:
         """
         directory = Path(directory)
         if directory.exists() and not is_empty_dir(directory):
+            if being_written(directory):
+                raise BusyError(_busy(directory))
             raise StoreError(f"{directory} is not empty")
         meta = {"format": META_FORMAT, "format_version": META_VERSION, **dict(meta)}
         meta["schema_version"] = SCHEMA_VERSION
         directory.mkdir(parents=True, exist_ok=True)
         store = cls(directory, meta, empty_frame())
-        store.lock()
+        store.lock()  # two starts into one new directory: the second stops here …
+        if not is_empty_dir(directory):  # … or here, when the first has already finished
+            store.unlock()
+            raise BusyError(_busy(directory))
         store.cleanup_temp_files()
         atomic_write_json(directory / META_FILE, meta)
         atomic_write_bytes(
@@ -471,7 +476,7 @@ class RunStore:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             os.close(fd)
-            raise StoreError(f"{self.directory} is being written by another process") from None
+            raise BusyError(_busy(self.directory)) from None
         self._lock_fd = fd
 
     def unlock(self) -> None:
@@ -527,6 +532,13 @@ class RunStore:
 
     def __exit__(self, *exc) -> None:
         self.unlock()
+
+
+def _busy(directory: Path) -> str:
+    return (
+        f"{directory} is being written by another comanwalk process (one started into it "
+        "at the same time, or still running); wait for it to finish or give another directory"
+    )
 
 
 def being_written(directory: str | Path) -> bool:

@@ -67,7 +67,8 @@ def test_a_setting_reaches_the_simulation():
     "pair, words",
     [
         ("run.sped_mps=0.1", "unknown setting run.sped_mps; did you mean run.speed_mps?"),
-        ("sim.actuator.servo=link", "did you mean sim.actuators?"),
+        ("sim.actuator.servo=link", "did you mean sim.actuators.servo?"),
+        ("ground.model=x", "unknown setting ground.model; did you mean sim.ground.model?"),
         ("sim=1", "sim is a section"),
         ("run.trials", "--set expects section.key=value"),
         ("run.trials=many", "must be an integer"),

@@ -10,7 +10,7 @@ import pytest
 from support import short
 
 from comanwalk import config as cfgmod
-from comanwalk.errors import StoreError
+from comanwalk.errors import StoreError, UsageError
 from comanwalk.runs import learn as lm
 from comanwalk.runs.grid import run_grid
 from comanwalk.runs.store import CONFIG_KEY, META_FILE, TRIALS_FILE, trials_config
@@ -272,3 +272,73 @@ def test_two_first_uses_of_one_new_sqlite_file_both_open_it(tmp_path):
         ]
         outs = [p.communicate(timeout=120) for p in procs]
         assert all(o.strip() == "ok" for o, _ in outs), outs
+
+
+# --------------------------------------------------------------------- messages (defect 11)
+@pytest.mark.parametrize(
+    ("args", "says", "code"),
+    [
+        (["learn", "--speed", "0.05", "--set", "run.speed_mps=1e200", "--out", "o"],
+         "run.speed_mps must be in (0, 2] m/s", 2),
+        (["learn", "--speed", "0.05", "--set", "reward.c1=1e308", "--out", "o"],
+         "reward.c1 must be at most", 2),
+        (["config", "show", "--config", "adir"], "config file adir is a directory", 2),
+        (["learn", "--speed", "0.05", "--trials", "2", "--init", "2", "--out", "x\ny"],
+         "holds a newline or control character", 2),
+        (["learn", "--speed", "0.05", "--trials", "2", "--init", "2", "--out", "afile/sub"],
+         "afile/sub: Not a directory; nothing was stored", 1),
+    ],
+)  # fmt: skip
+def test_messages_say_what_is_true(tmp_path, monkeypatch, capsys, args, says, code):
+    """Defect 11: the key the user set is named as typed (not as the flag --speed), reward
+    constants that would overflow are refused, a directory given as --config is called one, a
+    control character in --out is refused before anything is written, and an OS error is
+    ``PATH: what went wrong`` without Python's [Errno …]."""
+    import sys
+
+    from comanwalk.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "adir").mkdir()
+    (tmp_path / "afile").write_text("")
+    monkeypatch.setattr(sys, "argv", ["comanwalk", *args])
+    # pytest's own signal handlers stay (the handlers are tested in a subprocess above)
+    monkeypatch.setattr("comanwalk.runs.interrupt.install_sigterm_handler", lambda: None)
+    with pytest.raises(SystemExit) as info:
+        main()  # the console script, as a user runs it
+    out = capsys.readouterr()
+    text = out.out + out.err
+    assert info.value.code == code and says in text and "[Errno" not in text, text
+    assert len(text.strip().splitlines()) == 1, text
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["adir", "afile"]  # nothing written
+
+
+def test_the_loser_of_two_starts_into_one_directory_is_told_it_is_busy(tmp_path):
+    """Defect 11: a store that another process holds is "being written by another comanwalk
+    process" (BusyError, exit 2 in learn) whether the loser arrives before or after the
+    winner's first write, never advice to --resume it."""
+    from comanwalk.errors import BusyError
+    from comanwalk.runs.store import RunStore
+
+    d = tmp_path / "run"
+    first = RunStore.create(d, {"config": cfgmod.to_dict(_tiny())})
+    with pytest.raises(BusyError, match="being written by another comanwalk process"):
+        RunStore.create(d, {"config": cfgmod.to_dict(_tiny())})
+    with pytest.raises(BusyError, match="wait for it to finish"):
+        RunStore.open(d).lock()
+    with pytest.raises(UsageError, match="being written by another comanwalk process"):
+        lm.learn(_tiny(), d, progress=io.StringIO())
+    first.unlock()
+
+
+def test_a_finished_run_resumed_with_a_mirror_points_to_export(tmp_path):
+    from typer.testing import CliRunner
+
+    from comanwalk.cli import app
+
+    pytest.importorskip("optuna")
+    out = tmp_path / "run"
+    lm.learn(_tiny(), out, progress=io.StringIO())
+    url = f"sqlite:///{tmp_path / 'o.db'}"
+    r = CliRunner().invoke(app, ["learn", "--resume", "--out", str(out), "--optuna-storage", url])
+    assert r.exit_code == 0 and f"comanwalk export {out} --optuna-storage URL" in r.output
