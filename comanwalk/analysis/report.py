@@ -6,8 +6,8 @@ trials in three steps:
 
 1. **stable**: did not fall and status ``ok`` (the definition of every other command);
 2. **walking**, by default (``criterion="walking"``): outcome ``walk`` of
-   :mod:`comanwalk.outcome.criteria` — every landed foot within 1 cm of its planned foothold
-   and no swing foot on the ground for more than a quarter of mid-swing, what tells a walk
+   :mod:`comanwalk.outcome.criteria` — every step within max(1 cm, 20 % of its length) of
+   the plan, no planted foot sliding, and no swing foot on the ground for more than a quarter of mid-swing, what tells a walk
    from a creep or a shuffle (README, "What walks"). ``criterion="stable"`` (``--all-stable``)
    ranks every stable gait instead: creeping gaits then come out cheapest, because a creep
    covers 2–3 times the planned distance for about the same work, which is why walking is

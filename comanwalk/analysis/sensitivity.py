@@ -26,8 +26,8 @@ Criteria (:func:`comanwalk.outcome.criteria.passes`):
 ``stable``
     did not fall and status ``ok`` (the definition of every other command);
 ``walking``
-    outcome ``walk`` of :mod:`comanwalk.outcome.criteria`: every landed foot within 1 cm of its
-    planned foothold and the swing feet off the ground (README, "What walks"; the gaits
+    outcome ``walk`` of :mod:`comanwalk.outcome.criteria`: every step within max(1 cm, 20 % of
+    its length) of the plan, planted feet not sliding, swing feet off the ground (README, "What walks"; the gaits
     ``comanwalk report`` ranks by default).
 
 Result per cluster and axis: the *stable interval* ``[lo, hi]`` spanned by the passing probes

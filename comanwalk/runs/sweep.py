@@ -25,9 +25,10 @@ What the map shows per speed (stable, walking and the CoT are those of
 stable step range        smallest / largest step size L [m] of the stable trials (did not
                          fall, status ``ok``): the span found, not a claim that every step in
                          between is stable (the stable steps are drawn as dots)
-walking step range       the same over the *walking* trials: stable, every foothold within
-                         1 cm of the plan (``foothold_error_m ≤ 0.01``) and the swing feet
-                         unloaded (``max_swing_load_n < 1``)
+walking step range       the same over the *walking* trials: outcome ``walk`` of
+                         :mod:`comanwalk.outcome.criteria` (every step within max(1 cm,
+                         20 % of L) of the plan, no planted foot sliding, the swing feet off
+                         the ground)
 most efficient gait      the lowest cost of transport CoT = E / (m g d) among the walking
                          trials, or among the stable ones when none walks (``among`` says
                          which); trials without a CoT (CoM advanced < 1 mm) are left out

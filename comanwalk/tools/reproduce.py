@@ -367,6 +367,12 @@ def summarize_run(df: pd.DataFrame, bounds, grid_df: pd.DataFrame | None = None)
         "best": _gait(best),
         "stable_step_range_m": _range(df, stable),
         "walking_step_range_m": _range(df, walking),
+        "median_stable_speed_mps": _f(df.loc[stable, "speed_mps"].median())
+        if stable.any()
+        else None,
+        "stable_at_or_above_vd": int(
+            (stable & (df["speed_mps"].to_numpy() >= df["desired_speed_mps"].to_numpy())).sum()
+        ),
         "sensitivity_spread": _sensitivity(df, stable),
         "sensitivity_spread_walking": _sensitivity(df, walking),
     }
@@ -386,33 +392,48 @@ def summarize_run(df: pd.DataFrame, bounds, grid_df: pd.DataFrame | None = None)
     return doc
 
 
-def summarize(root: Path = OUT) -> dict:
-    """The figures of every run and grid under ``root``."""
-    out: dict = {}
-    grids = {}
+def summary_entry(d: Path, grids: dict) -> dict | None:
+    """The summary of one run or grid directory ``d`` (None if it holds no trial); ``grids``
+    maps a speed ("0.05") to that speed's grid table, for a run's grid coverage."""
+    df = read_trials(d)
+    if not len(df):
+        return None
+    meta = json.loads((d / "run.json").read_text())
+    cfg = cfgmod.from_stored(meta["config"])
+    speed = f"{cfg.run.speed_mps:g}"
+    grid_df = grids.get(speed) if d.name.startswith("v") else None
+    entry = summarize_run(df, cfg.gait.bounds, grid_df)
+    entry["servo"] = cfg.sim.actuators.servo
+    entry["desired_speed_mps"] = cfg.run.speed_mps
+    act = cfg.sim.actuators
+    entry["drive"] = {
+        "drive": act.drive,
+        "d_term": "rate error" if act.velocity_feedforward else "measured rate",
+        "kd_nms_per_rad": act.kd_nms_per_rad,
+        "ki_nm_per_rad_s": act.ki_nm_per_rad_s,
+        "current_limit_a": act.current_limit_a,
+    }
+    return entry
+
+
+def grid_tables(root: Path) -> dict:
+    """The committed 20 × 20 grid of each speed under ``root`` (None where absent)."""
+    out = {}
     for speed in SPEEDS:
         g = root / f"grid-v{speed}-{GRID[0]}x{GRID[1]}"
-        grids[speed] = read_trials(g) if (g / "trials.parquet").exists() else None
+        out[speed] = read_trials(g) if (g / "trials.parquet").exists() else None
+    return out
+
+
+def summarize(root: Path = OUT) -> dict:
+    """The figures of every run and grid under ``root`` (and of its 0.15 m/s drive study)."""
+    out: dict = {}
+    grids = grid_tables(root)
     for d in _dirs(root) + _dirs(root / "v0.15-drive"):
-        df = read_trials(d)
-        if not len(df):
-            continue
-        meta = json.loads((d / "run.json").read_text())
-        cfg = cfgmod.from_stored(meta["config"])
-        speed = f"{cfg.run.speed_mps:g}"
-        grid_df = grids.get(speed) if d.name.startswith("v") else None
-        name = d.name if d.parent == root else f"{d.parent.name}/{d.name}"
-        out[name] = summarize_run(df, cfg.gait.bounds, grid_df)
-        out[name]["servo"] = cfg.sim.actuators.servo
-        out[name]["desired_speed_mps"] = cfg.run.speed_mps
-        act = cfg.sim.actuators
-        out[name]["drive"] = {
-            "drive": act.drive,
-            "d_term": "rate error" if act.velocity_feedforward else "measured rate",
-            "kd_nms_per_rad": act.kd_nms_per_rad,
-            "ki_nm_per_rad_s": act.ki_nm_per_rad_s,
-            "current_limit_a": act.current_limit_a,
-        }
+        entry = summary_entry(d, grids)
+        if entry is not None:
+            name = d.name if d.parent == root else f"{d.parent.name}/{d.name}"
+            out[name] = entry
     return out
 
 
@@ -569,7 +590,64 @@ def grid_coverage_table(runs: dict, names: list[str]) -> str:
     return "\n".join(lines)
 
 
-def generated_section(paper: dict, compensated: dict | None) -> str:
+def _v(v) -> str:
+    return "–" if v is None else f"{v:.3f}"
+
+
+def drive_table(runs: dict) -> str:
+    """The 0.15 m/s grids of the drive study side by side (what decides the result)."""
+    names = [f"grid-v0.15-{GRID[0]}x{GRID[1]}"] + [
+        f"v0.15-drive/{n}-{GRID[0]}x{GRID[1]}" for n in (*DRIVE_GRIDS, *LIMIT_GRIDS)
+    ]
+    names = [n for n in names if n in runs]
+    head = ("| grid (0.15 m/s, paper's servo) | drive | D term on | K_d [N·m·s/rad] | "
+            "K_i [N·m/(rad·s)] | current limit [A] | outcomes | stable with V ≥ V_d | "
+            "median stable V [m/s] | highest stable V [m/s] |")  # fmt: skip
+    lines = [head, "|---" * 10 + "|"]
+    for n in names:
+        r, d = runs[n], runs[n]["drive"]
+        top = r["fastest_stable"]
+        lines.append(
+            f"| `{n}` | {d['drive']} | {d['d_term']} | {d['kd_nms_per_rad']:g} | "
+            f"{d['ki_nm_per_rad_s']:g} | {d['current_limit_a']:g} | "
+            f"{_outcomes_cell(r['outcomes'])} | {r['stable_at_or_above_vd']} | "
+            f"{_v(r['median_stable_speed_mps'])} | {_v(top['speed_mps'] if top else None)} |"
+        )
+    return "\n".join(lines)
+
+
+def persistence_table(doc: dict | None) -> str:
+    """The 8-step re-simulation of the best gaits of each run (``persistence.json``)."""
+    if not doc:
+        return ""
+    lines = [
+        f"| run | of the {doc['top']} best stable gaits, over {doc['n_steps']} steps: persist | "
+        "fall | change outcome |",
+        "|---|---|---|---|",
+    ]
+    for name, r in doc["runs"].items():
+        c = r["counts"]
+        lines.append(f"| {name} | {c['persists']} | {c['falls']} | {c['changes outcome']} |")
+    return "\n".join(lines)
+
+
+def threshold_table(root: Path) -> str:
+    """Walks on the grids under other walk-label thresholds
+    (:mod:`comanwalk.tools.walk_thresholds`)."""
+    from comanwalk.tools.walk_thresholds import table
+
+    stores = [root / f"grid-v{s}-{GRID[0]}x{GRID[1]}" for s in SPEEDS]
+    stores += [_study_dir(n) for n in DRIVE_GRIDS]
+    stores = [s for s in stores if (s / "trials.parquet").exists()]
+    if not stores:
+        return ""
+    text, _ = table(stores)
+    return text.replace(str(PROJECT_DIR) + "/", "")
+
+
+def generated_section(
+    paper: dict, compensated: dict | None, persist: dict | None = None, thresholds: str = ""
+) -> str:
     """The generated part of docs/reproduction.md, from the two summaries' ``runs``."""
     out = [BEGIN, ""]
     for speed in SPEEDS:
@@ -588,22 +666,35 @@ def generated_section(paper: dict, compensated: dict | None) -> str:
                 claim_table(compensated, cnames),
                 "",
             ]
+    drive = drive_table(paper)
+    if drive.count("\n") > 1:
+        out += ["### What decides the 0.15 m/s result: drive, D term, current limit", "", drive, ""]
+    if persist:
+        out += ["### Do the best gaits persist over 8 steps?", "", persistence_table(persist), ""]
+    if thresholds:
+        out += ["### How many gaits walk under other walk-label thresholds", "", thresholds, ""]
     out.append(END)
     return "\n".join(out)
 
 
-def write_docs(doc: Path = DOC) -> None:
-    """Replace the generated part of ``doc`` with :func:`generated_section` of the
-    committed summaries."""
+def docs_section() -> str:
+    """:func:`generated_section` of the committed summaries, ``persistence.json`` and grids."""
     paper = json.loads((OUTS["paper"] / "summary.json").read_text())["runs"]
     comp_path = OUTS["compensated"] / "summary.json"
     comp = json.loads(comp_path.read_text())["runs"] if comp_path.exists() else None
+    persist_path = OUTS["paper"] / "persistence.json"
+    persist = json.loads(persist_path.read_text()) if persist_path.exists() else None
+    return generated_section(paper, comp, persist, threshold_table(OUTS["paper"]))
+
+
+def write_docs(doc: Path = DOC) -> None:
+    """Replace the generated part of ``doc`` with :func:`docs_section`."""
     text = doc.read_text()
     if BEGIN not in text or END not in text:
         raise SystemExit(f"{doc} has no generated section ({BEGIN!r} … {END!r})")
     head, rest = text.split(BEGIN, 1)
     tail = rest.split(END, 1)[1]
-    atomic_write_bytes(doc, (head + generated_section(paper, comp) + tail).encode())
+    atomic_write_bytes(doc, (head + docs_section() + tail).encode())
 
 
 if __name__ == "__main__":

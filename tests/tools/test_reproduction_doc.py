@@ -21,13 +21,11 @@ def _summary(root):
 
 
 def test_the_docs_tables_are_the_summaries():
-    paper = _summary(PAPER)["runs"]
-    comp_path = COMPENSATED / "summary.json"
-    comp = json.loads(comp_path.read_text())["runs"] if comp_path.exists() else None
+    _summary(PAPER)
     text = reproduce.DOC.read_text()
     assert reproduce.BEGIN in text and reproduce.END in text
     section = reproduce.BEGIN + text.split(reproduce.BEGIN, 1)[1].split(reproduce.END, 1)[0]
-    assert section + reproduce.END == reproduce.generated_section(paper, comp), (
+    assert section + reproduce.END == reproduce.docs_section(), (
         "docs/reproduction.md is out of date: python -m comanwalk.tools.reproduce --docs"
     )
 
@@ -55,6 +53,7 @@ def _close(a, b, path=""):
         (PAPER, "v0.05-literal"),
         (PAPER, "grid-v0.15-20x20"),
         (COMPENSATED, "v0.05-seed3"),
+        (PAPER, "v0.15-drive/torque-error-20x20"),
     ],
 )
 def test_a_summary_entry_is_recomputed_from_its_store(root, name):
@@ -69,6 +68,7 @@ def test_a_summary_entry_is_recomputed_from_its_store(root, name):
         read_trials(grid) if name.startswith("v") and (grid / "trials.parquet").exists() else None
     )
     fresh = reproduce.summarize_run(read_trials(d), cfg.gait.bounds, grid_df)
-    fresh.update(servo=cfg.sim.actuators.servo, desired_speed_mps=cfg.run.speed_mps)
-    _close(json.loads(json.dumps(fresh)), runs[name], name)
-    assert fresh["servo"] == ("paper" if root == PAPER else "compensated")
+    entry = reproduce.summary_entry(d, {speed: grid_df})  # the same, with the run's settings
+    _close(json.loads(json.dumps(fresh)), {k: entry[k] for k in fresh}, name)
+    _close(json.loads(json.dumps(entry)), runs[name], name)
+    assert entry["servo"] == ("paper" if root == PAPER else "compensated")
