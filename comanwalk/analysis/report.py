@@ -7,11 +7,11 @@ trials in three steps:
 1. **stable**: did not fall and status ``ok`` (the definition of every other command);
 2. **walking**, by default (``criterion="walking"``): outcome ``walk`` of
    :mod:`comanwalk.outcome.criteria` — every step within max(1 cm, 20 % of its length) of
-   the plan, no planted foot sliding, and no swing foot on the ground for more than a quarter of mid-swing, what tells a walk
-   from a creep or a shuffle (README, "What walks"). ``criterion="stable"`` (``--all-stable``)
-   ranks every stable gait instead: creeping gaits then come out cheapest, because a creep
-   covers 2–3 times the planned distance for about the same work, which is why walking is
-   the default;
+   the plan, no planted foot sliding, and no swing foot on the ground for more than a
+   quarter of mid-swing, what tells a walk from a creep or a shuffle (README, "What
+   walks"). ``criterion="stable"`` (``--all-stable``) ranks every stable gait instead:
+   creeping gaits then come out cheapest, because a creep covers 2–3 times the planned
+   distance for about the same work, which is why walking is the default;
 3. optionally **on speed** (``--max-speed-error F``): ``|V − V_d| ≤ F`` [m/s].
 
 The remaining gaits with a cost of transport (it is NaN when the CoM advanced less than

@@ -7,7 +7,8 @@ stable gaits first, best cluster first, then the next best stable trials) — un
 
 ``walks``
     outcome ``walk`` of :mod:`comanwalk.outcome.criteria` (every step within max(1 cm, 20 % of
-    its length) of the plan, planted feet not sliding, swing feet off the ground): the gaits ``report`` ranks by default;
+    its length) of the plan, planted feet not sliding, swing feet off the ground): the gaits
+    ``report`` ranks by default;
 ``creeps``
     stable but not walking: the criteria's ``creep`` or ``shuffle`` (a foothold more than
     1 cm off, or a swing foot that stays down);
@@ -491,8 +492,8 @@ def format_table(result: RobustnessResult) -> str:
     lines += ["  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)).rstrip() for r in rows]
     lines.append("")
     lines.append(
-        "walks: outcome walk (each step within max(1 cm, 20 % of L), swing feet off the ground); creeps: "
-        "stable but a creep or a shuffle; falls: fell (V up to the fall); V in m/s"
+        "walks: outcome walk (each step within max(1 cm, 20 % of L), swing feet off the "
+        "ground); creeps: stable but a creep or a shuffle; falls: fell (V up to the fall); V in m/s"
     )
     for v in result.variants:
         extra = ""

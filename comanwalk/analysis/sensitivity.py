@@ -27,8 +27,8 @@ Criteria (:func:`comanwalk.outcome.criteria.passes`):
     did not fall and status ``ok`` (the definition of every other command);
 ``walking``
     outcome ``walk`` of :mod:`comanwalk.outcome.criteria`: every step within max(1 cm, 20 % of
-    its length) of the plan, planted feet not sliding, swing feet off the ground (README, "What walks"; the gaits
-    ``comanwalk report`` ranks by default).
+    its length) of the plan, planted feet not sliding, swing feet off the ground (README,
+    "What walks"; the gaits ``comanwalk report`` ranks by default).
 
 Result per cluster and axis: the *stable interval* ``[lo, hi]`` spanned by the passing probes
 (conservative: the true edge lies between it and the first failing probe, within ``resolution

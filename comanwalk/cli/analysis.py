@@ -200,8 +200,9 @@ def sensitivity_command(
     criterion: str = typer.Option(
         "stable",
         "--criterion",
-        help="stable (did not fall) or walking (outcome 'walk': each step within max(1 cm, 20 %% of "
-        "its length) of the plan, planted feet not sliding, swing feet off the ground).",
+        help="stable (did not fall) or walking (outcome 'walk': each step within max(1 cm, "
+        "20 %% of its length) of the plan, planted feet not sliding, swing feet off the "
+        "ground).",
     ),
     out: Path | None = out_dir_option("Directory for sensitivity.json/.png.", _IN_THE_RUN),
     quiet: bool = typer.Option(False, "--quiet", help="No progress line."),
