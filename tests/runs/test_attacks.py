@@ -342,3 +342,36 @@ def test_a_finished_run_resumed_with_a_mirror_points_to_export(tmp_path):
     url = f"sqlite:///{tmp_path / 'o.db'}"
     r = CliRunner().invoke(app, ["learn", "--resume", "--out", str(out), "--optuna-storage", url])
     assert r.exit_code == 0 and f"comanwalk export {out} --optuna-storage URL" in r.output
+
+
+def test_a_budget_below_the_default_initial_design_shrinks_it_and_says_so(tmp_path, capsys):
+    """Issue 27, item 1: ``learn --speed 0.05 --trials 4`` runs (the uniform design shrinks to
+    the budget, run.json records it), where it was refused; an explicit --init is kept and
+    still checked."""
+    import sys
+
+    from comanwalk.cli import main
+
+    def run(*args):
+        sys_argv = sys.argv
+        sys.argv = ["comanwalk", "learn", "--speed", "0.05", "--no-figures", "--quiet", *args]
+        try:
+            with pytest.raises(SystemExit) as info:
+                main()
+        finally:
+            sys.argv = sys_argv
+        return info.value.code, capsys.readouterr()
+
+    import comanwalk.runs.interrupt as intr
+
+    keep = intr.install_sigterm_handler
+    intr.install_sigterm_handler = lambda: None
+    try:
+        code, _ = run("--trials", "4", "--out", str(tmp_path / "a"), "--set", "gait.n_steps=1")
+        assert code == 0
+        meta = json.loads((tmp_path / "a" / META_FILE).read_text())
+        assert meta["config"]["rlpf"]["n_init"] == 4 and meta["config"]["run"]["trials"] == 4
+        code, out = run("--trials", "4", "--init", "20", "--out", str(tmp_path / "b"))
+        assert code == 2 and "--trials (4) must be >= --init (20)" in out.err
+    finally:
+        intr.install_sigterm_handler = keep

@@ -156,7 +156,7 @@ def test_create_refuses_a_non_empty_directory(tmp_path):
 def test_a_second_writer_is_refused(tmp_path):
     s = RunStore.create(tmp_path / "r", {"config": {}})
     other = RunStore.open(tmp_path / "r")
-    with pytest.raises(StoreError, match="another process"):
+    with pytest.raises(StoreError, match="being written by another comanwalk process"):
         other.lock()
     s.unlock()
     other.lock()
@@ -284,9 +284,8 @@ def test_a_committed_store_loads_with_every_current_column_and_is_not_rewritten(
     before = {f: (COMMITTED / f).read_bytes() for f in (st.TRIALS_FILE, st.META_FILE)}
     run = st.load_run(COMMITTED)
     assert tuple(run.trials.columns) == COLUMNS and len(run.trials) == 120
-    # it holds 38 columns: the speed group and the walk label's group are filled
-    assert run.filled == col.ADDED_GROUPS[2] + col.ADDED_GROUPS[3]
-    assert "schema_version" not in run.meta  # stored before the version was recorded
+    assert run.filled == ()  # written by this version: every column stored
+    assert run.meta["schema_version"] == col.SCHEMA_VERSION
     assert {f: (COMMITTED / f).read_bytes() for f in before} == before
 
 

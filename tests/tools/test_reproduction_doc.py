@@ -65,7 +65,7 @@ def test_a_summary_entry_is_recomputed_from_its_store(root, name):
     speed = f"{cfg.run.speed_mps:g}"
     grid = root / f"grid-v{speed}-20x20"
     grid_df = (
-        read_trials(grid) if name.startswith("v") and (grid / "trials.parquet").exists() else None
+        read_trials(grid) if d.name.startswith("v") and (grid / "trials.parquet").exists() else None
     )
     fresh = reproduce.summarize_run(read_trials(d), cfg.gait.bounds, grid_df)
     entry = reproduce.summary_entry(d, {speed: grid_df})  # the same, with the run's settings
