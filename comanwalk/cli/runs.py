@@ -502,12 +502,35 @@ def grid_command(
         raise typer.Exit(1) from None
 
 
+def verify_command(
+    run_dir: Path = typer.Argument(..., metavar="RUN_DIR", help="Run directory to verify."),
+    top: int = typer.Option(10, "--top", help="How many of the best stable gaits to walk."),
+    steps: str = typer.Option("8", "--steps", help="Numbers of steps to walk, e.g. 8,16,32."),
+    out: Path | None = out_dir_option("Directory of the walks' stores.", "RUN_DIR/verify"),
+    workers: int | None = typer.Option(None, "--workers", help="Worker processes."),
+):
+    """Walk a run's best stable gaits for more steps: steady gaits or lucky starts?"""
+    from comanwalk.runs.verify import verify_run, verify_table
+
+    try:
+        counts = tuple(int(v) for v in steps.split(",") if v.strip())
+    except ValueError:
+        raise UsageError(
+            f"--steps must be numbers of steps such as 8,16,32, got {steps!r}"
+        ) from None
+    with rerun_to_continue(out or run_dir / "verify"):
+        doc = verify_run(run_dir, top=top, steps=counts, out=out, workers=workers)
+    typer.echo(verify_table(doc))
+    typer.echo(f"wrote: {(out or run_dir / 'verify') / 'verify.json'}")
+
+
 COMMANDS = {
     "learn": guard(
         learn_command,
         _flags(*RUN_FLAGS.values(), out_dir="--out", resume="--resume", quiet="--quiet"),
     ),
     "grid": guard(grid_command, _flags("--speed", "--workers", resume="--resume")),
+    "verify": guard(verify_command, _flags("--workers")),
     "compare": guard(
         compare_command,
         _flags(
