@@ -165,9 +165,9 @@ def test_a_stored_configuration_keeps_the_drive_it_was_made_with():
 
     from comanwalk import config as cfgmod
 
-    stored = json.loads(
-        (Path(__file__).parent.parent / "results/reproduction/v0.05-seed1/run.json").read_text()
-    )["config"]
+    stored = json.loads((Path(__file__).parent / "data/frozen-v0.05-seed1/run.json").read_text())[
+        "config"
+    ]
     assert "drive" not in stored["sim"]["actuators"]
     assert cfgmod.from_stored(stored).sim.actuators.drive == "torque"
     assert cfgmod.comparable(stored)["sim"]["actuators"]["drive"] == "torque"

@@ -19,6 +19,9 @@ from comanwalk.figures.search import plot_run
 from comanwalk.runs.store import RunStore, load_run
 
 COMMITTED = Path(__file__).resolve().parents[2] / "results" / "reproduction" / "v0.05-seed1"
+#: The v0.05-seed1 of before the §5 rerun (tests/data/frozen-v0.05-seed1/ABOUT.md): a crowded
+#: Pareto front and far outliers, for the figure's layout.
+FROZEN = Path(__file__).resolve().parents[1] / "data" / "frozen-v0.05-seed1"
 
 V_D = 0.05
 
@@ -230,10 +233,14 @@ def test_summary_of_a_committed_run_matches_its_summary_json():
     assert {k: n for k, n in s.outcome_counts.items() if n} == doc["outcomes"]
     assert s.best.trial == doc["best"]["trial"]
     assert s.best.speed_mps == pytest.approx(doc["best"]["speed_mps"], abs=1e-12)
-    assert s.fastest_walking.trial == doc["fastest_walking"]["trial"]
-    assert s.fastest_stable.trial == doc["fastest_stable"]["trial"]
-    assert list(s.stable_step_range_m) == pytest.approx(doc["stable_step_range_m"], abs=1e-12)
-    assert list(s.walking_step_range_m) == pytest.approx(doc["walking_step_range_m"], abs=1e-12)
+    for mine, theirs in ((s.fastest_walking, doc["fastest_walking"]),
+                         (s.fastest_stable, doc["fastest_stable"])):  # fmt: skip
+        assert (mine is None) == (theirs is None)
+        assert mine is None or mine.trial == theirs["trial"]
+    for mine, theirs in ((s.stable_step_range_m, doc["stable_step_range_m"]),
+                         (s.walking_step_range_m, doc["walking_step_range_m"])):  # fmt: skip
+        assert (mine is None) == (theirs is None)
+        assert mine is None or list(mine) == pytest.approx(theirs, abs=1e-12)
 
 
 def test_pareto_figure_draws_every_candidate_and_connects_the_front(run_dir, tmp_path):
@@ -269,7 +276,7 @@ def _labels(fd):
 def test_pareto_labels_of_a_crowded_front_do_not_overlap():
     """v0.05-seed1 ranked over every stable gait: 15 front gaits, 8 of them within 5 mm/s and
     1.2 CoT of each other (the labels used to run into one blob)."""
-    rep = build_report(COMMITTED, criterion="stable")
+    rep = build_report(FROZEN, criterion="stable")
     fd = plot_pareto(rep)
     ax, labels, renderer = _labels(fd)
     front = rep.front_trials.tolist()
@@ -301,7 +308,7 @@ def test_pareto_labels_of_a_crowded_front_do_not_overlap():
 def test_far_outliers_are_drawn_on_the_edge_and_noted():
     """v0.05-seed1 over every stable gait: the front spans CoT 2.9-5.0; the 4 gaits above
     CoT 6.69 (the only walk at 15.1 among them) are drawn on the top edge, not scaled to."""
-    rep = build_report(COMMITTED, criterion="stable")
+    rep = build_report(FROZEN, criterion="stable")
     fd = plot_pareto(rep)
     cand = rep.candidates.set_index("trial")
     y_top = fd.panel.ylim[1]

@@ -2,8 +2,9 @@
 back with html.parser and its numbers compared with those computed here from the store; the
 images are decoded; nothing outside the file is referred to; the configuration round-trips.
 
-The committed run results/reproduction/v0.05-seed1 is read, never written: every page goes to
-a temporary directory."""
+The run read is tests/data/frozen-v0.05-seed1 (a copy of the committed v0.05-seed1 of before
+the §5 rerun, kept for its mix of outcomes: one walk among creeps and shuffles); it is read,
+never written: every page goes to a temporary directory."""
 
 from __future__ import annotations
 
@@ -31,7 +32,7 @@ from comanwalk.figures.html_report import (
 )
 from comanwalk.runs.store import load_run
 
-RUN = Path(__file__).resolve().parents[2] / "results" / "reproduction" / "v0.05-seed1"
+RUN = Path(__file__).resolve().parents[1] / "data" / "frozen-v0.05-seed1"
 
 
 class Page(HTMLParser):
@@ -145,7 +146,10 @@ def test_headline_numbers_are_those_of_the_store(committed):
         assert floats(v[f"{key}_step_range_m"]) == [steps.min(), steps.max()]
         assert floats(v[f"{key}_sway_range_m"]) == [sways.min(), sways.max()]
     # The reproduction script's own summary of the same run agrees.
-    doc = json.loads((RUN.parent / "summary.json").read_text())["runs"][RUN.name]
+    from comanwalk.tools.reproduce import summarize_run
+
+    run = load_run(RUN)
+    doc = json.loads(json.dumps(summarize_run(run.trials, run.config.gait.bounds)))
     assert floats(v["stable_step_range_m"]) == pytest.approx(doc["stable_step_range_m"])
     assert int(v["best.trial"]) == doc["best"]["trial"]
 

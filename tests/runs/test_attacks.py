@@ -150,7 +150,17 @@ def test_a_command_stops_promptly_on_a_signal_in_the_middle_of_a_long_plan(tmp_p
            "gait.pattern.preview_time_s=10"]  # fmt: skip
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=tmp_path)
     try:
-        time.sleep(6.0)  # start-up and the first seconds of the preview kernel
+        # Wait for the child's own CPU time rather than the clock: on a loaded machine its
+        # start-up (imports, the kernels' cache) takes longer; by 5 CPU-seconds it is in the
+        # ~13 s preview kernel.
+        import psutil
+
+        child, deadline = psutil.Process(proc.pid), time.monotonic() + 120
+        while time.monotonic() < deadline:
+            t = child.cpu_times()
+            if t.user + t.system >= 5.0:
+                break
+            time.sleep(0.1)
         assert proc.poll() is None, proc.communicate()
         t0 = time.monotonic()
         for name in sig.split("+"):
