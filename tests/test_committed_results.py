@@ -56,18 +56,21 @@ BEYOND = RESULTS.parent / "beyond"
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("run", "trial"), [("v0.05-5d-seed1", 62), ("sweep-seed1/v0.1", 89)])
-def test_quoted_gaits_of_the_beyond_the_paper_runs_reproduce_exactly(run, trial):
-    """The only walking gait of the 5-D search (docs/beyond_the_paper.md) and the most
-    efficient walking gait of the gait map at 0.10 m/s re-simulate to their logged rows."""
+@pytest.mark.parametrize(
+    ("run", "trial", "cot"), [("v0.05-5d-seed1", 141, 2.99), ("sweep-seed1/v0.1", 39, 2.60)]
+)
+def test_quoted_gaits_of_the_beyond_the_paper_runs_reproduce_exactly(run, trial, cot):
+    """The cheapest stable gait of the 5-D search and the most efficient stable gait of the
+    gait map at 0.10 m/s, with the costs of transport docs/beyond_the_paper.md quotes,
+    re-simulate to their logged rows."""
     if not (BEYOND / run / "trials.parquet").exists():
         pytest.skip(f"{run} is not committed")
     rec, row, diffs = resimulate(BEYOND / run, trial)
     reproduced, note = reproduction_verdict(load_run(BEYOND / run).meta, rec, row, diffs)
     assert reproduced, note
     _say(run, trial, note)
-    assert not row["fell"] and row["foothold_error_m"] <= 0.01
-    assert not rec["fell"] and rec["foothold_error_m"] <= 0.01
+    assert not row["fell"] and not rec["fell"]
+    assert round(row["cost_of_transport"], 2) == cot
 
 
 #: Of the servo study's 30 sensitivity grids (one per servo and variation, all made by the

@@ -148,7 +148,15 @@ def test_a_command_stops_promptly_on_a_signal_in_the_middle_of_a_long_plan(tmp_p
     cmd = [sys.executable, "-m", "comanwalk", "simulate", "--step-size", "0.05", "--sway",
            "0.06", "--speed", "0.05", "--set", "gait.pattern.dt_s=1e-4", "--set",
            "gait.pattern.preview_time_s=10"]  # fmt: skip
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=tmp_path)
+
+    def default_signals():  # a job started in the background inherits SIGINT ignored
+        signal.signal(signal.SIGINT, signal.SIG_DFL)
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+    proc = subprocess.Popen(
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=tmp_path,
+        preexec_fn=default_signals,
+    )  # fmt: skip
     try:
         # Wait for the child's own CPU time rather than the clock: on a loaded machine its
         # start-up (imports, the kernels' cache) takes longer; by 5 CPU-seconds it is in the

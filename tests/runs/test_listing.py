@@ -53,7 +53,9 @@ def expected_row(run_dir: Path) -> dict:
 @committed
 def test_the_committed_reproduction_runs_are_listed_with_their_figures():
     df = listing.list_runs(REPRODUCTION)
-    names = [Path(p).name for p in df["path"]]
+    names = [str(Path(p).relative_to(REPRODUCTION)) for p in df["path"]]
+    studies = ("current-100A", "current-12.2A", "torque-error", "torque-measured", "voltage-error")
+    drive = [f"v0.15-drive/{n}-20x20" for n in studies]
     assert names == [
         "grid-v0.05-20x20",
         "grid-v0.15-20x20",
@@ -61,6 +63,7 @@ def test_the_committed_reproduction_runs_are_listed_with_their_figures():
         "v0.05-seed1",
         "v0.05-seed2",
         "v0.05-seed3",
+        *drive,
         "v0.15-literal",
         "v0.15-seed1",
         "v0.15-seed2",
@@ -81,13 +84,15 @@ def test_the_committed_reproduction_runs_are_listed_with_their_figures():
             else:
                 assert (None if got is pd.NA else got) == value, (d, key)
         assert r["error"] == "" and r["finished"]
-        grid = d.name.startswith("grid")
+        name = str(d.relative_to(REPRODUCTION))
+        grid = d.name.startswith("grid") or d.parent.name == "v0.15-drive"
         assert (r["kind"], r["method"]) == (("grid", "grid") if grid else ("learn", "rlpf"))
         assert r["budget"] == (400 if grid or d.name.startswith("v0.15") else 120)
-        assert math.isnan(r["wall_time_s"])  # these runs were stored before it was recorded
-        assert pd.isna(r["schema_version"])
-        if d.name in summary:  # the reproduction tool's own counts agree
-            s = summary[d.name]
+        assert r["schema_version"] == 5  # made by this version (the §5 rerun)
+        if not grid:
+            assert r["wall_time_s"] > 0
+        if name in summary:  # the reproduction tool's own counts agree
+            s = summary[name]
             assert (r["walking"], r["stable"], r["infeasible"]) == (
                 s["walking"],
                 s["stable"],
@@ -96,9 +101,11 @@ def test_the_committed_reproduction_runs_are_listed_with_their_figures():
             assert r["fell"] == s["outcomes"]["fall"]
             assert r["best_reward_trial"] == s["best"]["trial"]
     one = df[df["path"].str.endswith("v0.05-seed1")].iloc[0]
-    # The one walking trial of seed 1 at 0.05 m/s is trial 19 (docs/reproduction.md).
-    assert (one["walking"], one["best_trial"]) == (1, 19)
-    assert one["best_speed_mps"] == pytest.approx(0.05596, abs=1e-5)
+    # Seed 1 at 0.05 m/s has no walking trial (docs/reproduction.md): no best walking gait.
+    assert one["walking"] == 0 and pd.isna(one["best_trial"]) and math.isnan(one["best_speed_mps"])
+    # ... while its best reward is the summary's best gait (V 0.050 m/s)
+    best = summary["v0.05-seed1"]["best"]
+    assert one["best_reward_speed_mps"] == pytest.approx(best["speed_mps"], rel=1e-12)
 
 
 def _tiny_runs(root: Path) -> dict[str, Path]:
