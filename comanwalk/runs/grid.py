@@ -24,7 +24,7 @@ from comanwalk.runs.loop import stored_rows
 from comanwalk.runs.progress import Progress
 from comanwalk.runs.store import RunStore, check_unedited, is_empty_dir
 
-__all__ = ["grid_points", "run_grid"]
+__all__ = ["grid_points", "run_grid", "store_in_chunks"]
 
 
 def grid_points(cfg: cfgmod.Config, n_step: int, n_sway: int) -> np.ndarray:
@@ -76,26 +76,34 @@ def run_grid(
     bar = Progress(
         len(points), len(points) - len(todo), progress, label="grid", speed_mps=cfg.run.speed_mps
     )
+    jobs = [
+        TrialJob(
+            i + 1,
+            float(points[i, 0]),
+            float(points[i, 1]),
+            cfg.run.speed_mps,
+            trial_seed(cfg.run.seed, i + 1),
+        )
+        for i in todo
+    ]
+    store_in_chunks(store, cfg, jobs, chunk, bar)
+    return out
+
+
+def store_in_chunks(store: RunStore, cfg: cfgmod.Config, jobs: list, chunk: int, bar) -> None:
+    """Run ``jobs`` (:class:`~comanwalk.runs.jobs.TrialJob`, in trial order) on a farm of
+    ``cfg`` and append them to ``store`` ``chunk`` at a time, one generation each, so that a
+    kill loses at most one chunk; ``bar`` (a :class:`~comanwalk.runs.progress.Progress`) is
+    updated after each and closed, and the store's lock is held meanwhile and released."""
     store.lock()
     try:
         with Farm(cfg, workers=min(cfg.run.workers, chunk)) as farm:
             generation = store.n_generations
-            for start in range(0, len(todo), chunk):
-                idx = todo[start : start + chunk]
-                jobs = [
-                    TrialJob(
-                        i + 1,
-                        float(points[i, 0]),
-                        float(points[i, 1]),
-                        cfg.run.speed_mps,
-                        trial_seed(cfg.run.seed, i + 1),
-                    )
-                    for i in idx
-                ]
+            for start in range(0, len(jobs), chunk):
+                part = jobs[start : start + chunk]
                 generation += 1
-                store.append(stored_rows(jobs, farm.run(jobs), generation))
+                store.append(stored_rows(part, farm.run(part), generation))
                 bar.update(store.trials)
     finally:
         bar.close()
         store.unlock()
-    return out

@@ -30,9 +30,8 @@ from comanwalk import config as cfgmod
 from comanwalk.errors import UsageError
 from comanwalk.limits import MAX_STEPS, check_count
 from comanwalk.outcome.criteria import stable_mask
-from comanwalk.runs.farm import Farm
+from comanwalk.runs.grid import store_in_chunks
 from comanwalk.runs.jobs import TrialJob
-from comanwalk.runs.loop import stored_rows
 from comanwalk.runs.progress import Progress
 from comanwalk.runs.store import (
     RunStore,
@@ -146,28 +145,14 @@ def verify_run(
         todo = list(range(done, len(gaits)))
         bar = Progress(len(gaits), done, progress, label=f"verify {n} steps",
                        speed_mps=cfg.run.speed_mps)  # fmt: skip
-        store.lock()
-        try:
-            with Farm(cfg_n, workers=min(cfg_n.run.workers, chunk)) as farm:
-                generation = store.n_generations
-                for start in range(0, len(todo), chunk):
-                    idx = todo[start : start + chunk]
-                    jobs = [
-                        TrialJob.from_theta(
-                            i + 1,
-                            [gaits[i][p] for p in names],
-                            names,
-                            cfg.run.speed_mps,
-                            int(gaits[i]["seed"]),
-                        )
-                        for i in idx
-                    ]
-                    generation += 1
-                    store.append(stored_rows(jobs, farm.run(jobs), generation))
-                    bar.update(store.trials)
-        finally:
-            bar.close()
-            store.unlock()
+        jobs = [
+            TrialJob.from_theta(
+                i + 1, [gaits[i][p] for p in names], names, cfg.run.speed_mps,
+                int(gaits[i]["seed"]),
+            )
+            for i in todo
+        ]  # fmt: skip
+        store_in_chunks(store, cfg_n, jobs, chunk, bar)
         walked = store.trials.sort_values("trial").to_dict("records")
         for g, w in zip(doc["gaits"], walked, strict=True):
             g["walks"][str(n)] = {
