@@ -144,14 +144,15 @@ def _learn_config(
     return cfgmod.with_servo(cfgmod.with_overrides(base, over), servo)
 
 
-def _fit_initial_design(cfg: Config, trials, init, resume: bool, settings, quiet: bool) -> Config:
-    # ``init``: the --init value, or the --config file (a design written in a file is kept)
+def _fit_initial_design(
+    cfg: Config, trials, design_given: bool, resume: bool, settings, quiet: bool
+) -> Config:
     """A ``--trials`` budget below the initial uniform design L (``rlpf.n_init``, 20 by
     default) that nobody chose shrinks the design to the budget (and the first generation
     with it), and says so: ``learn --speed 0.05 --trials 10`` is a quick look, not an error.
     A design the user set (``--init``, ``--set rlpf.n_init=…``, a file's) is kept and checked
     as given; a resumed run keeps its stored one."""
-    chosen = init is not None or any(str(s).startswith("rlpf.n_init") for s in settings or ())
+    chosen = design_given or any(str(s).startswith("rlpf.n_init") for s in settings or ())
     if trials is None or chosen or resume or cfg.run.trials >= cfg.rlpf.n_init:
         return cfg
     n = cfg.run.trials
@@ -255,7 +256,8 @@ def learn_command(
         names = [n.strip() for n in search.split(",") if n.strip() and n.strip() != "none"]
         over["gait"] = {"extra_parameters": names}
     cfg = _learn_config(speed, config, out, resume, over, servo, settings)
-    cfg = _fit_initial_design(cfg, trials, init or config, resume, settings, quiet)
+    given = init is not None or config is not None  # --init, or a file's design: kept
+    cfg = _fit_initial_design(cfg, trials, given, resume, settings, quiet)
     plan = learn.prepare(cfg, out, resume=resume, optuna_storage=optuna_storage)
     if plan.finished and not quiet:
         more = (

@@ -18,7 +18,7 @@ from comanwalk.physics.actuators import SeriesElasticActuators
 from comanwalk.robot import model
 from comanwalk.sim._pybullet import pb
 from comanwalk.sim.config import SimConfig
-from comanwalk.sim.measures import LoopEnd
+from comanwalk.sim.measures import LoopEnd, slide_to_end
 from comanwalk.sim.schedule import RestCheck, Schedule
 
 
@@ -177,12 +177,9 @@ def run_compiled(
     fell = code != kernel.FALL_NONE
     slide = float(acc[kernel.A_SLIDE])
     if not fell and k_walk <= k:  # the feet still planted at the end (as the reference loop)
-        anchor, last = args["foot_anchor"], args["foot_last"]
-        for fi in (0, 1):
-            if args["foot_anchored"][fi]:
-                d = math.hypot(float(last[fi, 0]) - float(anchor[fi, 0]),
-                               float(last[fi, 1]) - float(anchor[fi, 1]))  # fmt: skip
-                slide = max(slide, d)
+        planted = zip(args["foot_anchor"], args["foot_anchored"], strict=True)
+        anchors = [a if on else None for a, on in planted]
+        slide = slide_to_end(slide, anchors, args["foot_last"])
     return LoopEnd(
         k=k,
         fell=fell,

@@ -262,6 +262,7 @@ def run_steps(
     has_wrench = np.zeros(2, dtype=np.bool_)
     cop = np.zeros(3)
     n_checks = check_step.size
+    n_lift = lift_step.size
 
     k = k0
     while k < k1:
@@ -482,7 +483,6 @@ def run_steps(
             if f > acc[A_MAX_SWING]:
                 acc[A_MAX_SWING] = f
         ic = iacc[IA_CHECK]
-        n_lift = lift_step.size
         if k == k_walk and n_lift > 0:
             for fi in range(2):
                 foot_anchor[fi, 0] = foot_buf[fi, capi.LS_LINK_POS]

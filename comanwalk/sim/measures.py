@@ -80,6 +80,16 @@ class LoopEnd:
     rec: dict | None
 
 
+def slide_to_end(slide: float, anchors, last) -> float:
+    """``slide`` [m] raised to the distance each foot still planted at the trial's end moved
+    since its stance began: ``anchors`` (2,) of (x, y) or None (not planted), ``last`` (2,)
+    of the feet's (x, y) at the last step read [m]. Both step loops call it."""
+    for a, p in zip(anchors, last, strict=True):
+        if a is not None:
+            slide = max(slide, math.hypot(float(p[0]) - float(a[0]), float(p[1]) - float(a[1])))
+    return slide
+
+
 def swing_contact(log_fz, windows, steps_done: int) -> tuple[float, float]:
     """(largest contact fraction, largest mean normal force [N]) of a swing foot over one
     swing's middle (``windows``, from :func:`comanwalk.sim.schedule.swing_windows`), from the

@@ -56,7 +56,7 @@ from comanwalk.robot import model
 from comanwalk.sim._pybullet import pb
 from comanwalk.sim.compiled import find_capi, run_compiled
 from comanwalk.sim.config import SimConfig
-from comanwalk.sim.measures import LoopEnd, measure
+from comanwalk.sim.measures import LoopEnd, measure, slide_to_end
 from comanwalk.sim.schedule import RestCheck, make_schedule, trial_steps
 from comanwalk.sim.start import rest_state
 
@@ -459,11 +459,7 @@ class World:
                         min_margin = m
             step_sim(physicsClientId=c)
         if not fell and k_walk <= k:
-            for fi in (0, 1):  # the feet still planted at the end
-                a = foot_anchor[fi]
-                if a is not None:
-                    lp = ls[fi][4]
-                    slide = max(slide, math.hypot(lp[0] - a[0], lp[1] - a[1]))
+            slide = slide_to_end(slide, foot_anchor, (ls[0][4], ls[1][4]))  # still planted
         return LoopEnd(
             k=k,
             fell=fell,

@@ -184,6 +184,7 @@ def persistence(root: Path = OUT, top: int = PERSIST_TOP, n_steps: int = PERSIST
     re-simulated with ``n_steps`` steps: each "persists" (the same outcome), "falls", or
     "changes outcome" (to the outcome named). Written to ``<root>/persistence.json``."""
     from comanwalk.runs.trial import row_extra, run_trial
+    from comanwalk.runs.verify import VERDICTS, best_stable, verdict
 
     doc: dict = {"n_steps": n_steps, "top": top, "runs": {}}
     for d in _dirs(root):
@@ -193,9 +194,8 @@ def persistence(root: Path = OUT, top: int = PERSIST_TOP, n_steps: int = PERSIST
         meta = json.loads((d / "run.json").read_text())
         cfg = cfgmod.from_stored(meta["config"])
         long = cfgmod.with_overrides(cfg, {"gait": {"n_steps": n_steps}})
-        stable = df[stable_mask(df)].sort_values(["reward", "trial"], ascending=[False, True])
         rows = []
-        for _, r in stable.head(top).iterrows():
+        for _, r in best_stable(df, top).iterrows():
             row = r.to_dict()
             rec = run_trial(
                 row["step_size_m"],
@@ -205,14 +205,10 @@ def persistence(root: Path = OUT, top: int = PERSIST_TOP, n_steps: int = PERSIST
                 extra=row_extra(row, cfg),
             )
             was, now = str(row["outcome"]), str(rec["outcome"])
-            verdict = (
-                "persists" if now == was else ("falls" if now == "fall" else "changes outcome")
-            )
             rows.append({"trial": int(row["trial"]), "outcome_4": was, "outcome_8": now,
                          "speed_4_mps": _f(row["speed_mps"]), "speed_8_mps": _f(rec["speed_mps"]),
-                         "verdict": verdict})  # fmt: skip
-        counts = {v: sum(1 for x in rows if x["verdict"] == v)
-                  for v in ("persists", "falls", "changes outcome")}  # fmt: skip
+                         "verdict": verdict(was, now)})  # fmt: skip
+        counts = {v: sum(1 for x in rows if x["verdict"] == v) for v in VERDICTS}
         doc["runs"][d.name] = {"gaits": rows, "counts": counts}
         print(f"{d.name}: {counts}", flush=True)
     atomic_write_bytes(root / "persistence.json", (json.dumps(doc, indent=1) + "\n").encode())
