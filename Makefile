@@ -10,7 +10,7 @@ $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet -e '.[dev,cluster,baselines,view]'
-	@# compile the numba kernels once, into the user's cache (~/.cache/comanwalk/numba)
+	@# compile the numba kernels once, into the user's cache (~/.cache/comanwalk/numba/kernels-<digest of their sources>: shared by every clone)
 	$(BIN)/python -c "from comanwalk.config import Config; from comanwalk.runs.trial import plan_for; from comanwalk.sim.world import warm_up; plan_for(0.05, 0.06, 0.05, Config()); print('comanwalk: step loop', warm_up())"
 	touch $(STAMP)
 

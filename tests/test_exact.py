@@ -258,3 +258,41 @@ def test_the_quaternion_of_a_rotation_matrix_is_scipys_to_rounding():
             want = -want  # q and -q are one rotation
         assert np.abs(got - want).max() < 1e-12
     assert matrix_quaternion(np.eye(3)) == (0.0, 0.0, 0.0, 1.0)
+
+
+def test_every_cached_kernel_and_what_it_calls_is_in_the_cache_digest():
+    """A file that defines cached kernels, or compiled functions they call, changes the
+    digest the cache is filed under; each cached kernel is filed there, not by its path."""
+    from comanwalk import _numba_cache
+    from comanwalk.robot import kernels
+    from comanwalk.sim import kernel
+
+    compiled = sorted(
+        str(p.relative_to(PACKAGE))
+        for p in PACKAGE.rglob("*.py")
+        if re.search(r"cache=True|ExternalFunction", p.read_text())
+        and "tools" not in p.parts
+        and p.name != "_numba_cache.py"
+    )
+    assert compiled == sorted(_numba_cache.KERNEL_SOURCES)
+    digest = _numba_cache.kernel_digest()[:20]
+    for fn in (kernels.forward_kinematics, kernel.run_steps):
+        assert isinstance(fn._cache._impl._locator, _numba_cache.KernelCacheLocator)
+        assert f"kernels-{digest}" in Path(fn._cache._cache_path).parts
+
+
+def test_the_cache_digest_changes_with_any_kernel_source(tmp_path, monkeypatch):
+    from comanwalk import _numba_cache
+
+    for rel in _numba_cache.KERNEL_SOURCES:
+        (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / rel).write_bytes((PACKAGE / rel).read_bytes())
+    monkeypatch.setattr(_numba_cache, "PACKAGE", tmp_path)
+    digests = set()
+    for rel in (None, *_numba_cache.KERNEL_SOURCES):
+        if rel is not None:
+            (tmp_path / rel).write_text((tmp_path / rel).read_text() + "\n# edited\n")
+        _numba_cache.kernel_digest.cache_clear()
+        digests.add(_numba_cache.kernel_digest())
+    _numba_cache.kernel_digest.cache_clear()
+    assert len(digests) == 1 + len(_numba_cache.KERNEL_SOURCES)

@@ -60,6 +60,14 @@ def test_pure_layers_load_no_engine_cli_or_plotting(package):
     assert [m for m in HEAVY if m in loaded] == []
 
 
+def test_a_farm_worker_loads_no_table_plotting_or_cli_library():
+    """A worker imports what a trial needs: the trial runner, the engine and the kernels,
+    not pandas, pyarrow, matplotlib or typer (their import is a third of a worker's start)."""
+    loaded = _loaded_after_import(["comanwalk.runs.farm", "comanwalk.runs.trial"])
+    assert "comanwalk.sim.world" in loaded
+    assert [m for m in ("pandas", "pyarrow", "matplotlib", "typer") if m in loaded] == []
+
+
 def test_the_search_knows_nothing_of_the_robot():
     loaded = _loaded_after_import(_modules("comanwalk.search"))
     robotic = ("comanwalk.robot", "comanwalk.physics", "comanwalk.gait", "comanwalk.sim",

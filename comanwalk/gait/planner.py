@@ -58,12 +58,65 @@ def whole_body_posture(
 
     Returns:
         (pelvis_pos (N, 3), q (N, 15), frames, com_error_m (float), reachable (N,) bool)
+
+    The iterations run in one compiled kernel, a sample at a time
+    (:func:`comanwalk.robot.kernels.posture_iterations`); :func:`posture_reference` is the
+    same loop written with the array-at-a-time kinematics, kept as its readable reference
+    (the tests compare the two bit for bit, ``make bench`` times both).
     """
+    from comanwalk.robot import kernels
+    from comanwalk.robot.kinematics import _tree
+
+    com_target = np.ascontiguousarray(np.atleast_2d(np.asarray(com_target, dtype=float)))
+    n = com_target.shape[0]
+    t = _tree(camera_staff)
+    q = np.zeros((n, model.N_JOINTS))
+    # The Waist sits about 3 cm below the CoM in a bent-knee stance.
+    pelvis = np.ascontiguousarray(com_target - np.array([0.0, 0.0, 0.03]))
+    reachable = np.empty(n, dtype=bool)
+    side_arrays = {
+        s: np.ascontiguousarray(np.broadcast_to(np.asarray(ankle[s], dtype=float), (n, 3)))
+        for s in ("L", "R")
+    }
+    err = kernels.posture_iterations(
+        com_target,
+        side_arrays["L"],
+        side_arrays["R"],
+        np.asarray(model.HIP_CENTER_M["L"], dtype=float),
+        np.asarray(model.HIP_CENTER_M["R"], dtype=float),
+        model.LEG_SLICES["L"].start,
+        model.LEG_SLICES["R"].start,
+        model.THIGH_LENGTH_M,
+        model.SHANK_LENGTH_M,
+        t.parent,
+        t.origin,
+        t.axis,
+        t.com,
+        t.mass,
+        iterations,
+        tol_m,
+        pelvis,
+        q,
+        reachable,
+    )
+    frames = forward_kinematics(pelvis, np.eye(3), q, camera_staff)
+    return pelvis, q, frames, float(err), reachable
+
+
+def posture_reference(
+    com_target: np.ndarray,
+    ankle: dict[str, np.ndarray],
+    iterations: int = 12,
+    tol_m: float = 1e-5,
+    camera_staff: bool = False,
+):
+    """:func:`whole_body_posture` as array-at-a-time iterations of the public kinematics
+    (leg IK → forward kinematics → whole-body CoM → shift the pelvis by the CoM error): the
+    readable reference of the compiled kernel, the same result to the last bit."""
     com_target = np.atleast_2d(com_target)
     n = com_target.shape[0]
     eye = np.broadcast_to(np.eye(3), (n, 3, 3))
     q = np.zeros((n, model.N_JOINTS))
-    # The Waist sits about 3 cm below the CoM in a bent-knee stance.
     pelvis = com_target - np.array([0.0, 0.0, 0.03])
     err = np.inf
     frames = None

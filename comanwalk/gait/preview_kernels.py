@@ -11,9 +11,11 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from comanwalk import _numba_cache
 from comanwalk.exact import check_numba
 
 check_numba()
+_numba_cache.install()
 
 
 @njit(cache=True, inline="always")

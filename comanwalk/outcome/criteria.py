@@ -70,11 +70,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 
 from comanwalk.errors import UsageError
+
+if TYPE_CHECKING:  # the trial path (a farm worker) loads no pandas
+    import pandas as pd
 
 __all__ = [
     "CRITERIA",

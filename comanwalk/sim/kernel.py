@@ -44,8 +44,13 @@ import math
 import numpy as np
 from numba import njit, types
 
+from comanwalk import _numba_cache
+from comanwalk.exact import check_numba
 from comanwalk.sim import capi
 from comanwalk.sim.kernel_math import euler_from_quat, py_hypot, quat_matrix, support_margin
+
+check_numba()
+_numba_cache.install()
 
 _memcpy = types.ExternalFunction("memcpy", types.int64(types.int64, types.int64, types.int64))
 

@@ -20,6 +20,12 @@ import sys
 import numpy as np
 from numba import njit
 
+from comanwalk import _numba_cache
+from comanwalk.exact import check_numba
+
+check_numba()
+_numba_cache.install()
+
 _T27 = 134217729.0  # 2**27 + 1, Veltkamp's splitting constant
 _PY312 = sys.version_info >= (3, 12)
 _PYBULLET_PI = 3.1415926535897932384626433832795029  # pybullet.c's PYBULLET_PI
@@ -259,3 +265,16 @@ def support_margin(x, y, px, py, n):
 
 
 # -- the step loop ------------------------------------------------------------------------
+
+
+@njit(cache=True)
+def interp_rows(values, idx, w0, w, out):
+    """out[n] = values[idx[n]] w0[n] + values[idx[n] + 1] w[n], row by row: the linear
+    interpolation of :class:`comanwalk.sim.schedule._Interpolation` (each product rounded,
+    then the sum, as numpy's elementwise form; written out because numpy's broadcast of a
+    (N, 1) weight over 15 columns is the slowest part of a trial's set-up)."""
+    for n in range(idx.shape[0]):
+        i = idx[n]
+        a, b = w0[n], w[n]
+        for c in range(values.shape[1]):
+            out[n, c] = values[i, c] * a + values[i + 1, c] * b

@@ -108,19 +108,22 @@ def make_schedule(traj: JointTrajectory, cfg: SimConfig, compensated: bool) -> S
     n_settle, n_total = trial_steps(traj, cfg)
     t_plan = np.clip((np.arange(n_total) - n_settle) * dt, 0.0, traj.duration_s)
     grid = np.arange(traj.q_ref.shape[0]) * traj.dt_s
-    q_ref = _interp_rows(t_plan, grid, traj.q_ref)
-    tau_ff = _interp_rows(t_plan, grid, traj.tau_ff)
-    dq_plan = np.gradient(traj.q_ref, traj.dt_s, axis=0)
-    dq_ref = _interp_rows(t_plan, grid, dq_plan)
-    dq_ref[:n_settle] = 0.0
+    at = _Interpolation(t_plan, grid)
+    q_ref = at.rows(traj.q_ref)
+    tau_ff = at.rows(traj.tau_ff)
+    rates = cfg.actuators.velocity_feedforward  # else the D terms see the measured rates alone
+    if rates:
+        dq_ref = at.rows(np.gradient(traj.q_ref, traj.dt_s, axis=0))
+        dq_ref[:n_settle] = 0.0
+    else:
+        dq_ref = np.zeros_like(q_ref)
     dtau_ff = None
     if compensated:  # the rate of the pre-deflection, for the D term
-        dtau_ff = _interp_rows(t_plan, grid, np.gradient(traj.tau_ff, traj.dt_s, axis=0))
-        dtau_ff[:n_settle] = 0.0
-    if not cfg.actuators.velocity_feedforward:  # the D terms see the measured rates alone
-        dq_ref[:] = 0.0
-        if dtau_ff is not None:
-            dtau_ff[:] = 0.0
+        if rates:
+            dtau_ff = at.rows(np.gradient(traj.tau_ff, traj.dt_s, axis=0))
+            dtau_ff[:n_settle] = 0.0
+        else:
+            dtau_ff = np.zeros_like(tau_ff)
 
     step_of = lambda t_s: n_settle + int(round(t_s / dt))  # noqa: E731
     k_walk = min(step_of(traj.t_walk_start_s), n_total - 1)
@@ -159,7 +162,7 @@ def make_schedule(traj: JointTrajectory, cfg: SimConfig, compensated: bool) -> S
         lifts=sorted(
             (step_of(t0), 0 if side == "L" else 1) for side, t0, _ in traj.swing_intervals
         ),
-        plan_base_y=_interp_rows(t_plan, grid, traj.base_pos[:, 1:2])[:, 0],
+        plan_base_y=at.rows(traj.base_pos[:, 1:2])[:, 0],
     )
 
 
@@ -208,8 +211,21 @@ def swing_windows(swing_intervals, step_of) -> list[tuple[int, int, int]]:
     return out
 
 
-def _interp_rows(t: np.ndarray, grid: np.ndarray, values: np.ndarray) -> np.ndarray:
-    """Linear interpolation of each column of ``values`` (sampled on ``grid``) at times ``t``."""
-    idx = np.clip(np.searchsorted(grid, t, side="right") - 1, 0, len(grid) - 2)
-    w = ((t - grid[idx]) / (grid[idx + 1] - grid[idx]))[:, None]
-    return values[idx] * (1.0 - w) + values[idx + 1] * w
+class _Interpolation:
+    """Linear interpolation at times ``t`` of series sampled on ``grid``: the sample index
+    and weight of each time are found once and serve every series of the trial."""
+
+    def __init__(self, t: np.ndarray, grid: np.ndarray):
+        self.idx = np.clip(np.searchsorted(grid, t, side="right") - 1, 0, len(grid) - 2)
+        self.w = (t - grid[self.idx]) / (grid[self.idx + 1] - grid[self.idx])
+        self.w0 = 1.0 - self.w
+
+    def rows(self, values: np.ndarray) -> np.ndarray:
+        """Each column of ``values`` (sampled on the grid) at the times:
+        ``values[i] (1 − w) + values[i + 1] w`` (compiled, the same bits as numpy's form)."""
+        from comanwalk.sim.kernel_math import interp_rows
+
+        values = np.ascontiguousarray(values, dtype=float)
+        out = np.empty((self.idx.shape[0], values.shape[1]))
+        interp_rows(values, self.idx, self.w0, self.w, out)
+        return out

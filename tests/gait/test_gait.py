@@ -47,3 +47,30 @@ def test_short_periods_build():
     """1 cm at 0.15 m/s (T = 0.067 s) is in the paper's box: it must build (and may fall)."""
     gp = gait.plan(0.01, 0.05, 0.15)
     assert gp.pattern.step_period_s == pytest.approx(0.01 / 0.15)
+
+
+@pytest.mark.parametrize(
+    "step, sway, speed, staff",
+    [(0.06, 0.05, 0.05, False), (0.17, 0.09, 0.15, True), (0.02, 0.0, 0.05, False)],
+)
+def test_the_compiled_posture_equals_its_array_reference_bit_for_bit(step, sway, speed, staff):
+    """The fused posture kernel (a sample at a time, each sine computed once) returns what the
+    array-at-a-time iterations of the public IK and kinematics return, to the last bit."""
+    from comanwalk.gait.pattern import make_pattern
+
+    pat = make_pattern(step, sway, speed)
+    lift = np.array([0.0, 0.0, model.ANKLE_HEIGHT_M])
+    ankle = {"L": pat.left_foot + lift, "R": pat.right_foot + lift}
+    for it, tol in ((12, 1e-5), (3, 0.0)):
+        a = gait.whole_body_posture(pat.com, ankle, it, tol, camera_staff=staff)
+        b = gait.posture_reference(pat.com, ankle, it, tol, camera_staff=staff)
+        for x, y in ((a[0], b[0]), (a[1], b[1]), (a[4], b[4])):
+            assert x.tobytes() == y.tobytes()
+        for name in ("rot", "pos", "com"):
+            assert getattr(a[2], name).tobytes() == getattr(b[2], name).tobytes()
+        assert a[3] == b[3] and 0.0 < a[3] < 0.05
+    # a posture out of reach is flagged the same way by both
+    far = {s: ankle[s] - [0.0, 0.0, 0.2] for s in ankle}
+    a = gait.whole_body_posture(pat.com, far, camera_staff=staff)
+    b = gait.posture_reference(pat.com, far, camera_staff=staff)
+    assert not a[4].any() and a[4].tobytes() == b[4].tobytes() and a[1].tobytes() == b[1].tobytes()
