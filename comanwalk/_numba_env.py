@@ -4,7 +4,9 @@
   ``math.sin`` and its kin with SVML, which rounds unlike the C library; a trial must not
   depend on whether that library is present (:mod:`comanwalk.exact`).
 * ``NUMBA_CACHE_DIR``: unless the user set it, the compiled kernels are cached under the
-  user's cache directory (:func:`numba_cache_dir`), not inside the checkout.
+  user's cache directory (:func:`numba_cache_dir`), not inside the checkout; inside it,
+  :mod:`comanwalk._numba_cache` files them under a digest of their sources, so that every
+  clone of the same code shares them.
 
 Once numba is loaded (imported before comanwalk) nothing is changed;
 :func:`comanwalk.exact.check_numba` refuses to run kernels under SVML then.

@@ -1,6 +1,7 @@
 """Clusters of gait parameters (e.g. the stable trials of a run), found reproducibly.
 
-DBSCAN (scikit-learn's :class:`sklearn.cluster.DBSCAN`), run on range-normalized coordinates
+DBSCAN (Ester et al. 1996, as :class:`sklearn.cluster.DBSCAN` defines it), run on
+range-normalized coordinates
 ``u = (x − low) / (high − low)`` so that both gait parameters count alike whatever their units;
 distances are Euclidean in ``u``. A point is a *core* point if at least ``min_samples`` points
 (itself included) lie within ``eps`` of it; clusters are the connected groups of core points
@@ -8,6 +9,8 @@ distances are Euclidean in ``u``. A point is a *core* point if at least ``min_sa
 point (a *border* point). scikit-learn gives a border point to the first cluster that reaches
 it; here it goes to the cluster of its nearest core point (ties to the smaller trial id), so the
 result does not depend on the input order. Other points are noise and belong to no cluster.
+:func:`_dbscan` is written here (pairwise distances a row at a time): importing scikit-learn
+took 2 s of every ``learn`` run's end, for a few hundred points.
 
 Defaults: ``eps = 0.08`` (8 % of each range: 1.2 cm of step size, 0.8 cm of lateral sway in the
 default box, a bit more than the learner's late perturbation noise) and ``min_samples = 1``.
@@ -89,8 +92,6 @@ def find_clusters(
         ValueError: On bad shapes, non-finite values, bad bounds, duplicate ids, ``eps ≤ 0`` or
             ``min_samples < 1``; the message names the argument.
 
-    scikit-learn is imported on the first call (2-4 s here, mostly scipy.stats), not with
-    this module, so that commands that never cluster do not pay for it.
     """
     low, high = check_bounds(bounds)
     d = low.size
@@ -130,21 +131,12 @@ def find_clusters(
     if n == 0:
         return []
 
-    from sklearn.cluster import DBSCAN  # here, not at the top: the import costs seconds
-
     # Canonical order (by trial id) so the result never depends on the input order.
     order = np.argsort(ids, kind="stable")
     ids, x = ids[order].astype(int), x[order]
     r = None if r is None else r[order]
     u = (x - low) / (high - low)
-    db = DBSCAN(eps=float(eps), min_samples=int(min_samples)).fit(u)
-    labels = db.labels_.copy()
-    core = np.zeros(n, dtype=bool)
-    core[db.core_sample_indices_] = True
-    core_idx = np.flatnonzero(core)  # ascending, so ascending by trial id
-    for i in np.flatnonzero((labels >= 0) & ~core):  # border points: nearest core point
-        dist = np.sqrt(((u[core_idx] - u[i]) ** 2).sum(axis=1))
-        labels[i] = labels[core_idx[np.argmin(dist)]]  # the first minimum: the smaller id
+    labels = _dbscan(u, float(eps), int(min_samples))
     n_found = int(labels.max()) + 1 if n else 0
 
     clusters = []
@@ -178,6 +170,40 @@ def find_clusters(
         Cluster(i, c.members, c.centre, c.lows, c.highs, c.best_trial, c.best_reward, c.size)
         for i, c in enumerate(clusters)
     ]
+
+
+def _dbscan(u: np.ndarray, eps: float, min_samples: int) -> np.ndarray:
+    """Cluster labels (0, 1, …; −1 for noise) of the rows of ``u`` (n, d): core points have
+    ``≥ min_samples`` rows (themselves included) within Euclidean distance ``≤ eps``; a
+    cluster is a connected group of core points within ``eps`` of each other, with each
+    non-core point within ``eps`` of a core point given to its nearest one (the first row
+    on ties)."""
+    n = u.shape[0]
+    near: list[tuple[np.ndarray, np.ndarray]] = []
+    core = np.zeros(n, dtype=bool)
+    for i in range(n):
+        dist = np.sqrt(((u - u[i]) ** 2).sum(axis=1))
+        idx = np.flatnonzero(dist <= eps)  # ascending
+        near.append((idx, dist[idx]))
+        core[i] = idx.size >= min_samples
+    labels = np.full(n, -1)
+    n_found = 0
+    for i in np.flatnonzero(core):
+        if labels[i] >= 0:
+            continue
+        labels[i], todo = n_found, [i]
+        while todo:
+            for j in near[todo.pop()][0]:
+                if core[j] and labels[j] < 0:
+                    labels[j] = n_found
+                    todo.append(j)
+        n_found += 1
+    for i in np.flatnonzero(~core):
+        idx, dist = near[i]
+        keep = core[idx]
+        if keep.any():
+            labels[i] = labels[idx[keep][np.argmin(dist[keep])]]  # first minimum: smaller row
+    return labels
 
 
 def describe(

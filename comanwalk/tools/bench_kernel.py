@@ -215,10 +215,15 @@ def _profile_kernels():
     return state, wrenches, torques, steps
 
 
-def profile(n: int = 20_000) -> dict[str, float]:
+def profile(
+    n: int = 20_000, repeats: int = 5, gait_args: tuple = (0.036, 0.036, 0.05)
+) -> dict[str, float]:
     """µs per call of each engine call the compiled loop makes per step (each timed alone in
-    a compiled loop of ``n`` calls, on the standing robot), and the full compiled step of a
-    walking trial; the remainder is the kernel's own arithmetic and bookkeeping."""
+    a compiled loop of ``n`` calls, on the robot released from the plan's first pose), and
+    the full compiled step of a trial of ``gait_args`` (step [m], sway [m], speed [m/s]);
+    the remainder is the kernel's own arithmetic and bookkeeping. Each figure is the
+    smallest of ``repeats`` measurements: on a shared machine noise only adds time, and a
+    difference of medians can come out negative."""
     import time
 
     import numpy as np
@@ -231,28 +236,37 @@ def profile(n: int = 20_000) -> dict[str, float]:
     state, wrenches, torques, steps = _profile_kernels()
     world = sim.get_world()
     cfg = SimConfig()
-    traj = gait.plan(0.10, 0.06, 0.05).trajectory
-    full = world.run(traj, cfg)
-    handle, _, _, u_index = world._capi
+    traj = gait.plan(*gait_args).trajectory
     feet = np.array([model.FOOT_LINK_INDEX["L"], model.FOOT_LINK_INDEX["R"]], dtype=np.int64)
-    out = {}
-    for name, fn, args in (
-        ("state request (1) + reads", state, (handle, world.body, 0, feet)),
-        ("foot wrenches (4 commands)", wrenches, (handle, world.body, 0, feet)),
-        ("joint torques (1 command)", torques, (handle, world.body, 0, u_index)),
-        ("stepSimulation (1)", steps, (handle, 0)),
-    ):
-        world.rebuild(cfg.timestep_s)
-        world.set_state(traj.base_pos[0], traj.base_rot0, traj.q_ref[0])
-        call_args = list(args)
-        fn(*call_args)  # compile
-        call_args[2 if name != "stepSimulation (1)" else 1] = n
-        t0 = time.perf_counter()
-        fn(*call_args)
-        out[name] = 1e6 * (time.perf_counter() - t0) / n
-    total = 1e6 * full.wall_time_s / full.sim_steps
-    out["kernel arithmetic and the rest"] = total - sum(out.values())
-    out["compiled step (walking trial)"] = total
+    parts = (
+        ("state request (1) + reads", state, 2, feet),
+        ("foot wrenches (4 commands)", wrenches, 2, feet),
+        ("joint torques (1 command)", torques, 2, None),
+        ("stepSimulation (1)", steps, 1, None),
+    )
+    best: dict[str, float] = {}
+    for _ in range(repeats):
+        full = world.run(traj, cfg)
+        total = 1e6 * full.wall_time_s / full.sim_steps
+        best["total"] = min(best.get("total", total), total)
+        handle, _, _, u_index = world._capi
+        for name, fn, at, extra in parts:
+            world.rebuild(cfg.timestep_s)
+            world.set_state(traj.base_pos[0], traj.base_rot0, traj.q_ref[0])
+            if at == 1:
+                call_args = [handle, 0]
+            else:
+                call_args = [handle, world.body, 0, u_index if extra is None else extra]
+            fn(*call_args)  # compile
+            call_args[at] = n
+            t0 = time.perf_counter()
+            fn(*call_args)
+            us = 1e6 * (time.perf_counter() - t0) / n
+            best[name] = min(best.get(name, us), us)
+    total = best.pop("total")
+    out = dict(best)
+    out["kernel arithmetic and the rest"] = total - sum(best.values())
+    out["compiled step (the trial)"] = total
     return out
 
 

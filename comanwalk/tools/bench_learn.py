@@ -10,12 +10,11 @@ Figures printed:
    (the last long trial running alone) costs some of it.
 2. The learn loop as ``comanwalk learn`` runs it (generations of B = 2, so each generation
    waits for its slower trial), 1 and 2 workers, pool start-up included.
-3. Optional (``--full`` or ``COMANWALK_BENCH_FULL=1``): wall time of the full 120-trial
-   0.05 m/s experiment with the built-in defaults (takes minutes).
 
-Targets: speed-up ≥ 1.8×; the full experiment within 60 s on a 2-core machine.
+The whole experiments against their engine limit are :func:`comanwalk.tools.bench_setup.experiment`.
+Target: speed-up ≥ 1.8×.
 
-    python -m comanwalk.tools.bench_learn [--trials 10] [--repeats 3] [--full]
+    python -m comanwalk.tools.bench_learn [--trials 10] [--repeats 3]
 """
 
 from __future__ import annotations
@@ -88,40 +87,16 @@ def learn_throughput(cfg: cfgmod.Config, workers: int, n: int) -> tuple[float, f
     return dt, 60.0 * n / dt
 
 
-def full_experiment(cfg: cfgmod.Config) -> dict:
-    """Wall time and outcome of the full default experiment (120 trials at 0.05 m/s)."""
-    from comanwalk.outcome.criteria import stable_mask
-    from comanwalk.runs.learn import learn
-
-    with tempfile.TemporaryDirectory() as tmp:
-        t0 = time.perf_counter()
-        res = learn(cfg, Path(tmp) / "run", quiet=True, progress=io.StringIO())
-        dt = time.perf_counter() - t0
-    df = res.trials
-    return {
-        "wall_s": dt,
-        "trials": len(df),
-        "stable": int(stable_mask(df).sum()),
-        "best_reward": float(df["reward"].max()),
-        "summary": res.summary,
-    }
-
-
-def main(argv: list[str] | None = None) -> None:
-    """Run the benchmark and print its figures."""
+def main(argv: list[str] | None = None) -> dict:
+    """Run the benchmark, print its figures and return them."""
     ap = argparse.ArgumentParser(prog="python -m comanwalk.tools.bench_learn", description=__doc__)
     ap.add_argument("--trials", type=int, default=10, help="trials per measurement")
     ap.add_argument("--repeats", type=int, default=3, help="repeats of the farm measurement")
-    ap.add_argument(
-        "--full",
-        action="store_true",
-        default=os.environ.get("COMANWALK_BENCH_FULL", "") not in ("", "0"),
-        help="also time the full 120-trial experiment (or COMANWALK_BENCH_FULL=1)",
-    )
     args = ap.parse_args(argv)
     cfg = cfgmod.Config()
     n = args.trials
     print(f"comanwalk bench_learn: default trial at {cfg.run.speed_mps} m/s, {os.cpu_count()} CPUs")
+    figs: dict = {"trials": n}
 
     for label, jobs in (
         ("the same stable gait", _same_jobs(cfg, n)),
@@ -134,6 +109,7 @@ def main(argv: list[str] | None = None) -> None:
         print(f"  1 worker : {m1:6.1f} trials/min   ({', '.join(f'{x:.1f}' for x in r1)})")
         print(f"  2 workers: {m2:6.1f} trials/min   ({', '.join(f'{x:.1f}' for x in r2)})")
         print(f"  speed-up : {m2 / m1:.2f}x (target >= 1.8x)")
+        figs[label] = (m1, m2)
 
     w1, l1 = learn_throughput(cfg, 1, n)
     w2, l2 = learn_throughput(cfg, 2, n)
@@ -141,17 +117,8 @@ def main(argv: list[str] | None = None) -> None:
     print(f"  1 worker : {l1:6.1f} trials/min ({w1:.1f} s)")
     print(f"  2 workers: {l2:6.1f} trials/min ({w2:.1f} s)")
     print(f"  speed-up : {l2 / l1:.2f}x")
-
-    if args.full:
-        f = full_experiment(cfg)
-        print(
-            f"full experiment ({f['trials']} trials at {cfg.run.speed_mps} m/s, "
-            f"{cfg.run.workers} workers, batch {cfg.run.batch}): {f['wall_s']:.1f} s wall "
-            f"(target <= 60 s), {60 * f['trials'] / f['wall_s']:.1f} trials/min, "
-            f"{f['stable']} stable, best reward {f['best_reward']:.1f}"
-        )
-    else:
-        print("full 120-trial experiment: skipped (--full or COMANWALK_BENCH_FULL=1)")
+    figs["learn loop"] = (l1, l2, w1, w2)
+    return figs
 
 
 if __name__ == "__main__":

@@ -1,5 +1,6 @@
-"""Tests of comanwalk.search.clusters (scikit-learn's DBSCAN on range-normalized
-coordinates), checked against a brute-force reading of the definition."""
+"""Tests of comanwalk.search.clusters (DBSCAN on range-normalized coordinates), checked
+against a brute-force reading of the definition (all pairwise distances at once, union-find)
+and, where scikit-learn is installed, against its DBSCAN."""
 
 from __future__ import annotations
 
@@ -191,8 +192,8 @@ def test_bad_arguments(kwargs, match):
 
 
 def brute_force(points, bounds, ids, eps=0.08, min_samples=1) -> list[tuple[int, ...]]:
-    """The members of every cluster by the module docstring's definition, computed without
-    scikit-learn: all pairwise distances in normalized units, core points, connected
+    """The members of every cluster by the module docstring's definition, computed another
+    way: all pairwise distances in normalized units, core points, connected
     components of core points (union-find), border points to their nearest core point
     (ties to the smaller id). Sorted member tuples, sorted."""
     ids = np.asarray(ids)
@@ -267,3 +268,23 @@ def test_the_stable_trials_of_every_committed_run_give_the_brute_force_clusters(
         assert all(c.best_reward == max(reward_of[t] for t in c.members) for c in got)
         n_clusters += len(got)
     assert n_clusters > 0
+
+
+def test_the_clusters_are_scikit_learns_dbscan_where_it_is_installed():
+    """Core points and the grouping of core points are DBSCAN's (scikit-learn, when the
+    optional baselines pull it in); only border points may be assigned differently."""
+    cluster = pytest.importorskip("sklearn.cluster")
+    rng = np.random.default_rng(5)
+    for min_samples in (1, 2, 4):
+        pts = np.asarray(BOX)[:, 0] + rng.random((150, 2)) * SPAN
+        got = find_clusters(pts, BOX, min_samples=min_samples)
+        u = (pts - np.asarray(BOX)[:, 0]) / SPAN
+        db = cluster.DBSCAN(eps=0.08, min_samples=min_samples).fit(u)
+        core = set(db.core_sample_indices_.tolist())
+        theirs = sorted(
+            tuple(sorted(i for i in core if db.labels_[i] == lab))
+            for lab in set(db.labels_.tolist()) - {-1}
+        )
+        ours = sorted(tuple(sorted(i for i in c.members if i in core)) for c in got)
+        assert ours == theirs
+        assert sum(c.size for c in got) == int((db.labels_ >= 0).sum())
