@@ -25,7 +25,7 @@ PAPER_BOX = [list(GaitConfig().step_size_bounds_m), list(GaitConfig().sway_bound
 
 # Defaults for the paper's two experiments (§5); the paper does not print L, ε_0, λ or σ.
 # Box: step size × lateral sway, the defaults of GaitConfig ([0.005, 0.15] m × [0.0, 0.10] m,
-# DESIGN.md).
+# the project's brief).
 # * n_init L ≈ N/6: 20 of 120 trials. Fig. 7 shows no fall after trial ~30, so learning must
 #   have started well before trial 30. Twenty uniform points put about five in each quarter of
 #   the box, enough to find the stable region (sway < 0.0226 m falls for sure). 400 trials at
@@ -103,11 +103,12 @@ _HEADER = """\
 #              niching: comanwalk.experiments.PAPER_EXPERIMENT_DEFAULTS["{key}"] (the paper
 #              does not print them; the reasoning is in experiments.py). niching unset:
 #              Algorithm 1 as published.
-#   [reward]   c1 = c2 = 1000, c3 = 100 s^2/m^2: eq. (4), "additive" reading (reward.py).
-#   [gait]     parameter box step size [0.005, 0.15] m x sway [0.0, 0.10] m (DESIGN.md), 4 steps
-#              per trial (Fig. 6); [gait.pattern]: §3 (ZMP preview control), values in pattern.py.
+#   [reward]   c1 = c2 = 1000, c3 = 100 s^2/m^2: eq. (4), "additive" reading (outcome/reward.py).
+#   [gait]     parameter box step size [0.005, 0.15] m x sway [0.0, 0.10] m (GaitConfig), 4 steps
+#              per trial (Fig. 6); [gait.pattern]: §3 (ZMP preview control), values in
+#              gait/pattern.py.
 #   [sim]      1/3000 s physics step (README "Timestep"), fall thresholds and step budget from
-#              sim.py; [sim.ground]: Table 1 (eqs. 2-3); [sim.actuators]: eq. (1) on COMAN's
+#              sim/config.py; [sim.ground]: Table 1 (eqs. 2-3); [sim.actuators]: eq. (1) on COMAN's
 #              voltage-driven BLDC motors (paper 2.1; README "The drive": 40 V, 50 A), the
 #              D term on the measured motor rate, K_p = 162 V/rad (1000 N m/rad at stall),
 #              K_d and K_i from python -m comanwalk.tools.bench_servo --drive voltage

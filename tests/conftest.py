@@ -11,6 +11,31 @@ from support import SHORT_TRIAL, TINY_RUN_TOML, invoke
 
 from comanwalk import config as cfgmod
 
+#: The edit–test loop's subset (``make check``, ``pytest -m check``): the tests of the pure
+#: layers and the repository-wide static checks, without the ``slow`` ones. Under 90 s on
+#: this machine; ``make test`` still runs everything.
+CHECK_PATHS = (
+    "search/",
+    "robot/",
+    "physics/",
+    "gait/",
+    "outcome/",
+    "tools/test_bench.py",
+    "test_config.py",
+    "test_experiments.py",
+    "test_layering.py",
+    "test_references.py",
+)
+_TESTS = Path(__file__).resolve().parent
+
+
+def pytest_collection_modifyitems(config, items):
+    """Mark the tests of :data:`CHECK_PATHS` that are not ``slow`` with ``check``."""
+    for item in items:
+        rel = Path(str(item.path)).resolve().relative_to(_TESTS).as_posix()
+        if rel.startswith(CHECK_PATHS) and item.get_closest_marker("slow") is None:
+            item.add_marker(pytest.mark.check)
+
 
 @pytest.fixture
 def short_config() -> cfgmod.Config:

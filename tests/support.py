@@ -136,14 +136,21 @@ def invoke(*args):
     return CliRunner().invoke(app, [str(a) for a in args])
 
 
-def assert_one_line_error(result, *words):
-    """A usage error as the CLI reports it: exit code 2 and one stderr line
-    ``comanwalk: error: …`` holding each of ``words``."""
-    assert result.exit_code == 2, result.output
-    lines = result.stderr.strip().splitlines()
+def assert_one_line_error(result, *words) -> str:
+    """A usage error as the CLI reports it: exit code 2, no traceback, and one stderr line
+    ``comanwalk: error: …`` holding each of ``words``; returns that line. ``result`` is
+    Click's (from :func:`invoke`) or a finished ``subprocess.run`` of ``python -m
+    comanwalk``."""
+    code = getattr(result, "exit_code", None)
+    code = result.returncode if code is None else code
+    output = getattr(result, "output", "") or ""
+    assert code == 2, result.stderr + output
+    assert "Traceback" not in result.stderr + output
+    lines = [ln for ln in result.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1 and lines[0].startswith("comanwalk: error: "), result.stderr
     for w in words:
         assert w in lines[0], lines[0]
+    return lines[0]
 
 
 def compensated_on_the_torque_drive(cfg: cfgmod.Config) -> cfgmod.Config:

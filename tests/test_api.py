@@ -29,8 +29,6 @@ def _readme_example() -> str:
 @pytest.mark.slow
 def test_the_readme_example_runs_and_writes_only_what_it_asks(tmp_path, monkeypatch):
     run_dir = REPO / "results" / "reproduction" / "v0.05-seed1"
-    if not (run_dir / "trials.parquet").exists():
-        pytest.skip("the committed reproduction is not here")
     before = sorted(p.name for p in run_dir.iterdir())
     code = _readme_example().replace("/tmp/comanwalk-figs-7-8.png", str(tmp_path / "f.png"))
     code = code.replace("/tmp/comanwalk-report", str(tmp_path / "page"))

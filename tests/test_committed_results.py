@@ -40,9 +40,7 @@ def _say(run, trial: int, note: str) -> None:
     ],
 )
 def test_best_gait_of_a_committed_run_reproduces_exactly(root, run):
-    summary = root / "summary.json"
-    if not (root / run / "trials.parquet").exists() or not summary.exists():
-        pytest.skip(f"{run} is not committed")
+    summary = root / "summary.json"  # committed: a missing file is a failure, not a skip
     best = json.loads(summary.read_text())["runs"][run]["best"]
     rec, row, diffs = resimulate(root / run, best["trial"])
     reproduced, note = reproduction_verdict(load_run(root / run).meta, rec, row, diffs)
@@ -63,8 +61,6 @@ def test_quoted_gaits_of_the_beyond_the_paper_runs_reproduce_exactly(run, trial,
     """The cheapest stable gait of the 5-D search and the most efficient stable gait of the
     gait map at 0.10 m/s, with the costs of transport docs/beyond_the_paper.md quotes,
     re-simulate to their logged rows."""
-    if not (BEYOND / run / "trials.parquet").exists():
-        pytest.skip(f"{run} is not committed")
     rec, row, diffs = resimulate(BEYOND / run, trial)
     reproduced, note = reproduction_verdict(load_run(BEYOND / run).meta, rec, row, diffs)
     assert reproduced, note

@@ -33,8 +33,9 @@ class RunData:
     Attributes:
         run_dir: the run directory.
         trial: trial numbers; step, sway: θ [m]; reward: eq. (4) [points].
-        fallen: fell, or status not ``ok`` (counted as fallen, DESIGN.md): "not stable", the
-            paper's bit, true for infeasible plans too (use :attr:`physical_fall` for falls).
+        fallen: fell, or status not ``ok`` (counted as fallen, docs/design.md "Run
+            directory"): "not stable", the paper's bit, true for infeasible plans too (use
+            :attr:`physical_fall` for falls).
         status: the ``status`` column.
         speed: achieved speed V [m/s].
         speed_mps: the desired speed V_d [m/s] (NaN if unknown).

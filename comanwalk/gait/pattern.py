@@ -3,8 +3,8 @@ r"""Walking pattern: footstep plan, ZMP reference, swing-foot paths, CoM by prev
 Paper §3 (Dallali et al. 2012): the CoM trajectory is generated from a ZMP reference by the
 preview control of the cart-table model (Kajita et al. 2003). This module is plain numpy
 (elementwise arithmetic only, the same bits on every CPU: :mod:`comanwalk.exact`);
-it knows nothing of the simulator or of the leg kinematics (``ik.py`` and ``gait.py`` consume a
-:class:`Pattern`).
+it knows nothing of the simulator or of the leg kinematics (``robot/ik.py`` and
+``gait/planner.py`` consume a :class:`Pattern`).
 
 Frames and units
     Every trajectory is in the world frame, x forward, y left, z up, in [m], [m/s], [m/s²], on
@@ -24,7 +24,7 @@ fraction ``f``:
     ``end_hold_s`` standing. Placements are at x = L, 2L, …, N·L, alternating feet; there is no
     closing step.
 
-Achieved speed (definition shared with ``sim.py``)
+Achieved speed (definition shared with ``sim/measures.py``)
     ``planned_com_travel_m`` = final planned CoM x − initial CoM x ≈ (N − ½)·L for this plan (the
     CoM ends on the final feet mid-point + offset, to ≤ 0.1 mm after ``end_hold_s`` = 1 s) and
     ``travel_time_s = planned_com_travel_m / speed_mps`` ≈ (N − ½)·T. The achieved speed of a

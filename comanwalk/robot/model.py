@@ -25,7 +25,7 @@ Readings of the source's inconsistencies (see the reference ``.md``):
 * **Upper body** — arms locked hanging straight down and lumped onto DWYTorso (the
   table's "DWYTorso + arms" body). The Xtion camera staff is *not* mounted in the default
   model (31.46 kg in all, matching the "about 31 kg" usually quoted and the 31.45 kg
-  prototype of ``DESIGN.md``); ``camera_staff=True`` selects the 32.05 kg variant.
+  prototype that preceded the project); ``camera_staff=True`` selects the 32.05 kg variant.
   The 0.01 kg IMU is lumped onto the Waist at its mounting point.
 """
 

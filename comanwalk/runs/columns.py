@@ -116,7 +116,7 @@ _RUN_KINDS = {
     "swing_height_m": _F,
     "outcome": _S,
 }
-#: DESIGN.md's contract, in column order.
+#: The contract's columns (docs/design.md "Run directory"), in column order.
 _CONTRACT_NAMES = (
     "trial",
     "generation",
@@ -202,7 +202,7 @@ ADDED_COLUMNS: tuple[str, ...] = tuple(c for g in ADDED_GROUPS for c in g)
 #: before the version was recorded: its file may lack any whole group, which is then filled.
 SCHEMA_VERSION: int = 1 + len(ADDED_GROUPS)
 
-#: Column names in order: DESIGN.md's contract, then :data:`EXTRA_COLUMNS`.
+#: Column names in order: the contract's, then :data:`EXTRA_COLUMNS`.
 COLUMNS: tuple[str, ...] = tuple(name for name, _ in _CONTRACT + _EXTRA)
 #: Extra measurements stored after the contract columns (filled with a default if a record
 #: lacks them: NaN, or 0 for ``sim_steps``).

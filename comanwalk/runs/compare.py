@@ -6,7 +6,7 @@ all searches), and is stored as a run directory ``<out>/<method>-seed<k>/`` exac
 ``comanwalk learn`` stores one: ``run.json`` (the resolved configuration with ``run.seed = k``,
 plus a ``compare`` block: method, optimizer settings, library versions, search wall time) and
 ``trials.parquet`` (same schema; ``parent``/``noise`` null for the methods without them).
-Trial ``n`` of a search seeded ``k`` gets the seed :func:`comanwalk.runs.farm.trial_seed` ``(k,
+Trial ``n`` of a search seeded ``k`` gets the seed :func:`comanwalk.runs.jobs.trial_seed` ``(k,
 n)``,
 as in ``learn``: ``rlpf-seed<k>`` holds the trials ``comanwalk learn --seed k`` would run.
 

@@ -1,5 +1,5 @@
 """The trial farm: runs a generation of trials in worker processes and always returns one
-record per trial (DESIGN.md "farm.py").
+record per trial (docs/design.md "Seams").
 
 Backends
 --------

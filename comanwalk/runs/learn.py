@@ -1,7 +1,7 @@
 """``comanwalk learn``: RLPF searches the gait parameters θ = (step size, lateral sway) for a
 desired walking speed, one simulated trial per θ (paper §4–§5).
 
-The loop (DESIGN.md "Data flow", :mod:`comanwalk.runs.loop`): the optimizer
+The loop (docs/design.md "Data flow", :mod:`comanwalk.runs.loop`): the optimizer
 (:class:`comanwalk.search.rlpf.RLPF`, seeded from the run seed) asks a generation of B
 trials, the farm (:mod:`comanwalk.runs.farm`) simulates them, the optimizer is told their
 rewards and the generation is appended to the store (:mod:`comanwalk.runs.store`)

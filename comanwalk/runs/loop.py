@@ -1,11 +1,11 @@
-"""The one generation loop of a search run and its replay (DESIGN.md "Data flow").
+"""The one generation loop of a search run and its replay (docs/design.md "Data flow").
 
 A search run (``learn``: RLPF; ``compare``: RLPF or a baseline) is a loop of generations:
 the optimizer asks B trials (``run.batch``; fewer for the last generation), the farm
 (:mod:`comanwalk.runs.farm`) simulates them, the optimizer is told their rewards (eq. 4) and
 the generation is appended to the store (:mod:`comanwalk.runs.store`) atomically, with
 ``run.json``'s progress. Trial ``n`` of a run seeded ``s`` gets the seed
-:func:`comanwalk.runs.farm.trial_seed` ``(s, n)``.
+:func:`comanwalk.runs.jobs.trial_seed` ``(s, n)``.
 
 Resume is by :func:`replay`: a fresh optimizer is asked each stored generation again, the
 asked θ (exactly), parents, noise fractions and seeds are checked against the stored rows,

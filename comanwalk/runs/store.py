@@ -1,6 +1,6 @@
 """The run store: ``<run>/trials.parquet`` (one row per trial) and ``<run>/run.json``.
 
-The store is the single source of truth of a run (DESIGN.md "Run directory"): resuming
+The store is the single source of truth of a run (docs/design.md "Run directory"): resuming
 rebuilds the optimizer by replaying its rows. It knows nothing of the optimizer or of the
 physics: it keeps rows with a fixed schema and a JSON document of metadata.
 

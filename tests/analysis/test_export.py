@@ -16,7 +16,7 @@ import numpy as np
 import pandas as pd
 import pyarrow.parquet as pq
 import pytest
-from support import invoke
+from support import assert_one_line_error, invoke
 
 from comanwalk import __version__, config
 from comanwalk.analysis.export import (
@@ -103,13 +103,7 @@ def cli():
     return lambda *args: invoke("export", *args)
 
 
-def assert_usage_error(result, *words):
-    assert result.exit_code == 2, result.output
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("comanwalk: error: "), result.stderr
-    assert "Traceback" not in result.output
-    for w in words:
-        assert w in lines[0], lines[0]
+assert_usage_error = assert_one_line_error
 
 
 # --------------------------------------------------------------------------------------------

@@ -4,6 +4,7 @@ import subprocess
 import sys
 
 import pytest
+from support import assert_one_line_error
 
 CASES = [
     ["simulate", "--speed", "0.05", "--step-size", "0.3", "--sway", "0.05"],
@@ -24,10 +25,7 @@ def test_usage_error_is_one_line_and_exit_2(args, tmp_path):
     res = subprocess.run(
         [sys.executable, "-m", "comanwalk", *args], capture_output=True, text=True, cwd=tmp_path
     )
-    assert res.returncode == 2, res.stderr
-    lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
-    assert len(lines) == 1, res.stderr
-    assert lines[0].startswith("comanwalk: error: ")
+    assert_one_line_error(res)
     assert list(tmp_path.iterdir()) == []  # nothing written
 
 

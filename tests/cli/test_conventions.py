@@ -328,9 +328,5 @@ def test_an_old_scripts_out_file_fails_in_one_line(tmp_path, args, words):
     res = subprocess.run(
         [sys.executable, "-m", "comanwalk", *args], capture_output=True, text=True, cwd=tmp_path
     )
-    assert res.returncode == 2, res.stderr
-    lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
-    assert len(lines) == 1 and lines[0].startswith("comanwalk: error: "), res.stderr
-    for w in words:
-        assert w in lines[0], lines[0]
+    assert_one_line_error(res, *words)
     assert list(tmp_path.iterdir()) == []

@@ -12,7 +12,7 @@ import time
 
 import numpy as np
 import pytest
-from support import invoke, short, store_run
+from support import assert_one_line_error, invoke, short, store_run
 
 from comanwalk.config import from_dict
 from comanwalk.figures import snapshots, viewer
@@ -43,12 +43,7 @@ def headless(monkeypatch):
     monkeypatch.setattr("comanwalk.runs.trial.run_trial", no_sim)
 
 
-def one_error_line(result) -> str:
-    assert result.exit_code == 2, result.output
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("comanwalk: error: "), result.stderr
-    assert "Traceback" not in result.output
-    return lines[0]
+one_error_line = assert_one_line_error
 
 
 def test_replay_without_a_display_is_one_line_and_simulates_nothing(logged_run, headless):

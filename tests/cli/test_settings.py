@@ -7,7 +7,7 @@ from __future__ import annotations
 import json
 
 import pytest
-from support import invoke
+from support import assert_one_line_error, invoke
 
 from comanwalk import config as cfgmod
 from comanwalk.errors import SettingError
@@ -77,7 +77,7 @@ def test_a_setting_reaches_the_simulation():
 def test_bad_settings_are_one_line_and_write_nothing(pair, words, tmp_path):
     out = tmp_path / "run"
     r = invoke("learn", "--speed", "0.05", "--out", out, "--set", pair)
-    assert r.exit_code == 2 and words in r.stderr and len(r.stderr.splitlines()) == 1
+    assert_one_line_error(r, words)
     assert not out.exists()
 
 

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from PIL import Image
-from support import invoke, store_run, trial_row
+from support import assert_one_line_error, invoke, store_run, trial_row
 
 from comanwalk import config as cfgmod
 from comanwalk.analysis.report import build_report
@@ -312,9 +312,7 @@ def test_a_report_html_comanwalk_did_not_write_is_never_replaced(tmp_path):
     mine = tmp_path / REPORT_FILE
     mine.write_text("<html>my notes</html>")
     r = invoke("report", RUN, "--html", "--no-snapshots", "--out", tmp_path)
-    assert r.exit_code == 2
-    lines = r.stderr.strip().splitlines()
-    assert len(lines) == 1 and "was not written by comanwalk: not replaced" in lines[0]
+    assert_one_line_error(r, "was not written by comanwalk: not replaced")
     assert mine.read_text() == "<html>my notes</html>"
     assert sorted(p.name for p in tmp_path.iterdir()) == [REPORT_FILE]  # nor pareto.png
     with pytest.raises(UsageError, match="not replaced"):
@@ -331,11 +329,7 @@ def test_a_report_html_comanwalk_did_not_write_is_never_replaced(tmp_path):
 )
 def test_bad_options_are_one_line_exit_2(tmp_path, args, words):
     r = invoke("report", RUN, "--out", tmp_path / "o", *args)
-    assert r.exit_code == 2, r.output
-    lines = r.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("comanwalk: error: "), r.stderr
-    for w in words:
-        assert w in lines[0]
+    assert_one_line_error(r, *words)
     assert not (tmp_path / "o" / REPORT_FILE).exists()
 
 

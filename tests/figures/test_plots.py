@@ -12,7 +12,7 @@ import numpy as np
 import pandas as pd
 import pytest
 from PIL import Image
-from support import invoke, merge, store_run
+from support import assert_one_line_error, invoke, merge, store_run
 
 from comanwalk.config import from_dict
 from comanwalk.errors import StoreError, UsageError
@@ -316,13 +316,7 @@ def test_plot_pattern_shifts_the_measured_traces_by_the_settle_time(pattern):
 # --------------------------------------------------------------------------------------------
 
 
-def assert_usage_error(result, *words):
-    assert result.exit_code == 2, result.output
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("comanwalk: error: "), result.stderr
-    assert "Traceback" not in result.output
-    for w in words:
-        assert w in lines[0]
+assert_usage_error = assert_one_line_error
 
 
 def test_plot_command_writes_and_prints_the_figures(run_dir, tmp_path):
@@ -398,8 +392,8 @@ def test_pattern_command_errors_write_nothing(tmp_path, monkeypatch, args, words
 
 
 def test_plots_read_a_run_written_by_the_run_store(tmp_path):
-    store = pytest.importorskip("comanwalk.runs.store")
     from comanwalk.config import Config, to_dict
+    from comanwalk.runs import store
 
     df = synthetic_rows(n=12)
     run = tmp_path / "run"

@@ -20,7 +20,7 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
-from support import TINY_RUN_TOML, invoke
+from support import TINY_RUN_TOML, assert_one_line_error, invoke
 
 from comanwalk import config as cfgmod
 from comanwalk.config import Config
@@ -331,9 +331,7 @@ def test_a_finished_comparison_is_not_run_again(simulated, short_toml):
 )
 def test_bad_input_is_one_line_and_exit_2(args, text, tmp_path):
     out = invoke("compare", *args, "--out", tmp_path / "c")
-    assert out.exit_code == 2, out.output
-    lines = out.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("comanwalk: error: ") and text in lines[0]
+    assert_one_line_error(out, text)
     assert not (tmp_path / "c").exists()
 
 

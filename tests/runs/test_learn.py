@@ -428,8 +428,7 @@ def test_python_m_comanwalk_learn_is_registered():
     from comanwalk import cli as climod
 
     names = [c.name or c.callback.__name__ for c in climod.app.registered_commands]
-    if "learn" not in names:
-        pytest.skip("comanwalk.cli does not register the learn command yet")
+    assert "learn" in names
     r = subprocess.run(
         [sys.executable, "-m", "comanwalk", "learn", "--speed", "0", "--quiet"],
         capture_output=True,

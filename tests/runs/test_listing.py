@@ -13,7 +13,7 @@ import numpy as np
 import pandas as pd
 import pyarrow.parquet as pq
 import pytest
-from support import invoke, store_run, trial_row
+from support import assert_one_line_error, invoke, store_run, trial_row
 
 from comanwalk import config as cfgmod
 from comanwalk.errors import UsageError
@@ -21,9 +21,6 @@ from comanwalk.runs import listing
 from comanwalk.runs.store import META_FILE, TRIALS_FILE
 
 REPRODUCTION = Path(__file__).resolve().parents[2] / "results" / "reproduction"
-committed = pytest.mark.skipif(
-    not (REPRODUCTION / "summary.json").exists(), reason="committed runs not present"
-)
 
 
 def expected_row(run_dir: Path) -> dict:
@@ -50,7 +47,6 @@ def expected_row(run_dir: Path) -> dict:
     }
 
 
-@committed
 def test_the_committed_reproduction_runs_are_listed_with_their_figures():
     df = listing.list_runs(REPRODUCTION)
     names = [str(Path(p).relative_to(REPRODUCTION)) for p in df["path"]]
@@ -239,8 +235,7 @@ def test_csv_on_stdout_and_files_never_overwritten_without_force(tmp_path, cli):
 def test_bad_requests_are_one_line_errors(tmp_path, cli, args, message, monkeypatch):
     monkeypatch.chdir(tmp_path)
     r = cli("runs", tmp_path, *args)
-    assert r.exit_code == 2 and len(r.stderr.strip().splitlines()) == 1
-    assert r.stderr.startswith("comanwalk: error: ") and message in r.stderr
+    assert_one_line_error(r, message)
     assert list(tmp_path.iterdir()) == []
 
 
@@ -312,8 +307,7 @@ def test_force_replaces_files_never_a_fifo_or_a_device(tmp_path):
     r = invoke(
         "runs", str(tmp_path / "runs"), "--format", "csv", "--out-file", str(fifo), "--force"
     )
-    assert r.exit_code == 2 and "is not a regular file" in r.stderr
-    assert len(r.stderr.strip().splitlines()) == 1
+    assert_one_line_error(r, "is not a regular file")
     with pytest.raises(UsageError, match="is not a regular file"):
         export_trial(tmp_path / "runs" / "a", 1, fifo, force=True)
     assert stat.S_ISFIFO(os.lstat(fifo).st_mode)

@@ -479,5 +479,5 @@ def test_learn_mirrors_each_generation_as_it_is_stored(tmp_path):
 def test_learn_refuses_a_bad_storage_url_before_writing(tmp_path):
     out = tmp_path / "run"
     r = invoke("learn", "--speed", "0.05", "--out", out, "--optuna-storage", "nonsense")
-    assert r.exit_code == 2 and "--optuna-storage" in r.stderr and len(r.stderr.splitlines()) == 1
+    assert_one_line_error(r, "--optuna-storage")
     assert not out.exists()

@@ -279,7 +279,6 @@ def test_new_runs_record_the_schema_version(tmp_path):
         assert json.loads((tmp_path / d / st.META_FILE).read_text())["schema_version"] == 5
 
 
-@pytest.mark.skipif(not COMMITTED.exists(), reason="committed run not present")
 def test_a_committed_store_loads_with_every_current_column_and_is_not_rewritten():
     before = {f: (COMMITTED / f).read_bytes() for f in (st.TRIALS_FILE, st.META_FILE)}
     run = st.load_run(COMMITTED)
@@ -289,7 +288,6 @@ def test_a_committed_store_loads_with_every_current_column_and_is_not_rewritten(
     assert {f: (COMMITTED / f).read_bytes() for f in before} == before
 
 
-@pytest.mark.skipif(not COMMITTED.exists(), reason="committed run not present")
 @pytest.mark.parametrize(("groups", "n_file"), [((1, 2, 3), 32), ((0, 1, 2, 3), 29)])
 def test_an_older_store_reads_with_the_documented_fill_values(tmp_path, groups, n_file):
     old = _older_copy(COMMITTED, tmp_path / "old", groups)
@@ -321,7 +319,6 @@ def test_an_older_store_reads_with_the_documented_fill_values(tmp_path, groups, 
     assert (old / st.TRIALS_FILE).read_bytes() == before  # reading never rewrites
 
 
-@pytest.mark.skipif(not COMMITTED.exists(), reason="committed run not present")
 def test_runs_of_different_versions_concatenate(tmp_path):
     import pyarrow as pa
 

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from PIL import Image
-from support import TINY_RUN_TOML, invoke
+from support import TINY_RUN_TOML, assert_one_line_error, invoke
 
 from comanwalk import config as cfgmod
 from comanwalk.errors import UsageError
@@ -314,10 +314,7 @@ def test_no_run_redraws_the_map_from_the_stores(cli, sweep_dir):
 def test_bad_speeds_are_one_line_exit_2_and_write_nothing(cli, tmp_path, speeds, words):
     out = tmp_path / "out"
     r = cli(f"--speeds={speeds}", "--out", out)
-    assert r.exit_code == 2, r.output
-    lines = r.stderr.splitlines()
-    assert len(lines) == 1 and lines[0].startswith("comanwalk: error:"), r.stderr
-    assert words in lines[0] and "--speeds" in lines[0]
+    assert_one_line_error(r, words, "--speeds")
     assert not out.exists()
     with pytest.raises(UsageError):
         sw.parse_speeds(speeds)

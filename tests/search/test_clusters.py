@@ -244,7 +244,6 @@ def _committed_runs() -> list[Path]:
     return sorted(p.parent for p in RESULTS.rglob("run.json")) if RESULTS.is_dir() else []
 
 
-@pytest.mark.skipif(not _committed_runs(), reason="no committed runs")
 def test_the_stable_trials_of_every_committed_run_give_the_brute_force_clusters():
     """The clusters every command reports (stable trials, eps 0.08, min_samples 1) equal the
     connected components at distance eps, on every committed store (50 runs, 2-D and 5-D)."""

@@ -14,10 +14,7 @@ COMPENSATED = reproduce.OUTS["compensated"]
 
 
 def _summary(root):
-    path = root / "summary.json"
-    if not path.exists():
-        pytest.skip(f"{path} is not committed")
-    return json.loads(path.read_text())
+    return json.loads((root / "summary.json").read_text())  # committed: missing is a failure
 
 
 def test_the_docs_tables_are_the_summaries():
@@ -58,8 +55,7 @@ def _close(a, b, path=""):
 )
 def test_a_summary_entry_is_recomputed_from_its_store(root, name):
     runs = _summary(root)["runs"]
-    if name not in runs:
-        pytest.skip(f"{name} is not in {root}/summary.json")
+    assert name in runs, f"{name} is not in {root}/summary.json"
     d = root / name
     cfg = load_run(d).config
     speed = f"{cfg.run.speed_mps:g}"

@@ -69,7 +69,6 @@ def test_each_variant_changes_only_its_own_setting(variant):
 SUMMARY = servos.OUT / "summary.json"
 
 
-@pytest.mark.skipif(not SUMMARY.exists(), reason="the servo study is not committed here")
 def test_the_committed_summary_recomputes_from_its_stores_and_the_doc_quotes_it():
     """A sample of summary.json recomputed from the committed stores (the link servo's map
     at 0.05 m/s, one sensitivity grid, one search), and the document's generated tables
