@@ -56,7 +56,7 @@ from comanwalk.outcome.criteria import (
     walking_mask,
 )
 from comanwalk.runs.store import load_run
-from comanwalk.search.clusters import find_clusters
+from comanwalk.search.clusters import cluster_rows
 
 __all__ = [
     "CANDIDATE_COLUMNS",
@@ -397,22 +397,8 @@ CANDIDATE_COLUMNS = (
 def _cluster_labels(df: pd.DataFrame, cfg, stable: np.ndarray, eps, min_samples):
     """The clusters of all stable trials, exactly as the reward landscape draws them, and
     each row's label (−1: none)."""
-    trial = df["trial"].to_numpy(dtype=int)
-    label = np.full(len(df), -1, dtype=int)
-    if not stable.any():
-        return [], label
-    clusters = find_clusters(
-        np.column_stack([df[c].to_numpy(dtype=float)[stable] for c in cfg.gait.parameter_names]),
-        cfg.gait.bounds,
-        rewards=df["reward"].to_numpy(dtype=float)[stable],
-        trial_ids=trial[stable],
-        eps=eps,
-        min_samples=min_samples,
-    )
-    row_of = {t: i for i, t in enumerate(trial)}
-    for c in clusters:
-        label[[row_of[t] for t in c.members]] = c.label
-    return clusters, label
+    names, bounds = cfg.gait.parameter_names, cfg.gait.bounds
+    return cluster_rows(df, names, bounds, stable, eps=eps, min_samples=min_samples)
 
 
 def _mix(oc: np.ndarray, mask: np.ndarray) -> str:

@@ -50,7 +50,7 @@ from comanwalk.analysis.variants import (
 from comanwalk.errors import UsageError
 from comanwalk.outcome.criteria import outcome_of, stable_mask
 from comanwalk.runs.store import json_safe, load_run
-from comanwalk.search.clusters import find_clusters
+from comanwalk.search.clusters import cluster_rows
 
 if TYPE_CHECKING:
     from comanwalk.runs.jobs import TrialFn
@@ -130,25 +130,6 @@ def classify(rec: Mapping) -> str:
     return _CELL.get(outcome_of(rec), "falls")
 
 
-def _cluster_labels(points, stable, reward, trials, bounds, eps, min_samples):
-    """The clusters of the stable trials and each row's cluster label (−1: none)."""
-    label = np.full(len(trials), -1, dtype=int)
-    if not stable.any():
-        return [], label
-    clusters = find_clusters(
-        points[stable],
-        bounds,
-        rewards=reward[stable],
-        trial_ids=trials[stable],
-        eps=eps,
-        min_samples=min_samples,
-    )
-    row = {t: i for i, t in enumerate(trials)}
-    for c in clusters:
-        label[[row[t] for t in c.members]] = c.label
-    return clusters, label
-
-
 def select_gaits(
     df: pd.DataFrame,
     bounds,
@@ -172,7 +153,7 @@ def select_gaits(
     trials = df["trial"].to_numpy(dtype=int)
     points = df[list(names)].to_numpy(dtype=float)  # step size, sway, then the extras
     reward = df["reward"].to_numpy(dtype=float)
-    clusters, label = _cluster_labels(points, stable, reward, trials, bounds, eps, min_samples)
+    clusters, label = cluster_rows(df, names, bounds, stable, eps=eps, min_samples=min_samples)
 
     def gait(i: int) -> Gait:
         return Gait(

@@ -77,7 +77,7 @@ from comanwalk.outcome.criteria import (
     stable_mask,
 )
 from comanwalk.runs.store import json_safe, load_run
-from comanwalk.search.clusters import find_clusters
+from comanwalk.search.clusters import cluster_rows
 
 if TYPE_CHECKING:  # the simulator is imported only when a scan runs
     from comanwalk.config import Config
@@ -289,14 +289,7 @@ def _find_clusters(run_dir, df: pd.DataFrame, names, bounds, eps, min_samples) -
             raise UsageError(
                 f"{run_dir} has no stable trial with a value of every searched parameter"
             )
-    found = find_clusters(
-        coords[stable],
-        bounds,
-        rewards=df["reward"].to_numpy(dtype=float)[stable],
-        trial_ids=df["trial"].to_numpy(dtype=int)[stable],
-        eps=eps,
-        min_samples=min_samples,
-    )
+    found = cluster_rows(df, names, bounds, stable, eps=eps, min_samples=min_samples)[0]
     return _Clusters(found, found, notes)
 
 

@@ -7,7 +7,7 @@ of those trials), falls as red ×, infeasible plans as faint grey open diamonds 
 simulated: drawn apart, never counted as falls), failures and time-outs grey; the best trial
 as a star.
 
-The clusters of the stable trials (:func:`comanwalk.search.clusters.find_clusters`, found in
+The clusters of the stable trials (:func:`comanwalk.search.clusters.cluster_rows`, found in
 every searched dimension and numbered as ``comanwalk report`` numbers them) of at least
 :data:`MIN_HULL_CLUSTER` trials are drawn as dashed convex hulls in the step × sway plane,
 split where a physical fall lies inside (:mod:`comanwalk.figures.hulls`); the cluster is
@@ -48,7 +48,7 @@ from comanwalk.figures.kit import (
 from comanwalk.figures.rundata import RunData, as_run_data
 from comanwalk.outcome.criteria import OUTCOMES, STABLE_OUTCOMES
 from comanwalk.runs.store import Run
-from comanwalk.search.clusters import find_clusters
+from comanwalk.search.clusters import cluster_rows
 
 __all__ = ["MAX_DRAWN_CLUSTERS", "MIN_HULL_CLUSTER", "cluster_boxes", "plot_reward_landscape"]
 
@@ -65,14 +65,11 @@ def cluster_boxes(run: RunData, eps: float, min_samples: int) -> list[Box]:
     st = run.stable
     if not st.any():
         return []
-    clusters = find_clusters(
-        run.points[st],
-        run.bounds,
-        rewards=run.reward[st],
-        trial_ids=run.trial[st],
-        eps=eps,
-        min_samples=min_samples,
-    )
+    columns = {f"p{i}": run.points[:, i] for i in range(run.points.shape[1])}
+    table = {**columns, "reward": run.reward, "trial": run.trial}
+    clusters = cluster_rows(table, list(columns), run.bounds, st, eps=eps, min_samples=min_samples)[
+        0
+    ]
     low = np.array([run.step_bounds[0], run.sway_bounds[0]])
     span = np.array([run.step_bounds[1], run.sway_bounds[1]]) - low
     u = (np.column_stack([run.step, run.sway]) - low) / span

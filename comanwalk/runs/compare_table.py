@@ -39,7 +39,7 @@ TABLE_COLUMNS = (
 
 def run_summary(trials: pd.DataFrame, cfg: Config) -> dict:
     """The per-search figures of the table (see the module docstring) from its stored rows."""
-    from comanwalk.search.clusters import find_clusters
+    from comanwalk.search.clusters import cluster_rows
 
     names = cfg.gait.parameter_names
     n = len(trials)
@@ -59,13 +59,7 @@ def run_summary(trials: pd.DataFrame, cfg: Config) -> dict:
         out["best_theta"] = [float(b[n]) for n in names]
 
     def clusters_of(mask):
-        st = trials[mask]
-        return find_clusters(
-            st[list(names)].to_numpy(dtype=float).reshape(-1, len(names)),
-            cfg.gait.bounds,
-            rewards=st["reward"].to_numpy(dtype=float),
-            trial_ids=st["trial"].to_numpy(dtype=int),
-        )
+        return cluster_rows(trials, names, cfg.gait.bounds, mask)[0]
 
     clusters = clusters_of(stable)
     out["clusters"] = len(clusters)

@@ -127,16 +127,11 @@ def _step_range(trials: pd.DataFrame, mask: np.ndarray) -> list[float] | None:
 
 def stable_clusters(trials: pd.DataFrame, cfg: Config) -> list:
     """The clusters of the stable trials in the searched parameters
-    (:func:`comanwalk.search.clusters.find_clusters`, normalised by the gait box)."""
-    from comanwalk.search.clusters import find_clusters
+    (:func:`comanwalk.search.clusters.cluster_rows`, normalised by the gait box)."""
+    from comanwalk.search.clusters import cluster_rows
 
-    st = trials[stable_mask(trials)]
-    return find_clusters(
-        st[list(cfg.gait.parameter_names)].to_numpy(dtype=float),
-        cfg.gait.bounds,
-        rewards=st["reward"].to_numpy(dtype=float),
-        trial_ids=st["trial"].to_numpy(dtype=int),
-    )
+    names, bounds = cfg.gait.parameter_names, cfg.gait.bounds
+    return cluster_rows(trials, names, bounds, stable_mask(trials))[0]
 
 
 def summary_record(

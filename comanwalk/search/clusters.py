@@ -35,7 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Cluster", "describe", "find_clusters"]
+__all__ = ["Cluster", "cluster_rows", "describe", "find_clusters"]
 
 
 @dataclass(frozen=True)
@@ -170,6 +170,50 @@ def find_clusters(
         Cluster(i, c.members, c.centre, c.lows, c.highs, c.best_trial, c.best_reward, c.size)
         for i, c in enumerate(clusters)
     ]
+
+
+def cluster_rows(
+    rows,
+    names: Sequence[str],
+    bounds: Sequence[Sequence[float]],
+    mask=None,
+    *,
+    eps: float = 0.08,
+    min_samples: int = 1,
+) -> tuple[list[Cluster], np.ndarray]:
+    """The clusters of the rows of a table (a pandas DataFrame of trials, or a mapping of
+    column name → array) and each row's cluster label.
+
+    The one way every command clusters trials: the rows selected by ``mask`` (all rows
+    without one) with a finite value in every column of ``names`` (rows without, e.g. of a
+    store written before a parameter was recorded, are left out: callers that report them
+    count them first), clustered by :func:`find_clusters` in those columns with the
+    ``reward`` and ``trial`` columns as rewards and ids.
+
+    Returns:
+        (clusters, labels): ``labels`` (len(rows),) holds each row's ``Cluster.label``, −1
+        for a row in no cluster.
+    """
+    names = list(names)
+    trial = np.asarray(rows["trial"]).astype(int)
+    n = trial.shape[0]
+    keep = np.ones(n, dtype=bool) if mask is None else np.asarray(mask, dtype=bool).copy()
+    columns = [np.asarray(rows[c], dtype=float) for c in names]
+    points = np.column_stack(columns).reshape(n, len(names))
+    keep &= np.isfinite(points).all(axis=1)
+    labels = np.full(n, -1, dtype=int)
+    clusters = find_clusters(
+        points[keep],
+        bounds,
+        rewards=np.asarray(rows["reward"], dtype=float)[keep],
+        trial_ids=trial[keep],
+        eps=eps,
+        min_samples=min_samples,
+    )
+    row_of = {int(t): i for i, t in enumerate(trial)}
+    for c in clusters:
+        labels[[row_of[t] for t in c.members]] = c.label
+    return clusters, labels
 
 
 def _dbscan(u: np.ndarray, eps: float, min_samples: int) -> np.ndarray:

@@ -34,10 +34,11 @@ import numpy as np
 import pandas as pd
 
 from comanwalk import config as cfgmod
+from comanwalk.gait.planner import BASE_PARAMETERS
 from comanwalk.outcome.criteria import OUTCOMES, outcomes, stable_mask, walking_mask
 from comanwalk.robot.model import PROJECT_DIR
 from comanwalk.runs.store import atomic_write_bytes, is_empty_dir, read_trials
-from comanwalk.search.clusters import find_clusters
+from comanwalk.search.clusters import cluster_rows
 
 #: Output directory of each servo.
 OUTS = {
@@ -235,14 +236,8 @@ def _dirs(root: Path) -> list[Path]:
 
 
 def _clusters(df: pd.DataFrame, mask, bounds) -> list:
-    mask = np.asarray(mask, dtype=bool)
-    pts = df.loc[mask, ["step_size_m", "lateral_sway_m"]].to_numpy()
-    return find_clusters(
-        pts,
-        bounds,
-        rewards=df.loc[mask, "reward"].to_numpy(),
-        trial_ids=df.loc[mask, "trial"].to_numpy(),
-    )
+    """The clusters of the rows of ``mask`` in θ (the paper's two parameters)."""
+    return cluster_rows(df, BASE_PARAMETERS, bounds, mask)[0]
 
 
 def _last(df: pd.DataFrame, mask) -> int | None:

@@ -287,3 +287,28 @@ def test_the_clusters_are_scikit_learns_dbscan_where_it_is_installed():
         ours = sorted(tuple(sorted(i for i in c.members if i in core)) for c in got)
         assert ours == theirs
         assert sum(c.size for c in got) == int((db.labels_ >= 0).sum())
+
+
+def test_cluster_rows_labels_each_row_and_leaves_out_unmasked_and_unknown_rows():
+    """The one table form every command uses: the rows of the mask with a value of every
+    column are clustered, each row gets its cluster's label, the others −1."""
+    import pandas as pd
+
+    from comanwalk.search.clusters import cluster_rows
+
+    df = pd.DataFrame(
+        {
+            "trial": [5, 1, 2, 3, 4],
+            "step_size_m": [0.020, 0.021, 0.120, 0.121, np.nan],
+            "lateral_sway_m": [0.050, 0.051, 0.020, 0.021, 0.050],
+            "reward": [1900.0, 1950.0, 1500.0, 1400.0, 1999.0],
+        }
+    )
+    mask = np.array([True, True, True, False, True])
+    clusters, labels = cluster_rows(df, ["step_size_m", "lateral_sway_m"], BOX, mask)
+    assert [c.members for c in clusters] == [(1, 5), (2,)]
+    assert labels.tolist() == [0, 0, 1, -1, -1]  # trial 3 masked out, trial 4 has no step
+    # the same from a mapping of columns
+    table = {k: df[k].to_numpy() for k in df.columns}
+    again, labels2 = cluster_rows(table, ["step_size_m", "lateral_sway_m"], BOX, mask)
+    assert again == clusters and labels2.tolist() == labels.tolist()
