@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from comanwalk.errors import StoreError
-from comanwalk.outcome.criteria import OUTCOMES
+from comanwalk.outcome.criteria import OUTCOMES, outcomes
 
 __all__ = ["RunData", "load_run_data"]
 
@@ -119,8 +119,10 @@ class RunData:
 
 
 def fallback_outcome(fallen: np.ndarray, status: np.ndarray) -> np.ndarray:
-    """Outcomes from the reward bit and the status alone: the status when not ``ok`` (an
-    unknown one as ``failed``), else ``fall`` or ``stand``."""
+    """Outcomes from the reward bit and the status alone, for a :class:`RunData` built
+    without outcomes (a run read from a store always has them:
+    :func:`comanwalk.outcome.criteria.outcomes`): the status when not ``ok`` (an unknown one
+    as ``failed``), else ``fall`` or ``stand``."""
     status = status.astype(str)
     not_ok = np.where(np.isin(status, OUTCOMES), status, "failed")
     return np.where(status != "ok", not_ok, np.where(fallen, "fall", "stand")).astype(str)
@@ -175,8 +177,7 @@ def run_data(run) -> RunData:
     status = df["status"].astype(str).to_numpy()
     fell = df["fell"].to_numpy(dtype=bool)
     fallen = fell | (status != "ok")
-    stored = df["outcome"].astype(str).to_numpy()
-    outcome = np.where(np.isin(stored, OUTCOMES), stored, fallback_outcome(fallen, status))
+    outcome = outcomes(df)
     extra = {name: num(name) for name in cfg.gait.extra_parameters}
     extra_bounds = {
         name: tuple(float(v) for v in getattr(cfg.gait, EXTRA_PARAMETERS[name]))

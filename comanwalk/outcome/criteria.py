@@ -205,12 +205,23 @@ def is_walk_step(
 
 
 def outcomes(trials: pd.DataFrame) -> np.ndarray:
-    """The outcome of every row of a trials table (the stored column when it has one)."""
-    if "outcome" in trials.columns:
-        stored = trials["outcome"].astype(str).to_numpy()
-        if len(stored) == 0 or (stored != "").all():
-            return stored
-    return np.array([outcome_of(r) for r in trials.to_dict("records")], dtype=object).astype(str)
+    """The outcome of every row of a trials table: the stored column where it holds one of
+    :data:`OUTCOMES`, else :func:`outcome_of` the row (the one outcome reader; what the
+    figures, the reports and the summaries show)."""
+    n = len(trials)
+    stored = (
+        trials["outcome"].astype(str).to_numpy()
+        if "outcome" in trials.columns
+        else np.full(n, "", dtype=object).astype(str)
+    )
+    known = np.isin(stored, OUTCOMES)
+    if known.all():
+        return stored
+    out = stored.astype(object)
+    rows = trials.to_dict("records")
+    for i in np.flatnonzero(~known):
+        out[i] = outcome_of(rows[i])
+    return out.astype(str)
 
 
 def stable_mask(trials: pd.DataFrame) -> np.ndarray:

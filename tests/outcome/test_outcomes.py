@@ -201,3 +201,25 @@ def test_the_step_error_and_the_planted_slide_are_what_the_feet_did():
     assert res.step_error_m < step_tolerance_m(0.10)
     assert res.planted_slide_m < 0.005
     assert res.foothold_error_m > res.step_error_m
+
+
+def test_the_outcome_reader_keeps_stored_outcomes_and_derives_only_the_missing_ones():
+    """criteria.outcomes: a stored outcome stands (even one the rule would not give today),
+    a row without one (empty or unknown) gets outcome_of; figures and reports read this."""
+    import pandas as pd
+
+    from comanwalk.outcome.criteria import outcome_of, outcomes
+
+    rows = [
+        {"status": "ok", "fell": True, "outcome": "walk"},  # stored: kept as logged
+        {"status": "ok", "fell": True, "outcome": ""},  # missing: derived
+        {"status": "timeout", "fell": True, "outcome": "nonsense"},  # unknown: derived
+    ]
+    got = outcomes(pd.DataFrame(rows)).tolist()
+    assert got == ["walk", "fall", "timeout"]
+    assert got[1:] == [outcome_of(r) for r in rows[1:]]
+    assert outcomes(pd.DataFrame(rows).drop(columns="outcome")).tolist() == [
+        "fall",
+        "fall",
+        "timeout",
+    ]
