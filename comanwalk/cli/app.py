@@ -42,9 +42,29 @@ def _root(
     """comanwalk: stable walking gaits for COMAN by RLPF in PyBullet."""
 
 
+#: Each command's line in ``comanwalk -h``. Click would cut the docstring's first sentence at
+#: the first full stop, which is inside "(Fig. 6)" for some; written out so that every line
+#: says what the command does (``tests/cli/test_conventions.py`` checks every command has one).
+SHORT_HELP = {
+    "simulate": "Simulate one trial: a gait, standing, or a logged trial of a run.",
+    "learn": "Learn walking gaits for a desired speed with RLPF (paper §4–§5).",
+    "grid": "Simulate a dense grid over the gait box (the ground truth).",
+    "verify": "Walk a run's best stable gaits again with more steps.",
+    "compare": "Compare RLPF with baseline optimizers on the same budget.",
+    "sweep": "Learn gaits at several speeds, one run each (a gait map).",
+    "runs": "List the runs under a directory.",
+    "plot": "Draw a run's figures from its store (Figs. 7-10).",
+    "snapshots": "Re-simulate a gait and draw frames of it (Fig. 6).",
+    "pattern": "Draw the planned CoM and ZMP of a gait (Fig. 4).",
+    "report": "Rank a run's walking gaits by cost of transport.",
+    "sensitivity": "How far each gait parameter can move before the robot falls.",
+    "robustness": "Re-simulate a run's stable gaits under model changes.",
+    "export": "Export a logged gait's joint references or a run's trials.",
+}
+
 for _module in (simulate, runs, listing, figures, analysis, export):
     for _name, _command in _module.COMMANDS.items():
-        app.command(_name)(_command)
+        app.command(_name, short_help=SHORT_HELP[_name])(_command)
 for _name, _group in settings.GROUPS.items():
     app.add_typer(_group, name=_name)
 

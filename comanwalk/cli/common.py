@@ -29,7 +29,7 @@ from pathlib import Path
 import typer
 
 from comanwalk.errors import ComanwalkError, SettingError, UsageError
-from comanwalk.physics.actuators import SERVO_HELP
+from comanwalk.physics.actuators import SERVO_HELP, SERVOS
 
 __all__ = [
     "FILE_SUFFIXES",
@@ -74,6 +74,7 @@ def servo_option(default: str | None = None):
     return typer.Option(
         None,
         "--servo",
+        metavar="|".join(SERVOS),
         help=SERVO_HELP,
         show_default=config_default("sim.actuators.servo") if default is None else default,
     )

@@ -203,7 +203,11 @@ def learn_command(
         False, "--resume", help="Continue the run stored in --out (replays its trials)."
     ),
     backend: str | None = typer.Option(
-        None, "--backend", help="loky or dask.", show_default=config_default("run.backend")
+        None,
+        "--backend",
+        metavar="|".join(cfgmod.BACKENDS),
+        help="Where trials run: loky (local worker processes) or dask (a cluster).",
+        show_default=config_default("run.backend"),
     ),
     scheduler: str | None = typer.Option(
         None, "--scheduler", help="Dask scheduler address tcp://HOST:PORT (--backend dask)."

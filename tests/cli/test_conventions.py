@@ -330,3 +330,28 @@ def test_an_old_scripts_out_file_fails_in_one_line(tmp_path, args, words):
     )
     assert_one_line_error(res, *words)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_every_command_line_of_the_help_is_a_whole_sentence():
+    """``comanwalk -h`` lists each command with its own short help, never a first sentence
+    cut inside "(Fig. 6)"."""
+    import importlib
+
+    appmod = importlib.import_module("comanwalk.cli.app")  # the module, not the Typer app
+    r = invoke("--help")
+    assert r.exit_code == 0
+    listed = {c.name for c in appmod.app.registered_commands}
+    assert listed == set(appmod.SHORT_HELP)
+    for name, text in appmod.SHORT_HELP.items():
+        assert text.endswith(".") and text.count("(") == text.count(")"), name
+    flat = " ".join(r.stdout.split())
+    for text in appmod.SHORT_HELP.values():
+        assert text in flat
+    assert "(Fig. " not in flat.replace("(Fig. 6)", "").replace("(Fig. 4)", "")
+
+
+def test_choice_options_show_their_choices():
+    """``--servo`` and ``--backend`` show what they accept, not a type name."""
+    flat = " ".join(invoke("learn", "--help").stdout.split())
+    assert "--servo paper|compensated|link" in flat and "--backend loky|dask" in flat
+    assert "--servo <str>" not in flat and "--backend <str>" not in flat
