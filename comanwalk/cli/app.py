@@ -69,6 +69,33 @@ for _name, _group in settings.GROUPS.items():
     app.add_typer(_group, name=_name)
 
 
+#: Typer's value-conversion messages (pydantic's words) → what the value should have been.
+_KINDS = {
+    "Input should be a valid number": "a number",
+    "Input should be a valid integer": "a whole number",
+    "Input should be a valid boolean": "true or false",
+}
+
+
+def _plain(exc, argv: list[str]) -> str | None:
+    """``--speed: 'abc' is not a number`` for a value Typer could not convert (its own
+    message names no value and speaks of "Input" and "string"), else None."""
+    text = exc.format_message()
+    kind = next((k for phrase, k in _KINDS.items() if phrase in text), None)
+    param = getattr(exc, "param", None)
+    if kind is None or param is None or not getattr(param, "opts", None):
+        return None
+    flags = list(param.opts) + list(getattr(param, "secondary_opts", []))
+    value = None
+    for i, arg in enumerate(argv):
+        if arg in flags and i + 1 < len(argv):
+            value = argv[i + 1]
+        elif any(arg.startswith(f + "=") for f in flags):
+            value = arg.split("=", 1)[1]
+    shown = f"{value!r} is" if value is not None else "the value is"
+    return f"{flags[0]}: {shown} not {kind}"
+
+
 def main() -> None:  # the console script
     """Run the app; Click's own usage errors (an unknown flag, a value of the wrong type, a
     missing option, an unreadable file) become one stderr line and exit code 2, like every
@@ -82,7 +109,7 @@ def main() -> None:  # the console script
     try:
         rc = app(standalone_mode=False)
     except usage_error as exc:
-        message = " ".join(exc.format_message().split())
+        message = _plain(exc, sys.argv[1:]) or " ".join(exc.format_message().split())
         typer.echo(f"comanwalk: error: {message}", err=True)
         sys.exit(2)
     except typer.Abort:  # Ctrl-C at a prompt

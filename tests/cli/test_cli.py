@@ -93,3 +93,20 @@ def test_version_and_short_help():
     r = invoke("--version")
     assert r.exit_code == 0 and r.output.strip() == f"comanwalk {__version__}"
     assert invoke("-h").output == invoke("--help").output
+
+
+@pytest.mark.parametrize(
+    ("args", "line"),
+    [
+        (["learn", "--speed", "abc"], "--speed: 'abc' is not a number"),
+        (["learn", "--speed", "0.05", "--trials=x"], "--trials: 'x' is not a whole number"),
+    ],
+)
+def test_a_value_that_is_not_a_number_is_named_in_plain_words(args, line, tmp_path):
+    """Not Typer's conversion message ("Input should be a valid number, unable to parse
+    string as a number"), which names neither the value nor what is wrong with it."""
+    res = subprocess.run(
+        [sys.executable, "-m", "comanwalk", *args], capture_output=True, text=True, cwd=tmp_path
+    )
+    assert assert_one_line_error(res) == f"comanwalk: error: {line}"
+    assert "Input should be" not in res.stderr and list(tmp_path.iterdir()) == []
