@@ -128,7 +128,7 @@ class Progress:
 
     def _open_live(self):
         from rich.console import Console
-        from rich.progress import BarColumn, MofNCompleteColumn, TextColumn, TimeElapsedColumn
+        from rich.progress import BarColumn, MofNCompleteColumn, TextColumn
         from rich.progress import Progress as RichProgress
         from rich.text import Text
 
@@ -148,7 +148,7 @@ class Progress:
             BarColumn(bar_width=24),
             MofNCompleteColumn(),
             TextColumn("trials |"),
-            TimeElapsedColumn(),
+            elapsed_column(),
             TextColumn("elapsed | {task.fields[timing]}"),
             console=console,
             refresh_per_second=2,
@@ -186,6 +186,19 @@ class Progress:
         if self._live is not None:
             self._live.stop()
             self._live = None
+
+
+def elapsed_column():
+    """A rich progress column of the task's elapsed time in :func:`format_duration`'s form,
+    the form of the ETA beside it (rich's own column prints ``0:00:23``)."""
+    from rich.progress import ProgressColumn
+    from rich.text import Text
+
+    class Elapsed(ProgressColumn):
+        def render(self, task) -> Text:
+            return Text(format_duration(task.elapsed))
+
+    return Elapsed()
 
 
 def sayer(stream: TextIO | None, quiet: bool = False):

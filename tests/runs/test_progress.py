@@ -90,3 +90,15 @@ def test_quiet_or_no_stream_shows_nothing(trials):
     Progress(10, 0, buf, enabled=False).update(trials)
     Progress(10, 0, None).update(trials)
     assert buf.getvalue() == ""
+
+
+def test_the_live_display_writes_elapsed_time_as_it_writes_the_eta():
+    """One duration format on the progress line: elapsed ``23s`` / ``3m05s`` beside the ETA,
+    not rich's ``0:00:23``."""
+    from types import SimpleNamespace
+
+    from comanwalk.runs.progress import elapsed_column, format_duration
+
+    col = elapsed_column()
+    for s, text in ((23.2, "23s"), (185.0, "3m05s"), (3725.0, "1h02m"), (None, "-")):
+        assert col.render(SimpleNamespace(elapsed=s)).plain == text == format_duration(s)
