@@ -108,12 +108,14 @@ def test_no_compiled_kernel_contains_an_fma_instruction():
 
     from comanwalk.config import Config, with_settings
     from comanwalk.gait import preview_kernels
-    from comanwalk.robot import kernels
+    from comanwalk.robot import ik, kernels
     from comanwalk.runs.trial import run_trial
     from comanwalk.sim import kernel, kernel_math
 
     for settings in ([], ["gait.feedforward=dynamic", "sim.actuators.servo=link"]):
         run_trial(0.04, 0.06, 0.05, with_settings(Config(), settings))  # compiles every kernel
+    eye = np.eye(3)[None]  # and the batched IK, which a trial's fused posture does not call
+    ik.leg_ik("L", np.array([[0.0, 0.0, 0.5]]), eye, np.array([[0.0, 0.07, 0.09]]), eye)
     checked = {}
     for mod in (kernels, preview_kernels, kernel, kernel_math):
         for name in dir(mod):
@@ -121,7 +123,8 @@ def test_no_compiled_kernel_contains_an_fma_instruction():
             if isinstance(f, CPUDispatcher) and f.signatures:
                 asm = _fresh_asm(f)
                 checked[f"{mod.__name__}.{name}"] = len(_FMA.findall(asm))
-    for name in ("forward_kinematics", "leg_ik", "joint_torques", "cart_table", "run_steps"):
+    kernel_names = ("forward_kinematics", "leg_ik", "posture_iterations", "joint_torques")
+    for name in (*kernel_names, "cart_table", "interp_rows", "run_steps"):
         assert any(k.endswith("." + name) for k in checked), name
     assert {k: v for k, v in checked.items() if v} == {}
 
