@@ -65,11 +65,13 @@ def cluster_boxes(run: RunData, eps: float, min_samples: int) -> list[Box]:
     st = run.stable
     if not st.any():
         return []
-    columns = {f"p{i}": run.points[:, i] for i in range(run.points.shape[1])}
-    table = {**columns, "reward": run.reward, "trial": run.trial}
-    clusters = cluster_rows(table, list(columns), run.bounds, st, eps=eps, min_samples=min_samples)[
-        0
-    ]
+    names = [f"p{i}" for i in range(run.points.shape[1])]  # the searched dimensions
+    table = {
+        **dict(zip(names, run.points.T, strict=True)),
+        "reward": run.reward,
+        "trial": run.trial,
+    }
+    clusters, _ = cluster_rows(table, names, run.bounds, st, eps=eps, min_samples=min_samples)
     low = np.array([run.step_bounds[0], run.sway_bounds[0]])
     span = np.array([run.step_bounds[1], run.sway_bounds[1]]) - low
     u = (np.column_stack([run.step, run.sway]) - low) / span

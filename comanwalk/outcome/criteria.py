@@ -209,11 +209,10 @@ def outcomes(trials: pd.DataFrame) -> np.ndarray:
     :data:`OUTCOMES`, else :func:`outcome_of` the row (the one outcome reader; what the
     figures, the reports and the summaries show)."""
     n = len(trials)
-    stored = (
-        trials["outcome"].astype(str).to_numpy()
-        if "outcome" in trials.columns
-        else np.full(n, "", dtype=object).astype(str)
-    )
+    if "outcome" in trials.columns:
+        stored = trials["outcome"].astype(str).to_numpy()
+    else:
+        stored = np.full(n, "")
     known = np.isin(stored, OUTCOMES)
     if known.all():
         return stored

@@ -33,15 +33,11 @@ from comanwalk.runs.jobs import TrialJob, trial_seed
 
 
 def _jobs(cfg: cfgmod.Config, n: int) -> list[TrialJob]:
-    from comanwalk.runs.learn import make_optimizer
+    from comanwalk.tools.bench_setup import uniform_draws
 
-    opt = make_optimizer(cfgmod.with_overrides(cfg, {"rlpf": {"n_init": max(n, cfg.rlpf.n_init)}}))
-    thetas = opt.ask(n)
     return [
-        TrialJob(
-            k + 1, float(t[0]), float(t[1]), cfg.run.speed_mps, trial_seed(cfg.run.seed, k + 1)
-        )
-        for k, t in enumerate(thetas)
+        TrialJob(k + 1, step, sway, cfg.run.speed_mps, trial_seed(cfg.run.seed, k + 1))
+        for k, (step, sway) in enumerate(uniform_draws(cfg, n))
     ]
 
 

@@ -33,7 +33,7 @@ import numpy as np
 from comanwalk import config as cfgmod
 
 
-def _draws(cfg: cfgmod.Config, n: int) -> list[tuple[float, float]]:
+def uniform_draws(cfg: cfgmod.Config, n: int) -> list[tuple[float, float]]:
     """The first ``n`` uniform draws of the run's RLPF (θ of its initial design)."""
     from comanwalk.runs.learn import make_optimizer
 
@@ -65,7 +65,7 @@ def bench_plans(cfg: cfgmod.Config | None = None, n: int = 40, repeats: int = 5)
 
     cfg = cfg or cfgmod.Config()
     speed = cfg.run.speed_mps
-    draws = _draws(cfg, n)
+    draws = uniform_draws(cfg, n)
 
     def one(step, sway):
         try:
@@ -144,14 +144,14 @@ def experiment(cfg: cfgmod.Config, raw_step_us) -> dict:
     from comanwalk.outcome.criteria import stable_mask
     from comanwalk.runs.learn import learn
 
-    before = {"before": [raw_step_us(True)], "now": [raw_step_us(False)]}
+    samples = {"before": [raw_step_us(True)], "now": [raw_step_us(False)]}
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         res = learn(cfg, Path(tmp) / "run", quiet=True, progress=io.StringIO())
         wall = time.perf_counter() - t0
-    before["before"].append(raw_step_us(True))
-    before["now"].append(raw_step_us(False))
-    raw = {k: float(np.mean(v)) for k, v in before.items()}
+    samples["before"].append(raw_step_us(True))
+    samples["now"].append(raw_step_us(False))
+    raw = {k: float(np.mean(v)) for k, v in samples.items()}
     df = res.trials
     workers = min(cfg.run.workers, cfg.run.batch)
     steps = int(df["sim_steps"].sum())
