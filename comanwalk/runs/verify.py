@@ -38,6 +38,7 @@ from comanwalk.runs.store import (
     atomic_write_json,
     check_unedited,
     is_empty_dir,
+    json_safe,
     load_run,
 )
 
@@ -91,7 +92,8 @@ def verify_run(
     progress=sys.stderr,
 ) -> dict:
     """Walk the ``top`` best stable gaits of ``run_dir`` with each number of ``steps``
-    (module docstring); returns the ``verify.json`` document (also written into ``out``).
+    (module docstring); returns the ``verify.json`` document (also written into ``out``;
+    an undefined number, such as the step error of a walk that fell first, is None).
 
     Raises:
         UsageError: a bad ``top`` or ``steps``, a run without stable gaits, an ``out`` that
@@ -166,6 +168,7 @@ def verify_run(
                  for v in VERDICTS}
         for n in steps
     }  # fmt: skip
+    doc = json_safe(doc)  # a walk that fell before its first foothold has no error: null
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_json(out / "verify.json", doc)
     return doc

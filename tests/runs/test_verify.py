@@ -75,6 +75,29 @@ def test_a_second_invocation_completes_and_simulates_nothing_twice(run_dir, tmp_
         verify_run(run_dir, top=1, steps=(2,), out=out, workers=1, progress=None)
 
 
+def test_a_walk_without_a_step_error_is_written_as_null(run_dir, tmp_path, monkeypatch):
+    """A walk that falls before its first foothold check has no step error (NaN in the
+    store); verify.json, which refuses non-finite numbers, records null for it."""
+    import comanwalk.runs.grid as grid
+
+    real = grid.Farm
+
+    class FallingFarm(real):
+        def run(self, jobs):
+            recs = super().run(jobs)
+            for r in recs:
+                r.update(fell=True, outcome="fall", step_error_m=float("nan"))
+            return recs
+
+    monkeypatch.setattr(grid, "Farm", FallingFarm)
+    out = tmp_path / "walks"
+    doc = verify_run(run_dir, top=1, steps=(2,), out=out, workers=1, progress=None)
+    walk = doc["gaits"][0]["walks"]["2"]
+    assert walk["step_error_m"] is None and walk["verdict"] == "falls"
+    assert json.loads((out / "verify.json").read_text()) == doc
+    assert doc["counts"]["2"]["falls"] == 1
+
+
 def test_bad_requests_are_refused():
     assert verdict("walk", "walk") == "persists" and verdict("walk", "fall") == "falls"
     assert verdict("shuffle", "creep") == "changes outcome"
