@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: install test check learn bench lint reproduce beyond servos clean
+.PHONY: install test check learn bench lint reproduce beyond servos steady clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -36,6 +36,9 @@ beyond: $(STAMP)
 
 servos: $(STAMP)
 	$(BIN)/python -m comanwalk.tools.servos
+
+steady: $(STAMP)
+	$(BIN)/python -m comanwalk.tools.steady
 
 lint: $(STAMP)
 	$(BIN)/ruff check comanwalk tests

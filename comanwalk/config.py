@@ -361,6 +361,21 @@ def with_servo(cfg: Config, servo: str | None) -> Config:
     return with_overrides(cfg, {"sim": {"actuators": {"servo": servo}}})
 
 
+def with_walk_length(cfg: Config, n_steps: int | None) -> Config:
+    """``cfg`` with walks of ``n_steps`` steps (``gait.n_steps``; None: unchanged), and the
+    simulation-step budget ``sim.max_steps`` scaled with the length when it grows (the
+    budget only bounds a trial: it changes none of its numbers).
+
+    Raises:
+        ConfigError: a number of steps outside its bounds.
+    """
+    if n_steps is None:
+        return cfg
+    n = int(n_steps)
+    budget = max(cfg.sim.max_steps, math.ceil(cfg.sim.max_steps * n / max(cfg.gait.n_steps, 1)))
+    return with_overrides(cfg, {"gait": {"n_steps": n}, "sim": {"max_steps": budget}})
+
+
 def _leaf_paths(schema: dict, prefix: str = "") -> list[str]:
     """Every setting's dotted key in a configuration dict, in order."""
     out = []

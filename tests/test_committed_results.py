@@ -74,15 +74,28 @@ def test_quoted_gaits_of_the_beyond_the_paper_runs_reproduce_exactly(run, trial,
 #: variation that changes the step loop's inputs (the velocity feed-forward off). The other
 #: variations only change configuration values the re-simulated ones already pass through.
 SENSITIVITY_SAMPLE = ("baseline", "no_velocity_ff")
+#: The long walks (``RUN/verify/steps-N``: one store per length, all made by the code path of
+#: the run's own trials with more steps) that are sampled: the shortest and the longest of one
+#: 4-step reproduction, and the check of one 8-step search.
+VERIFY_SAMPLE = (
+    "reproduction/v0.05-seed1/verify/steps-8",
+    "reproduction/v0.05-seed1/verify/steps-32",
+    "beyond/steady/v0.05-8steps-seed1/verify/steps-32",
+)
 
 
 def _sampled(d: Path) -> bool:
     """Whether the sample test re-simulates run ``d``: every run, except that of the
-    sensitivity grids only :data:`SENSITIVITY_SAMPLE`, and of the comparison's 25 searches
+    sensitivity grids only :data:`SENSITIVITY_SAMPLE`, of the long walks those of
+    :data:`VERIFY_SAMPLE`, of the N-step searches seed 1, and of the comparison's 25 searches
     (5 methods × 5 seeds, one code path each) one seed per method, a different seed for each
     method (``test_compare`` checks each method's determinism)."""
     if d.parent.parent.name == "sensitivity":
         return d.name in SENSITIVITY_SAMPLE
+    if d.parent.name == "verify":  # the long walks: one code path, sampled on one run
+        return d.relative_to(RESULTS.parent).as_posix() in VERIFY_SAMPLE
+    if d.parent.name == "steady":  # the N-step searches: one seed per speed
+        return d.name.endswith("-seed1")
     if d.parent.name.startswith("compare-") and "-seed" in d.name:
         method, _, seed = d.name.rpartition("-seed")
         methods = sorted(p.name.rpartition("-seed")[0] for p in d.parent.glob("*-seed0"))

@@ -5,6 +5,8 @@
     comanwalk sensitivity RUN_DIR [--cluster K | --max-clusters N] [--resolution F]
                      [--bisect B] [--criterion stable|walking] [--out DIR] [--quiet] [--servo S]
     comanwalk robustness RUN_DIR [--trial N | --top K] [--variants A,B] [--out DIR] [--servo S]
+    comanwalk stride RUN_DIR [--trial N,M | --top K] [--steps N] [--section S] [--eps E]
+                     [--out DIR] [--workers N]
 
 Thin: parse, call :mod:`comanwalk.analysis` (which computes and returns), then write and
 print. The files and the text are those the commands always wrote. The library's messages
@@ -30,6 +32,7 @@ __all__ = [
     "report_command",
     "robustness_command",
     "sensitivity_command",
+    "stride_command",
 ]
 
 #: Each command's parameter names (as the library's messages and notes say them) → its flags.
@@ -47,6 +50,7 @@ SENSITIVITY_FLAGS = {
     "cluster =": "--cluster",
 }
 ROBUSTNESS_FLAGS = {"top": "--top", "trial =": "--trial", "variants": "--variants"}
+STRIDE_FLAGS = {"eps0": "--eps"}
 
 _RUN_DIR = typer.Argument(..., metavar="RUN_DIR", help="Run directory (trials.parquet, run.json).")
 
@@ -275,8 +279,51 @@ def robustness_command(
     typer.echo(str(figure.path))
 
 
+def stride_command(
+    run_dir: Path = _RUN_DIR,
+    trial: str | None = typer.Option(
+        None,
+        "--trial",
+        help="Trials to analyse, comma-separated.",
+        show_default="the best --top that persist in the run's verify walks",
+    ),  # fmt: skip
+    top: int = typer.Option(3, "--top", help="Gaits to analyse without --trial."),
+    steps: int = typer.Option(16, "--steps", help="Steps of the walk the map is sampled on."),
+    section: str = typer.Option(
+        "mid-stance",
+        "--section",
+        metavar="mid-stance|touchdown",
+        help="Phase of each stride the map samples: the middle of the left foot's single "
+        "support, or the left foot's planned touchdown.",
+    ),  # fmt: skip
+    eps: float = typer.Option(
+        1.6, "--eps", help="First finite-difference step, in the coordinates' natural sizes."
+    ),
+    out: Path | None = out_dir_option("Directory of the analyses.", "RUN_DIR/stride"),
+    workers: int | None = typer.Option(None, "--workers", help="Worker processes."),
+):
+    """The stride map of a run's gaits: do successive strides converge to a fixed point, and
+    are its Floquet multipliers inside the unit circle (a steady gait, not a lucky start)?"""
+    from comanwalk.analysis import stride_map
+
+    try:
+        trials = None if trial is None else [int(v) for v in trial.split(",") if v.strip()]
+    except ValueError:
+        raise UsageError(f"--trial must be trial numbers such as 79,97, got {trial!r}") from None
+    docs = stride_map.analyse_run(
+        run_dir, trials, top=top, n_steps=steps, section=section, eps0=eps,
+        workers=workers, out=out,
+    )  # fmt: skip
+    for doc in docs:
+        typer.echo(stride_map.stride_table(doc))
+        typer.echo("")
+    typer.echo(stride_map.summary_table(docs))
+    typer.echo(f"wrote: {out or run_dir / stride_map.STRIDE_DIR}")
+
+
 COMMANDS = {
     "report": guard(report_command, REPORT_FLAGS),
     "sensitivity": guard(sensitivity_command, SENSITIVITY_FLAGS),
     "robustness": guard(robustness_command, ROBUSTNESS_FLAGS),
+    "stride": guard(stride_command, STRIDE_FLAGS),
 }

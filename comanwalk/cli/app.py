@@ -59,6 +59,7 @@ SHORT_HELP = {
     "report": "Rank a run's walking gaits by cost of transport.",
     "sensitivity": "How far each gait parameter can move before the robot falls.",
     "robustness": "Re-simulate a run's stable gaits under model changes.",
+    "stride": "The stride map of a run's gaits and its Floquet multipliers.",
     "export": "Export a logged gait's joint references or a run's trials.",
 }
 

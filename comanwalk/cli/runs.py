@@ -231,6 +231,13 @@ def learn_command(
         help="Draw the run's figures into the run directory at the end.",
     ),
     servo: str | None = servo_option(),
+    steps: int | None = typer.Option(
+        None,
+        "--steps",
+        help="Steps of every trial's walk (gait.n_steps; the paper's 4): the reward of eq. (4) "
+        "then scores N-step walks, a search for gaits that keep walking.",
+        show_default=config_default("gait.n_steps"),
+    ),
     settings: list[str] | None = settings_option(),
     search: str | None = typer.Option(
         None,
@@ -260,6 +267,9 @@ def learn_command(
         names = [n.strip() for n in search.split(",") if n.strip() and n.strip() != "none"]
         over["gait"] = {"extra_parameters": names}
     cfg = _learn_config(speed, config, out, resume, over, servo, settings)
+    if steps is not None:
+        limits.check_count("--steps", steps, 1, limits.MAX_STEPS)
+        cfg = cfgmod.with_walk_length(cfg, steps)
     given = init is not None or config is not None  # --init, or a file's design: kept
     cfg = _fit_initial_design(cfg, trials, given, resume, settings, quiet)
     plan = learn.prepare(cfg, out, resume=resume, optuna_storage=optuna_storage)
@@ -511,6 +521,7 @@ def grid_command(
 def verify_command(
     run_dir: Path = typer.Argument(..., metavar="RUN_DIR", help="Run directory to verify."),
     top: int = typer.Option(10, "--top", help="How many of the best stable gaits to walk."),
+    every: bool = typer.Option(False, "--all", help="Walk every stable gait (not only --top)."),
     steps: str = typer.Option("8", "--steps", help="Numbers of steps to walk, e.g. 8,16,32."),
     out: Path | None = out_dir_option("Directory of the walks' stores.", "RUN_DIR/verify"),
     workers: int | None = typer.Option(None, "--workers", help="Worker processes."),
@@ -525,7 +536,9 @@ def verify_command(
             f"--steps must be numbers of steps such as 8,16,32, got {steps!r}"
         ) from None
     with rerun_to_continue(out or run_dir / "verify"):
-        doc = verify_run(run_dir, top=top, steps=counts, out=out, workers=workers)
+        doc = verify_run(
+            run_dir, top=None if every else top, steps=counts, out=out, workers=workers
+        )
     typer.echo(verify_table(doc))
     typer.echo(f"wrote: {(out or run_dir / 'verify') / 'verify.json'}")
 

@@ -20,7 +20,6 @@ trial; it changes none of its numbers).
 from __future__ import annotations
 
 import json
-import math
 import sys
 from pathlib import Path
 
@@ -84,14 +83,15 @@ def _walk_store(out: Path, spec: dict, cfg: cfgmod.Config) -> RunStore:
 
 def verify_run(
     run_dir: str | Path,
-    top: int = 10,
+    top: int | None = 10,
     steps: tuple[int, ...] = (8,),
     out: str | Path | None = None,
     workers: int | None = None,
     chunk: int = 10,
     progress=sys.stderr,
 ) -> dict:
-    """Walk the ``top`` best stable gaits of ``run_dir`` with each number of ``steps``
+    """Walk the ``top`` best stable gaits of ``run_dir`` (None: every stable gait) with each
+    number of ``steps``
     (module docstring); returns the ``verify.json`` document (also written into ``out``;
     an undefined number, such as the step error of a walk that fell first, is None).
 
@@ -100,7 +100,8 @@ def verify_run(
             holds other walks.
         StoreError: an unreadable run.
     """
-    check_count("--top", top, 1, 10_000)
+    if top is not None:
+        check_count("--top", top, 1, 10_000)
     steps = tuple(steps)
     if not steps:
         raise UsageError("--steps needs at least one number of steps")
@@ -109,7 +110,7 @@ def verify_run(
     run_dir = Path(run_dir)
     source = load_run(run_dir, need_trials=True)
     cfg = source.config
-    picked = best_stable(source.trials, top)
+    picked = best_stable(source.trials, len(source.trials) if top is None else top)
     if picked.empty:
         raise UsageError(f"{run_dir} has no stable gait to verify")
     out = run_dir / VERIFY_DIR if out is None else Path(out)
@@ -117,7 +118,7 @@ def verify_run(
     gaits = picked.to_dict("records")
     doc: dict = {
         "run": str(run_dir),
-        "top": int(top),
+        "top": len(picked),
         "steps_of_the_run": int(cfg.gait.n_steps),
         "steps": list(steps),
         "gaits": [
@@ -132,11 +133,9 @@ def verify_run(
         ],
     }
     for n in steps:
-        budget = max(cfg.sim.max_steps, math.ceil(cfg.sim.max_steps * n / max(cfg.gait.n_steps, 1)))
-        over = {"gait": {"n_steps": n}, "sim": {"max_steps": budget}}
+        cfg_n = cfgmod.with_walk_length(cfg, n)
         if workers is not None:
-            over["run"] = {"workers": int(workers)}
-        cfg_n = cfgmod.with_overrides(cfg, over)
+            cfg_n = cfgmod.with_overrides(cfg_n, {"run": {"workers": int(workers)}})
         spec = {
             "run": str(run_dir),
             "source_trials": [int(g["trial"]) for g in gaits],

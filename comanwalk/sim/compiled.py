@@ -208,6 +208,76 @@ def run_compiled(
     )
 
 
+def run_probe_compiled(
+    world, cfg: SimConfig, act, sched, log_fz, servo_u, qm_ref, corners, feet, non_foot, probe
+) -> LoopEnd:
+    """:meth:`comanwalk.sim.world.World.run_probe` in the compiled loop: the same captured
+    states as the reference loop, bit for bit (``tests/sim/test_stride.py``). The kernel runs
+    from one capture to the next; the captured ground state is its ``anchors``/``anchored``.
+    Only for probes that stop before the end hold's rest samples (``sched.k_rest0``), which
+    the reference loop takes between steps."""
+    from comanwalk.sim import kernel
+
+    handle, (ok_state, ok_step), _, _ = world._capi
+    k = 0
+    anchors: list = [None] * 8
+    if probe.start is not None:
+        k = probe.start.k
+        world.restore(probe.start, act, anchors)
+    args = _kernel_args(
+        world, cfg, act, False, sched, log_fz, servo_u, qm_ref, corners, feet, non_foot
+    )
+    for i, a in enumerate(anchors):
+        if a is not None:
+            args["anchors"][i] = a
+            args["anchored"][i] = True
+    iacc = args["iacc"]
+    stop = sched.n_total if probe.stop is None else probe.stop
+    for c in sorted({c for c in probe.capture if k <= c <= stop} | {stop}):
+        if c > k:
+            last = kernel.run_steps(handle, world.body, ok_state, ok_step, k, c, **args)
+            if iacc[kernel.IA_ERROR]:
+                raise RuntimeError(
+                    "PyBullet answered a command of the compiled loop with an unexpected "
+                    f"status (code {int(iacc[kernel.IA_ERROR])}) at step {last}"
+                )
+            if iacc[kernel.IA_FALL]:
+                k = last
+                break
+        k = c
+        if c in probe.capture:
+            held = [tuple(args["anchors"][i]) if args["anchored"][i] else None for i in range(8)]
+            probe.states[c] = world.capture(c, act, held)
+    code = int(iacc[kernel.IA_FALL])
+    acc = args["acc"]
+    return LoopEnd(
+        k=k,
+        fell=code != kernel.FALL_NONE,
+        reason=_fall_reason(code, float(acc[kernel.A_FALL_VALUE]), int(iacc[kernel.IA_FALL_LINK])),
+        k_fall=k if code != kernel.FALL_NONE else -1,
+        com_start=None,
+        com_td=None,
+        probe_com=None,
+        probe_k=-1,
+        rest_speed_mps=math.nan,
+        at_rest=False,
+        max_drift=float(acc[kernel.A_MAX_DRIFT]),
+        max_yaw=float(acc[kernel.A_MAX_YAW]),
+        max_tilt=float(acc[kernel.A_MAX_TILT]),
+        min_margin=float(acc[kernel.A_MIN_MARGIN]),
+        slip=args["slip"].tolist(),
+        corner_fz=args["corner_fz"].tolist(),
+        corner_xy=[(float(a), float(b)) for a, b in args["corner_xy"]],
+        y=args["y"],
+        foot_err=float(acc[kernel.A_FOOT_ERR]),
+        step_err=float(acc[kernel.A_STEP_ERR]),
+        planted_slide=math.nan,
+        max_swing=float(acc[kernel.A_MAX_SWING]),
+        check_i=int(iacc[kernel.IA_CHECK]),
+        rec=None,
+    )
+
+
 def _segments(sched: Schedule) -> list[tuple[int, int]]:
     """The kernel's calls: up to the walk start, to the last touchdown, to the first rest
     sample, then one rest window each (the CoM is taken in Python between them)."""

@@ -54,11 +54,12 @@ from comanwalk.physics.ground import GroundConfig, corner_force
 from comanwalk.physics.support import support_margin
 from comanwalk.robot import model
 from comanwalk.sim._pybullet import pb
-from comanwalk.sim.compiled import find_capi, run_compiled
+from comanwalk.sim.compiled import find_capi, run_compiled, run_probe_compiled
 from comanwalk.sim.config import SimConfig
 from comanwalk.sim.measures import LoopEnd, measure, slide_to_end
 from comanwalk.sim.schedule import RestCheck, make_schedule, trial_steps
 from comanwalk.sim.start import rest_state
+from comanwalk.sim.stride import FullState, Probe
 
 #: Implementations of the step loop (:meth:`World.run`).
 LOOPS = ("kernel", "reference")
@@ -203,39 +204,16 @@ class World:
             raise ValueError(f"loop must be one of {LOOPS}, got {loop!r}")
         if loop == "kernel" and cfg.ground.model == "corners":
             find_capi(self)
-        self.rebuild(cfg.timestep_s, cfg.ground)
-        engine_ground = self.plane >= 0
         result = TrialResult()
-        n_total = trial_steps(traj, cfg)[1]
-        if n_total > cfg.max_steps:
+        setup = self._setup(traj, cfg)
+        if isinstance(setup, str):
             result.status = "infeasible"
             result.fell = True
             result.fall_reason = "trial longer than the simulation-step budget"
-            result.error = f"needs {n_total} steps, budget is sim.max_steps = {cfg.max_steps}"
+            result.error = setup
             return result
-        sched = make_schedule(traj, cfg, cfg.actuators.compensated)
-        q_ref, tau_ff = sched.q_ref, sched.tau_ff
-
-        # Initial state: the first reference, soles at their standing penetration.
-        sink = self.mass_kg * model.GRAVITY_MPS2 / (8 * cfg.ground.normal_stiffness_n_per_m)
-        sink += traj.sole_height_m - cfg.sole_height_m  # soles on the ground if plan ≠ robot
-        base0 = np.array(traj.base_pos[0], dtype=float) - [0.0, 0.0, sink]
-        act = SeriesElasticActuators(cfg.actuators, cfg.timestep_s)
-        if cfg.start == "rest":  # the whole robot's equilibrium on its servos
-            pos0, rot0, q0, _ = rest_state(
-                act, q_ref[0], tau_ff[0], base0, traj.base_rot0, cfg.camera_staff, n_total
-            )
-            self.set_state(pos0, rot0, q0)
-        else:
-            self.set_state(base0, traj.base_rot0, q_ref[0])
-            act.reset(q_ref[0], tau_ff[0], log_steps=n_total)
-        servo_u = act.servo_input(q_ref, sched.dq_ref, tau_ff, sched.dtau_ff)
-        qm_ref = act.motor_reference(q_ref, tau_ff) if cfg.actuators.ki_nm_per_rad_s else None
-
-        log_fz = np.zeros((n_total, 2))  # normal force of each foot (L, R) per step [N]
-        feet = [model.FOOT_LINK_INDEX["L"], model.FOOT_LINK_INDEX["R"]]
-        corners = [(float(x), float(y), -cfg.sole_height_m) for x, y, _ in model.SOLE_CORNERS_M]
-        non_foot = [j for j in self.joint_ids if j not in feet]
+        sched, act, log_fz, servo_u, qm_ref, corners, feet, non_foot = setup
+        engine_ground = self.plane >= 0
         if self._use_kernel(loop, engine_ground):
             end = run_compiled(
                 self, cfg, act, traces, sched, log_fz, servo_u, qm_ref, corners, feet, non_foot
@@ -260,11 +238,117 @@ class World:
         result.wall_time_s = time.perf_counter() - t_wall
         return result
 
+    def _setup(self, traj: JointTrajectory, cfg: SimConfig):
+        """A fresh world in the trial's initial state and what both loops take: (schedule,
+        actuators, foot-force log, servo input, integral reference, sole corners, feet,
+        non-foot links); or, for a trial longer than ``cfg.max_steps``, why not (a str)."""
+        self.rebuild(cfg.timestep_s, cfg.ground)
+        n_total = trial_steps(traj, cfg)[1]
+        if n_total > cfg.max_steps:
+            return f"needs {n_total} steps, budget is sim.max_steps = {cfg.max_steps}"
+        sched = make_schedule(traj, cfg, cfg.actuators.compensated)
+        q_ref, tau_ff = sched.q_ref, sched.tau_ff
+
+        # Initial state: the first reference, soles at their standing penetration.
+        sink = self.mass_kg * model.GRAVITY_MPS2 / (8 * cfg.ground.normal_stiffness_n_per_m)
+        sink += traj.sole_height_m - cfg.sole_height_m  # soles on the ground if plan ≠ robot
+        base0 = np.array(traj.base_pos[0], dtype=float) - [0.0, 0.0, sink]
+        act = SeriesElasticActuators(cfg.actuators, cfg.timestep_s)
+        if cfg.start == "rest":  # the whole robot's equilibrium on its servos
+            pos0, rot0, q0, _ = rest_state(
+                act, q_ref[0], tau_ff[0], base0, traj.base_rot0, cfg.camera_staff, n_total
+            )
+            self.set_state(pos0, rot0, q0)
+        else:
+            self.set_state(base0, traj.base_rot0, q_ref[0])
+            act.reset(q_ref[0], tau_ff[0], log_steps=n_total)
+        servo_u = act.servo_input(q_ref, sched.dq_ref, tau_ff, sched.dtau_ff)
+        qm_ref = act.motor_reference(q_ref, tau_ff) if cfg.actuators.ki_nm_per_rad_s else None
+
+        log_fz = np.zeros((n_total, 2))  # normal force of each foot (L, R) per step [N]
+        feet = [model.FOOT_LINK_INDEX["L"], model.FOOT_LINK_INDEX["R"]]
+        corners = [(float(x), float(y), -cfg.sole_height_m) for x, y, _ in model.SOLE_CORNERS_M]
+        non_foot = [j for j in self.joint_ids if j not in feet]
+        return sched, act, log_fz, servo_u, qm_ref, corners, feet, non_foot
+
+    def run_probe(
+        self, traj: JointTrajectory, cfg: SimConfig, probe: Probe, loop: str | None = None
+    ) -> LoopEnd:
+        """Run a trial's steps with ``probe`` (:class:`Probe`): capture the whole state
+        (:class:`FullState`) at the start of chosen steps, start from a captured state
+        instead of the trial's own start, stop early. The steps are the trial's (same
+        schedule, same actuators and ground); only the corner ground is supported. Returns
+        the loop's end (``fell``, ``reason``, ``k``); the trial's measures are not taken (a
+        run that starts mid-trial has no walk start).
+
+        ``loop`` as in :meth:`run`: the compiled loop (:func:`run_probe_compiled`, the same
+        states bit for bit) for a probe that stops before the end hold's rest samples, else
+        the reference loop.
+
+        Raises:
+            ValueError: the pybullet ground, or a trial longer than ``cfg.max_steps``.
+        """
+        if cfg.ground.model != "corners":
+            raise ValueError("run_probe needs the corner ground (ground.model = 'corners')")
+        loop = default_loop() if loop is None else loop
+        if loop not in LOOPS:
+            raise ValueError(f"loop must be one of {LOOPS}, got {loop!r}")
+        if loop == "kernel":
+            find_capi(self)
+        setup = self._setup(traj, cfg)
+        if isinstance(setup, str):
+            raise ValueError(setup)
+        sched, act, log_fz, servo_u, qm_ref, corners, feet, non_foot = setup
+        early = probe.stop is not None and probe.stop < sched.k_rest0
+        if self._use_kernel(loop, False) and early:
+            return run_probe_compiled(
+                self, cfg, act, sched, log_fz, servo_u, qm_ref, corners, feet, non_foot, probe
+            )
+        return self._loop_reference(
+            cfg, act, False, sched, log_fz, servo_u, qm_ref, corners, feet, non_foot, probe
+        )
+
+    def capture(self, k: int, act: SeriesElasticActuators, anchors) -> FullState:
+        """The whole state at the start of step ``k`` (:class:`FullState`)."""
+        c, b = self.cid, self.body
+        pos, orn = pb.getBasePositionAndOrientation(b, physicsClientId=c)
+        vel, omega = pb.getBaseVelocity(b, physicsClientId=c)
+        js = pb.getJointStates(b, self.joint_ids, physicsClientId=c)
+        return FullState(
+            k=int(k),
+            base_pos=np.array(pos, dtype=float),
+            base_orn=np.array(orn, dtype=float),
+            base_vel=np.array(vel, dtype=float),
+            base_omega=np.array(omega, dtype=float),
+            q=np.array([s[0] for s in js], dtype=float),
+            dq=np.array([s[1] for s in js], dtype=float),
+            motor=np.array(act.s, dtype=float),
+            integral=np.array(act.integral, dtype=float),
+            current=np.array(act.current, dtype=float),
+            anchors=tuple(None if a is None else (float(a[0]), float(a[1])) for a in anchors),
+        )
+
+    def restore(self, state: FullState, act: SeriesElasticActuators, anchors: list) -> None:
+        """Put the world, ``act`` and the corner ``anchors`` (in place) in ``state``."""
+        c, b = self.cid, self.body
+        pb.resetBasePositionAndOrientation(
+            b, state.base_pos.tolist(), state.base_orn.tolist(), physicsClientId=c
+        )
+        pb.resetBaseVelocity(
+            b, state.base_vel.tolist(), state.base_omega.tolist(), physicsClientId=c
+        )
+        for j in self.joint_ids:
+            pb.resetJointState(b, j, float(state.q[j]), float(state.dq[j]), physicsClientId=c)
+        act.s = np.array(state.motor, dtype=float)
+        act.integral = np.array(state.integral, dtype=float)
+        act.current = np.array(state.current, dtype=float)
+        anchors[:] = [None if a is None else (float(a[0]), float(a[1])) for a in state.anchors]
+
     def _use_kernel(self, loop: str, engine_ground: bool) -> bool:
         return loop == "kernel" and not engine_ground and self._capi is not None
 
     def _loop_reference(
-        self, cfg, act, traces, sched, log_fz, servo_u, qm_ref, corners, feet, non_foot
+        self, cfg, act, traces, sched, log_fz, servo_u, qm_ref, corners, feet, non_foot, probe=None
     ) -> LoopEnd:
         """The step loop in Python: the specification the compiled loop reproduces bit for
         bit (per step: read the state, the corner contacts of eqs. (2)–(3), a push, the
@@ -325,8 +409,20 @@ class World:
         slip = [0.0] * 8
         min_margin = math.inf
         cop_acc = [0.0, 0.0, 0.0]
-        k = 0
-        for k in range(n_total):
+        k = k_begin = 0
+        k_stop, capture = n_total, frozenset()
+        if probe is not None:  # run_probe: start from a captured state, capture, stop early
+            capture = frozenset(probe.capture)
+            if probe.stop is not None:
+                k_stop = min(n_total, probe.stop + 1)
+            if probe.start is not None:
+                k_begin = probe.start.k
+                self.restore(probe.start, act, anchors)
+        for k in range(k_begin, k_stop):
+            if capture and k in capture:
+                probe.states[k] = self.capture(k, act, anchors)
+            if probe is not None and k == probe.stop:
+                break
             if k == k_walk:
                 com_start = self.com()
             if k == k_td:

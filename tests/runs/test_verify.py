@@ -98,6 +98,13 @@ def test_a_walk_without_a_step_error_is_written_as_null(run_dir, tmp_path, monke
     assert doc["counts"]["2"]["falls"] == 1
 
 
+def test_all_walks_every_stable_gait(run_dir, tmp_path):
+    doc = verify_run(run_dir, top=None, steps=(2,), out=tmp_path / "w", workers=1, progress=None)
+    stable = best_stable(load_run(run_dir).trials, 100)
+    assert doc["top"] == len(doc["gaits"]) == len(stable) >= 2
+    assert [g["trial"] for g in doc["gaits"]] == stable["trial"].tolist()
+
+
 def test_bad_requests_are_refused():
     assert verdict("walk", "walk") == "persists" and verdict("walk", "fall") == "falls"
     assert verdict("shuffle", "creep") == "changes outcome"
