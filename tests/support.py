@@ -68,10 +68,15 @@ def short(over: dict | None = None) -> dict:
     return merge(SHORT_TRIAL, over or {})
 
 
-def store_run(path: Path, cfg: cfgmod.Config, records: list[dict]) -> Path:
+def store_run(
+    path: Path, cfg: cfgmod.Config, records: list[dict], meta: dict | None = None
+) -> Path:
     """A run directory holding ``records`` as its trials (one generation each); the columns a
-    record lacks take neutral values (V = 0, no energy, no error)."""
-    store = RunStore.create(path, {"config": cfgmod.to_dict(cfg), "seed": cfg.run.seed})
+    record lacks take neutral values (V = 0, no energy, no error). ``meta``: more fields of
+    ``run.json`` (``{"verify": {...}}`` makes a store as ``comanwalk verify`` writes one)."""
+    store = RunStore.create(
+        path, {"config": cfgmod.to_dict(cfg), "seed": cfg.run.seed, **(meta or {})}
+    )
     for i, rec in enumerate(records, start=1):
         row = {
             "trial": i,

@@ -1,14 +1,21 @@
 """``comanwalk runs``: the runs stored under a directory, as a table (registered on the app in
 :mod:`comanwalk.cli`):
 
-    comanwalk runs [DIR] [--format table|csv|parquet] [--out-file FILE] [--force]
+    comanwalk runs [DIR] [--sort KEY [--reverse]] [--filter EXPR ...]
+                   [--format table|csv|parquet] [--out-file FILE] [--force]
 
 ``--out-file FILE`` writes the listing as csv or parquet (``--format``, else the suffix);
-without it ``--format table`` (or ``csv``) prints it.
+without it ``--format table`` (or ``csv``) prints it. ``--sort KEY`` orders the runs by a
+column of the listing or an alias (``date``, ``speed``, ``best``, ``wall``, ``reward``),
+``--reverse`` the other way, runs without a value last; ``--filter COLUMN OP VALUE`` (OP
+``= != > >= < <= ~``, repeatable: all must hold) keeps the runs it holds for, e.g.
+``--filter servo=compensated --filter 'walking>0'`` (quote ``>`` and ``<`` from the shell).
+Every output is filtered and sorted alike (:mod:`comanwalk.runs.listing`).
 
-Thin: parse, call :func:`comanwalk.runs.listing.list_runs`, print or write. On a terminal the
-table is drawn by rich; on a pipe or in a file it is plain aligned text without colours or
-box lines, one run per line, never wrapped.
+Thin: parse, call :func:`comanwalk.runs.listing.list_runs`, filter and sort
+(:func:`~comanwalk.runs.listing.filter_runs`, :func:`~comanwalk.runs.listing.sort_runs`),
+print or write. On a terminal the table is drawn by rich; on a pipe or in a file it is plain
+aligned text without colours or box lines, one run per line, never wrapped.
 """
 
 from __future__ import annotations
@@ -23,7 +30,13 @@ from comanwalk.cli.common import from_command_line, guard, out_file_option
 __all__ = ["COMMANDS", "runs_command"]
 
 #: The parameter names the library's messages say → the flags.
-LISTING_FLAGS = {"fmt": "--format", "out=FILE": "--out-file FILE", "force=True": "--force"}
+LISTING_FLAGS = {
+    "fmt": "--format",
+    "out=FILE": "--out-file FILE",
+    "force=True": "--force",
+    "sort": "--sort",
+    "filter": "--filter",
+}
 
 
 def runs_command(
@@ -38,31 +51,61 @@ def runs_command(
     ),
     out: Path | None = out_file_option("Write the listing to this file: .csv or .parquet."),
     force: bool = typer.Option(False, "--force", help="Replace an existing --out-file."),
+    sort: str | None = typer.Option(
+        None,
+        "--sort",
+        metavar="KEY",
+        show_default="path order",
+        help="Sort by a column of the listing (the csv's header) or an alias: date (started), "
+        "speed (speed_mps), best (best_speed_mps), wall (wall_time_s), reward (best_reward). "
+        "Runs without a value come last.",
+    ),
+    reverse: bool = typer.Option(False, "--reverse", help="Sort the other way (descending)."),
+    filters: list[str] | None = typer.Option(
+        None,
+        "--filter",
+        metavar="EXPR",
+        help="Keep the runs where COLUMN OP VALUE holds, OP one of = != > >= < <= and ~ "
+        "(contains, for text); repeat it: all must hold. E.g. servo=compensated, 'walking>0', "
+        "path~v0.15, speed=0.05, date>=2026-12-19.",
+    ),
 ):
     """List the runs under DIR (every directory with a run.json, recursively): path, V_d,
-    seed, servo, trials done/budget, walking, fell and infeasible counts, best V (the
-    achieved speed of the walking trial closest to V_d) and wall time."""
+    seed, servo, trials done/budget, walking, stable, fell and infeasible counts, best V (the
+    achieved speed of the walking trial closest to V_d), wall time and start (UTC); --filter
+    and --sort pick and order them."""
     from comanwalk.runs import listing
 
     kind = listing.listing_format(out, fmt if from_command_line(ctx, "fmt") else None)
+    # The expressions and the key are checked before the listing, which reads every run.
+    exprs = [listing.parse_filter(e) for e in filters or ()]
+    if sort is not None:
+        listing.resolve_column(sort, "sort")
     if out is not None:
-        listing.check_output(out, force=force)  # before the listing, which reads every run
+        listing.check_output(out, force=force)
     df = listing.list_runs(root)
+    listed = len(df)
+    df = listing.filter_runs(df, exprs)
+    if sort is not None or reverse:
+        df = listing.sort_runs(df, "path" if sort is None else sort, reverse)
     if out is not None:
         typer.echo(str(listing.write_listing(df, out, kind, force=force)))
     elif kind == "csv":
         typer.echo(listing.listing_csv(df), nl=False)
     else:
-        _print_table(df, listing, root)
+        _print_table(df, listing, root, listed, [e.text for e in exprs])
 
 
-def _print_table(df, listing, root: Path) -> None:
+def _print_table(df, listing, root: Path, listed: int, exprs: list[str]) -> None:
     from rich.console import Console
     from rich.table import Table
     from rich.text import Text  # plain text: "[m/s]" or a path is not markup
 
-    if len(df) == 0:
+    if listed == 0:
         typer.echo(f"no runs under {root}")
+        return
+    if len(df) == 0:
+        typer.echo(f"no runs under {root} match {' and '.join(exprs)} (of {_runs(listed)})")
         return
     terminal = sys.stdout.isatty()
     # On a terminal as wide as it is; elsewhere as wide as the rows need, without colour.
@@ -92,7 +135,9 @@ def _print_table(df, listing, root: Path) -> None:
             table.add_column(Text(head), justify=justify, no_wrap=True, min_width=widest[k])
     for cells in rows:
         table.add_row(*(Text(c) for c in cells))
-    title = f"{len(df)} run{'s' if len(df) != 1 else ''} under {root}"
+    title = f"{_runs(len(df))} under {root}"
+    if exprs:
+        title = f"{len(df)} of {_runs(listed)} under {root} match {' and '.join(exprs)}"
     errors = [f"unreadable: {r.path}: {r.error}" for r in df.itertuples() if r.error]
     if terminal:
         console.print(Text(title))
@@ -105,6 +150,10 @@ def _print_table(df, listing, root: Path) -> None:
         console.print(table)
     for line in [*captured.get().splitlines(), *errors]:
         typer.echo(line.rstrip())
+
+
+def _runs(n: int) -> str:
+    return f"{n} run{'s' if n != 1 else ''}"
 
 
 COMMANDS = {"runs": guard(runs_command, LISTING_FLAGS)}

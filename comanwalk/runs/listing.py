@@ -13,14 +13,19 @@ Columns (:data:`LISTING_COLUMNS`):
 column                  type      meaning
 ======================  ========  ==========================================================
 path                    string    the run directory (``root`` joined with its place below it)
-kind                    string    ``learn``, ``compare`` (a search of ``comanwalk compare``)
-                                  or ``grid``
-method                  string    the search: ``rlpf`` (learn), the compared method, ``grid``
+kind                    string    ``learn``, ``compare`` (a search of ``comanwalk compare``),
+                                  ``grid`` or ``verify`` (the long walks of one length of
+                                  ``comanwalk verify``: its ``run.json`` has a ``verify``
+                                  record)
+method                  string    the search: ``rlpf`` (learn), the compared method, ``grid``,
+                                  ``verify``
 speed_mps               float64   V_d [m/s]
 seed                    Int64     the run seed
 servo                   string    ``paper`` or an extension (``compensated``, …)
+n_steps                 Int64     the walk length: steps per trial (``gait.n_steps``)
 trials                  Int64     trials stored
-budget                  Int64     trials planned (``run.trials``; a grid: its points)
+budget                  Int64     trials planned (``run.trials``; a grid: its points; a verify
+                                  store: the gaits it walks again)
 finished                boolean   trials ≥ budget
 stable                  Int64     stable trials (:func:`~comanwalk.outcome.criteria.stable_mask`)
 walking                 Int64     walking trials (:func:`~comanwalk.outcome.criteria.walking_mask`)
@@ -38,6 +43,9 @@ wall_time_s             float64   the run's wall-clock time over all its session
                                   ``compare.wall_time_s``); NaN when it records none
 trial_time_s            float64   the trials' own wall-clock times summed [s] (with W
                                   workers about W times the elapsed time)
+started                 string    when the run started: ``run.json``'s ``started``, ISO 8601 as
+                                  stored (with its UTC offset); null when it records none
+                                  (grids and verify stores do not)
 schema_version          Int64     the ``schema_version`` of ``run.json``; null when it
                                   records none (stored before versions were recorded)
 error                   string    why the run could not be read ("" if it could)
@@ -46,14 +54,35 @@ error                   string    why the run could not be read ("" if it could)
 "best V" is the speed of the walking gait closest to V_d, not of the best-reward gait: the
 reward (eq. 4) also pays for energy, so its best gait may creep or walk slower than another
 walking gait; both are listed. Rows are sorted by path.
+
+Sorting and filtering (``comanwalk runs --sort KEY [--reverse] --filter EXPR …``): a KEY or
+the COLUMN of an EXPR is a column above or an alias (:data:`ALIASES`: ``date`` → ``started``,
+``speed`` → ``speed_mps``, ``best`` → ``best_speed_mps``, ``wall`` → ``wall_time_s``,
+``reward`` → ``best_reward``). :func:`sort_runs` orders the rows by one column, ascending
+(``reverse``: descending); rows without a value (NaN, null, a ``started`` that is no time)
+come last either way, and ties keep path order. ``started`` sorts and compares as the instant
+it names (offsets taken into account; a time without one is UTC; ``~`` reads its text).
+:func:`filter_runs` keeps the rows for which every ``COLUMN OP VALUE`` holds, OP one of ``=``
+``!=`` ``>`` ``>=`` ``<`` ``<=`` and ``~`` (contains, text columns only). A number column
+compares as numbers (``=`` within a relative 1e-9, so ``speed=0.05`` matches the stored
+0.05), ``finished`` takes ``true`` or ``false`` (``=`` and ``!=`` only), ``started`` an ISO
+date or time (``date>=2026-12-19``), a text column compares as text (``error=`` keeps the
+readable runs). A row without a value fails every comparison but ``!=``. An unknown column,
+an expression that is not ``COLUMN OP VALUE``, a value of the wrong kind and ``~`` on a
+column that is not text raise :class:`~comanwalk.errors.UsageError`.
 """
 
 from __future__ import annotations
 
+import datetime as _dt
+import difflib
 import io
 import math
 import os
+import re
+from collections.abc import Iterable
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import pandas as pd
@@ -63,15 +92,22 @@ from comanwalk.outcome import criteria
 from comanwalk.runs.store import META_FILE, atomic_write_bytes, check_replaceable, load_run
 
 __all__ = [
+    "ALIASES",
+    "FILTER_OPS",
     "FORMATS",
     "LISTING_COLUMNS",
     "TABLE_HEADERS",
+    "RunFilter",
     "check_output",
+    "filter_runs",
     "find_run_dirs",
     "list_runs",
     "listing_csv",
     "listing_format",
+    "parse_filter",
+    "resolve_column",
     "run_row",
+    "sort_runs",
     "table_rows",
     "write_listing",
 ]
@@ -84,6 +120,7 @@ LISTING_COLUMNS: dict[str, str] = {
     "speed_mps": "float64",
     "seed": "Int64",
     "servo": "string",
+    "n_steps": "Int64",
     "trials": "Int64",
     "budget": "Int64",
     "finished": "boolean",
@@ -99,6 +136,7 @@ LISTING_COLUMNS: dict[str, str] = {
     "best_reward": "float64",
     "wall_time_s": "float64",
     "trial_time_s": "float64",
+    "started": "string",
     "schema_version": "Int64",
     "error": "string",
 }
@@ -115,10 +153,12 @@ TABLE_HEADERS = (
     "servo",
     "trials",
     "walking",
+    "stable",
     "fell",
     "infeasible",
     "best V\n[m/s]",
     "wall\ntime",
+    "started\n[UTC]",
 )
 
 
@@ -152,6 +192,8 @@ def _wall_time(meta: dict) -> float:
 
 
 def _kind(meta: dict) -> tuple[str, str]:
+    if isinstance(meta.get("verify"), dict):
+        return "verify", "verify"
     if isinstance(meta.get("grid"), dict):
         return "grid", "grid"
     if isinstance(meta.get("compare"), dict):
@@ -193,17 +235,21 @@ def _describe(row: dict, run) -> None:
         if not all(1 <= v <= _MAX_GRID_AXIS for v in shape):
             raise ValueError(f"grid shape {shape} is out of range")
         budget = shape[0] * shape[1]  # a grid's budget is its points
+    elif kind == "verify" and isinstance(meta["verify"].get("source_trials"), list):
+        budget = len(meta["verify"]["source_trials"])  # one walk per gait picked
     else:
         budget = cfg.run.trials
     n = len(df)
     kinds = criteria.outcomes(df) if n else np.array([], dtype=str)
     recorded = meta.get("schema_version")
+    started = meta.get("started")
     row.update(
         kind=kind,
         method=method,
         speed_mps=cfg.run.speed_mps,
         seed=cfg.run.seed,
         servo=cfg.sim.actuators.servo,
+        n_steps=cfg.gait.n_steps,
         trials=n,
         budget=budget,
         finished=n >= budget,
@@ -214,6 +260,7 @@ def _describe(row: dict, run) -> None:
         failed=int(np.isin(kinds, ("failed", "timeout")).sum()),
         wall_time_s=_wall_time(meta),
         trial_time_s=float(df["wall_time_s"].sum()),
+        started=started if isinstance(started, str) else None,
         schema_version=recorded if isinstance(recorded, int) else None,
     )
     if n == 0:
@@ -256,12 +303,31 @@ def _number(value, fmt: str) -> str:
     return format(value, fmt)
 
 
+def _instant(value) -> _dt.datetime | None:
+    """The time an ISO 8601 text names, in UTC (a time without an offset is UTC); None when
+    ``value`` is missing or names no time."""
+    if not isinstance(value, str):
+        return None
+    try:
+        t = _dt.datetime.fromisoformat(value.strip())
+    except ValueError:
+        return None
+    return t.replace(tzinfo=_dt.UTC) if t.tzinfo is None else t.astimezone(_dt.UTC)
+
+
+def _minute(value) -> str:
+    """A stored start time as ``2026-12-19 22:33`` (UTC, to the minute); ``-`` if none."""
+    t = _instant(value)
+    return "-" if t is None else t.strftime("%Y-%m-%d %H:%M")
+
+
 def table_rows(df: pd.DataFrame, root: str | Path | None = None) -> list[list[str]]:
     """The cells of the terminal table (:data:`TABLE_HEADERS`), one list per run: the path
     (relative to ``root`` if given: ``.`` for ``root`` itself), V_d as given and best V to
     4 decimals [m/s], trials as done/budget, the wall time as ``1h02m`` (``-``: not
-    recorded); a run that could not be read shows ``unreadable`` in place of its servo and
-    ``-`` for its figures (its ``error`` says why)."""
+    recorded), the start as ``2026-12-19 22:33`` in UTC (``-``: not recorded); a run that
+    could not be read shows ``unreadable`` in place of its servo and ``-`` for its figures
+    (its ``error`` says why)."""
     from comanwalk.runs.progress import format_duration
 
     rows = []
@@ -281,13 +347,209 @@ def table_rows(df: pd.DataFrame, root: str | Path | None = None) -> list[list[st
                 str(r["servo"]),
                 f"{r['trials']}/{r['budget']}",
                 _number(r["walking"], "d"),
+                _number(r["stable"], "d"),
                 _number(r["fell"], "d"),
                 _number(r["infeasible"], "d"),
                 _number(r["best_speed_mps"], ".4f"),
                 format_duration(None if pd.isna(wall) else float(wall)),
+                _minute(r["started"]),
             ]
         )
     return rows
+
+
+# -- sorting and filtering -------------------------------------------------------------------
+
+#: Short names of listing columns for sorting and filtering (``--sort``, ``--filter``).
+ALIASES: dict[str, str] = {
+    "date": "started",
+    "speed": "speed_mps",
+    "best": "best_speed_mps",
+    "wall": "wall_time_s",
+    "reward": "best_reward",
+}
+
+#: The operators of a filter expression (``~``: contains, text columns only).
+FILTER_OPS = ("=", "!=", ">", ">=", "<", "<=", "~")
+
+_EXPR = re.compile(r"^\s*(?P<column>[^=!<>~]*?)\s*(?P<op>!=|>=|<=|==|=|>|<|~)\s*(?P<value>.*?)\s*$")
+_TRUE, _FALSE = ("true", "yes", "1"), ("false", "no", "0")
+
+
+def _aliases_text() -> str:
+    return ", ".join(f"{a}={c}" for a, c in ALIASES.items())
+
+
+def resolve_column(name: str, what: str = "sort") -> str:
+    """The listing column ``name`` names: a column of :data:`LISTING_COLUMNS` or an alias of
+    :data:`ALIASES` (case does not matter). ``what`` starts the error message (``sort``, or
+    ``filter 'EXPR'``).
+
+    Raises:
+        UsageError: no column of that name (the message names the closest one and the
+            aliases).
+    """
+    key = str(name).strip().lower()
+    if key in LISTING_COLUMNS:
+        return key
+    if key in ALIASES:
+        return ALIASES[key]
+    close = difflib.get_close_matches(key, [*LISTING_COLUMNS, *ALIASES], n=1, cutoff=0.6)
+    if close:
+        near = close[0]
+        hint = f"did you mean {near!r}" + (f" ({ALIASES[near]})" if near in ALIASES else "") + "?"
+    else:
+        hint = f"the columns are {', '.join(LISTING_COLUMNS)};"
+    raise UsageError(
+        f"{what}: unknown column {str(name).strip()!r}; {hint} aliases: {_aliases_text()}"
+    )
+
+
+def _class(column: str) -> str:
+    """How a column compares: ``number``, ``boolean``, ``time`` (``started``) or ``text``."""
+    if column == "started":
+        return "time"
+    dtype = LISTING_COLUMNS[column]
+    if dtype in ("Int64", "float64"):
+        return "number"
+    return "boolean" if dtype == "boolean" else "text"
+
+
+class RunFilter(NamedTuple):
+    """One parsed filter expression (:func:`parse_filter`): ``column op value``, ``value``
+    already of the column's kind (a float, a bool, a UTC datetime or a text)."""
+
+    column: str
+    op: str
+    value: object
+    text: str
+
+
+def parse_filter(expr: str | RunFilter) -> RunFilter:
+    """``COLUMN OP VALUE`` parsed and checked against the column (module docstring); a
+    :class:`RunFilter` is returned as it is.
+
+    Raises:
+        UsageError: not ``COLUMN OP VALUE``, an unknown column, a value of the wrong kind
+            (not a number for a number column, …), ``~`` on a column that is not text or an
+            order on ``finished``.
+    """
+    if isinstance(expr, RunFilter):
+        return expr
+    text = str(expr)
+    where = f"filter {text!r}"
+    m = _EXPR.match(text)
+    if m is None or not m["column"]:
+        raise UsageError(
+            f"{where} is not COLUMN OP VALUE with OP one of {' '.join(FILTER_OPS)} "
+            "(e.g. servo=compensated, walking>0)"
+        )
+    column = resolve_column(m["column"], where)
+    op = "=" if m["op"] == "==" else m["op"]
+    raw = m["value"]
+    kind = _class(column)
+    if op == "~":
+        if kind != "text" and kind != "time":
+            raise UsageError(f"{where}: ~ (contains) is for text columns; {column} is a {kind}")
+        return RunFilter(column, op, raw, text)
+    if kind == "number":
+        try:
+            value = float(raw)
+        except ValueError:
+            value = math.nan
+        if math.isnan(value):
+            raise UsageError(f"{where}: {column} is a number, {raw!r} is not") from None
+    elif kind == "boolean":
+        if op not in ("=", "!="):
+            raise UsageError(f"{where}: {column} is true or false: use = or !=")
+        low = raw.lower()
+        if low not in _TRUE + _FALSE:
+            raise UsageError(f"{where}: {column} is true or false, not {raw!r}")
+        value = low in _TRUE
+    elif kind == "time":
+        value = _instant(raw)
+        if value is None:
+            raise UsageError(
+                f"{where}: {column} is a date and time (ISO 8601, e.g. 2026-12-19 or "
+                f"2026-12-19T22:33), not {raw!r}"
+            )
+    else:
+        value = raw
+    return RunFilter(column, op, value, text)
+
+
+def _comparable(df: pd.DataFrame, column: str) -> list:
+    """The values of ``column`` as Python values to compare, None where there is none."""
+    kind = _class(column)
+    out = []
+    for v in df[column].tolist():
+        if v is None or v is pd.NA or (isinstance(v, float) and math.isnan(v)):
+            out.append(None)
+        elif kind == "time":
+            out.append(_instant(v))
+        elif kind == "number":
+            out.append(float(v))
+        elif kind == "boolean":
+            out.append(bool(v))
+        else:
+            out.append(str(v))
+    return out
+
+
+def _holds(got, op: str, value) -> bool:
+    if got is None:
+        return op == "!="
+    if isinstance(value, float):
+        equal = math.isclose(got, value, rel_tol=1e-9, abs_tol=0.0)
+    else:
+        equal = got == value
+    if op == "=":
+        return equal
+    if op == "!=":
+        return not equal
+    if op == ">":
+        return got > value and not equal
+    if op == ">=":
+        return got > value or equal
+    if op == "<":
+        return got < value and not equal
+    return got < value or equal  # <=
+
+
+def filter_runs(df: pd.DataFrame, exprs: Iterable[str | RunFilter]) -> pd.DataFrame:
+    """The rows of a listing for which every expression of ``exprs`` holds (``COLUMN OP
+    VALUE``, module docstring), in their order, re-indexed from 0.
+
+    Raises:
+        UsageError: an expression :func:`parse_filter` refuses.
+    """
+    filters = [parse_filter(e) for e in exprs]
+    keep = np.ones(len(df), dtype=bool)
+    for f in filters:
+        if f.op == "~":
+            texts = df[f.column].tolist()
+            hold = [isinstance(t, str) and f.value in t for t in texts]
+        else:
+            hold = [_holds(v, f.op, f.value) for v in _comparable(df, f.column)]
+        keep &= np.array(hold, dtype=bool)
+    return df[keep].reset_index(drop=True)
+
+
+def sort_runs(df: pd.DataFrame, key: str, reverse: bool = False) -> pd.DataFrame:
+    """The rows of a listing sorted by the column ``key`` names (a column or an alias),
+    ascending or, with ``reverse``, descending; rows without a value last either way, ties in
+    the order of ``df`` (path order, from :func:`list_runs`). Re-indexed from 0.
+
+    Raises:
+        UsageError: an unknown column.
+    """
+    column = resolve_column(key, "sort")
+    values = _comparable(df, column)
+    present = [i for i, v in enumerate(values) if v is not None]
+    missing = [i for i, v in enumerate(values) if v is None]
+    # sorted() is stable, also with reverse=True: ties keep their order both ways
+    order = sorted(present, key=lambda i: values[i], reverse=reverse) + missing
+    return df.iloc[order].reset_index(drop=True)
 
 
 def listing_format(out: str | Path | None, fmt: str | None) -> str:
