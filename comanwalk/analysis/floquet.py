@@ -54,6 +54,7 @@ __all__ = [
     "Estimate",
     "central_jacobian",
     "converged_multipliers",
+    "convergence_rate",
     "fixed_point_distances",
     "iterate",
     "jacobian_from_images",
@@ -83,6 +84,28 @@ def fixed_point_distances(samples, scales=None) -> np.ndarray:
     z = np.asarray(samples, dtype=float)
     s = np.ones(z.shape[1]) if scales is None else np.asarray(scales, dtype=float)
     return np.abs(np.diff(z, axis=0) / s).max(axis=1)
+
+
+def convergence_rate(distances) -> float:
+    """How fast a sequence of samples closes in on its fixed point, per sample: e^slope of
+    the least-squares line through log d_j (:func:`fixed_point_distances`) over the
+    approach, the distances above twice the smallest one (below that the distances stop
+    shrinking: a floor of noise or of a reference that is not exactly periodic); NaN with
+    fewer than three such distances. Near a stable fixed point the distances shrink like
+    |λ|max^j, so the rate estimates the largest multiplier's modulus from the motion alone;
+    a rate near 1 says the samples are not closing in."""
+    d = np.asarray(distances, dtype=float)
+    d = d[np.isfinite(d) & (d > 0)]
+    if d.size < 3:
+        return math.nan
+    j = np.flatnonzero(d > 2 * d.min())
+    if j.size < 3:
+        return math.nan
+    j = np.arange(j[0], j[-1] + 1)  # the approach: from the first to the last such stride
+    x, y = j.astype(float), np.log(d[j])
+    xm, ym = x.mean(), y.mean()
+    slope = float(((x - xm) * (y - ym)).sum() / ((x - xm) ** 2).sum())
+    return math.exp(slope)
 
 
 def jacobian_from_images(plus, minus, eps: float, scales) -> np.ndarray:

@@ -16,7 +16,11 @@ For one trial of a run, with θ and every setting as the run stored them but ``n
    (the start) and the last (whose preview already sees the stop). A walk whose strides do
    not repeat — sample j* + 1 more than :data:`PERIODIC_TOL` natural units from j* in some
    coordinate, or another set of sole corners on the ground — has no fixed point to
-   linearise at: it is reported as not periodic, without multipliers.
+   linearise at: it is reported as not periodic, without multipliers. How fast the
+   distances shrink per stride on their approach (``convergence_rate``,
+   :func:`comanwalk.analysis.floquet.convergence_rate`, the start and the stop left out) is
+   reported either way: near a stable cycle they shrink like |λ|max per stride, so it
+   estimates the largest multiplier from the motion alone.
 3. **The Jacobian.** The map from section j* to j* + 1 is evaluated from the sample moved by
    ±ε s_i along each coordinate i (central differences: 2 d strides, d ≈ 90), on the farm.
    The stride is the plan's stride j*, so the joint references are the walk's own.
@@ -201,6 +205,8 @@ def analyse_gait(
     samples = [reduce(s, body) for s in states]
     dist = floquet.fixed_point_distances(samples, body.scales) if len(states) > 1 else []
     doc["distances"] = [float(d) for d in dist]
+    # the approach to the cycle: start and stop left out (the stop's stride is the last)
+    doc["convergence_rate"] = floquet.convergence_rate(dist[1:-1]) if len(dist) > 3 else None
     if rec["fell"] or len(states) < 4:
         doc["reason"] = (
             f"the walk fell ({rec.get('fall_reason', '')})"
@@ -408,6 +414,8 @@ def stride_table(doc: dict) -> str:
             "distance between successive strides [natural units]: "
             + " ".join(f"{d:.3g}" for d in dist)
         )
+    if doc.get("convergence_rate") is not None:
+        lines.append(f"successive distances shrink by {doc['convergence_rate']:.3f} a stride")
     if "multipliers" not in doc:
         lines.append(f"no multipliers: {doc.get('reason', '?')}")
         return "\n".join(lines)

@@ -100,7 +100,8 @@ def _plain(exc, argv: list[str]) -> str | None:
 def main() -> None:  # the console script
     """Run the app; Click's own usage errors (an unknown flag, a value of the wrong type, a
     missing option, an unreadable file) become one stderr line and exit code 2, like every
-    other usage error; SIGTERM is an interrupt (exit 143)."""
+    other usage error; SIGTERM is an interrupt (exit 143); a closed output pipe (``| head``)
+    ends the command quietly (Click's exit code 1)."""
     from comanwalk.runs.interrupt import install_sigterm_handler, interrupt_code
 
     # Typer vendors Click; its UsageError (the base of every parsing error) is the base of
@@ -117,6 +118,7 @@ def main() -> None:  # the console script
         sys.exit(interrupt_code(None))
     except KeyboardInterrupt as exc:  # pragma: no cover - an interrupt outside a command's own
         sys.exit(interrupt_code(exc))
+
     if rc == 130:  # Typer returns 130 for any interrupt that left a command: name it right
         rc = interrupt_code(None)
     sys.exit(rc if isinstance(rc, int) else 0)

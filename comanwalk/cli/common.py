@@ -191,6 +191,8 @@ def guard(fn: Callable, flags: Mapping[str, str] | None = None) -> Callable:
     def command(*args, **kwargs):
         try:
             return fn(*args, **kwargs)
+        except BrokenPipeError:
+            raise  # the reader went away (``| head``): Click ends quietly, not an error line
         except USER_ERRORS as exc:
             message = str(exc) if not isinstance(exc, OSError) else _os_message(exc)
             # A key the user set with --set is named as they typed it, not as a flag.

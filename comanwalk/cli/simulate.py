@@ -68,8 +68,7 @@ def simulate(
     traces = None
     cfg = cfgmod.load(config) if config else cfgmod.Config()
     cfg = cfgmod.with_servo(cfgmod.with_settings(cfg, settings), servo)
-    if steps is not None:
-        cfg = cfgmod.with_overrides(cfg, {"gait": {"n_steps": steps}})
+    cfg = cfgmod.with_walk_length(cfg, steps)  # a long walk gets a step budget to match
     if stand is not None:
         if any(v is not None for v in (speed, step_size, sway)):
             raise UsageError("--stand cannot be combined with --speed/--step-size/--sway")

@@ -11,8 +11,10 @@ It reads the reproduction runs (``make reproduce``) and the servo study's search
 1. ``verify RUN --all --steps 8,16,32`` for the paper's servo at 0.05 and 0.15 m/s (seeds
    1–3) and for the compensated and link servos at 0.05 m/s (seeds 1–3): every stable gait
    walked again with 8, 16 and 32 steps;
-2. ``stride RUN --top 3`` for seed 1 of each: the stride map of the three best gaits that
-   persist over every length;
+2. ``stride RUN --top 3 --steps 32`` for seed 1 of each: the stride map of the three best
+   gaits that persist over every length, sampled on a 64-step walk;
+   and, for one steady gait, the same at the left foot's touchdown (the multipliers of a
+   smooth cycle do not depend on the section's phase);
 3. ``learn … --steps 8`` at 0.05 and 0.15 m/s, seeds 1–3 (``results/beyond/steady/``): RLPF
    scoring 8-step walks, then ``verify … --all --steps 32`` of each;
 4. the summary (``results/beyond/steady/summary.json``) and the document's generated section.
@@ -41,6 +43,14 @@ RUNS: dict[tuple[str, str, int], str] = {
 }  # fmt: skip
 #: Lengths of the long walks [steps].
 LENGTHS = "8,16,32"
+#: The walk the stride map samples [steps]: 32 strides. The paper servo's gaits approach
+#: their cycle slowly (successive strides closer by ~0.8 each on a 32-step walk of
+#: results/reproduction/v0.05-seed1 trial 100, still 3.6 natural units apart at the end).
+STRIDE_STEPS = "64"
+#: The gait whose stride map is also taken at the touchdown section, to compare with the
+#: mid-stance one (a smooth cycle's multipliers do not depend on the phase): the steady
+#: gait the stride step finds in results/reproduction/v0.05-seed1.
+TOUCHDOWN_CHECK = "100"
 #: The N-step searches: steps of every trial's walk, their configurations and seeds.
 SEARCH_STEPS = 8
 SEARCH_CONFIGS = {
@@ -78,7 +88,13 @@ def steps() -> list[tuple[str, tuple[str, ...]]]:
 
     first = [k for k in RUNS if k[2] == 1]
     out = [verify(k) for k in first]
-    out += [(f"stride-{s}-{v}", ("stride", RUNS[(s, v, n)], "--top", "3")) for s, v, n in first]
+    out += [
+        (f"stride-{s}-{v}", ("stride", RUNS[(s, v, n)], "--top", "3", "--steps", STRIDE_STEPS))
+        for s, v, n in first
+    ]
+    out.append(("stride-touchdown", ("stride", RUNS[("paper", "0.05", 1)], "--trial",
+                                     TOUCHDOWN_CHECK, "--steps", STRIDE_STEPS,
+                                     "--section", "touchdown")))  # fmt: skip
     out += [st for seed in SEARCH_SEEDS for st in search("0.05", seed)]
     out += [verify(k) for k in RUNS if k[2] != 1]
     out += [st for seed in SEARCH_SEEDS for st in search("0.15", seed)]
@@ -125,8 +141,10 @@ def _stride(run: Path) -> list[dict]:
         d = json.loads(path.read_text())
         rows.append({
             "trial": d["spec"]["trial"],
+            "section": d["spec"]["section"],
             "theta_cm": [round(100 * v, 1) for v in d["spec"]["theta"].values()],
             "distance": d.get("section", {}).get("distance"),
+            "rate": d.get("convergence_rate"),
             "periodic": d.get("periodic"),
             "max_modulus": d.get("max_modulus"),
             "n_outside": d.get("n_outside"),
@@ -237,11 +255,25 @@ def doc_tables(record: dict) -> str:
         cells = " | ".join(_pct(e[n]["persists"], e["stable"]) for n in lengths)
         out.append(f"| {e['servo']} | {e['speed']} | {e['seed']} | {e['stable']} ({outcomes}) | "
                    f"{cells} | {_pct(e['every_length'], e['stable'])} |")  # fmt: skip
+    cmd = f"comanwalk stride RUN --top 3 --steps {STRIDE_STEPS}"
     out += ["", "The stride map of the three best gaits that persist over every length, "
-            "seed 1 of each (`comanwalk stride RUN --top 3`, 16 steps):", ""]  # fmt: skip
-    out.append("| servo | V_d [m/s] | trial | θ (step, sway) [cm] | strides apart | periodic | "
-               "\\|λ\\|max | outside | ε | steady | slowest mode in |")  # fmt: skip
-    out.append("|---|---|---:|---|---:|---|---:|---:|---|---|---|")
+            f"seed 1 of each (`{cmd}`):", ""]  # fmt: skip
+    head = [
+        "servo",
+        "V_d [m/s]",
+        "trial",
+        "θ (step, sway) [cm]",
+        "strides apart",
+        "periodic",
+        "distances shrink by",
+        "\\|λ\\|max",
+        "outside",
+        "ε",
+        "steady",
+        "slowest mode in",
+    ]
+    out.append("| " + " | ".join(head) + " |")
+    out.append("|---|---|---:|---|---|---:|---|---:|---:|---:|---|---|---|")
     for e in record["runs"].values():
         for r in e["stride"]:
             eps = (
@@ -250,9 +282,11 @@ def doc_tables(record: dict) -> str:
                 else (f"{r['eps']:g}" + ("" if r["converged"] else " (not converged)"))
             )
             out.append(
-                f"| {e['servo']} | {e['speed']} | {r['trial']} | {r['theta_cm'][0]}, "
+                f"| {e['servo']} | {e['speed']} | {r['trial']} | {r['section']} | "
+                f"{r['theta_cm'][0]}, "
                 f"{r['theta_cm'][1]} | {_num(r['distance'], '.3g')} | "
-                f"{'yes' if r['periodic'] else 'no'} | {_num(r['max_modulus'], '.4f')} | "
+                f"{'yes' if r['periodic'] else 'no'} | {_num(r['rate'], '.3f')} | "
+                f"{_num(r['max_modulus'], '.4f')} | "
                 f"{_num(r['n_outside'], 'd')} | {eps} | {'yes' if r['steady'] else 'no'} | "
                 f"{', '.join(f'`{c}`' for c in r['mode']) or '–'} |"
             )

@@ -38,6 +38,9 @@ def test_the_rimless_wheel_rolls_to_its_fixed_point_with_multiplier_cos2_2alpha(
     ratio = dist[20:] / dist[19:-1]  # the map is linear there
     lam = math.cos(2 * alpha) ** 2
     assert np.allclose(ratio, lam, rtol=2e-3)
+    assert fq.convergence_rate(dist[15:45]) == pytest.approx(lam, rel=2e-3)
+    floor = np.concatenate([dist[15:35], np.full(10, dist[35])])  # then a floor
+    assert fq.convergence_rate(floor) == pytest.approx(lam, rel=2e-3)
     est = fq.converged_multipliers(lambda e: fq.central_jacobian(fmap, samples[-1], e), 1e-2)
     assert est.converged and est.n_outside == 0
     assert est.multipliers[0].real == pytest.approx(lam, abs=1e-5)

@@ -110,3 +110,21 @@ def test_a_value_that_is_not_a_number_is_named_in_plain_words(args, line, tmp_pa
     )
     assert assert_one_line_error(res) == f"comanwalk: error: {line}"
     assert "Input should be" not in res.stderr and list(tmp_path.iterdir()) == []
+
+
+def test_a_closed_output_pipe_ends_quietly():
+    """``comanwalk runs | head``: the reader has gone when the table is written; the command
+    stops without an error line (it printed "comanwalk: error: [Errno 32] Broken pipe")."""
+    import subprocess
+    import sys
+
+    from comanwalk.robot.model import PROJECT_DIR
+
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "comanwalk", "runs", "results"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=PROJECT_DIR,
+    )  # fmt: skip
+    proc.stdout.close()  # gone before the listing (which reads every run first) is written
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=120) == 1
+    assert err == ""
