@@ -89,19 +89,20 @@ def fixed_point_distances(samples, scales=None) -> np.ndarray:
 def convergence_rate(distances) -> float:
     """How fast a sequence of samples closes in on its fixed point, per sample: e^slope of
     the least-squares line through log d_j (:func:`fixed_point_distances`) over the
-    approach, the distances above twice the smallest one (below that the distances stop
-    shrinking: a floor of noise or of a reference that is not exactly periodic); NaN with
-    fewer than three such distances. Near a stable fixed point the distances shrink like
-    |λ|max^j, so the rate estimates the largest multiplier's modulus from the motion alone;
-    a rate near 1 says the samples are not closing in."""
+    approach, the distances before the first one within twice the smallest (from there on
+    they stop shrinking: a floor of noise, or of a reference that is not exactly
+    periodic). NaN when the approach has fewer than three distances (the samples settle
+    within two). Near a stable fixed point the distances shrink like |λ|max^j, so the rate
+    estimates the largest multiplier's modulus from the motion alone; a rate near 1 says
+    the samples are not closing in."""
     d = np.asarray(distances, dtype=float)
     d = d[np.isfinite(d) & (d > 0)]
     if d.size < 3:
         return math.nan
-    j = np.flatnonzero(d > 2 * d.min())
+    near = np.flatnonzero(d <= 2 * d.min())
+    j = np.arange(int(near[0]))  # the approach: up to the first distance near the floor
     if j.size < 3:
         return math.nan
-    j = np.arange(j[0], j[-1] + 1)  # the approach: from the first to the last such stride
     x, y = j.astype(float), np.log(d[j])
     xm, ym = x.mean(), y.mean()
     slope = float(((x - xm) * (y - ym)).sum() / ((x - xm) ** 2).sum())
