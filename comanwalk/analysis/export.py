@@ -61,6 +61,11 @@ reference by τ_ff / K_s on the series-elastic joints.
 A trial whose stored status is ``infeasible``, or whose plan cannot be rebuilt, is an error; so
 is one that fell in simulation, unless ``allow_fallen``. An existing output (or sidecar) is
 never replaced unless ``force``; files are written atomically.
+
+:func:`export_trial` tells its slow steps to an optional ``progress`` callback
+(:data:`comanwalk.runs.progress.StepReport`): the re-planning, the resampling, and the CSV's
+rows as they are written (:data:`CSV_CHUNK_ROWS` at a time: a 10 kHz file of a 12 s plan is
+120 MB, ~8 s of text); it prints nothing.
 """
 
 from __future__ import annotations
@@ -69,6 +74,7 @@ import dataclasses
 import io
 import json
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -77,6 +83,7 @@ import pandas as pd
 
 from comanwalk.errors import GaitInfeasible, UsageError
 from comanwalk.outcome.criteria import is_stable
+from comanwalk.runs.progress import no_steps
 from comanwalk.runs.store import check_replaceable, load_run
 
 __all__ = [
@@ -89,6 +96,7 @@ __all__ = [
     "export_trial",
     "infer_format",
     "check_rate",
+    "csv_text",
     "joint_samples",
     "read_metadata",
     "sidecar_path",
@@ -114,6 +122,9 @@ INTERPOLATION = (
 )
 #: Key of the metadata in a Parquet file's schema.
 METADATA_KEY = b"comanwalk"
+#: Rows of a CSV turned into text at a time (the progress is told after each chunk; the text
+#: is the same as in one go).
+CSV_CHUNK_ROWS = 20_000
 _SUFFIXES = {".csv": "csv", ".parquet": "parquet", ".pq": "parquet"}
 
 
@@ -342,18 +353,18 @@ _NOTES = (
 )
 
 
-def _replan(row: dict, trial: int, cfg, allow_fallen: bool):
-    """The logged row's gait re-planned with the run's configuration (its extra parameters
-    set): ``(configuration, plan)``.
+def _where(row: dict, trial: int) -> str:
+    step, sway, speed = row["step_size_m"], row["lateral_sway_m"], row["desired_speed_mps"]
+    return f"trial {trial} (step {step:.4f} m, sway {sway:.4f} m, {speed:g} m/s)"
+
+
+def _check_row(row: dict, trial: int, allow_fallen: bool) -> None:
+    """Refuse, from the stored row alone, a trial that cannot be exported.
 
     Raises:
-        UsageError: an infeasible trial, a fallen one without ``allow_fallen``, a plan that
-            cannot be rebuilt.
+        UsageError: an infeasible trial, a fallen one without ``allow_fallen``.
     """
-    from comanwalk.runs.trial import plan_for, row_extra
-
-    step, sway, speed = row["step_size_m"], row["lateral_sway_m"], row["desired_speed_mps"]
-    where = f"trial {trial} (step {step:.4f} m, sway {sway:.4f} m, {speed:g} m/s)"
+    where = _where(row, trial)
     if row["status"] == "infeasible":
         raise UsageError(f"{where} is infeasible: {row['error'] or 'no plan'}")
     if not is_stable(row) and not allow_fallen:
@@ -361,6 +372,21 @@ def _replan(row: dict, trial: int, cfg, allow_fallen: bool):
         raise UsageError(
             f"{where} fell in simulation ({why}); pass allow_fallen=True to export it anyway"
         )
+
+
+def _replan(row: dict, trial: int, cfg, allow_fallen: bool):
+    """The logged row's gait re-planned with the run's configuration (its extra parameters
+    set): ``(configuration, plan)``.
+
+    Raises:
+        UsageError: an infeasible trial, a fallen one without ``allow_fallen``
+            (:func:`_check_row`), a plan that cannot be rebuilt.
+    """
+    from comanwalk.runs.trial import plan_for, row_extra
+
+    _check_row(row, trial, allow_fallen)
+    step, sway, speed = row["step_size_m"], row["lateral_sway_m"], row["desired_speed_mps"]
+    where = _where(row, trial)
     try:
         cfg = dataclasses.replace(cfg, gait=cfg.gait.with_values(row_extra(row, cfg)))
         return cfg, plan_for(step, sway, speed, cfg)
@@ -414,7 +440,23 @@ def _metadata(run_dir: Path, meta: dict, trial: int, row: dict, cfg, gp, frame, 
     }
 
 
-def _write(out: Path, side: Path | None, fmt: str, frame: pd.DataFrame, text: str) -> None:
+def csv_text(frame: pd.DataFrame, progress: Callable[..., None] | None = None) -> str:
+    """The table as CSV text (a header line, one row per sample), made
+    :data:`CSV_CHUNK_ROWS` rows at a time; ``progress("rows written", done, total)`` before
+    each chunk and at the end. The text is that of one ``to_csv`` call."""
+    say = no_steps if progress is None else progress
+    buf = io.StringIO()
+    n = len(frame)
+    for start in range(0, max(n, 1), CSV_CHUNK_ROWS):
+        say("rows written", start, n)
+        frame.iloc[start : start + CSV_CHUNK_ROWS].to_csv(
+            buf, index=False, lineterminator="\n", header=start == 0
+        )
+    say("rows written", n, n)
+    return buf.getvalue()
+
+
+def _write(out: Path, side: Path | None, fmt: str, frame: pd.DataFrame, text: str, say) -> None:
     """The table (and, for CSV, its sidecar) written atomically."""
     import pyarrow as pa
     import pyarrow.parquet as pq
@@ -423,13 +465,13 @@ def _write(out: Path, side: Path | None, fmt: str, frame: pd.DataFrame, text: st
 
     out.parent.mkdir(parents=True, exist_ok=True)
     if fmt == "csv":
-        buf = io.StringIO()
-        frame.to_csv(buf, index=False, lineterminator="\n")
-        store.atomic_write_bytes(out, buf.getvalue().encode())
+        body = csv_text(frame, lambda what, done, total: say(f"{out.name}: {what}", done, total))
+        store.atomic_write_bytes(out, body.encode())
         store.atomic_write_bytes(side, text.encode())
     else:
         table = pa.Table.from_pandas(frame, preserve_index=False)
         table = table.replace_schema_metadata({METADATA_KEY: text.encode()})
+        say(f"writing {out.name} ({len(frame)} rows)")
         buf = io.BytesIO()
         pq.write_table(table, buf)
         store.atomic_write_bytes(out, buf.getvalue())
@@ -446,6 +488,7 @@ def export_trial(
     force: bool = False,
     allow_fallen: bool = False,
     rate_hz: float = DEFAULT_RATE_HZ,
+    progress: Callable[..., None] | None = None,
 ) -> ExportResult:
     """Re-plan logged trial ``trial`` of a run and write its joint references.
 
@@ -461,6 +504,9 @@ def export_trial(
         rate_hz: the file's sample rate [Hz], from the plan's (200 Hz) to
             :data:`MAX_RATE_HZ`; joint positions and rates are samples of one C¹ curve
             (module docstring).
+        progress: told each slow step (:data:`~comanwalk.runs.progress.StepReport`):
+            ``progress("re-planning trial 79")``, ``progress("sampling at 1000 Hz")``,
+            ``progress("trial079.csv: rows written", 20000, 128251)``; nothing is printed.
 
     Raises:
         UsageError: no such trial, an infeasible or fallen trial, an existing output, an
@@ -483,11 +529,15 @@ def export_trial(
     run = load_run(run_dir)
     rate_hz = check_rate(rate_hz, run.config.gait.pattern.dt_s)  # before any planning
     row = _logged_row(run.trials, trial, run_dir)
+    say = no_steps if progress is None else progress
+    _check_row(row, trial, allow_fallen)  # the refusals first: a usage error stays one line
+    say(f"re-planning trial {trial}")
     cfg, gp = _replan(row, trial, run.config, allow_fallen)
+    say(f"sampling at {rate_hz:g} Hz")
     frame = trajectory_frame(gp, rate_hz=rate_hz, feedforward=feedforward, pattern=pattern)
     metadata = _metadata(run_dir, run.meta, trial, row, cfg, gp, frame, rate_hz)
     text = json.dumps(metadata, indent=2, allow_nan=False) + "\n"
-    _write(out, side, fmt, frame, text)
+    _write(out, side, fmt, frame, text, say)
     # What a reader gets back (tuples become lists).
     return ExportResult(out, side, fmt, frame, json.loads(text), gp)
 

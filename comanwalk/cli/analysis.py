@@ -11,7 +11,9 @@
 Thin: parse, call :mod:`comanwalk.analysis` (which computes and returns), then write and
 print. The files and the text are those the commands always wrote. The library's messages
 name its parameters (``resolution``, ``max_speed_error_mps``); each command's flags map shows
-them as the flags the user typed (:func:`comanwalk.cli.common.guard`).
+them as the flags the user typed (:func:`comanwalk.cli.common.guard`). ``report --html``
+says its slow steps (figures, re-simulations, frames) on stderr
+(:class:`comanwalk.runs.progress.Activity`); its stdout is what it always printed.
 """
 
 from __future__ import annotations
@@ -142,18 +144,20 @@ def report_command(
     page = None
     if html:  # first: a page that cannot be written leaves pareto.png as it was
         from comanwalk.figures.html_report import write_html_report
+        from comanwalk.runs.progress import Activity
 
-        page = write_html_report(
-            run_dir,
-            out_dir,
-            report=rep,
-            top=top,
-            snapshots=not no_snapshots,
-            **({} if frames is None else {"frames": frames}),
-            notes=notes,
-            filters=filters,
-            progress=lambda line: typer.echo(f"comanwalk: {line}", err=True),
-        )
+        with Activity("report", sys.stderr) as activity:  # on stderr: stdout is the scripts'
+            page = write_html_report(
+                run_dir,
+                out_dir,
+                report=rep,
+                top=top,
+                snapshots=not no_snapshots,
+                **({} if frames is None else {"frames": frames}),
+                notes=notes,
+                filters=filters,
+                progress=activity,
+            )
         for note in page.notes:
             typer.echo(f"comanwalk: warning: {note}", err=True)
     figure = None

@@ -14,11 +14,14 @@ or an ``--out`` that names a file (``--out gait.csv``: use ``--out-file``), is a
 usage error and nothing is written.
 
 Thin: parse, check the combination, call :mod:`comanwalk.analysis.export` and
-:func:`comanwalk.runs.optuna_mirror.mirror_run`, print what was written.
+:func:`comanwalk.runs.optuna_mirror.mirror_run`, print what was written. What it is doing
+(re-planning, resampling, the CSV's rows, the mirroring) is said on stderr
+(:class:`comanwalk.runs.progress.Activity`); stdout holds only the files and the study.
 """
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import typer
@@ -115,6 +118,8 @@ def export_command(
         show_default="the run directory's name",
     ),
 ):
+    from comanwalk.runs.progress import Activity
+
     fmt_given = from_command_line(ctx, "fmt")
     trajectory = _check_combination(
         trial,
@@ -131,7 +136,30 @@ def export_command(
             "--force": force,
         },
     )
-    if trajectory:
+    written: list[str] = []
+    try:
+        with Activity("export", sys.stderr) as activity:
+            _export(
+                run_dir, trial if trajectory else None, out, out_file, fmt, fmt_given,
+                rate_hz, with_feedforward, with_pattern, allow_fallen, force,
+                optuna_storage, study_name, activity, written,
+            )  # fmt: skip
+    finally:  # a trajectory written before the mirror failed is still named
+        for line in written:
+            typer.echo(line)
+
+
+export_command.__doc__ = _HELP
+
+
+def _export(
+    run_dir, trial, out, out_file, fmt, fmt_given, rate_hz, feedforward, pattern,
+    allow_fallen, force, storage, study_name, progress, written: list[str],
+) -> None:  # fmt: skip
+    """Do what was asked (a trajectory when ``trial`` is given, the Optuna mirror when
+    ``storage`` is), telling ``progress`` each step; what is done goes on ``written``, the
+    lines for stdout."""
+    if trial is not None:
         if out is not None:
             fmt = export.infer_format(Path(f"trial{trial}"), fmt)  # an unknown one refused
             path = out / f"trial{trial}.{fmt}"
@@ -143,23 +171,22 @@ def export_command(
             trial,
             path,
             fmt,
-            feedforward=with_feedforward,
-            pattern=with_pattern,
+            feedforward=feedforward,
+            pattern=pattern,
             force=force,
             allow_fallen=allow_fallen,
             rate_hz=export.DEFAULT_RATE_HZ if rate_hz is None else rate_hz,
+            progress=progress,
         )
-        typer.echo(str(res.path))
+        written.append(str(res.path))
         if res.sidecar is not None:
-            typer.echo(str(res.sidecar))
-    if optuna_storage is not None:
+            written.append(str(res.sidecar))
+    if storage is not None:
         from comanwalk.runs.optuna_mirror import mirror_run
 
-        name, added = mirror_run(run_dir, optuna_storage, study_name)
-        typer.echo(f"optuna study {name}: {added} trial(s) added")
-
-
-export_command.__doc__ = _HELP
+        progress("mirroring the run's trials into the Optuna study")
+        name, added = mirror_run(run_dir, storage, study_name)
+        written.append(f"optuna study {name}: {added} trial(s) added")
 
 
 #: The forms of a trajectory request, as the messages say them.

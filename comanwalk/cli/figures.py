@@ -19,10 +19,15 @@ Thin: check how the arguments combine, call :mod:`comanwalk.figures.search`,
 the values and names its parameters (``fmt``, ``frames``, ``step_size_m``); :func:`guard`
 shows them as this module's flags. Every usage error is one line ``comanwalk: error: …`` on
 stderr with exit code 2, no traceback.
+
+``snapshots`` says what it is doing on stderr while it re-simulates and renders
+(:class:`comanwalk.runs.progress.Activity`: ``snapshots: rendering frame 3/6 … | 12s
+elapsed``, redrawn in place on a terminal); stdout holds only the paths written.
 """
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import typer
@@ -113,6 +118,7 @@ def snapshots_command(
     trial (without --trial: the best), or --speed V --step-size L --sway A for explicit
     parameters."""
     from comanwalk.figures import snapshots
+    from comanwalk.runs.progress import Activity
 
     check_out_dir(out, out_file)
     fmt = fmt if from_command_line(ctx, "fmt") else None
@@ -155,12 +161,13 @@ def snapshots_command(
         video_width_px=width_px,
         fps=fps,
     )
-    if run_dir is not None:
-        res = snapshots.snapshots_for_run(run_dir, trial=trial, **options)
-    else:
-        res = snapshots.snapshots_for_gait(
-            speed, step_size, sway, _load_config(config, settings), **options
-        )
+    with Activity("snapshots", sys.stderr) as activity:
+        if run_dir is not None:
+            res = snapshots.snapshots_for_run(run_dir, trial=trial, progress=activity, **options)
+        else:
+            res = snapshots.snapshots_for_gait(
+                speed, step_size, sway, _load_config(config, settings), progress=activity, **options
+            )
     for note in res.notes:
         typer.echo(f"comanwalk: warning: {note}", err=True)
     for path in (res.strip, res.video):

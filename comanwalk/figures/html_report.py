@@ -24,7 +24,11 @@ run). It holds, from the store alone unless said otherwise:
 5. the resolved configuration as TOML and the run's provenance (``run.json``).
 
 Every number a reader may check sits in a cell with a ``data-key`` (and, for a number, a
-``data-value`` at full precision), so that a script or a test can read the page back.
+``data-value`` at full precision, in the store's SI unit: the key names it, e.g.
+``best.foothold_error_m``), so that a script or a test can read the page back. The text shows
+the foothold error in millimetres, as ``comanwalk report`` prints it (:data:`FOOTHOLD_UNIT`).
+The slow steps (the figures, each re-simulation and its frames, the file) are told to an
+optional ``progress`` callback; nothing is printed.
 """
 
 from __future__ import annotations
@@ -49,6 +53,7 @@ from comanwalk.analysis.report import (
 from comanwalk.errors import ComanwalkError, UsageError
 from comanwalk.figures import kit
 from comanwalk.outcome.criteria import STABLE_OUTCOMES, WALKING_RULE
+from comanwalk.runs.progress import no_steps
 
 __all__ = [
     "DEFAULT_FRAMES",
@@ -68,6 +73,10 @@ DEFAULT_FRAMES = 4
 GENERATOR = "comanwalk report --html"
 #: Resolution of the embedded figures [dots per inch].
 FIGURE_DPI = 120
+#: The unit the page shows the foothold error in (its ``data-value`` stays in metres, the
+#: store's unit): millimetres, as the text report's ``foothold_mm`` column and the walking
+#: rule's tolerances say it.
+FOOTHOLD_UNIT = "mm"
 #: Size of each rendered snapshot frame [px] (the strip scales it to 2.3 in per frame).
 SNAPSHOT_SIZE = (280, 350)
 
@@ -170,6 +179,14 @@ def _num(v, digits: int = 4, unit: str = "") -> str:
     return f"{text} {unit}".rstrip()
 
 
+def _mm(v) -> str:
+    """A length [m] shown in millimetres, one decimal (the foothold error: the unit of the
+    text report's ``foothold_mm`` column and of the walking rule's tolerances)."""
+    if v is None or not math.isfinite(float(v)):
+        return _num(None)
+    return _num(float(v) * 1e3, 1)
+
+
 def _cell(
     key: str | None, text: str, value=None, *, num: bool = False, cls: str = "", tag: str = "td"
 ) -> str:
@@ -270,7 +287,7 @@ def _gait_row(role: str, key: str, g: GaitSummary | None, extra_names) -> str:
         _cell(
             f"{key}.cost_of_transport", _num(g.cost_of_transport, 3), g.cost_of_transport, num=True
         ),
-        _cell(f"{key}.foothold_error_m", _num(g.foothold_error_m), g.foothold_error_m, num=True),
+        _cell(f"{key}.foothold_error_m", _mm(g.foothold_error_m), g.foothold_error_m, num=True),
     ]
     return f"<tr>{''.join(cells)}</tr>"
 
@@ -287,7 +304,7 @@ def _gait_head(extra_names) -> list[str]:
         "|V \u2212 V_d| [m/s]",
         "reward [points]",
         "cost of transport [\u2013]",
-        "foothold error [m]",
+        f"foothold error [{FOOTHOLD_UNIT}]",
     ]
 
 
@@ -434,7 +451,7 @@ def _ranking_section(rep: Report, notes: list[str], top: int) -> str:
         "|V \u2212 V_d| [m/s]",
         "energy [J]",
         "cost of transport [\u2013]",
-        "foothold error [m]",
+        f"foothold error [{FOOTHOLD_UNIT}]",
         "cluster",
         "Pareto front",
     ]
@@ -470,7 +487,7 @@ def _ranking_section(rep: Report, notes: list[str], top: int) -> str:
             )
             + _cell(
                 f"{k}.foothold_error_m",
-                _num(r.foothold_error_m),
+                _mm(r.foothold_error_m),
                 float(r.foothold_error_m),
                 num=True,
             )
@@ -623,8 +640,9 @@ def _config_section(run, cfg) -> str:
 # --------------------------------------------------------------------------------------------
 
 
-def _run_figures(run, rep: Report, filters, eps, min_samples, notes) -> list:
-    """(name, title, PNG bytes) of the run's figures and the Pareto figure."""
+def _run_figures(run, rep: Report, filters, eps, min_samples, notes, say) -> list:
+    """(name, title, PNG bytes) of the run's figures and the Pareto figure (each said to
+    ``say`` before it is drawn)."""
     from comanwalk.figures.landscape import plot_reward_landscape
     from comanwalk.figures.report import plot_pareto
     from comanwalk.figures.rundata import run_data
@@ -638,33 +656,39 @@ def _run_figures(run, rep: Report, filters, eps, min_samples, notes) -> list:
     except ComanwalkError as exc:
         notes.append(f"no run figures: {exc}")
         data = None
+    makers = []
     if data is not None:
-        for fd in (
-            plot_reward_vs_trial(data),
-            plot_reward_landscape(data, eps=eps, min_samples=min_samples),
-            plot_speed_vs_step(data),
-        ):
-            out.append((fd.name, fd.title, _figure_png(fd.figure)))
+        makers += [
+            lambda: plot_reward_vs_trial(data),
+            lambda: plot_reward_landscape(data, eps=eps, min_samples=min_samples),
+            lambda: plot_speed_vs_step(data),
+        ]
     if not rep.candidates.empty:
-        fd = plot_pareto(rep, filters=filters)
+        makers.append(lambda: plot_pareto(rep, filters=filters))
+    for k, make in enumerate(makers, start=1):
+        say("drawing figure", k, len(makers))
+        fd = make()
         out.append((fd.name, fd.title, _figure_png(fd.figure)))
     return out
 
 
-def _strips(rep: Report, frames: int, which, progress, notes) -> dict:
+def _strips(rep: Report, frames: int, which, say, notes) -> dict:
     """outcome → (PNG bytes, caption, warning) of the snapshot strip of its best gait, for
-    the outcomes of ``which``."""
+    the outcomes of ``which`` (each step said to ``say``, prefixed with the strip's outcome:
+    ``best walk (1/2): rendering frame 3/4``)."""
     from comanwalk.figures.snapshots import snapshots_for_run
 
     out = {}
     if rep.summary is None:
         return out
+    todo = [(o, g) for o, g in rep.summary.best_by_outcome.items() if o in which]
     with tempfile.TemporaryDirectory(prefix="comanwalk-report-") as tmp:
-        for outcome, g in rep.summary.best_by_outcome.items():
-            if outcome not in which:
-                continue
-            if progress is not None:
-                progress(f"re-simulating trial {g.trial} (the best {outcome}) for its snapshots")
+        for k, (outcome, g) in enumerate(todo, start=1):
+            head = f"best {outcome} ({k}/{len(todo)})"
+
+            def step(what, done=None, total=None, head=head):
+                say(f"{head}: {what}", done, total)
+
             try:
                 res = snapshots_for_run(
                     rep.run_dir,
@@ -673,6 +697,7 @@ def _strips(rep: Report, frames: int, which, progress, notes) -> dict:
                     out_dir=tmp,
                     width=SNAPSHOT_SIZE[0],
                     height=SNAPSHOT_SIZE[1],
+                    progress=step,
                 )
             except ComanwalkError as exc:
                 notes.append(f"no snapshots of trial {g.trial} ({outcome}): {exc}")
@@ -716,7 +741,7 @@ def render_html_report(
     filters: list[str] | None = None,
     eps: float = 0.08,
     min_samples: int = 1,
-    progress: Callable[[str], None] | None = None,
+    progress: Callable[..., None] | None = None,
 ) -> HtmlReport:
     """Build the report page of a run in memory (module docstring); nothing is written.
 
@@ -733,7 +758,10 @@ def render_html_report(
             stable outcome, :data:`~comanwalk.outcome.criteria.STABLE_OUTCOMES`).
         notes, filters: the ranking's notes and the Pareto figure's (default: the report's;
             the command passes them with its flags' names).
-        progress: called with a line before each re-simulation.
+        progress: told each slow step (:data:`comanwalk.runs.progress.StepReport`):
+            ``progress("drawing figure", 2, 4)``, ``progress("best walk (1/2): re-simulating
+            trial 79")``, ``progress("best walk (1/2): rendering frame", 3, 4)``; nothing is
+            printed.
 
     Raises:
         UsageError: a bad ``top``, ``frames``, criterion or filter, an outcome of
@@ -762,8 +790,9 @@ def render_html_report(
     cfg = run.config
     extra_names = list(cfg.gait.extra_parameters)
     page_notes: list[str] = []
-    images = _run_figures(run, rep, filters, eps, min_samples, page_notes)
-    strips = _strips(rep, frames, which, progress, page_notes) if snapshots else {}
+    say = no_steps if progress is None else progress
+    images = _run_figures(run, rep, filters, eps, min_samples, page_notes, say)
+    strips = _strips(rep, frames, which, say, page_notes) if snapshots else {}
     ranking_notes = rep.notes if notes is None else notes
     body = [
         _header(rep, run, cfg),
@@ -846,6 +875,8 @@ def write_html_report(
     if (path.exists() or path.is_symlink()) and not _ours(path):
         raise UsageError(f"{path} exists and was not written by comanwalk: not replaced")
     res = render_html_report(run_dir, **kwargs)
+    if kwargs.get("progress") is not None:
+        kwargs["progress"](f"writing {path.name} ({len(res.html.encode('utf-8')) / 1e6:.1f} MB)")
     out_dir.mkdir(parents=True, exist_ok=True)
     atomic_write_bytes(path, res.html.encode("utf-8"))
     res.path = path

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -200,6 +200,7 @@ def render_frames(
     *,
     times: Sequence[float] | None = None,
     camera_staff: bool = False,
+    progress: Callable[[int, int], None] | None = None,
 ) -> list[np.ndarray]:
     """Render the robot at ``n_frames`` instants of a simulated trial.
 
@@ -211,6 +212,7 @@ def render_frames(
             :func:`resolve_camera`; ``None`` is ``"follow"``).
         times: trace times of the frames [s] (the nearest samples are used).
         camera_staff: render the model with the Xtion staff (as simulated).
+        progress: called as ``progress(k, n)`` before frame k of n (1-based) is rendered.
 
     Returns:
         One (height, width, 3) uint8 RGB image per frame.
@@ -248,7 +250,9 @@ def render_frames(
             camera.fov_deg, width / height, 0.05, 30.0, physicsClientId=cid
         )
         frames = []
-        for k, target in zip(idx, targets, strict=True):
+        for i, (k, target) in enumerate(zip(idx, targets, strict=True), start=1):
+            if progress is not None:
+                progress(i, len(idx))
             if not (np.isfinite(base_pos[k]).all() and np.isfinite(q[k]).all()):
                 raise UsageError(f"the state at t = {traces['t'][k]:.3f} s is not finite")
             rot = Rotation.from_quat(base_quat[k]).as_matrix()

@@ -18,7 +18,11 @@ first point by that one, so the decisions lie in the box the front spans. When a
 dominated outliers (a CoT of 60 against a front at 2–5) would squash the front into a strip
 (the gaits span more than :data:`ZOOM_WHEN` times the front along an axis), that axis ends
 at :data:`ZOOM` front-spans beyond the front, and the gaits past it are drawn as open
-triangles on the edge (series ``off_scale``) with a note of how many and how far.
+triangles on the edge (series ``off_scale``, edged in their outcome's colour), a gait past
+both limits in the corner, with a note of how many and how far. Every gait is drawn once:
+inside the axes as a filled marker (series ``gaits``) or on the edge as a triangle, never
+as a marker past an axis limit (which the axes would clip away), and the notes count each
+off-scale gait once (top edge, right edge or corner).
 """
 
 from __future__ import annotations
@@ -195,58 +199,43 @@ def _zoom_limit(values: np.ndarray, front: np.ndarray) -> float | None:
     return hi + ZOOM * (hi - lo)
 
 
-def _zoom(ax, panel, e, c, ids, front) -> list[str]:
-    """Apply the axis limits of the module docstring; draw the gaits past them on the edges.
-    Returns the notes on what is off the scale."""
-    x_top, y_top = _zoom_limit(e, e[front]), _zoom_limit(c, c[front])
-    if x_top is None and y_top is None:
-        ax.margins(x=0.08, y=0.1)
-        ax.autoscale_view()
-    (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+def _limits(values: np.ndarray, front: np.ndarray, pad: float) -> tuple[float, float]:
+    """One axis's limits (module docstring): from the smallest gait, less ``pad`` of the
+    span, to the zoomed end (:func:`_zoom_limit`) or to the largest gait plus ``pad``."""
+    top = _zoom_limit(values, front)
+    lo = float(values.min())
+    hi = float(values.max()) if top is None else top
+    span = (hi - lo) if hi > lo else max(abs(hi), 1e-3)
+    return lo - pad * span, hi + (pad * span if top is None else 0.0)
+
+
+def _gaits(n: int) -> str:
+    return f"{n} gait{'s' if n != 1 else ''}"
+
+
+def _off_scale_notes(e, c, x1: float, y1: float) -> list[str]:
+    """What is drawn on the edges, each off-scale gait counted once: above the top only
+    (top edge), beyond the right only (right edge), beyond both (the top right corner)."""
+    top, right = c > y1, e > x1
     notes = []
-    for top, values, pad, axis in ((x_top, e, 0.08, "x"), (y_top, c, 0.1, "y")):
-        if top is None and (x_top is not None or y_top is not None):
-            lo, hi = float(values.min()), float(values.max())
-        elif top is not None:
-            lo, hi = float(values.min()), top
-        else:
-            continue
-        span = (hi - lo) if hi > lo else max(abs(hi), 1e-3)
-        lim = (lo - pad * span, hi + (0.0 if top is not None else pad * span))
-        if axis == "x":
-            x0, x1 = lim
-        else:
-            y0, y1 = lim
-    ax.set_xlim(x0, x1)
-    ax.set_ylim(y0, y1)
-    off = (e > x1) | (c > y1)
-    kit.scatter_series(
-        ax,
-        panel,
-        "off_scale",
-        np.minimum(e[off], x1),
-        np.minimum(c[off], y1),
-        label="",
-        marker="^",
-        ids=ids[off],
-        s=30,
-        facecolors="none",
-        edgecolors=kit.C_REF,
-        linewidths=0.8,
-        zorder=3,
-        clip_on=False,
-    )
-    if (c > y1).any():
-        n = int((c > y1).sum())
+    only_top, only_right, both = top & ~right, right & ~top, top & right
+    if only_top.any():
         notes.append(
-            f"{n} gait{'s' if n != 1 else ''} above CoT {y1:.3g} drawn as \u25b3 on the top "
-            f"edge (up to {float(c.max()):.3g}; dominated by the front)"
+            f"{_gaits(int(only_top.sum()))} above CoT {y1:.3g} drawn as \u25b3 on the top edge "
+            f"(up to {float(c[only_top].max()):.3g}; dominated by the front)"
         )
-    if (e > x1).any():
-        n = int((e > x1).sum())
+    if only_right.any():
         notes.append(
-            f"{n} gait{'s' if n != 1 else ''} beyond |V \u2212 V_d| = {x1:.3g} m/s drawn as "
-            f"\u25b3 on the right edge (up to {float(e.max()):.3g} m/s; dominated by the front)"
+            f"{_gaits(int(only_right.sum()))} beyond |V \u2212 V_d| = {x1:.3g} m/s drawn as "
+            f"\u25b3 on the right edge (up to {float(e[only_right].max()):.3g} m/s; dominated "
+            "by the front)"
+        )
+    if both.any():
+        notes.append(
+            f"{_gaits(int(both.sum()))} above CoT {y1:.3g} and beyond |V \u2212 V_d| = "
+            f"{x1:.3g} m/s drawn as \u25b3 in the top right corner (up to CoT "
+            f"{float(c[both].max()):.3g} and {float(e[both].max()):.3g} m/s; dominated by the "
+            "front)"
         )
     return notes
 
@@ -277,23 +266,10 @@ def plot_pareto(
     oc = cand["outcome"].astype(str).to_numpy()
     front = np.asarray(front, dtype=int)
     what = "walking gaits" if report.criterion == "walking" else "stable gaits"
+    colours = np.array([OUTCOME_COLOURS.get(o, kit.C_STABLE) for o in oc], dtype=object)
     with kit.styled():
         fig, ax = kit.new_figure(ax, figsize=(7.5, 4.6))
         panel = kit.Panel()
-        kit.scatter_series(
-            ax,
-            panel,
-            "gaits",
-            e,
-            c,
-            label=f"{what} ({len(cand)})",
-            marker=kit.M_STABLE,
-            ids=ids,
-            s=24,
-            c=[OUTCOME_COLOURS.get(o, kit.C_STABLE) for o in oc],
-            alpha=0.75,
-            zorder=3,
-        )
         kit.line_series(
             ax,
             panel,
@@ -312,7 +288,55 @@ def plot_pareto(
         ax.set_ylabel("cost of transport E/(m g d) [\u2013]")
         title = f"Speed error against cost of transport \u2014 {report.title_suffix}"
         ax.set_title(title)
-        scale_notes = _zoom(ax, panel, e, c, ids, front)  # the limits are final after this
+        # The limits first, then each gait drawn once: inside them as a marker, past them as
+        # a triangle on the edge.
+        x0, x1 = _limits(e, e[front], 0.08)
+        y0, y1 = _limits(c, c[front], 0.1)
+        ax.set_xlim(x0, x1)
+        ax.set_ylim(y0, y1)
+        off = (e > x1) | (c > y1)
+        kit.scatter_series(
+            ax,
+            panel,
+            "gaits",
+            e[~off],
+            c[~off],
+            label=f"{what} ({len(cand)})",
+            marker=kit.M_STABLE,
+            ids=ids[~off],
+            s=24,
+            c=list(colours[~off]),
+            alpha=0.75,
+            zorder=3,
+        )
+        kit.scatter_series(
+            ax,
+            panel,
+            "off_scale",
+            np.minimum(e[off], x1),
+            np.minimum(c[off], y1),
+            label="",
+            marker="^",
+            ids=ids[off],
+            s=30,
+            facecolors="none",
+            edgecolors=list(colours[off]) if off.any() else kit.C_REF,
+            linewidths=0.9,
+            zorder=3,
+            clip_on=False,
+        )
+        scale_notes = _off_scale_notes(e, c, x1, y1)
+        corner = int(((e > x1) & (c > y1)).sum())
+        if corner > 1:  # their triangles coincide: say how many the one in the corner is
+            ax.annotate(
+                f"\u00d7{corner}",
+                (x1, y1),
+                xytext=(5, 3),
+                textcoords="offset points",
+                fontsize=7,
+                color=kit.C_REF,
+                annotation_clip=False,
+            )
         off = panel.series["off_scale"]
         chosen = front[_which_labels(len(front), MAX_LABELS)]
         obstacles = np.vstack([np.column_stack([e, c]), np.column_stack([off.x, off.y])])

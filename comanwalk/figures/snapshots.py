@@ -10,6 +10,10 @@ uses too. The strip's frames are spread evenly over the walk (from the start of 
 weight shift to the end of the final one, or until the fall); a video covers the whole trial
 in real time.
 
+Both report their slow steps to an optional ``progress`` callback
+(:data:`comanwalk.runs.progress.StepReport`: ``progress("re-simulating trial 79")``,
+``progress("rendering frame", 3, 8)``, …); they print nothing themselves.
+
 By default the camera stays put in the world frame (``camera="fixed"``), so the robot
 crosses the pictures as far as it walks and a 1 cm shuffle cannot pass for a 10 cm walk;
 ``"follow"`` keeps the robot at the centre of every frame (the floor's 0.1 m lines then show
@@ -26,7 +30,7 @@ import math
 import shutil
 import subprocess
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -41,6 +45,7 @@ from comanwalk.figures.render import (
     render_frames,
     resolve_camera,
 )
+from comanwalk.runs.progress import no_steps
 from comanwalk.runs.store import atomic_write_bytes, write_figure
 
 __all__ = [
@@ -430,8 +435,10 @@ def _walk_times(plan, traces, settle_s: float, n_frames: int, fell: bool) -> np.
     return np.linspace(t0, t1, n_frames)
 
 
-def _simulate(step_size_m, sway_m, speed_mps, cfg, seed=None, extra=None):
-    """(config with the extra parameters, gait plan, record without traces, traces)."""
+def _simulate(step_size_m, sway_m, speed_mps, cfg, seed=None, extra=None, announce=None):
+    """(config with the extra parameters, gait plan, record without traces, traces);
+    ``announce()`` is called once the gait is planned, before the simulation (a refused plan
+    is a usage error with nothing said before it)."""
     from comanwalk.gait.planner import GaitInfeasible
     from comanwalk.runs.trial import plan_for, run_trial
 
@@ -441,6 +448,8 @@ def _simulate(step_size_m, sway_m, speed_mps, cfg, seed=None, extra=None):
         gp = plan_for(step_size_m, sway_m, speed_mps, cfg)
     except GaitInfeasible as exc:
         raise UsageError(f"the gait is infeasible: {exc}") from None
+    if announce is not None:
+        announce()
     rec = run_trial(step_size_m, sway_m, speed_mps, cfg, traces=True, seed=seed)
     traces = rec.pop("traces", None)
     if rec.get("status") != "ok" or not traces or len(traces.get("t", ())) == 0:
@@ -463,8 +472,11 @@ def _render(
     height: int,
     camera,
     fps: float,
+    progress: Callable[..., None] | None = None,
 ) -> SnapshotResult:
-    """Render the strip and/or the video of a simulated trial and write them."""
+    """Render the strip and/or the video of a simulated trial and write them, saying each
+    frame to ``progress`` (:data:`~comanwalk.runs.progress.StepReport`)."""
+    say = no_steps if progress is None else progress
     pat = gp.pattern
     step_size_m, sway_m, speed_mps = pat.step_size_m, pat.sway_m, pat.speed_mps
     settle = cfg.sim.settle_s
@@ -493,7 +505,13 @@ def _render(
         times = t_all[idx]
         res.camera = resolve_camera(camera, traces, width, height)
         imgs = render_frames(
-            traces, width=width, height=height, camera=res.camera, times=times, camera_staff=staff
+            traces,
+            width=width,
+            height=height,
+            camera=res.camera,
+            times=times,
+            camera_staff=staff,
+            progress=lambda k, n: say("rendering frame", k, n),
         )
         outcome = (
             f"fell at t = {rec['fall_time_s'] - settle:.1f} s ({rec['fall_reason']})"
@@ -508,10 +526,20 @@ def _render(
         labels = [
             f"t = {tk - settle:.1f} s, x = {xb:.2f} m" for tk, xb in zip(times, x_base, strict=True)
         ]
+        say(f"writing {outputs.strip.name}")
         res.strip = snapshot_strip(imgs, outputs.strip, title=title, labels=labels)
         res.frames, res.times_s = imgs, times
     if outputs.video is not None:
-        clip = render_frames(traces, n, width=w, height=h, camera=camera, camera_staff=staff)
+        clip = render_frames(
+            traces,
+            n,
+            width=w,
+            height=h,
+            camera=camera,
+            camera_staff=staff,
+            progress=lambda k, m: say("rendering video frame", k, m),
+        )
+        say(f"encoding {outputs.video.name}")
         if outputs.video_format == "mp4":
             res.video = write_mp4(clip, outputs.video, fps=fps)
         else:
@@ -532,11 +560,12 @@ def _pick_row(run, trial: int | None) -> tuple[dict, bool]:
     return _row_dict(hits.iloc[0]), False
 
 
-def _logged(run, trial: int | None) -> LoggedTrial:
+def _logged(run, trial: int | None, progress=None) -> LoggedTrial:
     from comanwalk.runs.trial import row_extra
 
     cfg = run.config
     row, best = _pick_row(run, trial)
+    n = int(row["trial"])
     speed = row.get("desired_speed_mps")
     if speed is None or not math.isfinite(float(speed)):
         speed = cfg.run.speed_mps
@@ -549,6 +578,7 @@ def _logged(run, trial: int | None) -> LoggedTrial:
         cfg,
         seed=seed,
         extra=row_extra(row, cfg),
+        announce=None if progress is None else lambda: progress(f"re-simulating trial {n}"),
     )
     return LoggedTrial(int(row["trial"]), row, cfg, rec, traces, gp, best)
 
@@ -587,6 +617,7 @@ def snapshots_for_run(
     video_width_px: int = VIDEO_WIDTH_PX,
     video_height_px: int | None = None,
     fps: float = 10.0,
+    progress: Callable[..., None] | None = None,
 ) -> SnapshotResult:
     """Re-simulate a logged trial with the run's stored configuration and render it.
 
@@ -604,6 +635,9 @@ def snapshots_for_run(
             crosses the picture), ``"follow"`` (the robot centred) or a :class:`Camera`.
         width, height: the strip's frames [px].
         video_width_px, video_height_px: the video's frames [px] (see :func:`video_size`).
+        progress: told each slow step, ``progress("re-simulating trial 79")`` and
+            ``progress("rendering frame", k, n)`` (:data:`~comanwalk.runs.progress.StepReport`);
+            nothing is printed.
 
     Returns:
         The :class:`SnapshotResult`.
@@ -630,7 +664,7 @@ def snapshots_for_run(
         fps,
         camera,
     )
-    logged = _logged(run, number)
+    logged = _logged(run, number, progress)
     heading = f"Trial {number}{' (best)' if best else ''}: "
     res = _render(
         logged.config,
@@ -644,6 +678,7 @@ def snapshots_for_run(
         height=height,
         camera=camera,
         fps=fps,
+        progress=progress,
     )
     res.trial, res.logged = number, row
     if "reward" in row and row["reward"] is not None:
@@ -673,6 +708,7 @@ def snapshots_for_gait(
     video_width_px: int = VIDEO_WIDTH_PX,
     video_height_px: int | None = None,
     fps: float = 10.0,
+    progress: Callable[..., None] | None = None,
 ) -> SnapshotResult:
     """Simulate the gait θ = (step, sway) [m] at ``speed`` [m/s] and render it.
 
@@ -681,7 +717,7 @@ def snapshots_for_gait(
         out_dir: where to write (default: the current directory); the files are
             ``snapshots_<V>mps_<L>mm_<A>mm.png`` (and ``walk_….gif`` / ``.mp4``).
         frames, video_format, out_file, camera, width, height, video_width_px,
-        video_height_px, fps: see :func:`snapshots_for_run`.
+        video_height_px, fps, progress: see :func:`snapshots_for_run`.
 
     Raises:
         UsageError: parameters outside the gait box (named ``step_size_m``, ``sway_m``,
@@ -704,7 +740,14 @@ def snapshots_for_gait(
         fps,
         camera,
     )
-    cfg, gp, rec, traces = _simulate(float(step), float(sway), float(speed), cfg)
+    what = f"simulating the gait (step {step:.4f} m, sway {sway:.4f} m, {speed:g} m/s)"
+    cfg, gp, rec, traces = _simulate(
+        float(step),
+        float(sway),
+        float(speed),
+        cfg,
+        announce=None if progress is None else lambda: progress(what),
+    )
     return _render(
         cfg,
         gp,
@@ -717,4 +760,5 @@ def snapshots_for_gait(
         height=height,
         camera=camera,
         fps=fps,
+        progress=progress,
     )

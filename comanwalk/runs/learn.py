@@ -22,7 +22,9 @@ the disk; :func:`execute` runs it; :func:`learn` does both. The command is
 
 from __future__ import annotations
 
+import re
 import sys
+import textwrap
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
@@ -112,6 +114,51 @@ def check_same_run(cfg: Config, stored: dict, directory: Path) -> None:
 
 
 # ----------------------------------------------------------------------------- summary
+
+#: Columns of the summary: a longer line is wrapped at a space, never inside a word or a number.
+SUMMARY_WIDTH = 80
+
+
+def summary_number(value: float, spec: str = ".4f") -> str:
+    """How the summary writes a number: ``format(value, spec)`` (default 4 decimals: a
+    distance in metres to 0.1 mm, ``0.0123``; a speed in m/s to 0.1 mm/s), without the sign
+    of a value that rounds to zero (``-0.00001`` is ``0.0000``, never ``-0.0000``)."""
+    text = format(float(value), spec)
+    if text.startswith("-") and float(text) == 0.0:
+        text = text[1:]
+    return text
+
+
+def _parameter(name: str, value: float) -> str:
+    """A gait parameter as the summary writes it: a length (``…_m``) in metres to 0.1 mm,
+    anything else (a fraction) to 4 significant digits."""
+    return summary_number(value, ".4f" if name.endswith("_m") else ".4g")
+
+
+#: Spaces the summary is never wrapped at: between a word and a number (``trial 79``,
+#: ``speed 0.0501``), between a number and the word after it (``0.0501 m/s``, ``8/8
+#: trials``) and around ``=``.
+_GLUED = re.compile(r"(?<=[A-Za-z_]) (?=-?\d)|(?<=\d) (?=[A-Za-z])| (?==)|(?<==) ")
+_NBSP = "\u00a0"  # not a break for textwrap; written back as a space
+
+
+def _wrapped(lines: list[str]) -> str:
+    """The lines wrapped at :data:`SUMMARY_WIDTH` columns, only at spaces and never inside a
+    quantity (:data:`_GLUED`); a continuation is indented 4 columns past its line's own."""
+    out = []
+    for line in lines:
+        body = line.lstrip(" ")
+        indent = line[: len(line) - len(body)]
+        wrapped = textwrap.wrap(
+            _GLUED.sub(_NBSP, body),
+            SUMMARY_WIDTH,
+            initial_indent=indent,
+            subsequent_indent=indent + "    ",
+            break_long_words=False,
+            break_on_hyphens=False,
+        )
+        out += [w.replace(_NBSP, " ") for w in wrapped] or [line]
+    return "\n".join(out)
 
 
 def _gait(row: pd.Series, names) -> dict:
@@ -218,7 +265,8 @@ def summary(
 ) -> str:
     """The final report: best gait, the walking gait closest to V_d, counts, clusters of
     stable gaits (``clusters``: :func:`stable_clusters`, computed here if not given), wall
-    time."""
+    time. Lengths in metres to 0.1 mm and speeds to 0.1 mm/s (:func:`summary_number`: no
+    ``-0.0000``); lines wrapped at spaces to :data:`SUMMARY_WIDTH` columns."""
     from comanwalk.runs.progress import format_duration
     from comanwalk.search.clusters import describe
 
@@ -236,7 +284,7 @@ def summary(
     )
     if n == 0:
         lines.append("no trial stored yet")
-        return "\n".join(lines)
+        return _wrapped(lines)
     rewards = trials["reward"].to_numpy(dtype=float)
     b = int(np.argmax(rewards))  # first maximum: the earliest trial on ties
     best = trials.iloc[b]
@@ -245,11 +293,12 @@ def summary(
     verdict = (
         f"stable, {kinds[b]}" if stable[b] else f"fell: {best['fall_reason'] or best['status']}"
     )
-    extras = "".join(f", {n} {float(best[n]):.4g}" for n in cfg.gait.extra_parameters)
+    num = summary_number
+    extras = "".join(f", {n} {_parameter(n, best[n])}" for n in cfg.gait.extra_parameters)
     lines.append(
-        f"best gait: trial {int(best['trial'])}, step size {best['step_size_m']:.4f} m, "
-        f"lateral sway {best['lateral_sway_m']:.4f} m{extras}, speed {best['speed_mps']:.4f} "
-        f"m/s, reward {best['reward']:.1f} ({verdict})"
+        f"best gait: trial {int(best['trial'])}, step size {num(best['step_size_m'])} m, "
+        f"lateral sway {num(best['lateral_sway_m'])} m{extras}, speed "
+        f"{num(best['speed_mps'])} m/s, reward {num(best['reward'], '.1f')} ({verdict})"
     )
     w = criteria.closest_walking(trials, cfg.run.speed_mps)
     if w is None:
@@ -258,9 +307,9 @@ def summary(
         row = trials.iloc[w]
         lines.append(
             f"closest walking gait: trial {int(row['trial'])}, step size "
-            f"{row['step_size_m']:.4f} m, lateral sway {row['lateral_sway_m']:.4f} m, speed "
-            f"{row['speed_mps']:.4f} m/s (|V - V_d| = "
-            f"{abs(row['speed_mps'] - cfg.run.speed_mps):.4f} m/s)"
+            f"{num(row['step_size_m'])} m, lateral sway {num(row['lateral_sway_m'])} m, speed "
+            f"{num(row['speed_mps'])} m/s (|V - V_d| = "
+            f"{num(abs(row['speed_mps'] - cfg.run.speed_mps))} m/s)"
         )
     counts = trials["status"].value_counts()
     others = ", ".join(
@@ -281,8 +330,9 @@ def summary(
     if clusters is None:
         clusters = stable_clusters(trials, cfg)
     lines.append(f"clusters of stable gaits: {len(clusters)}")
-    lines.extend(f"  {line}" for line in describe(clusters, cfg.gait.parameter_names))
-    return "\n".join(lines)
+    described = describe(clusters, cfg.gait.parameter_names, fmt=_parameter)
+    lines.extend(f"  {line}" for line in described)
+    return _wrapped(lines)
 
 
 def next_steps(directory: Path | str, trials: pd.DataFrame, cfg: Config) -> str:

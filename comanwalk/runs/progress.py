@@ -1,12 +1,16 @@
 """The one progress display of every long command (``learn``, ``compare``, ``sweep``,
 ``grid``): trials done of the budget, elapsed time, ETA, trials per minute, the stable and
-walking counts and the best |V − V_d| among the walking gaits so far.
+walking counts and the best |V − V_d| among the walking gaits so far; and its sibling
+:class:`Activity`, the line of a command that works through a few slow steps instead of a
+trial budget (``snapshots``, ``report --html``, ``export``): what it is doing and the elapsed
+time, ``snapshots: rendering frame 3/8 … | 12s elapsed``.
 
 On a terminal it is a live `rich <https://rich.readthedocs.io>`_ bar, redrawn in place (the
 elapsed time ticks between generations); on any other stream (a log file, a pipe, CI) it is a
 plain line every 5 % of the budget, so a log stays short and greppable. ``--quiet`` shows
 nothing. The rate and the ETA count only the trials of this session (a resumed run's stored
-trials cost nothing now).
+trials cost nothing now). Both displays write durations with :func:`format_duration` and
+only to their stream (stderr): what a command prints on stdout for scripts is never touched.
 
 "Walking" and "stable" are the outcome rules of :mod:`comanwalk.outcome.criteria`.
 """
@@ -15,6 +19,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TextIO
 
@@ -22,7 +27,26 @@ import pandas as pd
 
 from comanwalk.outcome.criteria import closest_walking, stable_mask, walking_mask
 
-__all__ = ["Progress", "ProgressStats", "format_duration", "sayer", "stats"]
+__all__ = [
+    "Activity",
+    "Progress",
+    "ProgressStats",
+    "StepReport",
+    "format_duration",
+    "no_steps",
+    "sayer",
+    "stats",
+]
+
+#: How library code reports a slow step: ``progress(what, done, total)``, e.g.
+#: ``progress("rendering frame", 3, 8)`` before the third of eight frames, or
+#: ``progress("re-simulating trial 79")`` for a step without a count. The library never prints;
+#: the command passes an :class:`Activity` (or nothing).
+StepReport = Callable[..., None]
+
+
+def no_steps(what: str, done: int | None = None, total: int | None = None) -> None:
+    """The :data:`StepReport` of a caller that asked for none: it says nothing."""
 
 
 def format_duration(seconds: float | None) -> str:
@@ -186,6 +210,102 @@ class Progress:
         if self._live is not None:
             self._live.stop()
             self._live = None
+
+
+class Activity:
+    """The progress line of a command made of a few slow steps (``snapshots``,
+    ``report --html``, ``export``): ``<label>: <what> [<done>/<total>] … | <elapsed> elapsed``.
+
+    Call it as a :data:`StepReport` (``activity("rendering frame", 3, 8)``) before each step.
+    On a terminal it is one line redrawn in place by rich, its elapsed time ticking while a
+    step runs (a 20 s re-simulation is not silence); on any other stream a plain line per
+    step, a counted step (frames, rows) at its first, every 5 % of its total and its last, so
+    a log stays short. :meth:`close` ends it with ``<label>: done | <elapsed> elapsed``; as a
+    context manager it does so unless the block raised (the error is then the last word).
+
+    Args:
+        label: the command, e.g. ``"snapshots"``.
+        stream: where to draw it (None: nowhere).
+        enabled: False shows nothing (``--quiet``).
+    """
+
+    def __init__(self, label: str, stream: TextIO | None, enabled: bool = True):
+        self.label = label
+        self.stream = stream
+        self.enabled = enabled and stream is not None
+        self.tty = bool(self.enabled and getattr(stream, "isatty", lambda: False)())
+        self.t0 = time.monotonic()
+        self._step: tuple[str, int | None] | None = None  # the last plain line's (what, 5 % bin)
+        self._live = None
+        self._task = None
+
+    def text(self, what: str, done: int | None = None, total: int | None = None) -> str:
+        """``<label>: <what> [<done>/<total>] …`` (the line without its elapsed time)."""
+        count = f" {done}/{total}" if done is not None and total else ""
+        return f"{self.label}: {what}{count} \u2026"
+
+    def line(self, what: str, done: int | None = None, total: int | None = None) -> str:
+        """The plain line (the non-terminal display)."""
+        elapsed = format_duration(time.monotonic() - self.t0)
+        return f"{self.text(what, done, total)} | {elapsed} elapsed"
+
+    def __call__(self, what: str, done: int | None = None, total: int | None = None) -> None:
+        if not self.enabled:
+            return
+        if self.tty:
+            self._draw(self.text(what, done, total))
+            return
+        if done is not None and total:
+            step = max(1, math.ceil(total / 20))
+            key = (what, done // step if done < total else -1)
+        else:
+            key = (what, None)
+        if key == self._step:
+            return
+        self._step = key
+        self.stream.write(self.line(what, done, total) + "\n")
+        self.stream.flush()
+
+    def _draw(self, text: str) -> None:
+        if self._live is None:
+            from rich.console import Console
+            from rich.progress import Progress as RichProgress
+            from rich.progress import TextColumn
+
+            console = Console(file=self.stream, force_terminal=True, highlight=False)
+            self._live = RichProgress(
+                TextColumn("{task.description} |"),
+                elapsed_column(),
+                TextColumn("elapsed"),
+                console=console,
+                refresh_per_second=2,
+                transient=False,
+                redirect_stdout=False,  # stdout is the scripts': never drawn into
+            )
+            self._task = self._live.add_task(text, total=None)
+            self._live.start()
+        self._live.update(self._task, description=text, refresh=True)
+
+    def close(self, done: bool = True) -> None:
+        """End the line: ``<label>: done | <elapsed> elapsed`` (``done=False``: as it stands)."""
+        if not self.enabled:
+            return
+        if self._live is not None:
+            if done:
+                self._live.update(self._task, description=f"{self.label}: done", refresh=True)
+            self._live.stop()
+            self._live = None
+        elif done and self._step is not None:
+            elapsed = format_duration(time.monotonic() - self.t0)
+            self.stream.write(f"{self.label}: done | {elapsed} elapsed\n")
+            self.stream.flush()
+        self.enabled = False
+
+    def __enter__(self) -> Activity:
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        self.close(done=exc_type is None)
 
 
 def elapsed_column():

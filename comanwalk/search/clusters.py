@@ -28,9 +28,10 @@ by trial id; labels are 0, 1, … in that order.
 
 from __future__ import annotations
 
+import functools
 import math
 import numbers
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -251,7 +252,9 @@ def _dbscan(u: np.ndarray, eps: float, min_samples: int) -> np.ndarray:
 
 
 def describe(
-    clusters: Sequence[Cluster], names: Sequence[str] = ("step_size_m", "lateral_sway_m")
+    clusters: Sequence[Cluster],
+    names: Sequence[str] = ("step_size_m", "lateral_sway_m"),
+    fmt: Callable[[str, float], str] | None = None,
 ) -> list[str]:
     """One short line per cluster, e.g. for the learn summary or the reproduction report.
 
@@ -266,6 +269,8 @@ def describe(
     Args:
         clusters: As returned by :func:`find_clusters`.
         names: One name per dimension.
+        fmt: writes a dimension's value, ``fmt(name, value)`` (default: 4 significant
+            digits; the learn summary writes metres to 0.1 mm).
 
     Raises:
         ValueError: If ``names`` does not have one entry per dimension.
@@ -278,17 +283,21 @@ def describe(
         if c.best_reward is not None:
             head += f", best {c.best_reward:.1f} (trial {c.best_trial})"
         dims = ", ".join(
-            f"{name} {_span(lo, hi, m)}"
+            f"{name} {_span(lo, hi, m, functools.partial(fmt or _g4, name))}"
             for name, lo, hi, m in zip(names, c.lows, c.highs, c.centre, strict=True)
         )
         lines.append(f"{head}; {dims}")
     return lines
 
 
-def _span(low: float, high: float, mean: float) -> str:
+def _g4(name: str, value: float) -> str:
+    return f"{value:.4g}"
+
+
+def _span(low: float, high: float, mean: float, fmt: Callable[[float], str]) -> str:
     """``low-high (mean m)``, or the one value when ``low`` and ``high`` print alike."""
-    lo, hi = f"{low:.4g}", f"{high:.4g}"
-    return lo if lo == hi else f"{lo}-{hi} (mean {mean:.4g})"
+    lo, hi = fmt(low), fmt(high)
+    return lo if lo == hi else f"{lo}-{hi} (mean {fmt(mean)})"
 
 
 def check_bounds(bounds: Sequence[Sequence[float]]) -> tuple[np.ndarray, np.ndarray]:

@@ -135,6 +135,41 @@ def test_csv_round_trips_the_plan(cli, run_dir, planned, tmp_path):
     # Written as the shortest text of each double: read back exactly by a plain parser.
     exact = np.loadtxt(out, delimiter=",", skiprows=1)
     assert np.array_equal(exact[::EVERY, 1 : 1 + len(JOINT_NAMES)], traj.q_ref)
+    # What it was doing went to stderr (a plain line a step, the elapsed time), never stdout.
+    said = [ln.split(" \u2026 | ")[0] for ln in r.stderr.splitlines()]
+    assert said == [
+        "export: re-planning trial 1",
+        "export: sampling at 1000 Hz",
+        f"export: gait.csv: rows written 0/{len(back)}",
+        f"export: gait.csv: rows written {len(back)}/{len(back)}",  # one chunk: < 20 000 rows
+        said[-1],
+    ]
+    assert said[-1].startswith("export: done | ") and said[-1].endswith("s elapsed")
+
+
+def test_a_csv_is_written_in_chunks_with_the_text_of_one_to_csv(run_dir, tmp_path, monkeypatch):
+    """The CSV's rows are told as they are written, the text unchanged by the chunking."""
+    from comanwalk.analysis import export
+
+    monkeypatch.setattr(export, "CSV_CHUNK_ROWS", 1000)
+    steps = []
+    res = export_trial(run_dir, 1, tmp_path / "g.csv", progress=lambda *s: steps.append(s))
+    n = len(res.frame)
+    assert n > 5000  # several chunks
+    whole = res.frame.to_csv(index=False, lineterminator="\n")
+    assert (tmp_path / "g.csv").read_text() == whole == export.csv_text(res.frame)
+    assert steps[:2] == [("re-planning trial 1",), ("sampling at 1000 Hz",)]
+    rows = [s[1] for s in steps[2:]]
+    assert rows == [*range(0, n, 1000), n] and {s[2] for s in steps[2:]} == {n}
+    assert {s[0] for s in steps[2:]} == {"g.csv: rows written"}
+    # A Parquet file is one step; a refused trial says nothing before its error.
+    steps.clear()
+    export_trial(run_dir, 1, tmp_path / "g.parquet", progress=lambda *s: steps.append(s))
+    assert steps[-1] == (f"writing g.parquet ({n} rows)",)
+    steps.clear()
+    with pytest.raises(UsageError, match="infeasible"):
+        export_trial(run_dir, 2, tmp_path / "x.csv", progress=lambda *s: steps.append(s))
+    assert steps == []
 
 
 def test_sidecar_holds_the_metadata(run_dir, planned, tmp_path):
@@ -519,6 +554,9 @@ def test_a_trajectory_and_a_mirror_in_one_command(cli, run_dir, tmp_path):
     )
     assert r.exit_code == 0, r.output
     assert r.stdout.splitlines() == [str(out), "optuna study run: 3 trial(s) added"]
+    said = [ln.split(" \u2026 | ")[0] for ln in r.stderr.splitlines()]
+    assert said[-2:] == ["export: mirroring the run's trials into the Optuna study", said[-1]]
+    assert said[0] == "export: re-planning trial 1" and said[-1].startswith("export: done")
     assert read_metadata(out)["rate_hz"] == 500.0
     study = optuna.load_study(study_name="run", storage=f"sqlite:///{db}")
     assert sorted(t.user_attrs["trial"] for t in study.trials) == [1, 2, 3]

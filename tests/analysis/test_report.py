@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -324,6 +325,63 @@ def test_far_outliers_are_drawn_on_the_edge_and_noted():
     # The whole front stays inside the axes.
     assert fd.panel.xlim[1] >= cand.loc[rep.front_trials, "speed_error_mps"].max()
     assert y_top >= front_cot.max()
+
+
+COMPENSATED = COMMITTED.parents[1] / "beyond" / "compensated" / "v0.05-seed1"
+
+
+def _off_scale_counts(notes: list[str]) -> dict[str, int]:
+    """Where the off-scale notes put how many gaits: top edge, right edge, corner."""
+    out = {}
+    for n in notes:
+        m = re.match(
+            r"(\d+) gaits? .* drawn as \u25b3 (?:on|in) the (top edge|right edge|top right corner)",
+            n,
+        )
+        if m:
+            assert m[2] not in out, notes  # one note per place
+            out[m[2]] = int(m[1])
+    return out
+
+
+@pytest.mark.parametrize(
+    ("run", "criterion", "places"),
+    [
+        # The walking gaits of the compensated run: trial 1 is past both limits; it was noted
+        # on the top edge and on the right edge (8 gaits noted, 7 drawn).
+        (COMPENSATED, "walking", {"top edge": 1, "right edge": 5, "top right corner": 1}),
+        (COMPENSATED, "stable", {"top edge": 1, "right edge": 5, "top right corner": 17}),
+        (COMMITTED, "stable", {"right edge": 24, "top right corner": 8}),
+        (FROZEN, "stable", {"top edge": 4}),
+    ],
+)
+def test_every_drawn_gait_is_inside_the_axes_and_counted_once(run, criterion, places):
+    """The committed runs: no marker past an axis limit (where the axes clipped it away
+    under its triangle), each candidate drawn once (a marker inside or a triangle on the
+    edge) and each off-scale gait counted once in the notes."""
+    rep = build_report(run, criterion=criterion)
+    fd = plot_pareto(rep)
+    (x0, x1), (y0, y1) = fd.panel.xlim, fd.panel.ylim
+    for name, series in fd.series.items():
+        assert len(series) > 0 or name == "off_scale"
+        assert np.all((series.x >= x0) & (series.x <= x1)), name
+        assert np.all((series.y >= y0) & (series.y <= y1)), name
+    inside, off = fd.series["gaits"].ids.tolist(), fd.series["off_scale"].ids.tolist()
+    trials = rep.candidates["trial"].tolist()
+    assert sorted(inside + off) == sorted(trials) and len(set(inside + off)) == len(trials)
+    assert set(fd.series["front"].ids.tolist()) <= set(inside)  # the front is never cut
+    counts = _off_scale_counts(fd.panel.notes)
+    assert counts == places and sum(counts.values()) == len(off)
+    # Drawn where the notes say: the corner's at both limits, the edges' at one only.
+    o = fd.series["off_scale"]
+    at_top, at_right = np.isclose(o.y, y1), np.isclose(o.x, x1)
+    assert int((at_top & at_right).sum()) == places.get("top right corner", 0)
+    assert int((at_top & ~at_right).sum()) == places.get("top edge", 0)
+    assert int((at_right & ~at_top).sum()) == places.get("right edge", 0)
+    cand = rep.candidates.set_index("trial")
+    assert sorted(off) == sorted(
+        cand.index[(cand["speed_error_mps"] > x1) | (cand["cost_of_transport"] > y1)]
+    )
 
 
 def test_pareto_figure_draws_into_a_given_axes_and_writes_nothing(run_dir, tmp_path):

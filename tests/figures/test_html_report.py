@@ -154,6 +154,27 @@ def test_headline_numbers_are_those_of_the_store(committed):
     assert int(v["best.trial"]) == doc["best"]["trial"]
 
 
+def test_the_foothold_error_is_shown_in_millimetres_as_the_text_report_prints_it(committed):
+    """One unit for a person: the page's foothold column is in mm (1 decimal), the same
+    number as ``comanwalk report``'s foothold_mm column; data-value keeps the store's metres."""
+    from comanwalk.analysis.report import format_table
+
+    res, page = committed
+    heads = re.findall(r"<th>([^<]*foothold[^<]*)</th>", res.html)
+    assert heads and set(heads) == {"foothold error [mm]"}  # the gait tables and the ranking
+    rep = build_report(RUN)
+    row = rep.candidates.iloc[0]
+    table = format_table(rep.candidates).splitlines()
+    col = table[0].split().index("foothold_mm")
+    assert float(page.values["rank1.foothold_error_m"]) == row["foothold_error_m"]  # [m]
+    shown = page.texts["rank1.foothold_error_m"]
+    assert shown == f"{row['foothold_error_m'] * 1e3:.1f}" == table[1].split()[col]
+    assert 1.0 < float(shown) < 50.0  # millimetres, not metres (0.00x)
+    df = load_run(RUN).trials.set_index("trial")
+    best = int(page.values["best.trial"])
+    assert page.texts["best.foothold_error_m"] == f"{df.loc[best, 'foothold_error_m'] * 1e3:.1f}"
+
+
 def test_best_gait_of_each_outcome_is_the_largest_reward_of_that_outcome(committed):
     _, page = committed
     df = load_run(RUN).trials
@@ -283,6 +304,25 @@ def test_a_strip_that_does_not_reproduce_the_store_says_so(tmp_path, short_confi
     assert "The re-simulation did not reproduce the stored trial" in res.html
 
 
+def test_each_slow_step_is_told_to_the_progress_callback(tmp_path, short_config):
+    """The figures, the re-simulation and its frames, the file: in order, before each runs,
+    through the callback (the library prints nothing)."""
+    d = store_run(tmp_path / "run", short_config, [trial_row(1), trial_row(2, fell=True)])
+    steps = []
+    res = write_html_report(d, tmp_path / "o", frames=2, progress=lambda *s: steps.append(s))
+    assert res.figures == ["reward_vs_trial", "reward_landscape", "speed_vs_step", "pareto"]
+    assert res.snapshots == {"walk": 1}
+    size_mb = len(res.path.read_bytes()) / 1e6
+    assert steps == [
+        *[("drawing figure", k, 4) for k in (1, 2, 3, 4)],
+        ("best walk (1/1): re-simulating trial 1", None, None),
+        ("best walk (1/1): rendering frame", 1, 2),
+        ("best walk (1/1): rendering frame", 2, 2),
+        ("best walk (1/1): writing snapshots_trial001.png", None, None),
+        (f"writing report.html ({size_mb:.1f} MB)",),
+    ]
+
+
 # --------------------------------------------------------------------------------------------
 # Files and the command
 # --------------------------------------------------------------------------------------------
@@ -295,6 +335,17 @@ def test_command_writes_the_page_and_leaves_the_run_untouched(tmp_path):
     assert r.exit_code == 0, r.output
     lines = r.stdout.strip().splitlines()
     assert lines[-1] == str(out / REPORT_FILE) and lines[-2] == str(out / "pareto.png")
+    # What it was doing went to stderr, a line a step with the elapsed time; stdout holds
+    # the ranking and the paths, as before.
+    said = r.stderr.splitlines()
+    assert [ln.split(" \u2026 | ")[0] for ln in said[:4]] == [
+        f"report: drawing figure {k}/4" for k in (1, 2, 3, 4)
+    ]
+    assert re.fullmatch(
+        r"report: writing report\.html \(\d+\.\d MB\) \u2026 \| \d+s elapsed", said[4]
+    )
+    assert re.fullmatch(r"report: done \| \d+s elapsed", said[5]) and len(said) == 6
+    assert not any("report:" in ln or "elapsed" in ln for ln in r.stdout.splitlines())
     assert sorted(p.name for p in out.iterdir()) == ["pareto.png", REPORT_FILE]
     assert {p.name: p.stat().st_mtime_ns for p in RUN.iterdir()} == before
     page = Page((out / REPORT_FILE).read_text())

@@ -4,6 +4,7 @@ trial, the fixed and following cameras, the GIF and MP4 files and the snapshots 
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -193,8 +194,16 @@ def test_snapshots_for_run_resimulates_the_best_trial_with_the_stored_config(tmp
     rows = [dict(worse, trial=1, generation=1), dict(rec, trial=2, generation=1)]
     run = write_run(tmp_path / "run", cfg, rows)
 
+    steps = []
     res = snapshots.snapshots_for_run(
-        run, frames=3, video_format="gif", width=96, height=120, video_width_px=80, fps=2
+        run,
+        frames=3,
+        video_format="gif",
+        width=96,
+        height=120,
+        video_width_px=80,
+        fps=2,
+        progress=lambda *step: steps.append(step),
     )
     assert res.trial == 2 and res.reproduced is True and res.notes == []
     assert res.strip == run / "snapshots_trial002.png" and res.strip.is_file()
@@ -206,6 +215,14 @@ def test_snapshots_for_run_resimulates_the_best_trial_with_the_stored_config(tmp
     assert n == round(rec["sim_time_s"] * 2) + 1 and res.video_frames == n
     with Image.open(res.video) as im:
         assert (im.size, im.n_frames, im.info["duration"]) == ((80, 60), n, 500)
+    # Each slow step was told to the callback, in order, before it ran (nothing printed).
+    assert steps == [
+        ("re-simulating trial 2",),
+        *[("rendering frame", k, 3) for k in (1, 2, 3)],
+        ("writing snapshots_trial002.png",),
+        *[("rendering video frame", k, n) for k in range(1, n + 1)],
+        ("encoding walk_trial002.gif",),
+    ]
     with pytest.raises(UsageError, match="trial 5 is not in"):
         snapshots.snapshots_for_run(run, trial=5)
 
@@ -372,7 +389,23 @@ def test_snapshots_command_writes_a_gif_of_the_asked_width(short_toml, tmp_path)
     strip, gif = (Path(p) for p in r.stdout.split())
     assert strip == out / "snapshots_0.05mps_60.0mm_60.0mm.png" and strip.is_file()
     assert gif == out / "walk_0.05mps_60.0mm_60.0mm.gif"
+    assert r.stdout.splitlines() == [str(strip), str(gif)]  # stdout: the paths alone
     n = snapshots.video_frame_count(0.0, short_duration_s(), 4)
+    # stderr: what it was doing, a plain line a step (not a terminal), the elapsed time.
+    said = [ln.split(" \u2026 | ")[0] for ln in r.stderr.splitlines()]
+    step = math.ceil(n / 20)
+    video = [k for k in range(1, n + 1) if k == 1 or k == n or k // step != (k - 1) // step]
+    assert said == [
+        "snapshots: simulating the gait (step 0.0600 m, sway 0.0600 m, 0.05 m/s)",
+        "snapshots: rendering frame 1/2",
+        "snapshots: rendering frame 2/2",
+        f"snapshots: writing {strip.name}",
+        *[f"snapshots: rendering video frame {k}/{n}" for k in video],
+        f"snapshots: encoding {gif.name}",
+        said[-1],
+    ]
+    assert re.fullmatch(r"snapshots: done \| \d+s elapsed", said[-1])
+    assert all(re.search(r" \| \d+s elapsed$", ln) for ln in r.stderr.splitlines())
     with Image.open(gif) as im:
         assert (im.size, im.n_frames, im.info["duration"]) == ((96, 72), n, 250)
     # --gif still asks for the same GIF (and the strip).

@@ -10,6 +10,7 @@ from __future__ import annotations
 import io
 import json
 import os
+import re
 import signal
 import socket
 import subprocess
@@ -140,11 +141,13 @@ def test_short_learn_stores_what_rlpf_was_told(reference, short_cfg):
     assert "started" in meta and "git" in meta
 
     assert "8/8 trials" in progress and "trials/min" in progress and "stable" in progress
-    assert "best gait: trial" in res.summary and "clusters of stable gaits:" in res.summary
+    flat = " ".join(res.summary.split())  # the summary is wrapped at 80 columns
+    assert "best gait: trial" in flat and "clusters of stable gaits:" in flat
 
 
 def test_the_end_of_a_run_summary_json_wall_time_and_walking_count(reference, short_cfg):
     res, _ = reference
+    flat = " ".join(res.summary.split())  # the summary is wrapped at 80 columns
     df = read_trials(res.directory)
     record = json.loads((res.directory / lm.SUMMARY_FILE).read_text())
     assert res.summary_path == res.directory / lm.SUMMARY_FILE
@@ -162,13 +165,65 @@ def test_the_end_of_a_run_summary_json_wall_time_and_walking_count(reference, sh
         lo, hi = record["walking_step_range_m"]
         assert lo <= record["best_walking"]["step_size_m"] <= hi
     else:
-        assert record["best_walking"] is None and "none of the trials walks" in res.summary
+        assert record["best_walking"] is None and "none of the trials walks" in flat
     # The run's wall time is the sum of its generations' and is said in the summary.
     meta = json.loads((res.directory / META_FILE).read_text())
     assert 0 < meta["wall_time_s"] == record["wall_time_s"]
     assert meta["wall_time_s"] >= df.groupby("generation")["wall_time_s"].max().sum() * 0.99
-    assert f"{record['walking']} walking" in res.summary and " generations in " in res.summary
+    assert f"{record['walking']} walking" in flat and " generations in " in flat
     assert res.directory.name == "run"
+
+
+COMPENSATED = REPO / "results" / "beyond" / "compensated" / "v0.05-seed1"
+
+
+def test_the_summary_wraps_at_80_columns_only_at_spaces(monkeypatch):
+    """The committed compensated run (ten clusters, a long directory line): no line over 80
+    columns, and the words are those of the unwrapped summary, in order (no word, number or
+    'number unit' pair is cut)."""
+    from comanwalk.runs.store import load_run
+
+    run = load_run(COMPENSATED)
+    text = lm.summary(run.trials, run.config, COMPENSATED, run.meta)
+    lines = text.splitlines()
+    assert max(len(ln) for ln in lines) <= lm.SUMMARY_WIDTH == 80
+    monkeypatch.setattr(lm, "SUMMARY_WIDTH", 10_000)
+    whole = lm.summary(run.trials, run.config, COMPENSATED, run.meta)
+    assert len(whole.splitlines()) == 16 < len(lines)  # it was wrapped ...
+    assert text.split() == whole.split()  # ... at spaces only
+    # A continuation is indented past its line; a quantity stays on one line.
+    for ln in lines:
+        if ln.startswith("    ") and not ln.startswith("      "):  # a top-level continuation
+            assert ln[4] != " "
+    for quantity in ("speed 0.0470 m/s", "(|V - V_d| = 0.0030 m/s)", "V_d = 0.05 m/s"):
+        assert any(quantity in ln for ln in lines), quantity
+
+
+def test_the_summary_writes_metres_to_a_tenth_of_a_millimetre_and_no_negative_zero(
+    short_config,
+):
+    from support import trial_row
+
+    # A best gait that drifted back by 20 um/s, a cluster of two.
+    rows = [
+        trial_row(1, speed_mps=-0.00002, step_size_m=0.0064812, lateral_sway_m=0.0793812),
+        trial_row(2, speed_mps=0.0003, step_size_m=0.0071, lateral_sway_m=0.08, reward=1500.0),
+    ]
+    text = lm.summary(pd.DataFrame(rows), short_config)
+    flat = " ".join(text.split())
+    assert "step size 0.0065 m, lateral sway 0.0794 m, speed 0.0000 m/s" in flat
+    assert "speed 0.0003 m/s (|V - V_d| = 0.0497 m/s)" in flat  # the closest walking gait
+    assert "step_size_m 0.0065-0.0071 (mean 0.0068)" in flat  # 4 decimals, not 0.006481
+    assert re.search(r"\d\.\d{5,}", text) is None  # never more than 4 decimals
+    assert re.search(r"-0\.0+\b", text) is None  # never a negative zero
+    # The one helper: sign kept for a real negative, dropped when it rounds to zero.
+    assert [lm.summary_number(v) for v in (-0.04, -0.00004, 0.0123456, -0.0)] == [
+        "-0.0400",
+        "0.0000",
+        "0.0123",
+        "0.0000",
+    ]
+    assert lm.summary_number(-0.04, ".1f") == "0.0" and lm.summary_number(-0.4, ".4g") == "-0.4"
 
 
 def test_learn_command_ends_with_figures_and_the_next_commands(short_toml, tmp_path):

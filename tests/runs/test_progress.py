@@ -102,3 +102,76 @@ def test_the_live_display_writes_elapsed_time_as_it_writes_the_eta():
     col = elapsed_column()
     for s, text in ((23.2, "23s"), (185.0, "3m05s"), (3725.0, "1h02m"), (None, "-")):
         assert col.render(SimpleNamespace(elapsed=s)).plain == text == format_duration(s)
+
+
+# --------------------------------------------------------------------------------------------
+# Activity: the line of a command made of a few slow steps (snapshots, report --html, export)
+# --------------------------------------------------------------------------------------------
+
+
+def test_an_activity_writes_one_plain_line_per_step_with_the_elapsed_time():
+    from comanwalk.runs.progress import Activity
+
+    buf = io.StringIO()
+    with Activity("snapshots", buf) as act:
+        act.t0 -= 65.0  # as if the command had been busy for 1m05s
+        act("re-simulating trial 79")
+        act("rendering frame", 3, 8)
+    assert buf.getvalue().splitlines() == [
+        "snapshots: re-simulating trial 79 \u2026 | 1m05s elapsed",
+        "snapshots: rendering frame 3/8 \u2026 | 1m05s elapsed",
+        "snapshots: done | 1m05s elapsed",
+    ]
+    assert act.line("x") == "snapshots: x \u2026 | 1m05s elapsed"  # format_duration's form
+    assert "\r" not in buf.getvalue() and "\x1b" not in buf.getvalue()
+
+
+def test_a_counted_step_is_a_line_every_5_percent_and_at_its_end():
+    from comanwalk.runs.progress import Activity
+
+    buf = io.StringIO()
+    act = Activity("export", buf)
+    for k in range(1, 301):
+        act("rendering video frame", k, 300)
+    act("rows written", 0, 1000)
+    act("rows written", 0, 1000)  # the same step again: no new line
+    act.close()
+    lines = buf.getvalue().splitlines()
+    frames = [ln.split(" \u2026")[0].rsplit(" ", 1)[1] for ln in lines if "video" in ln]
+    # 300 frames, a line every 15: frames 1, 15, 30, ..., 285 and the last, 300.
+    assert frames == ["1/300"] + [f"{k}/300" for k in range(15, 300, 15)] + ["300/300"]
+    assert sum("rows written 0/1000" in ln for ln in lines) == 1
+    assert lines[-1].startswith("export: done | ") and len(lines) == 21 + 1 + 1
+
+
+def test_an_activity_on_a_terminal_is_one_line_redrawn_in_place():
+    from comanwalk.runs.progress import Activity
+
+    term = _Terminal()
+    with Activity("report", term) as act:
+        act("drawing figure", 2, 4)
+        act("best walk (1/2): rendering frame", 1, 4)
+    text = term.getvalue()
+    assert "\x1b[" in text and "\r" in text  # redrawn with terminal control sequences
+    assert "report: drawing figure 2/4 \u2026 | " in text and "elapsed" in text
+    assert "report: best walk (1/2): rendering frame 1/4 \u2026" in text
+    assert "report: done | " in text
+    assert text.count("\n") == 1  # one line, ended when the command is done
+
+
+def test_an_activity_that_failed_or_was_silenced_says_nothing_more():
+    from comanwalk.runs.progress import Activity
+
+    buf = io.StringIO()
+    with pytest.raises(RuntimeError), Activity("export", buf) as act:
+        act("re-planning trial 3")
+        raise RuntimeError("boom")
+    assert buf.getvalue().splitlines() == [act.line("re-planning trial 3")]  # no "done"
+    quiet = io.StringIO()
+    with Activity("export", quiet, enabled=False) as act:
+        act("re-planning trial 3")
+    with Activity("export", None) as act:
+        act("re-planning trial 3")
+    with Activity("export", quiet):  # nothing happened: no "done" either
+        pass
+    assert quiet.getvalue() == ""

@@ -156,6 +156,17 @@ def test_describe_prints_one_value_for_a_single_trial_cluster():
     )
 
 
+def test_describe_writes_the_values_with_the_callers_format():
+    pts = np.array([[0.0064812, 0.0512], [0.0071, 0.0512], [0.12, 0.09]])
+    cl = find_clusters(pts, BOX, rewards=[1990.0, 1980.0, 1400.0], trial_ids=[7, 8, 9])
+    lines = describe(cl, fmt=lambda name, v: f"{v:.4f}")
+    assert lines[0] == (
+        "cluster 0: 2 trials, best 1990.0 (trial 7); step_size_m 0.0065-0.0071 "
+        "(mean 0.0068), lateral_sway_m 0.0512"
+    )
+    assert describe(cl)[0].split("; ")[1].startswith("step_size_m 0.006481-0.0071 ")
+
+
 def test_cluster_is_frozen():
     c = find_clusters([[0.05, 0.05]], BOX)[0]
     assert isinstance(c, Cluster)
