@@ -290,6 +290,8 @@ class World:
         """
         if cfg.ground.model != "corners":
             raise ValueError("run_probe needs the corner ground (ground.model = 'corners')")
+        if probe.start is not None and probe.stop is not None and probe.stop <= probe.start.k:
+            raise ValueError(f"run_probe: stop {probe.stop} is not after the start {probe.start.k}")
         loop = default_loop() if loop is None else loop
         if loop not in LOOPS:
             raise ValueError(f"loop must be one of {LOOPS}, got {loop!r}")

@@ -69,8 +69,8 @@ def search_dir(speed: str, seed: int) -> str:
 
 def steps() -> list[tuple[str, tuple[str, ...]]]:
     """(name, comanwalk arguments), in order: seed 1's walks and stride maps first, then the
-    0.05 m/s searches, the other seeds' walks and the 0.15 m/s searches (the cheap answers
-    first, so that an interrupted campaign has them)."""
+    searches, then the other seeds' walks, cheapest first (so that an interrupted campaign
+    has the answers to every question first, and more seeds of them later)."""
 
     def verify(key):
         servo, speed, seed = key
@@ -95,10 +95,16 @@ def steps() -> list[tuple[str, tuple[str, ...]]]:
     out.append(("stride-touchdown", ("stride", RUNS[("paper", "0.05", 1)], "--trial",
                                      TOUCHDOWN_CHECK, "--steps", STRIDE_STEPS,
                                      "--section", "touchdown")))  # fmt: skip
-    out += [st for seed in SEARCH_SEEDS for st in search("0.05", seed)]
-    out += [verify(k) for k in RUNS if k[2] != 1]
-    out += [st for seed in SEARCH_SEEDS for st in search("0.15", seed)]
+    out += [st for speed in SEARCH_CONFIGS for seed in SEARCH_SEEDS for st in search(speed, seed)]
+    later = sorted((k for k in RUNS if k[2] != 1), key=lambda k: (_COST[k[:2]], k[2]))
+    out += [verify(k) for k in later]
     return out
+
+
+#: The order of the other seeds' long walks: the cheapest first (link, compensated, paper
+#: at 0.05 m/s; the paper's 0.15 m/s runs have 300-odd stable gaits each).
+_COST = {("paper", "0.05"): 0, ("link", "0.05"): 1, ("compensated", "0.05"): 2,
+         ("paper", "0.15"): 3}  # fmt: skip
 
 
 def _argv(args: tuple[str, ...]) -> list[str]:

@@ -113,6 +113,9 @@ def test_coordinates_round_trip_and_refuse_another_contact_set(walk):
     if b.contact != a.contact:
         with pytest.raises(ValueError, match="contact set"):
             reduce(b, lay)
+    traj = walk[0]
+    with pytest.raises(ValueError, match="not after the start"):
+        get_world().run_probe(traj, CFG.sim, Probe(start=b, stop=b.k))
 
 
 def test_sections_are_one_a_stride_at_the_phase_asked():
