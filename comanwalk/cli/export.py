@@ -184,8 +184,7 @@ def _export(
     if storage is not None:
         from comanwalk.runs.optuna_mirror import mirror_run
 
-        progress("mirroring the run's trials into the Optuna study")
-        name, added = mirror_run(run_dir, storage, study_name)
+        name, added = mirror_run(run_dir, storage, study_name, progress=progress)
         written.append(f"optuna study {name}: {added} trial(s) added")
 
 
@@ -200,7 +199,8 @@ def _check_combination(trial, out, out_file, storage, study_name, trajectory_fla
         UsageError: ``--out`` and ``--out-file`` together, an ``--out`` that names a file
             (:func:`~comanwalk.cli.common.check_out_dir`), a trajectory option without
             ``--trial`` and one of them, ``--trial`` alone or they without it,
-            ``--study-name`` without ``--optuna-storage``, or nothing to do.
+            ``--study-name`` without ``--optuna-storage``, a storage that is not a database
+            URL, or nothing to do.
     """
     check_out_dir(out, out_file)
     target = "--out" if out is not None else "--out-file" if out_file is not None else None
@@ -221,6 +221,10 @@ def _check_combination(trial, out, out_file, storage, study_name, trajectory_fla
             f"nothing to export: give {_TRAJECTORY} (a trajectory for the robot) and/or "
             "--optuna-storage URL (the run's trials into an Optuna study)"
         )
+    if storage is not None:  # a malformed URL is refused before any progress line
+        from comanwalk.runs.optuna_mirror import check_storage
+
+        check_storage(storage)
     return trajectory
 
 

@@ -588,13 +588,16 @@ def mirror_run(
     study_name: str | None = None,
     *,
     engine_kwargs: Mapping | None = None,
+    progress=None,
 ) -> tuple[str, int]:
     """Mirror a stored run (finished, or as far as it is stored) into an Optuna study:
     ``(study name, trials added)``. Trials already in the study are skipped, so this also
     completes a mirror that a run's ``learn`` left incomplete.
 
     Unlike :meth:`OptunaMirror.add`, a storage failure raises here: mirroring is all this
-    function does. ``engine_kwargs``: as :class:`OptunaMirror`.
+    function does. ``engine_kwargs``: as :class:`OptunaMirror`. ``progress(what)`` is told
+    once the study is open, before its trials are written (a storage that cannot be opened
+    is an error before any progress).
 
     Raises:
         StoreError: no such run, a corrupt store, or the storage failed (the message says
@@ -614,6 +617,8 @@ def mirror_run(
     )
     if mirror._open_error is not None:
         raise StoreError(f"Optuna mirror: {mirror._open_error}")
+    if progress is not None:
+        progress(f"mirroring {len(run.trials)} trial(s) into Optuna study {mirror.study_name!r}")
     added = mirror.add(run.trials)
     if mirror.n_pending:
         raise StoreError(

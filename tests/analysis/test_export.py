@@ -555,7 +555,7 @@ def test_a_trajectory_and_a_mirror_in_one_command(cli, run_dir, tmp_path):
     assert r.exit_code == 0, r.output
     assert r.stdout.splitlines() == [str(out), "optuna study run: 3 trial(s) added"]
     said = [ln.split(" \u2026 | ")[0] for ln in r.stderr.splitlines()]
-    assert said[-2:] == ["export: mirroring the run's trials into the Optuna study", said[-1]]
+    assert said[-2:] == ["export: mirroring 3 trial(s) into Optuna study 'run'", said[-1]]
     assert said[0] == "export: re-planning trial 1" and said[-1].startswith("export: done")
     assert read_metadata(out)["rate_hz"] == 500.0
     study = optuna.load_study(study_name="run", storage=f"sqlite:///{db}")

@@ -415,7 +415,8 @@ def test_export_optuna_storage(run_dir, url):
     r = invoke("export", run_dir, "--optuna-storage", url)
     assert r.exit_code == 0, r.output
     assert r.stdout.splitlines() == ["optuna study v0.05-demo: 5 trial(s) added"]
-    assert r.stderr == ""  # no Optuna log lines
+    # no Optuna log lines: stderr holds the command's own progress lines only
+    assert [ln for ln in r.stderr.splitlines() if not ln.startswith("export: ")] == []
     r = invoke("export", run_dir, "--optuna-storage", url, "--study-name", "mine")
     assert r.stdout.splitlines() == ["optuna study mine: 5 trial(s) added"]
     r = invoke("export", run_dir, "--optuna-storage", url)
