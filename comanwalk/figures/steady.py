@@ -5,8 +5,8 @@ map was analysed (docs/beyond_the_paper.md "Steady gaits").
 One panel per run (step size × sway, the axes of the paper's Figs. 7 and 9): every trial of
 the search as a small grey dot, each stable gait by its verdict over the longest walk
 (``comanwalk verify``: persists, changes outcome, falls), and the stride-map gaits
-(``comanwalk stride``) as stars, filled when steady (periodic, converged, every multiplier
-inside the unit circle), open when not.
+(``comanwalk stride``, the mid-stance section) as stars, filled when steady (periodic,
+converged, every multiplier inside the unit circle), open when not.
 """
 
 from __future__ import annotations
@@ -66,6 +66,7 @@ def plot_persistence(panels: list[tuple[str, Path]], out: str | Path | None = No
                     color=color, s=22, ids=[g["trial"] for g in gaits],
                 )  # fmt: skip
             strides = [json.loads(p.read_text()) for p in sorted((run / "stride").glob("*.json"))]
+            strides = [d for d in strides if d["spec"]["section"] == "mid-stance"]
             for steady in (True, False):
                 pick = [d for d in strides if bool(d["steady"]) == steady]
                 xy = np.array([[100 * v for v in d["spec"]["theta"].values()][:2] for d in pick])

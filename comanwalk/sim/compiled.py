@@ -159,27 +159,48 @@ def run_compiled(
             break
         if k1 > k0:
             k = kernel.run_steps(handle, world.body, ok_state, ok_step, k0, k1, **args)
-        if iacc[kernel.IA_ERROR] == kernel.ERR_LAW:
-            raise RuntimeError(
-                f"the compiled loop implements no servo {act.cfg.servo!r} with drive "
-                f"{act.cfg.drive!r} (comanwalk.sim.kernel: KERNEL_SERVOS, KERNEL_DRIVES)"
-            )
-        if iacc[kernel.IA_ERROR]:
-            raise RuntimeError(
-                "PyBullet answered a command of the compiled loop with an unexpected "
-                f"status (code {int(iacc[kernel.IA_ERROR])}) at step {k}"
-            )
+        _raise_on_error(iacc, k, act)
         if iacc[kernel.IA_FALL]:
             break
     act._k = k + 1
     act.tau_m = act._log_tau[k].copy() if act._log_tau is not None else act.tau_m
-    code = int(iacc[kernel.IA_FALL])
-    fell = code != kernel.FALL_NONE
+    fell = int(iacc[kernel.IA_FALL]) != kernel.FALL_NONE
     slide = float(acc[kernel.A_SLIDE])
     if not fell and k_walk <= k:  # the feet still planted at the end (as the reference loop)
         planted = zip(args["foot_anchor"], args["foot_anchored"], strict=True)
         anchors = [a if on else None for a, on in planted]
         slide = slide_to_end(slide, anchors, args["foot_last"])
+    return _loop_end(
+        args, k, com_start=com_start, com_td=com_td, rest=rest, slide=slide,
+        rec=_traces(args, sched, traces),
+    )  # fmt: skip
+
+
+def _raise_on_error(iacc, k: int, act) -> None:
+    """The kernel's own failures as exceptions: a servo or drive it does not implement, an
+    engine command answered with an unexpected status."""
+    from comanwalk.sim import kernel
+
+    if iacc[kernel.IA_ERROR] == kernel.ERR_LAW:
+        raise RuntimeError(
+            f"the compiled loop implements no servo {act.cfg.servo!r} with drive "
+            f"{act.cfg.drive!r} (comanwalk.sim.kernel: KERNEL_SERVOS, KERNEL_DRIVES)"
+        )
+    if iacc[kernel.IA_ERROR]:
+        raise RuntimeError(
+            "PyBullet answered a command of the compiled loop with an unexpected "
+            f"status (code {int(iacc[kernel.IA_ERROR])}) at step {k}"
+        )
+
+
+def _loop_end(args: dict, k: int, *, com_start, com_td, rest, slide: float, rec) -> LoopEnd:
+    """The :class:`LoopEnd` of the kernel's arrays after step ``k`` (``rest``: the trial's
+    :class:`RestCheck`, or None for a probe, which takes no rest samples)."""
+    from comanwalk.sim import kernel
+
+    acc, iacc = args["acc"], args["iacc"]
+    code = int(iacc[kernel.IA_FALL])
+    fell = code != kernel.FALL_NONE
     return LoopEnd(
         k=k,
         fell=fell,
@@ -187,10 +208,10 @@ def run_compiled(
         k_fall=k if fell else -1,
         com_start=com_start,
         com_td=com_td,
-        probe_com=rest.probe_com,
-        probe_k=rest.probe_k,
-        rest_speed_mps=rest.speed_mps,
-        at_rest=rest.at_rest,
+        probe_com=None if rest is None else rest.probe_com,
+        probe_k=-1 if rest is None else rest.probe_k,
+        rest_speed_mps=math.nan if rest is None else rest.speed_mps,
+        at_rest=False if rest is None else rest.at_rest,
         max_drift=float(acc[kernel.A_MAX_DRIFT]),
         max_yaw=float(acc[kernel.A_MAX_YAW]),
         max_tilt=float(acc[kernel.A_MAX_TILT]),
@@ -204,7 +225,7 @@ def run_compiled(
         planted_slide=slide,
         max_swing=float(acc[kernel.A_MAX_SWING]),
         check_i=int(iacc[kernel.IA_CHECK]),
-        rec=_traces(args, sched, traces),
+        rec=rec,
     )
 
 
@@ -236,11 +257,7 @@ def run_probe_compiled(
     for c in sorted({c for c in probe.capture if k <= c <= stop} | {stop}):
         if c > k:
             last = kernel.run_steps(handle, world.body, ok_state, ok_step, k, c, **args)
-            if iacc[kernel.IA_ERROR]:
-                raise RuntimeError(
-                    "PyBullet answered a command of the compiled loop with an unexpected "
-                    f"status (code {int(iacc[kernel.IA_ERROR])}) at step {last}"
-                )
+            _raise_on_error(iacc, last, act)
             if iacc[kernel.IA_FALL]:
                 k = last
                 break
@@ -248,34 +265,7 @@ def run_probe_compiled(
         if c in probe.capture:
             held = [tuple(args["anchors"][i]) if args["anchored"][i] else None for i in range(8)]
             probe.states[c] = world.capture(c, act, held)
-    code = int(iacc[kernel.IA_FALL])
-    acc = args["acc"]
-    return LoopEnd(
-        k=k,
-        fell=code != kernel.FALL_NONE,
-        reason=_fall_reason(code, float(acc[kernel.A_FALL_VALUE]), int(iacc[kernel.IA_FALL_LINK])),
-        k_fall=k if code != kernel.FALL_NONE else -1,
-        com_start=None,
-        com_td=None,
-        probe_com=None,
-        probe_k=-1,
-        rest_speed_mps=math.nan,
-        at_rest=False,
-        max_drift=float(acc[kernel.A_MAX_DRIFT]),
-        max_yaw=float(acc[kernel.A_MAX_YAW]),
-        max_tilt=float(acc[kernel.A_MAX_TILT]),
-        min_margin=float(acc[kernel.A_MIN_MARGIN]),
-        slip=args["slip"].tolist(),
-        corner_fz=args["corner_fz"].tolist(),
-        corner_xy=[(float(a), float(b)) for a, b in args["corner_xy"]],
-        y=args["y"],
-        foot_err=float(acc[kernel.A_FOOT_ERR]),
-        step_err=float(acc[kernel.A_STEP_ERR]),
-        planted_slide=math.nan,
-        max_swing=float(acc[kernel.A_MAX_SWING]),
-        check_i=int(iacc[kernel.IA_CHECK]),
-        rec=None,
-    )
+    return _loop_end(args, k, com_start=None, com_td=None, rest=None, slide=math.nan, rec=None)
 
 
 def _segments(sched: Schedule) -> list[tuple[int, int]]:

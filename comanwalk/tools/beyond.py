@@ -13,12 +13,9 @@ Options: ``--only NAME[,NAME…]`` runs those steps only (names: :data:`STEPS`).
 
 from __future__ import annotations
 
-import subprocess
 import sys
-import time
 
-from comanwalk.robot.model import PROJECT_DIR
-from comanwalk.runs.store import is_empty_dir
+from comanwalk.tools.campaign import choose, run_commands
 
 RUN = "results/reproduction/v0.05-seed1"
 FIVE_D = "results/beyond/v0.05-5d-seed1"
@@ -81,44 +78,10 @@ STEPS: tuple[tuple[str, tuple[str, ...]], ...] = (
 )
 
 
-def _argv(args: tuple[str, ...]) -> list[str]:
-    """A learn into a directory that already holds trials continues it."""
-    args = list(args)
-    if args[0] == "learn":
-        out = PROJECT_DIR / args[args.index("--out") + 1]
-        if out.exists() and not is_empty_dir(out):
-            args.append("--resume")
-    return args
-
-
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    names = [n for n, _ in STEPS]
-    chosen = names
-    if argv[:1] == ["--only"] and len(argv) == 2:
-        chosen = [n.strip() for n in argv[1].split(",") if n.strip()]
-        unknown = [n for n in chosen if n not in names]
-        if unknown:
-            print(
-                f"comanwalk.tools.beyond: error: unknown step {unknown[0]!r} "
-                f"(known: {', '.join(names)})",
-                file=sys.stderr,
-            )
-            return 2
-    elif argv:
-        print("usage: python -m comanwalk.tools.beyond [--only NAME[,NAME...]]", file=sys.stderr)
-        return 2
-    for name, args in STEPS:
-        if name not in chosen:
-            continue
-        cmd = [sys.executable, "-m", "comanwalk", *_argv(args)]
-        print(f"[{name}] comanwalk {' '.join(_argv(args))}", flush=True)
-        t0 = time.perf_counter()
-        rc = subprocess.run(cmd, cwd=PROJECT_DIR).returncode
-        print(f"[{name}] exit {rc} after {time.perf_counter() - t0:.0f} s", flush=True)
-        if rc != 0:
-            return rc
-    return 0
+    chosen = choose("comanwalk.tools.beyond", STEPS, argv)
+    return chosen if isinstance(chosen, int) else run_commands(STEPS, chosen)
 
 
 if __name__ == "__main__":

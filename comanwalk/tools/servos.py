@@ -45,6 +45,7 @@ from comanwalk.outcome import criteria
 from comanwalk.physics.actuators import TORQUE_DRIVE
 from comanwalk.robot.model import PROJECT_DIR
 from comanwalk.runs.store import atomic_write_bytes, is_empty_dir, load_run
+from comanwalk.tools.campaign import rewrite_generated
 
 OUT = PROJECT_DIR / "results" / "beyond" / "servos"
 SERVOS = ("paper", "compensated", "link")
@@ -358,12 +359,7 @@ def doc_tables(record: dict) -> str:
 def write_docs(doc: Path = DOC) -> None:
     """Rewrite the generated part of ``doc`` from ``summary.json``."""
     record = json.loads((OUT / "summary.json").read_text())
-    text = doc.read_text()
-    if BEGIN not in text or END not in text:
-        raise SystemExit(f"{doc} has no generated section ({BEGIN!r} … {END!r})")
-    head, rest = text.split(BEGIN, 1)
-    _, tail = rest.split(END, 1)
-    atomic_write_bytes(doc, (head + doc_tables(record) + tail).encode())
+    rewrite_generated(doc, BEGIN, END, doc_tables(record))
 
 
 def main(argv: list[str] | None = None) -> None:

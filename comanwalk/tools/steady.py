@@ -26,13 +26,12 @@ rewrites the document's section from the summary alone.
 from __future__ import annotations
 
 import json
-import subprocess
 import sys
-import time
 from pathlib import Path
 
 from comanwalk.robot.model import PROJECT_DIR
-from comanwalk.runs.store import atomic_write_bytes, atomic_write_json, is_empty_dir
+from comanwalk.runs.store import atomic_write_json
+from comanwalk.tools.campaign import choose, rewrite_generated, run_commands
 
 #: The runs whose gaits are walked longer: (servo, speed, seed) → run directory.
 RUNS: dict[tuple[str, str, int], str] = {
@@ -105,16 +104,6 @@ def steps() -> list[tuple[str, tuple[str, ...]]]:
 #: at 0.05 m/s; the paper's 0.15 m/s runs have 300-odd stable gaits each).
 _COST = {("paper", "0.05"): 0, ("link", "0.05"): 1, ("compensated", "0.05"): 2,
          ("paper", "0.15"): 3}  # fmt: skip
-
-
-def _argv(args: tuple[str, ...]) -> list[str]:
-    """A learn into a directory that already holds trials continues it."""
-    args = list(args)
-    if args[0] == "learn":
-        out = PROJECT_DIR / args[args.index("--out") + 1]
-        if out.exists() and not is_empty_dir(out):
-            args.append("--resume")
-    return args
 
 
 # ----------------------------------------------------------------------------- the summary
@@ -323,44 +312,22 @@ def doc_tables(record: dict) -> str:
 def write_docs(doc: Path = DOC, root: Path = PROJECT_DIR) -> None:
     """Rewrite the generated part of ``doc`` from ``results/beyond/steady/summary.json``."""
     record = json.loads((root / OUT / "summary.json").read_text())
-    text = doc.read_text()
-    if BEGIN not in text or END not in text:
-        raise SystemExit(f"{doc} has no generated section ({BEGIN!r} … {END!r})")
-    head, rest = text.split(BEGIN, 1)
-    _, tail = rest.split(END, 1)
-    atomic_write_bytes(doc, (head + doc_tables(record) + tail).encode())
+    rewrite_generated(doc, BEGIN, END, doc_tables(record))
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    todo = steps()
-    names = [n for n, _ in todo]
     if argv == ["--docs"]:
         write_docs()
         return 0
-    chosen = names
-    if argv[:1] == ["--only"] and len(argv) == 2:
-        chosen = [n.strip() for n in argv[1].split(",") if n.strip()]
-        unknown = [n for n in chosen if n not in names + ["summary"]]
-        if unknown:
-            print(f"comanwalk.tools.steady: error: unknown step {unknown[0]!r} "
-                  f"(known: {', '.join(names)}, summary)", file=sys.stderr)  # fmt: skip
-            return 2
-    elif argv:
-        print("usage: python -m comanwalk.tools.steady [--only NAME[,NAME...] | --docs]",
-              file=sys.stderr)  # fmt: skip
-        return 2
-    for name, args in todo:
-        if name not in chosen:
-            continue
-        cmd = [sys.executable, "-m", "comanwalk", *_argv(args)]
-        print(f"[{name}] comanwalk {' '.join(_argv(args))}", flush=True)
-        t0 = time.perf_counter()
-        rc = subprocess.run(cmd, cwd=PROJECT_DIR).returncode
-        print(f"[{name}] exit {rc} after {time.perf_counter() - t0:.0f} s", flush=True)
-        if rc != 0:
-            return rc
-    if chosen is names or "summary" in chosen:
+    todo = steps()
+    chosen = choose("comanwalk.tools.steady", todo, argv, extra=("summary",))
+    if isinstance(chosen, int):
+        return chosen
+    rc = run_commands(todo, chosen)
+    if rc != 0:
+        return rc
+    if not argv or "summary" in chosen:
         (PROJECT_DIR / OUT).mkdir(parents=True, exist_ok=True)
         atomic_write_json(PROJECT_DIR / OUT / "summary.json", summary())
         figure = plot()
