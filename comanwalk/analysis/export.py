@@ -23,27 +23,27 @@ column                      unit    what
 World frame: x forward, y left, z up, origin on the ground midway between the initial feet.
 The joint positions come first, then the joint rates, then the optional groups.
 
-Resampling. The planner samples the gait every ``dt`` = 5 ms (200 Hz). Each joint's
-position and rate in the file are samples of one curve: the piecewise-cubic Hermite
-interpolant through the plan's positions whose slopes at the plan's samples are the
-central differences (one-sided at the two ends) that the simulator uses as its rate
-reference (:func:`comanwalk.sim.schedule.make_schedule`, ``numpy.gradient``). The rate column
-is that curve's analytic derivative, not a finite difference of the written rows, so the
-two are consistent: integrating ``<Joint>_rad_s`` over time gives back ``<Joint>_rad`` up to
-the integration rule's own error, which vanishes as the rate grows (the trapezoidal rule
-over the rows of a 1 kHz file drifts over the whole plan by 4e-6 rad for a 10 cm step at
-0.05 m/s, 2e-5 rad for 12 cm at 0.15 m/s, 1e-4 rad for the quick 0.2 s steps of 1 cm at
-0.05 m/s; 16× less at 4 kHz, as a second-order rule must; the metadata's
-``velocity_check_rad`` is this drift for the file written). The curve is C¹ (no rate
-jumps), passes through every plan sample exactly, and at every plan sample its rate equals
-the simulator's rate reference exactly; between samples it differs from the simulator's
-linear interpolation of the positions by about ``dt²/8 · |q̈|`` (4e-5 rad for the 10 cm
-step). At a rate that is an integer multiple of 200 Hz every plan sample is a row (at
-200 Hz the rows are the plan's own samples). The feed-forward and pattern columns, which
-have no rate column, are interpolated linearly, as the simulator does for τ_ff; a linear
-interpolant never leaves the range of its neighbouring samples (no sole below the ground).
-``rate_hz`` must lie in [plan rate, :data:`MAX_RATE_HZ`]: below the plan's rate, planned
-samples would be skipped.
+Resampling. The planner samples the gait every ``dt`` = 5 ms (200 Hz). Each joint's position
+and rate in the file are samples of one curve: the piecewise-cubic Hermite interpolant
+(:class:`scipy.interpolate.CubicHermiteSpline`) through the plan's positions whose slopes at
+the plan's samples are the central differences (one-sided at the two ends) that the
+simulator uses as its rate reference (:func:`comanwalk.sim.schedule.make_schedule`,
+``numpy.gradient``). The rate column is that curve's analytic derivative (the spline's first
+derivative), not a finite difference of the written rows, so the two are consistent:
+integrating ``<Joint>_rad_s`` over time gives back ``<Joint>_rad`` up to the integration
+rule's own error, which vanishes as the rate grows (the trapezoidal rule over the rows of a
+1 kHz file drifts over the whole plan by 4e-6 rad for a 10 cm step at 0.05 m/s, 2e-5 rad for
+12 cm at 0.15 m/s, 1e-4 rad for the quick 0.2 s steps of 1 cm at 0.05 m/s; 16× less at
+4 kHz, as a second-order rule must; the metadata's ``velocity_check_rad`` is this drift for
+the file written). The curve is C¹ (no rate jumps), passes through every plan sample
+exactly, and at every plan sample its rate equals the simulator's rate reference exactly;
+between samples it differs from the simulator's linear interpolation of the positions by
+about ``dt²/8 · |q̈|`` (4e-5 rad for the 10 cm step). At a rate that is an integer multiple
+of 200 Hz every plan sample is a row (at 200 Hz the rows are the plan's own samples). The
+feed-forward and pattern columns, which have no rate column, are interpolated linearly, as
+the simulator does for τ_ff; a linear interpolant never leaves the range of its neighbouring
+samples (no sole below the ground). ``rate_hz`` must lie in
+[plan rate, :data:`MAX_RATE_HZ`]: below the plan's rate, planned samples would be skipped.
 
 The CSV is a plain header line plus one row per sample (floats written with the shortest
 text that reads back to the same double), so any tool reads it; its metadata (gait, speed,
@@ -116,8 +116,9 @@ DEFAULT_RATE_HZ = 1000.0
 MAX_RATE_HZ = 10_000.0
 #: How the rows are made from the plan's samples (repeated in the metadata).
 INTERPOLATION = (
-    "joints: piecewise-cubic Hermite through the plan's samples, slopes = numpy.gradient of "
-    "the plan (the simulator's rate reference); <Joint>_rad_s is its analytic derivative. "
+    "joints: piecewise-cubic Hermite through the plan's samples "
+    "(scipy.interpolate.CubicHermiteSpline), slopes = numpy.gradient of the plan (the "
+    "simulator's rate reference); <Joint>_rad_s is its analytic derivative. "
     "feed-forward and pattern columns: linear"
 )
 #: Key of the metadata in a Parquet file's schema.
@@ -217,17 +218,26 @@ def _linear(values: np.ndarray, i: np.ndarray, s: np.ndarray) -> np.ndarray:
 def _hermite(y: np.ndarray, h: float, i: np.ndarray, s: np.ndarray):
     """Positions and rates at (interval ``i``, fraction ``s``) of the piecewise-cubic Hermite
     curve through the rows of ``y`` (sampled every ``h`` [s]) with slopes
-    ``numpy.gradient(y, h)``."""
+    ``numpy.gradient(y, h)``: :class:`scipy.interpolate.CubicHermiteSpline` and its first
+    derivative.
+
+    The spline's knots are ``arange(n) * h`` and it is evaluated at ``knot[i] + s * h``, which
+    is the knot itself, bit for bit, where ``s`` is 0: SciPy evaluates a piece from its left
+    knot (``c₃ + c₂·dx + …`` at ``dx = 0``), so the plan's samples and slopes come back
+    exactly there. A point on the last knot falls in the last piece (at ``dx = h``, exact
+    only up to rounding), so the final row is set to the plan's last sample and slope.
+    Between the samples the numbers are those of the hand-written Hermite basis this replaced
+    to 1e-12 of each curve's largest value (``tests/analysis/test_export.py`` keeps that
+    formula as the reference: SciPy's power basis in ``dx`` rounds differently)."""
+    from scipy.interpolate import CubicHermiteSpline
+
     m = np.gradient(y, h, axis=0)  # the simulator's rate reference at the samples
-    y0, y1, m0, m1 = y[i], y[i + 1], m[i], m[i + 1]
-    s = s[:, None]
-    s2, s3 = s * s, s * s * s
-    # Hermite basis: exactly (1, 0, 0, 0) at s = 0 and (0, 0, 1, 0) at s = 1, so the plan's
-    # samples come back bit for bit.
-    q = (2 * s3 - 3 * s2 + 1) * y0 + (s3 - 2 * s2 + s) * h * m0
-    q = q + (3 * s2 - 2 * s3) * y1 + (s3 - s2) * h * m1
-    # d/dt = (1/h) d/ds, written so that it is exactly m0 at s = 0 and m1 at s = 1.
-    dq = (6 * s - 6 * s2) * ((y1 - y0) / h) + (3 * s2 - 4 * s + 1) * m0 + (3 * s2 - 2 * s) * m1
+    knots = np.arange(y.shape[0]) * h
+    curve = CubicHermiteSpline(knots, y, m, axis=0)
+    t = knots[i] + s * h
+    q, dq = curve(t), curve(t, nu=1)
+    end = s == 1.0  # only the row at the plan's end (i is the last interval)
+    q[end], dq[end] = y[-1], m[-1]
     return q, dq
 
 

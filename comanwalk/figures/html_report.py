@@ -29,11 +29,20 @@ Every number a reader may check sits in a cell with a ``data-key`` (and, for a n
 the foothold error in millimetres, as ``comanwalk report`` prints it (:data:`FOOTHOLD_UNIT`).
 The slow steps (the figures, each re-simulation and its frames, the file) are told to an
 optional ``progress`` callback; nothing is printed.
+
+How the page is made: this module computes what the page shows — the numbers as the cells'
+text (rounded, in the unit of the column) and ``data-value`` (full precision), the figures
+and strips as PNG bytes — and the Jinja2 template :data:`TEMPLATE` (``templates/`` beside this
+module, shipped as package data, with its style sheet ``report.css``) lays them out: the
+sections, headings, column heads, notes and captions are the template's. The environment
+escapes every value the template inserts (``autoescape``); nothing is marked safe. The page
+is the same, byte for byte, for the same store and options.
 """
 
 from __future__ import annotations
 
 import base64
+import functools
 import html
 import io
 import math
@@ -59,6 +68,7 @@ __all__ = [
     "DEFAULT_FRAMES",
     "GENERATOR",
     "REPORT_FILE",
+    "TEMPLATE",
     "HtmlReport",
     "render_html_report",
     "write_html_report",
@@ -71,6 +81,8 @@ DEFAULT_FRAMES = 4
 #: The ``generator`` of the page's ``<meta>``: a ``report.html`` without it is not
 #: comanwalk's and is never replaced.
 GENERATOR = "comanwalk report --html"
+#: The page's Jinja2 template, in ``comanwalk/figures/templates/`` (package data).
+TEMPLATE = "report.html.j2"
 #: Resolution of the embedded figures [dots per inch].
 FIGURE_DPI = 120
 #: The unit the page shows the foothold error in (its ``data-value`` stays in metres, the
@@ -79,64 +91,6 @@ FIGURE_DPI = 120
 FOOTHOLD_UNIT = "mm"
 #: Size of each rendered snapshot frame [px] (the strip scales it to 2.3 in per frame).
 SNAPSHOT_SIZE = (280, 350)
-
-_FIGURE_CAPTIONS = {
-    "reward_vs_trial": "Reward R(\u03b8) of every trial (Figs. 7/9 of the paper), the "
-    "\u201cdid not fall\u201d line c\u2081 and the running best.",
-    "reward_landscape": "The trials in the gait box, one marker per outcome, coloured by "
-    "reward, with the clusters of stable gaits (Figs. 8/10).",
-    "speed_vs_step": "Achieved speed V of the stable trials against step size L, the desired "
-    "speed V_d as a dashed line.",
-    "pareto": "Speed error |V \u2212 V_d| against cost of transport of the ranked gaits; the "
-    "Pareto front is connected and labelled with its trial numbers.",
-}
-
-_OUTCOME_WORDS = {
-    "walk": "walks: every foot lands on its planned foothold, the swing feet lift",
-    "creep": "creeps: stands, but a foot lands off its planned foothold",
-    "shuffle": "shuffles: stands, but a swing foot stays on the ground",
-    "stand": "stands without taking steps",
-}
-
-_CSS = """
-:root { --ink: #1d2330; --muted: #5b6372; --rule: #d9dde3; --band: #f4f6f8; --accent: #2c7a3f; }
-* { box-sizing: border-box; }
-body { margin: 0; color: var(--ink); background: #fff;
-  font: 15px/1.45 system-ui, -apple-system, "Segoe UI", "DejaVu Sans", Arial, sans-serif; }
-header { background: var(--band); border-bottom: 1px solid var(--rule); padding: 18px 32px 12px; }
-header h1 { margin: 0 0 4px; font-size: 22px; }
-header p { margin: 2px 0; color: var(--muted); }
-nav { margin-top: 8px; font-size: 14px; }
-nav a { color: var(--accent); margin-right: 14px; text-decoration: none; }
-main { padding: 4px 32px 40px; max-width: 1400px; }
-section { margin-top: 22px; }
-h2 { font-size: 18px; border-bottom: 2px solid var(--rule); padding-bottom: 3px; }
-h3 { font-size: 15px; margin: 18px 0 6px; }
-table { border-collapse: collapse; margin: 6px 0 10px; font-size: 13.5px; }
-th, td { border: 1px solid var(--rule); padding: 3px 8px; text-align: left; vertical-align: top; }
-th { background: var(--band); font-weight: 600; }
-td.num { text-align: right; font-variant-numeric: tabular-nums; white-space: nowrap; }
-td.range { white-space: nowrap; }
-tr.front td { background: #eef7f0; }
-.grid { display: flex; flex-wrap: wrap; gap: 18px; }
-.cards { display: flex; flex-wrap: wrap; gap: 10px; margin: 8px 0 4px; }
-.card { border: 1px solid var(--rule); border-radius: 6px; padding: 6px 12px; min-width: 110px;
-  background: var(--band); }
-.card b { display: block; font-size: 22px; font-variant-numeric: tabular-nums; }
-.card span { color: var(--muted); font-size: 12.5px; }
-figure { margin: 0; flex: 1 1 560px; max-width: 680px; }
-figure img { width: 100%; height: auto; border: 1px solid var(--rule); }
-figure.strip { max-width: 940px; }
-figure.strip img { width: 100%; }
-figcaption { color: var(--muted); font-size: 13px; margin-top: 3px; }
-.note { color: var(--muted); font-size: 13px; margin: 3px 0; }
-.warn { color: #8a4b00; background: #fff6e5; border-left: 3px solid #e0a030; padding: 4px 8px; }
-pre { background: var(--band); border: 1px solid var(--rule); padding: 10px 14px;
-  font-size: 12.5px; overflow-x: auto; column-width: 24em; column-gap: 28px;
-  column-rule: 1px solid var(--rule); }
-footer { color: var(--muted); font-size: 12.5px; border-top: 1px solid var(--rule);
-  padding: 10px 32px; }
-"""
 
 
 @dataclass
@@ -161,12 +115,35 @@ class HtmlReport:
 
 
 # --------------------------------------------------------------------------------------------
-# Small builders (every text goes through _e)
+# Values: the text of a cell and its data-value
 # --------------------------------------------------------------------------------------------
 
 
-def _e(text) -> str:
-    return html.escape(str(text), quote=True)
+@dataclass(frozen=True)
+class _Cell:
+    """A table cell as the template writes it: ``<td data-key data-value class>text</td>``.
+
+    Attributes:
+        text: what the reader sees (rounded, in the column's unit).
+        key: its ``data-key`` (``None``: none).
+        value: its ``data-value``, the full-precision text of the value (``None``: none).
+        cls: its ``class`` (``""``: none).
+    """
+
+    text: str
+    key: str | None = None
+    value: str | None = None
+    cls: str = ""
+
+
+def _cell(key: str | None, text: str, value=None, *, num: bool = False, cls: str = "") -> _Cell:
+    """A cell; ``key`` becomes ``data-key``, ``value`` (full precision) ``data-value``."""
+    return _Cell(
+        text=str(text),
+        key=key,
+        value=None if value is None else _value(value),
+        cls="num" if num else cls,
+    )
 
 
 def _num(v, digits: int = 4, unit: str = "") -> str:
@@ -187,32 +164,12 @@ def _mm(v) -> str:
     return _num(float(v) * 1e3, 1)
 
 
-def _cell(
-    key: str | None, text: str, value=None, *, num: bool = False, cls: str = "", tag: str = "td"
-) -> str:
-    """A table cell; ``key`` becomes ``data-key``, ``value`` (full precision) ``data-value``."""
-    attrs = []
-    if key is not None:
-        attrs.append(f'data-key="{_e(key)}"')
-    if value is not None:
-        attrs.append(f'data-value="{_e(_value(value))}"')
-    if num or cls:
-        attrs.append(f'class="{"num" if num else _e(cls)}"')
-    return f"<{tag}{' ' if attrs else ''}{' '.join(attrs)}>{_e(text)}</{tag}>"
-
-
 def _value(v) -> str:
     if isinstance(v, tuple | list):
         return ",".join(_value(x) for x in v)
     if isinstance(v, float):
         return repr(v) if math.isfinite(v) else "nan"
     return str(v)
-
-
-def _table(head: list[str], rows: list[str], cls: str = "") -> str:
-    th = "".join(f"<th>{_e(h)}</th>" for h in head)
-    klass = f' class="{_e(cls)}"' if cls else ""
-    return f"<table{klass}><thead><tr>{th}</tr></thead><tbody>{''.join(rows)}</tbody></table>"
 
 
 def _range_text(r, unit: str = " m") -> str:
@@ -231,48 +188,15 @@ def _figure_png(fig) -> bytes:
 
 
 # --------------------------------------------------------------------------------------------
-# Sections
+# What each section shows (the template lays it out)
 # --------------------------------------------------------------------------------------------
 
 
-SEP = " \u00b7 "
-FRONT_ROW = '<tr class="front">'
-
-
-def _header(rep: Report, run, cfg) -> str:
-    meta = run.meta if run is not None else {}
-    speed = f"V_d = {rep.speed_mps:g} m/s" if math.isfinite(rep.speed_mps) else "V_d unknown"
-    servo = getattr(getattr(getattr(cfg, "sim", None), "actuators", None), "servo", None)
-    bits = [speed, f"seed {rep.seed}", f"{rep.n_trials} trials"]
-    if servo:
-        bits.append(f"servo: {servo}")
-    if meta.get("started"):
-        bits.append(f"started {meta['started']}")
-    nav = "".join(
-        f'<a href="#{k}">{_e(v)}</a>'
-        for k, v in (
-            ("numbers", "Numbers"),
-            ("figures", "Figures"),
-            ("gaits", "Best gait of each outcome"),
-            ("ranking", "Ranking"),
-            ("clusters", "Clusters"),
-            ("configuration", "Configuration"),
-        )
-    )
-    return (
-        f"<header><h1>comanwalk report \u2014 {_e(rep.run_dir.name or rep.run_dir)}</h1>"
-        f"<p>{_e(SEP.join(bits))}</p>"
-        f'<p data-key="run_dir">{_e(rep.run_dir)}</p><nav>{nav}</nav></header>'
-    )
-
-
-def _gait_row(role: str, key: str, g: GaitSummary | None, extra_names) -> str:
+def _gait_cells(key: str, g: GaitSummary | None, extra_names) -> list[_Cell]:
+    """The cells of a gait's row after its role (the gait tables' columns)."""
     if g is None:
-        cells = [f"<td>{_e(role)}</td>", _cell(f"{key}.trial", "none")]
-        cells += ["<td></td>"] * (8 + len(extra_names))
-        return f"<tr>{''.join(cells)}</tr>"
-    cells = [
-        f"<td>{_e(role)}</td>",
+        return [_cell(f"{key}.trial", "none")] + [_Cell("")] * (8 + len(extra_names))
+    return [
         _cell(f"{key}.trial", str(g.trial), g.trial, num=True),
         _cell(f"{key}.outcome", g.outcome),
         _cell(f"{key}.step_size_m", _num(g.step_size_m), g.step_size_m, num=True),
@@ -289,288 +213,171 @@ def _gait_row(role: str, key: str, g: GaitSummary | None, extra_names) -> str:
         ),
         _cell(f"{key}.foothold_error_m", _mm(g.foothold_error_m), g.foothold_error_m, num=True),
     ]
-    return f"<tr>{''.join(cells)}</tr>"
 
 
-def _gait_head(extra_names) -> list[str]:
-    return [
-        "",
-        "trial",
-        "outcome",
-        "step size L [m]",
-        "lateral sway A [m]",
-        *(f"{n}" for n in extra_names),
-        "V [m/s]",
-        "|V \u2212 V_d| [m/s]",
-        "reward [points]",
-        "cost of transport [\u2013]",
-        f"foothold error [{FOOTHOLD_UNIT}]",
-    ]
+def _header(rep: Report, run, cfg) -> dict:
+    meta = run.meta if run is not None else {}
+    speed = f"V_d = {rep.speed_mps:g} m/s" if math.isfinite(rep.speed_mps) else "V_d unknown"
+    servo = getattr(getattr(getattr(cfg, "sim", None), "actuators", None), "servo", None)
+    bits = [speed, f"seed {rep.seed}", f"{rep.n_trials} trials"]
+    if servo:
+        bits.append(f"servo: {servo}")
+    if meta.get("started"):
+        bits.append(f"started {meta['started']}")
+    return {"name": str(rep.run_dir.name or rep.run_dir), "bits": bits}
 
 
-def _numbers(rep: Report, extra_names) -> str:
+def _numbers(rep: Report, extra_names) -> dict | None:
+    """The headline numbers (``None``: no trial, the page says ``rep.message``)."""
     s = rep.summary
     if s is None or s.n_trials == 0:
-        return (
-            '<section id="numbers"><h2>Numbers</h2>'
-            f'<p data-key="message">{_e(rep.message or "no trial yet")}</p></section>'
-        )
-    cards = [
-        ("n_trials", s.n_trials, "trials"),
-        ("n_stable", s.n_stable, "stable (did not fall)"),
-        ("n_walking", s.n_walking, "walking (outcome walk)"),
-        ("n_fell", s.n_fell, "fell (simulated)"),
-        ("n_infeasible", s.n_infeasible, "infeasible (not simulated)"),
-        ("n_not_run", s.n_not_run, "failed or timed out"),
-    ]
-    card_html = "".join(
-        f'<div class="card"><b data-key="{k}" data-value="{v}">{v}</b><span>{_e(w)}</span></div>'
-        for k, v, w in cards
-    )
-    rows = [
-        "<tr><td>outcomes</td><td>"
-        + ", ".join(
-            f'<span data-key="outcome.{k}" data-value="{n}">{n} {_e(k)}</span>'
-            for k, n in s.outcome_counts.items()
-            if n or k in ("walk", "fall")
-        )
-        + "</td></tr>",
-        "<tr><td>last physical fall (trial)</td>"
-        + _cell(
+        return None
+    ranges = {
+        "stable_step_range_m": s.stable_step_range_m,
+        "walking_step_range_m": s.walking_step_range_m,
+        "stable_sway_range_m": s.stable_sway_range_m,
+        "walking_sway_range_m": s.walking_sway_range_m,
+    }
+    last = s.last_fall_trial
+    return {
+        "counts": {
+            k: getattr(s, k)
+            for k in ("n_trials", "n_stable", "n_walking", "n_fell", "n_infeasible", "n_not_run")
+        },
+        "outcomes": [(k, n) for k, n in s.outcome_counts.items() if n or k in ("walk", "fall")],
+        "last_fall": _cell(
             "last_fall_trial",
-            "none" if s.last_fall_trial is None else str(s.last_fall_trial),
-            s.last_fall_trial if s.last_fall_trial is not None else "none",
-        )
-        + "</tr>",
-    ]
-    for key, label, r in (
-        ("stable_step_range_m", "step sizes of the stable gaits", s.stable_step_range_m),
-        ("walking_step_range_m", "step sizes of the walking gaits", s.walking_step_range_m),
-        ("stable_sway_range_m", "lateral sways of the stable gaits", s.stable_sway_range_m),
-        ("walking_sway_range_m", "lateral sways of the walking gaits", s.walking_sway_range_m),
-    ):
-        rows.append(
-            f"<tr><td>{_e(label)}</td>"
-            + _cell(key, _range_text(r), "none" if r is None else r)
-            + "</tr>"
-        )
-    gaits = [
-        _gait_row("best gait (largest reward)", "best", s.best, extra_names),
-        _gait_row("highest walking speed", "fastest_walking", s.fastest_walking, extra_names),
-        _gait_row(
-            "walking gait nearest V_d (smallest speed error)",
-            "nearest_walking",
-            s.nearest_walking,
-            extra_names,
+            "none" if last is None else str(last),
+            last if last is not None else "none",
         ),
-        _gait_row("highest stable speed", "fastest_stable", s.fastest_stable, extra_names),
-    ]
-    return (
-        '<section id="numbers"><h2>Numbers</h2>'
-        f'<div class="cards">{card_html}</div>'
-        f"{_table(['quantity', 'value'], rows)}"
-        f"{_table(_gait_head(extra_names), gaits, 'gaits')}"
-        f'<p class="note">Walking: {_e(WALKING_RULE)}. Fell counts the trials that were '
-        "simulated and fell; an infeasible plan was refused by the planner and never "
-        "simulated (the reward scores both as falls, eq. 4). Speed error: |V \u2212 V_d| "
-        f"with V_d = {_e(f'{rep.speed_mps:g}')} m/s.</p></section>"
-    )
+        "ranges": {
+            k: _cell(k, _range_text(r), "none" if r is None else r) for k, r in ranges.items()
+        },
+        "gaits": {
+            key: _gait_cells(key, getattr(s, key), extra_names)
+            for key in ("best", "fastest_walking", "nearest_walking", "fastest_stable")
+        },
+    }
 
 
-def _figures_section(images: list[tuple[str, str, bytes]]) -> str:
-    if not images:
-        return '<section id="figures"><h2>Figures</h2><p>No figure: the run has no trial.</p>'
-    items = "".join(
-        f'<figure><img data-figure="{_e(name)}" alt="{_e(title)}" src="{_png(data)}">'
-        f"<figcaption>{_e(_FIGURE_CAPTIONS.get(name, title))}</figcaption></figure>"
-        for name, title, data in images
-    )
-    return f'<section id="figures"><h2>Figures</h2><div class="grid">{items}</div></section>'
-
-
-def _gaits_section(rep: Report, strips: dict, extra_names, which: tuple) -> str:
-    """The best gait of each stable outcome, with the strips of the outcomes of ``which``."""
+def _gaits(rep: Report, strips: dict, extra_names) -> list[dict]:
+    """The best gait of each stable outcome, with its strip (``None``: none rendered)."""
     s = rep.summary
-    if s is None or not s.best_by_outcome:
-        return (
-            '<section id="gaits"><h2>Best gait of each outcome</h2><p>No stable gait.</p></section>'
-        )
-    parts = ['<section id="gaits"><h2>Best gait of each outcome</h2>']
-    parts.append(
-        '<p class="note">The gait of the largest reward among the trials of each outcome '
-        "the robot survived. The snapshots re-simulate the stored trial with the run's "
-        "configuration; everything else on this page is read from the store.</p>"
-    )
-    for outcome, g in s.best_by_outcome.items():
-        parts.append(f'<h3 id="gait-{_e(outcome)}">{_e(outcome)} \u2014 trial {g.trial}: ')
-        parts.append(f"{_e(_OUTCOME_WORDS.get(outcome, outcome))}</h3>")
-        parts.append(
-            _table(
-                _gait_head(extra_names),
-                [_gait_row(f"best {outcome}", f"best_{outcome}", g, extra_names)],
-                "gaits",
-            )
-        )
-        strip = strips.get(outcome)
-        if strip is not None:
-            data, caption, warn = strip
-            parts.append(
-                f'<figure class="strip"><img data-snapshot="{_e(outcome)}" '
-                f'data-trial="{g.trial}" alt="{_e(f"snapshots of trial {g.trial}")}" '
-                f'src="{_png(data)}"><figcaption>{_e(caption)}</figcaption></figure>'
-            )
-            if warn:
-                parts.append(f'<p class="warn">{_e(warn)}</p>')
-        elif outcome in which:
-            parts.append('<p class="warn">No snapshots: see the notes at the end.</p>')
-    if not which:
-        parts.append(
-            '<p class="note">Snapshots were not rendered (--no-snapshots, or snapshots=False).</p>'
-        )
-    parts.append("</section>")
-    return "".join(parts)
-
-
-def _ranking_section(rep: Report, notes: list[str], top: int) -> str:
-    what = "walking gaits" if rep.criterion == "walking" else "stable gaits"
-    parts = [f'<section id="ranking"><h2>Ranking of the {_e(what)} by cost of transport</h2>']
-    parts += [f'<p class="note" data-key="note">{_e(n)}</p>' for n in notes]
-    if rep.message:
-        parts.append(f'<p data-key="message">{_e(rep.message)}</p></section>')
-        return "".join(parts)
-    cand = rep.candidates
-    extra = [c for c in cand.columns if c not in CANDIDATE_COLUMNS]
-    head = [
-        "rank",
-        "trial",
-        "outcome",
-        "step size L [m]",
-        "lateral sway A [m]",
-        *extra,
-        "V [m/s]",
-        "|V \u2212 V_d| [m/s]",
-        "energy [J]",
-        "cost of transport [\u2013]",
-        f"foothold error [{FOOTHOLD_UNIT}]",
-        "cluster",
-        "Pareto front",
+    if s is None:
+        return []
+    return [
+        {
+            "outcome": outcome,
+            "trial": g.trial,
+            "cells": _gait_cells(f"best_{outcome}", g, extra_names),
+            "strip": strips.get(outcome),
+        }
+        for outcome, g in s.best_by_outcome.items()
     ]
+
+
+def _ranking(rep: Report, notes: list[str], top: int) -> dict:
+    """The ranking: its notes and message, or its ``top`` rows (each ``front`` and its
+    cells), the extra θ columns, the count ranked and the Pareto front's trials."""
+    cand = rep.candidates
+    out = {
+        "what": "walking gaits" if rep.criterion == "walking" else "stable gaits",
+        "notes": list(notes),
+        "message": rep.message,
+    }
+    if rep.message:
+        return out
+    extra = [c for c in cand.columns if c not in CANDIDATE_COLUMNS]
     rows = []
     for rank, r in enumerate(cand.head(top).itertuples(index=False), start=1):
         k = f"rank{rank}"
-        rows.append(
-            (FRONT_ROW if r.pareto else "<tr>")
-            + _cell(None, str(rank), num=True)
-            + _cell(f"{k}.trial", str(r.trial), int(r.trial), num=True)
-            + _cell(f"{k}.outcome", str(r.outcome))
-            + _cell(f"{k}.step_size_m", _num(r.step_size_m), float(r.step_size_m), num=True)
-            + _cell(
-                f"{k}.lateral_sway_m", _num(r.lateral_sway_m), float(r.lateral_sway_m), num=True
-            )
-            + "".join(
+        cells = [
+            _cell(None, str(rank), num=True),
+            _cell(f"{k}.trial", str(r.trial), int(r.trial), num=True),
+            _cell(f"{k}.outcome", str(r.outcome)),
+            _cell(f"{k}.step_size_m", _num(r.step_size_m), float(r.step_size_m), num=True),
+            _cell(f"{k}.lateral_sway_m", _num(r.lateral_sway_m), float(r.lateral_sway_m), num=True),
+            *(
                 _cell(f"{k}.{c}", _num(getattr(r, c)), float(getattr(r, c)), num=True)
                 for c in extra
-            )
-            + _cell(f"{k}.speed_mps", _num(r.speed_mps), float(r.speed_mps), num=True)
-            + _cell(
-                f"{k}.speed_error_mps",
-                _num(r.speed_error_mps),
-                float(r.speed_error_mps),
-                num=True,
-            )
-            + _cell(f"{k}.energy_j", _num(r.energy_j, 1), float(r.energy_j), num=True)
-            + _cell(
+            ),
+            _cell(f"{k}.speed_mps", _num(r.speed_mps), float(r.speed_mps), num=True),
+            _cell(
+                f"{k}.speed_error_mps", _num(r.speed_error_mps), float(r.speed_error_mps), num=True
+            ),
+            _cell(f"{k}.energy_j", _num(r.energy_j, 1), float(r.energy_j), num=True),
+            _cell(
                 f"{k}.cost_of_transport",
                 _num(r.cost_of_transport, 3),
                 float(r.cost_of_transport),
                 num=True,
-            )
-            + _cell(
+            ),
+            _cell(
                 f"{k}.foothold_error_m",
                 _mm(r.foothold_error_m),
                 float(r.foothold_error_m),
                 num=True,
-            )
-            + _cell(f"{k}.cluster", f"C{r.cluster}" if r.cluster >= 0 else "\u2013")
-            + _cell(f"{k}.pareto", "\u2605" if r.pareto else "", bool(r.pareto))
-            + "</tr>"
-        )
-    n = len(cand)
-    parts.append(
-        f'<p>{n} {_e(what)} ranked (<span data-key="n_ranked" data-value="{n}">{n}</span>); '
-        f"the {min(top, n)} cheapest:</p>"
+            ),
+            _cell(f"{k}.cluster", f"C{r.cluster}" if r.cluster >= 0 else "\u2013"),
+            _cell(f"{k}.pareto", "\u2605" if r.pareto else "", bool(r.pareto)),
+        ]
+        rows.append({"front": bool(r.pareto), "cells": cells})
+    out.update(
+        extra=extra,
+        rows=rows,
+        n=len(cand),
+        shown=min(top, len(cand)),
+        front=", ".join(str(int(t)) for t in rep.front_trials),
     )
-    parts.append(_table(head, rows, "ranking"))
-    front = ", ".join(str(int(t)) for t in rep.front_trials)
-    parts.append(
-        "<p>Pareto front of |V \u2212 V_d| against cost of transport, by speed error: trials "
-        f'<span data-key="front_trials" data-value="{_e(front)}">{_e(front)}</span>.</p>'
-    )
-    parts.append("</section>")
-    return "".join(parts)
+    return out
 
 
-def _clusters_section(rep: Report) -> str:
-    parts = ['<section id="clusters"><h2>Clusters of stable gaits</h2>']
-    if not rep.clusters:
-        parts.append("<p>No stable gait: no cluster.</p></section>")
-        return "".join(parts)
-    parts.append(
-        '<p class="note">The clusters of all the stable trials, labelled as in the reward '
-        "landscape (C0 holds the best reward). The cheapest candidate is the cluster's "
-        "lowest cost of transport among the ranked gaits.</p>"
-    )
-    what = "walking" if rep.criterion == "walking" else "stable"
-    head = [
-        "cluster",
-        "stable trials",
-        "outcomes",
-        "step sizes [m]",
-        "lateral sways [m]",
-        "best reward (trial)",
-        f"cheapest {what} gait (trial)",
-        "its cost of transport [\u2013]",
-        "its |V \u2212 V_d| [m/s]",
-    ]
+def _clusters(rep: Report) -> list[list[_Cell]]:
+    """The cells of each cluster's row."""
     rows = []
     for c in rep.clusters:
         k = f"C{c.label}"
         mix = ", ".join(f"{n} {o}" for o, n in c.outcome_counts.items())
+        best = "none" if c.best_trial is None else str(c.best_trial)
         rows.append(
-            "<tr>"
-            + _cell(f"{k}.label", k)
-            + _cell(f"{k}.size", str(c.size), c.size, num=True)
-            + _cell(f"{k}.outcomes", mix)
-            + _cell(
-                f"{k}.step_range_m", _range_text(c.step_range_m, ""), c.step_range_m, cls="range"
-            )
-            + _cell(
-                f"{k}.sway_range_m", _range_text(c.sway_range_m, ""), c.sway_range_m, cls="range"
-            )
-            + _cell(
-                f"{k}.best_reward",
-                f"{_num(c.best_reward, 1)} ({c.best_reward_trial})",
-                c.best_reward,
-                num=True,
-            )
-            + _cell(
-                f"{k}.best_trial",
-                "none" if c.best_trial is None else str(c.best_trial),
-                "none" if c.best_trial is None else c.best_trial,
-                num=True,
-            )
-            + _cell(f"{k}.best_cot", _num(c.best_cot, 3), c.best_cot, num=True)
-            + _cell(
-                f"{k}.best_speed_error_mps",
-                _num(c.best_speed_error_mps),
-                c.best_speed_error_mps,
-                num=True,
-            )
-            + "</tr>"
+            [
+                _cell(f"{k}.label", k),
+                _cell(f"{k}.size", str(c.size), c.size, num=True),
+                _cell(f"{k}.outcomes", mix),
+                _cell(
+                    f"{k}.step_range_m",
+                    _range_text(c.step_range_m, ""),
+                    c.step_range_m,
+                    cls="range",
+                ),
+                _cell(
+                    f"{k}.sway_range_m",
+                    _range_text(c.sway_range_m, ""),
+                    c.sway_range_m,
+                    cls="range",
+                ),
+                _cell(
+                    f"{k}.best_reward",
+                    f"{_num(c.best_reward, 1)} ({c.best_reward_trial})",
+                    c.best_reward,
+                    num=True,
+                ),
+                _cell(
+                    f"{k}.best_trial",
+                    best,
+                    "none" if c.best_trial is None else c.best_trial,
+                    num=True,
+                ),
+                _cell(f"{k}.best_cot", _num(c.best_cot, 3), c.best_cot, num=True),
+                _cell(
+                    f"{k}.best_speed_error_mps",
+                    _num(c.best_speed_error_mps),
+                    c.best_speed_error_mps,
+                    num=True,
+                ),
+            ]
         )
-    parts.append(_table(head, rows, "clusters"))
-    parts.append("</section>")
-    return "".join(parts)
+    return rows
 
 
 _ARRAY = re.compile(r"\[\n((?:[ \t]+[^\[\]{}\n]+,\n)+)\]")
@@ -603,36 +410,42 @@ def _toml(cfg) -> tuple[str, list[str]]:
     return text, unset
 
 
-def _config_section(run, cfg) -> str:
-    parts = ['<section id="configuration"><h2>Configuration</h2>']
+def _configuration(run, cfg) -> dict | None:
+    """The configuration as TOML, its unset keys and the provenance rows (label, cell)."""
     if cfg is None:
-        parts.append("<p>The run's configuration could not be read.</p></section>")
-        return "".join(parts)
+        return None
     text, unset = _toml(cfg)
-    parts.append(
-        '<p class="note">The run\'s stored configuration read into the current schema '
-        "(settings added to comanwalk after the run take their defaults), as TOML: "
-        "<code>comanwalk learn --config FILE</code> reads it back."
-        + (f" Unset, so not written: {_e(', '.join(unset))}." if unset else "")
-        + "</p>"
-    )
-    parts.append(f'<pre data-key="config_toml">{_e(text)}</pre>')
     meta = run.meta if run is not None else {}
     prov = []
     for key in ("started", "updated"):
         if meta.get(key):
-            prov.append(f"<tr><td>{_e(key)}</td>{_cell(f'meta.{key}', meta[key])}</tr>")
+            prov.append((key, _cell(f"meta.{key}", meta[key])))
     git = meta.get("git") or {}
     if git.get("commit"):
         dirty = " (uncommitted changes)" if git.get("dirty") else ""
-        prov.append(f"<tr><td>git commit</td>{_cell('meta.git', git['commit'] + dirty)}</tr>")
+        prov.append(("git commit", _cell("meta.git", git["commit"] + dirty)))
     for name, version in (meta.get("versions") or {}).items():
-        prov.append(f"<tr><td>{_e(name)}</td>{_cell(f'meta.versions.{name}', version)}</tr>")
-    if prov:
-        parts.append("<h3>Provenance (run.json)</h3>")
-        parts.append(_table(["", "value"], prov))
-    parts.append("</section>")
-    return "".join(parts)
+        prov.append((name, _cell(f"meta.versions.{name}", version)))
+    return {"toml": text, "unset": ", ".join(unset), "provenance": prov}
+
+
+@functools.cache
+def _environment():
+    """The Jinja2 environment of the page's template (loaded once)."""
+    import jinja2
+
+    return jinja2.Environment(
+        loader=jinja2.PackageLoader("comanwalk.figures", "templates"),
+        # Every value the template inserts is HTML-escaped (text and attributes alike), so a
+        # run directory or a note named like markup shows as text. Nothing is marked safe:
+        # the only pre-built fragments, the images' data: URIs, are base64 text
+        # ("data:image/png;base64,", A-Z a-z 0-9 + / =) that escaping leaves as it is.
+        autoescape=True,
+        undefined=jinja2.StrictUndefined,  # a misspelt name is an error, not an empty cell
+        trim_blocks=True,
+        lstrip_blocks=True,
+        keep_trailing_newline=True,
+    )
 
 
 # --------------------------------------------------------------------------------------------
@@ -673,9 +486,11 @@ def _run_figures(run, rep: Report, filters, eps, min_samples, notes, say) -> lis
 
 
 def _strips(rep: Report, frames: int, which, say, notes) -> dict:
-    """outcome → (PNG bytes, caption, warning) of the snapshot strip of its best gait, for
-    the outcomes of ``which`` (each step said to ``say``, prefixed with the strip's outcome:
-    ``best walk (1/2): rendering frame 3/4``)."""
+    """outcome → the snapshot strip of its best gait, for the outcomes of ``which``: a dict of
+    ``src`` (the PNG as a data: URI), ``frames``, ``notes`` (what the re-simulation says of an
+    older store, or ``""``) and ``mismatch`` (why it did not reproduce the stored trial, or
+    ``""``); each step said to ``say``, prefixed with the strip's outcome:
+    ``best walk (1/2): rendering frame 3/4``."""
     from comanwalk.figures.snapshots import snapshots_for_run
 
     out = {}
@@ -702,19 +517,19 @@ def _strips(rep: Report, frames: int, which, say, notes) -> dict:
             except ComanwalkError as exc:
                 notes.append(f"no snapshots of trial {g.trial} ({outcome}): {exc}")
                 continue
-            warn = ""
+            mismatch = ""
             if res.reproduced is False:
-                warn = "The re-simulation did not reproduce the stored trial: " + "; ".join(
-                    res.notes
-                )
+                mismatch = "; ".join(res.notes)
                 notes.append(f"trial {g.trial}: " + "; ".join(res.notes))
-            caption = (
-                f"Trial {g.trial} re-simulated, {frames} frame{'s' if frames != 1 else ''} "
-                "spread over the walk (t from the start of the plan, x the pelvis position)."
-            )
+            older = ""
             if res.reproduced and res.notes:  # an older store, checked on its outcome alone
-                caption += " " + "; ".join(res.notes).capitalize() + "."
-            out[outcome] = (res.strip.read_bytes(), caption, warn)
+                older = "; ".join(res.notes).capitalize()
+            out[outcome] = {
+                "src": _png(res.strip.read_bytes()),
+                "frames": frames,
+                "notes": older,
+                "mismatch": mismatch,
+            }
     return out
 
 
@@ -793,35 +608,32 @@ def render_html_report(
     say = no_steps if progress is None else progress
     images = _run_figures(run, rep, filters, eps, min_samples, page_notes, say)
     strips = _strips(rep, frames, which, say, page_notes) if snapshots else {}
-    ranking_notes = rep.notes if notes is None else notes
-    body = [
-        _header(rep, run, cfg),
-        "<main>",
-        _numbers(rep, extra_names),
-        _figures_section(images),
-        _gaits_section(rep, strips, extra_names, which if snapshots else ()),
-        _ranking_section(rep, ranking_notes, top),
-        _clusters_section(rep),
-        _config_section(run, cfg),
-    ]
-    if page_notes:
-        body.append('<section id="notes"><h2>Notes</h2>')
-        body += [f'<p class="warn" data-key="page_note">{_e(n)}</p>' for n in page_notes]
-        body.append("</section>")
-    body.append("</main>")
-    body.append(
-        f"<footer>Written by {_e(GENERATOR)} from {_e(rep.run_dir)} "
-        f"(comanwalk {_e(_version())}). Criterion of the ranking: {_e(rep.criterion)}"
-        f"{'' if rep.criterion != DEFAULT_CRITERION else ' (the default)'}.</footer>"
-    )
-    title = f"comanwalk report \u2014 {rep.run_dir.name or rep.run_dir}"
     page = (
-        "<!DOCTYPE html>\n"
-        '<html lang="en"><head><meta charset="utf-8">'
-        f'<meta name="generator" content="{_e(GENERATOR)}">'
-        '<meta name="viewport" content="width=device-width, initial-scale=1">'
-        f"<title>{_e(title)}</title><style>{_CSS}</style></head>"
-        f"<body>{''.join(body)}</body></html>\n"
+        _environment()
+        .get_template(TEMPLATE)
+        .render(
+            generator=GENERATOR,
+            version=_version(),
+            run_dir=str(rep.run_dir),
+            header=_header(rep, run, cfg),
+            message=rep.message or "no trial yet",
+            numbers=_numbers(rep, extra_names),
+            extra_names=extra_names,
+            foothold_unit=FOOTHOLD_UNIT,
+            walking_rule=WALKING_RULE,
+            speed=f"{rep.speed_mps:g}",
+            figures=[
+                {"name": name, "title": title, "src": _png(data)} for name, title, data in images
+            ],
+            gaits=_gaits(rep, strips, extra_names),
+            snapshot_outcomes=which if snapshots else (),
+            ranking=_ranking(rep, rep.notes if notes is None else notes, top),
+            criterion=rep.criterion,
+            default_criterion=DEFAULT_CRITERION,
+            clusters=_clusters(rep),
+            configuration=_configuration(run, cfg),
+            page_notes=page_notes,
+        )
     )
     return HtmlReport(
         html=page,

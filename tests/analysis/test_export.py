@@ -302,6 +302,66 @@ def test_resampled_positions_stay_within_50_microradians_of_the_simulators(plann
     assert np.abs(dq - sim_dq).max() < 5e-3  # of a largest rate of 1.8 rad/s
 
 
+def _hand_written_hermite(y, h, i, s):
+    """The Hermite basis ``export._hermite`` wrote out by hand before it called SciPy (commit
+    9bb32fb), kept here as the reference of the numbers."""
+    m = np.gradient(y, h, axis=0)
+    y0, y1, m0, m1 = y[i], y[i + 1], m[i], m[i + 1]
+    s = s[:, None]
+    s2, s3 = s * s, s * s * s
+    q = (2 * s3 - 3 * s2 + 1) * y0 + (s3 - 2 * s2 + s) * h * m0
+    q = q + (3 * s2 - 2 * s3) * y1 + (s3 - s2) * h * m1
+    dq = (6 * s - 6 * s2) * ((y1 - y0) / h) + (3 * s2 - 4 * s + 1) * m0 + (3 * s2 - 2 * s) * m1
+    return q, dq
+
+
+@pytest.mark.parametrize(
+    ("step", "sway", "speed"), [(STEP, SWAY, SPEED), (0.12, 0.05, 0.15), (0.01, 0.03, 0.05)]
+)
+@pytest.mark.parametrize("rate", [200.0, 300.0, 1000.0, 1234.5, 10_000.0])
+def test_the_scipy_spline_gives_the_numbers_of_the_hand_written_hermite(step, sway, speed, rate):
+    """scipy.interpolate.CubicHermiteSpline and its derivative against the formula it
+    replaced: equal to 1e-12 of each curve's largest |value| (measured at most 4e-15 of it
+    for the positions, 3e-13 for the rates: 1e-12 rad/s of rates up to 9 rad/s). Not bit for
+    bit between the plan samples: SciPy holds each piece in the power basis
+    c0·dx³ + c1·dx² + c2·dx + c3 of dx = t − t_i in seconds, the old formula summed the
+    Hermite basis functions of s = dx / h, and the two orders of operations round
+    differently (t = t_i + s·h is itself rounded to the ulp of t_i, 2e-15 s at 10 s, which
+    the rate feels through q̈). At the plan samples both are exact: there they agree bit
+    for bit."""
+    from comanwalk.analysis import export
+
+    traj = gait.plan(step, sway, speed, config.Config().gait).trajectory
+    y, h = np.asarray(traj.q_ref, dtype=float), float(traj.dt_s)
+    t, q, dq = joint_samples(traj, rate)
+    t_ref, i, s = export._sample_grid(y.shape[0], h, rate)
+    q_ref, dq_ref = _hand_written_hermite(y, h, i, s)
+    assert np.array_equal(t, t_ref) and q.shape == q_ref.shape == dq.shape
+    assert np.abs(q - q_ref).max() <= 1e-12 * np.abs(q_ref).max()
+    assert np.abs(dq - dq_ref).max() <= 1e-12 * np.abs(dq_ref).max()
+    at_samples = (s == 0.0) | (s == 1.0)
+    if rate % 200 == 0:  # every plan sample is a row
+        assert at_samples.sum() == y.shape[0]
+    assert np.array_equal(q[at_samples], q_ref[at_samples])
+    assert np.array_equal(dq[at_samples], dq_ref[at_samples])
+
+
+def test_the_curve_passes_through_every_sample_with_its_slope():
+    """Exactly at the knots, for any samples (random ones here, whose last piece is not
+    flat as a plan's end hold is): the positions are the samples and the rates the slopes
+    numpy.gradient gives, bit for bit, the first and the last knot included."""
+    rng = np.random.default_rng(27)
+    h = 0.005
+    y = rng.normal(size=(41, 3)) * rng.uniform(0.1, 3.0, size=3)
+    traj = type("Traj", (), {"q_ref": y, "dt_s": h})()
+    slopes = np.gradient(y, h, axis=0)
+    for rate, every in ((200.0, 1), (1000.0, 5), (4000.0, 20)):
+        t, q, dq = joint_samples(traj, rate)
+        assert len(t) == (len(y) - 1) * every + 1
+        assert np.array_equal(q[::every], y), rate
+        assert np.array_equal(dq[::every], slopes), rate
+
+
 def test_rate_200_hz_writes_the_plans_own_samples(run_dir, planned, tmp_path):
     res = export_trial(run_dir, 1, tmp_path / "g.parquet", rate_hz=200)
     traj = planned.trajectory

@@ -4,7 +4,14 @@ images are decoded; nothing outside the file is referred to; the configuration r
 
 The run read is tests/data/frozen-v0.05-seed1 (a copy of the committed v0.05-seed1 of before
 the §5 rerun, kept for its mix of outcomes: one walk among creeps and shuffles); it is read,
-never written: every page goes to a temporary directory."""
+never written: every page goes to a temporary directory.
+
+What the page showed when it was built from Python strings (before the Jinja2 template) is
+stored in tests/data/html_report_page.json (:data:`EXPECTED`, see :func:`page_digest`): the
+template must show the same sections, headings, tables, values, images and text. Running this
+file as a script writes that file again from the current code: do
+it only for an intended change of what the page shows, and look at the diff (from the
+repository: ``PYTHONPATH=.:tests python tests/figures/test_html_report.py``)."""
 
 from __future__ import annotations
 
@@ -22,9 +29,11 @@ import pytest
 from PIL import Image
 from support import assert_one_line_error, invoke, store_run, trial_row
 
+from comanwalk import __version__
 from comanwalk import config as cfgmod
 from comanwalk.analysis.report import build_report
 from comanwalk.errors import UsageError
+from comanwalk.figures import html_report
 from comanwalk.figures.html_report import (
     REPORT_FILE,
     render_html_report,
@@ -32,7 +41,16 @@ from comanwalk.figures.html_report import (
 )
 from comanwalk.runs.store import load_run
 
-RUN = Path(__file__).resolve().parents[1] / "data" / "frozen-v0.05-seed1"
+DATA = Path(__file__).resolve().parents[1] / "data"
+RUN = DATA / "frozen-v0.05-seed1"
+#: What the pages of :data:`EXPECTED_PAGES` show (:func:`page_digest`), as the string-built
+#: html_report of commit 9bb32fb rendered them.
+EXPECTED = DATA / "html_report_page.json"
+#: The pages of the committed run compared with :data:`EXPECTED`: name → render keywords.
+EXPECTED_PAGES = {
+    "walking": {"snapshots": False},
+    "stable_top3": {"snapshots": False, "criterion": "stable", "top": 3},
+}
 
 
 class Page(HTMLParser):
@@ -77,6 +95,129 @@ class Page(HTMLParser):
                 self.texts[key] = self.texts.get(key, "") + data
         if any(t == "h1" for t, _ in self._open):
             self.h1 += data
+
+
+class Digest(HTMLParser):
+    """What a reader sees on a page, whatever the layout of its markup (the line breaks
+    between elements, how a quote is escaped): the title, the element ids in order, the
+    headings, every table (its class, head, and rows of [text, data-key, data-value, class]
+    cells), every data-key element as [key, data-value, text], the images' attributes (the
+    PNG itself as its data: prefix), the links and the rest of the visible text, each text
+    node with its runs of white space made one space. The configuration's TOML is left out
+    (``{config_toml}``: it follows the current schema; compared with ``_toml`` instead)."""
+
+    def __init__(self, text: str):
+        super().__init__(convert_charrefs=True)
+        self.out: dict = {"title": "", "ids": [], "headings": [], "tables": [], "values": []}
+        self.out.update(images=[], links=[], text=[])
+        self._open: list[str] = []
+        self._keyed: list[list] = []  # [tag, key, value, text] of the open data-key elements
+        self._table: dict | None = None
+        self._row: dict | None = None
+        self._cell: list | None = None
+        self._heading: list | None = None
+        self.feed(text)
+        self.close()
+
+    def handle_starttag(self, tag, attrs):
+        a = dict(attrs)
+        if tag not in ("meta", "img", "br"):  # void elements never close
+            self._open.append(tag)
+        if "id" in a:
+            self.out["ids"].append(a["id"])
+        if tag == "a" and "href" in a:
+            self.out["links"].append(a["href"])
+        if tag == "img":
+            img = dict(sorted(a.items()))
+            img["src"] = img["src"].partition(",")[0]
+            self.out["images"].append(img)
+        if "data-key" in a:
+            self._keyed.append([tag, a["data-key"], a.get("data-value"), ""])
+        if tag in ("h1", "h2", "h3"):
+            self._heading = [tag, ""]
+        if tag == "table":
+            self._table = {"class": a.get("class"), "head": [], "rows": []}
+        elif tag == "tr":
+            self._row = {"class": a.get("class"), "cells": []}
+        elif tag in ("td", "th"):
+            self._cell = ["", a.get("data-key"), a.get("data-value"), a.get("class")]
+
+    def handle_endtag(self, tag):
+        while self._open and self._open.pop() != tag:
+            pass
+        if self._keyed and self._keyed[-1][0] == tag:
+            _, key, value, text = self._keyed.pop()
+            self.out["values"].append([key, value, text])
+        if tag in ("h1", "h2", "h3") and self._heading is not None:
+            self.out["headings"].append(self._heading)
+            self._heading = None
+        if tag == "th" and self._cell is not None:
+            self._table["head"].append(self._cell[0])
+            self._cell = None
+        elif tag == "td" and self._cell is not None:
+            self._row["cells"].append(self._cell)
+            self._cell = None
+        elif tag == "tr" and self._row is not None:
+            if self._row["cells"]:
+                self._table["rows"].append(self._row)
+            self._row = None
+        elif tag == "table" and self._table is not None:
+            self.out["tables"].append(self._table)
+            self._table = None
+
+    def handle_data(self, data):
+        if "style" in self._open:
+            return
+        if "pre" in self._open:
+            data = "{config_toml}"
+        elif not data.strip():
+            return
+        text = re.sub(r"\s+", " ", data)
+        if "title" in self._open:
+            self.out["title"] += text
+            return
+        for keyed in self._keyed:
+            keyed[3] += text
+        if self._heading is not None:
+            self._heading[1] += text
+        if self._cell is not None:
+            self._cell[0] += text
+        elif self._table is None:
+            self.out["text"].append(text)
+
+
+def page_digest(page: str) -> dict:
+    """:class:`Digest` of a page of :data:`RUN`, its path and comanwalk's version replaced
+    by ``{run}`` and ``{version}`` (what changes with the checkout, not with the page)."""
+    page = page.replace(str(RUN), "{run}").replace(f"(comanwalk {__version__})", "({version})")
+    return Digest(page).out
+
+
+def write_expected() -> None:
+    """Write :data:`EXPECTED` from the current code (the module docstring says when)."""
+    doc = {
+        "about": "What the pages of tests/data/frozen-v0.05-seed1 show (tests/figures/"
+        "test_html_report.py: page_digest, EXPECTED_PAGES); first written from the "
+        "string-built comanwalk/figures/html_report.py of commit 9bb32fb, before the page "
+        "moved to a Jinja2 template.",
+        "pages": {
+            name: page_digest(render_html_report(RUN, **kw).html)
+            for name, kw in EXPECTED_PAGES.items()
+        },
+    }
+    EXPECTED.write_text(_json_lines(doc) + "\n", encoding="utf-8")
+
+
+def _json_lines(v, pad: str = "") -> str:
+    """JSON with one line per table row, image or value (a diff shows what changed)."""
+    flat = json.dumps(v, ensure_ascii=False)
+    if not isinstance(v, dict | list) or len(flat) + len(pad) <= 100:
+        return flat
+    inner = pad + " "
+    if isinstance(v, dict):
+        items = [f"{inner}{json.dumps(k)}: {_json_lines(x, inner)}" for k, x in v.items()]
+        return "{\n" + ",\n".join(items) + "\n" + pad + "}"
+    return "[\n" + ",\n".join(inner + _json_lines(x, inner) for x in v) + "\n" + pad + "]"
 
 
 @pytest.fixture(scope="module")
@@ -274,6 +415,62 @@ def test_text_is_escaped(tmp_path, short_config):
 
 
 # --------------------------------------------------------------------------------------------
+# The template: the page the strings built, deterministic, shipped
+# --------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("name", list(EXPECTED_PAGES))
+def test_the_page_shows_what_the_string_built_page_showed(committed, name):
+    """Sections, headings, every table cell with its data-key and data-value, the images,
+    the links and the text: as tests/data/html_report_page.json stored them from the page
+    of before the template (its markup's layout may differ, not what a reader sees)."""
+    want = json.loads(EXPECTED.read_text(encoding="utf-8"))["pages"][name]
+    kw = EXPECTED_PAGES[name]
+    page = committed[0].html if kw == {"snapshots": False} else render_html_report(RUN, **kw).html
+    got = page_digest(page)
+    assert list(got) == list(want)
+    for part in want:
+        assert got[part] == want[part], part
+    # The TOML left out of the digest is the run's configuration as _toml writes it.
+    assert Page(page).texts["config_toml"] == html_report._toml(load_run(RUN).config)[0]
+
+
+def test_the_embedded_images_are_the_figures_bytes(committed):
+    """Each image's data: URI is the base64 of the figure's PNG as drawn, unchanged by the
+    template's escaping (nothing is marked safe: the URI has no character to escape)."""
+    from comanwalk.runs.progress import no_steps
+
+    res, page = committed
+    rep, run = build_report(RUN), load_run(RUN)
+    drawn = html_report._run_figures(run, rep, None, 0.08, 1, [], no_steps)
+    embedded = {a["data-figure"]: a["src"] for a in page.images}
+    assert [n for n, _, _ in drawn] == list(embedded) == res.figures
+    for name, _, png in drawn:
+        assert embedded[name] == "data:image/png;base64," + base64.b64encode(png).decode()
+
+
+def test_the_same_store_gives_the_same_bytes(committed):
+    assert render_html_report(RUN, snapshots=False).html == committed[0].html
+
+
+def test_the_template_is_package_data_and_jinja2_a_dependency():
+    """An installed comanwalk has its template: every file of comanwalk/figures/templates
+    matches a package-data pattern of pyproject.toml, and jinja2 is a dependency."""
+    import fnmatch
+    from importlib.resources import files
+
+    project = tomllib.loads((Path(__file__).resolve().parents[2] / "pyproject.toml").read_text())
+    deps = [re.split(r"[<>=!~ ;\[]", d)[0].lower() for d in project["project"]["dependencies"]]
+    assert "jinja2" in deps
+    patterns = project["tool"]["setuptools"]["package-data"]["comanwalk.figures"]
+    here = files("comanwalk.figures")
+    shipped = sorted(p.name for p in here.joinpath("templates").iterdir() if p.is_file())
+    assert {html_report.TEMPLATE, "report.css"} <= set(shipped)
+    for name in shipped:
+        assert any(fnmatch.fnmatch(f"templates/{name}", pat) for pat in patterns), name
+
+
+# --------------------------------------------------------------------------------------------
 # Snapshots (re-simulation)
 # --------------------------------------------------------------------------------------------
 
@@ -410,3 +607,7 @@ def test_runs_with_nothing_to_rank_still_get_a_page(tmp_path, short_config):
     assert page.values["fastest_walking.trial"] is None
     assert page.texts["fastest_walking.trial"] == "none"
     assert res.snapshots == {}  # no stable gait: nothing re-simulated
+
+
+if __name__ == "__main__":
+    write_expected()
