@@ -91,10 +91,11 @@ def convergence_rate(distances) -> float:
     the least-squares line through log d_j (:func:`fixed_point_distances`) over the
     approach, the distances before the first one within twice the smallest (from there on
     they stop shrinking: a floor of noise, or of a reference that is not exactly
-    periodic). NaN when the approach has fewer than three distances (the samples settle
-    within two). Near a stable fixed point the distances shrink like |λ|max^j, so the rate
-    estimates the largest multiplier's modulus from the motion alone; a rate near 1 says
-    the samples are not closing in."""
+    periodic). NaN when the approach has fewer than three distances: the samples settle
+    within two, or come near their smallest distance at once and never close in. Near a
+    stable fixed point the distances shrink like |λ|max^j, so the rate estimates the
+    largest multiplier's modulus from the motion alone; a rate near 1 says the samples are
+    not closing in."""
     d = np.asarray(distances, dtype=float)
     d = d[np.isfinite(d) & (d > 0)]
     if d.size < 3:
