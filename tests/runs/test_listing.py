@@ -51,6 +51,15 @@ def expected_row(run_dir: Path) -> dict:
 
 def test_the_committed_reproduction_runs_are_listed_with_their_figures():
     df = listing.list_runs(REPRODUCTION)
+    walks = df[df["kind"] == "verify"]  # the long walks of make steady, inside the runs
+    df = df[df["kind"] != "verify"].reset_index(drop=True)
+    for r in walks.to_dict("records"):
+        d = Path(r["path"])
+        spec = json.loads((d / "run.json").read_text())["verify"]
+        assert d.parent.name == "verify" and d.name == f"steps-{spec['n_steps']}"
+        assert r["n_steps"] == spec["n_steps"] and r["finished"]
+        assert r["trials"] == r["budget"] == len(spec["source_trials"])
+    assert len(walks) == 6 * 3  # 6 runs, 8, 16 and 32 steps
     names = [str(Path(p).relative_to(REPRODUCTION)) for p in df["path"]]
     studies = ("current-100A", "current-12.2A", "torque-error", "torque-measured", "voltage-error")
     drive = [f"v0.15-drive/{n}-20x20" for n in studies]
