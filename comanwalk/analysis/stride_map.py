@@ -99,20 +99,12 @@ def _farm(cfg, fn, jobs):
         return farm.run(jobs)
 
 
-def _jobs(row, names, speed, extra, seeds):
+def _jobs(row, names, speed, seeds):
+    """One job per seed, all of the gait ``row`` (its θ: the ``names`` columns)."""
     from comanwalk.runs.jobs import TrialJob
 
-    return [
-        TrialJob(
-            i + 1,
-            float(row["step_size_m"]),
-            float(row["lateral_sway_m"]),
-            speed,
-            int(s),
-            tuple(extra.items()),
-        )
-        for i, s in enumerate(seeds)
-    ]
+    theta = [row[n] for n in names]
+    return [TrialJob.from_theta(i + 1, theta, names, speed, int(s)) for i, s in enumerate(seeds)]
 
 
 def _say(progress, text: str) -> None:
@@ -192,7 +184,7 @@ def analyse_gait(
 
     # 1. the walk, sampled once a stride
     _say(progress, f"stride: trial {trial}, walking {n_steps} steps ({len(steps)} sections)")
-    rec = _farm(cfg_n, SectionWalk(tuple(steps)), _jobs(row, names, speed, extra, [0]))[0]
+    rec = _farm(cfg_n, SectionWalk(tuple(steps)), _jobs(row, names, speed, [0]))[0]
     if "states" not in rec:
         raise UsageError(f"the walk of trial {trial} failed: {rec.get('error', '?')}")
     states = [FullState.from_dict(s) for s in rec["states"]]
@@ -250,7 +242,7 @@ def analyse_gait(
         fn = MapImages(here.to_dict(), lay, nxt.k, eps)
         seeds = [-1] + list(range(2 * lay.size))
         t0 = time.perf_counter()
-        recs = _farm(cfg_n, fn, _jobs(row, names, speed, extra, seeds))
+        recs = _farm(cfg_n, fn, _jobs(row, names, speed, seeds))
         img = [r.get("image") for r in recs]
         bad = [i for i, v in enumerate(img) if v is None]
         nan = np.full(lay.size, np.nan)

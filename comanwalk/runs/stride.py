@@ -22,10 +22,9 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
-import numpy as np
-
 from comanwalk.config import Config
 from comanwalk.gait.planner import GaitPlan
+from comanwalk.sim.schedule import plan_step
 from comanwalk.sim.stride import FullState, Layout, Probe, lift, reduce
 
 __all__ = ["MapImages", "SectionWalk", "gait_plan", "section_steps"]
@@ -50,13 +49,11 @@ def section_steps(traj, cfg: Config, section: str) -> list[int]:
     (the middle of each right swing), where neither foot makes or breaks contact."""
     if section not in SECTIONS:
         raise ValueError(f"section must be one of {', '.join(SECTIONS)}, got {section!r}")
-    dt = cfg.sim.timestep_s
-    n_settle = int(round(cfg.sim.settle_s / dt))
     if section == "touchdown":
         times = [t1 for side, _, t1 in traj.swing_intervals if side == "L"]
     else:
         times = [(t0 + t1) / 2 for side, t0, t1 in traj.swing_intervals if side == "R"]
-    return [n_settle + int(round(t / dt)) for t in times]
+    return [plan_step(t, cfg.sim) for t in times]
 
 
 def _ok(fell: bool, **rest) -> dict:
@@ -94,9 +91,6 @@ class MapImages:
     layout: Layout
     stop: int
     eps: float
-
-    def origin(self) -> np.ndarray:
-        return reduce(FullState.from_dict(self.start), self.layout)
 
     def start_of(self, job: int) -> FullState:
         """The state job ``job`` starts from (module docstring)."""

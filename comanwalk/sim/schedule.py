@@ -101,6 +101,11 @@ def trial_steps(traj: JointTrajectory, cfg: SimConfig) -> tuple[int, int]:
     return n_settle, n_settle + trial_plan_steps(traj, cfg) + n_wait
 
 
+def plan_step(t_s: float, cfg: SimConfig) -> int:
+    """The physics step at which the plan's clock reads ``t_s`` [s] (the settle first)."""
+    return int(round(cfg.settle_s / cfg.timestep_s)) + int(round(t_s / cfg.timestep_s))
+
+
 def make_schedule(traj: JointTrajectory, cfg: SimConfig, compensated: bool) -> Schedule:
     """The per-step schedule of a trial of ``traj`` (``compensated``: also the rate of the
     feed-forward, which the compensated servo's D term tracks)."""
@@ -125,7 +130,7 @@ def make_schedule(traj: JointTrajectory, cfg: SimConfig, compensated: bool) -> S
         else:
             dtau_ff = np.zeros_like(tau_ff)
 
-    step_of = lambda t_s: n_settle + int(round(t_s / dt))  # noqa: E731
+    step_of = lambda t_s: plan_step(t_s, cfg)  # noqa: E731
     k_walk = min(step_of(traj.t_walk_start_s), n_total - 1)
     # The walking phase ends at the last touchdown (the end of the last swing).
     k_td = min(max(step_of(traj.t_last_touchdown_s), k_walk), n_total - 1)

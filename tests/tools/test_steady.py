@@ -72,7 +72,6 @@ def test_a_stride_map_image_re_simulates_bit_for_bit():
     from comanwalk.runs.jobs import execute
     from comanwalk.runs.store import load_run
     from comanwalk.runs.stride import MapImages
-    from comanwalk.runs.trial import row_extra
     from comanwalk.sim.stride import FullState, layout
 
     path = next(p for p in _stride_docs() if "multipliers" in json.loads(p.read_text()))
@@ -89,16 +88,15 @@ def test_a_stride_map_image_re_simulates_bit_for_bit():
 
     steps = doc["sections"]
     names = src.config.gait.parameter_names
-    extra = row_extra(row, src.config)
     speed = float(src.config.run.speed_mps)
-    walk = execute(SectionWalk(tuple(steps)), _jobs(row, names, speed, extra, [0])[0], cfg)
+    walk = execute(SectionWalk(tuple(steps)), _jobs(row, names, speed, [0])[0], cfg)
     here = FullState.from_dict(walk["states"][doc["section"]["index"]])
     assert here.k == doc["section"]["step"]
     lay = layout(here, cfg.sim.actuators.ki_nm_per_rad_s > 0, cfg.sim.actuators.drive == "voltage")
     assert list(lay.names) == doc["section"]["coordinates"]
     fn = MapImages(here.to_dict(), lay, doc["section"]["next_step"], eps)
     for seed, stored in ((0, plus[0]), (1, minus[0])):
-        rec = execute(fn, _jobs(row, names, speed, extra, [seed])[0], cfg)
+        rec = execute(fn, _jobs(row, names, speed, [seed])[0], cfg)
         assert np.array_equal(np.array(rec["image"]), stored)
 
 
