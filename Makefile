@@ -29,16 +29,16 @@ bench: $(STAMP)
 	$(BIN)/python -m comanwalk.tools.bench
 
 reproduce: $(STAMP)
-	$(BIN)/python -m comanwalk.tools.reproduce
+	$(BIN)/comanwalk campaign reproduce --resume
 
 beyond: $(STAMP)
-	$(BIN)/python -m comanwalk.tools.beyond
+	$(BIN)/comanwalk campaign beyond --resume
 
 servos: $(STAMP)
-	$(BIN)/python -m comanwalk.tools.servos
+	$(BIN)/comanwalk campaign servos --resume
 
 steady: $(STAMP)
-	$(BIN)/python -m comanwalk.tools.steady
+	$(BIN)/comanwalk campaign steady --resume
 
 lint: $(STAMP)
 	$(BIN)/ruff check comanwalk tests

@@ -7,7 +7,7 @@ import sys
 
 import typer
 
-from comanwalk.cli import analysis, export, figures, listing, runs, settings, simulate
+from comanwalk.cli import analysis, campaign, export, figures, listing, runs, settings, simulate
 
 app = typer.Typer(
     add_completion=False,
@@ -61,9 +61,10 @@ SHORT_HELP = {
     "robustness": "Re-simulate a run's stable gaits under model changes.",
     "stride": "The stride map of a run's gaits and its Floquet multipliers.",
     "export": "Export a logged gait's joint references or a run's trials.",
+    "campaign": "Run a campaign of the committed results (make reproduce, beyond, …).",
 }
 
-for _module in (simulate, runs, listing, figures, analysis, export):
+for _module in (simulate, runs, listing, figures, analysis, export, campaign):
     for _name, _command in _module.COMMANDS.items():
         app.command(_name, short_help=SHORT_HELP[_name])(_command)
 for _name, _group in settings.GROUPS.items():

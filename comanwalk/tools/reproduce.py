@@ -1,33 +1,21 @@
-"""``make reproduce``: §5 of the paper on three seeds for each servo, the ground-truth grids,
-the literal Algorithm 1, their figures, and the numbers of ``docs/reproduction.md``
-(``python -m comanwalk.tools.reproduce``).
+"""The numbers, figures and tables of the reproduction (``comanwalk campaign reproduce``;
+``make reproduce``): §5 of the paper on three seeds for each servo, the ground-truth grids,
+the literal Algorithm 1 and the drive studies, whose commands, seeds and directories are
+declared in :mod:`comanwalk.runs.campaigns` (the campaign ``reproduce``). This module holds
+what the campaign's derived steps compute from the stores alone:
 
-For each servo (``paper``, the paper's, into ``results/reproduction/``; ``compensated``, the
-extension, into ``results/beyond/compensated/``):
-
-* 3 seeds × (0.05 m/s, 120 trials; 0.15 m/s, 400 trials) of ``experiments/coman_*.toml``;
-* a 20 × 20 grid over the gait box at 0.05 m/s and at 0.15 m/s;
-
-and, with the paper's servo only, one run per speed of Algorithm 1 as printed: g = identity
-and batch 1 (every trial sees every earlier one), seed 1 (``v0.05-literal``,
-``v0.15-literal``; the two run side by side, one worker each).
-
-Everything is resumable: a run directory that exists is continued with ``--resume`` (a
-finished one is left as it is), so an interrupted ``make reproduce`` picks up where it
-stopped. Each output directory gets a ``summary.json`` with the measured figures.
-
-Options: ``--servo paper|compensated`` (default both), ``--no-run`` (figures and summaries of
-what is stored), ``--no-figures``; ``--docs`` rewrites the generated tables of
-``docs/reproduction.md`` from the two ``summary.json``.
+* ``--persistence``: the best stable gaits of each seeded run of the paper's servo walked
+  again with 8 steps (``results/reproduction/persistence.json``);
+* ``--summary --servo paper|compensated [--no-figures]``: Figs. 7-10 of every run and grid,
+  Fig. 6 of each run's best gait, and ``summary.json`` with the measured figures;
+* ``--docs``: the generated tables of ``docs/reproduction.md`` from the two ``summary.json``.
 """
 
 from __future__ import annotations
 
 import json
 import math
-import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -37,122 +25,16 @@ from comanwalk import config as cfgmod
 from comanwalk.gait.planner import BASE_PARAMETERS
 from comanwalk.outcome.criteria import OUTCOMES, outcomes, stable_mask, walking_mask
 from comanwalk.robot.model import PROJECT_DIR
-from comanwalk.runs.store import atomic_write_bytes, is_empty_dir, read_trials
+from comanwalk.runs import campaigns
+from comanwalk.runs.campaigns import DRIVE_GRIDS, GRID, LIMIT_GRIDS
+from comanwalk.runs.store import atomic_write_bytes, read_trials
 from comanwalk.search.clusters import cluster_rows
 
 #: Output directory of each servo.
-OUTS = {
-    "paper": PROJECT_DIR / "results" / "reproduction",
-    "compensated": PROJECT_DIR / "results" / "beyond" / "compensated",
-}
+OUTS = {servo: PROJECT_DIR / d for servo, d in campaigns.REPRODUCE_OUTS.items()}
 OUT = OUTS["paper"]
-SEEDS = (1, 2, 3)
-GRID = (20, 20)
-SPEEDS = ("0.05", "0.15")
-#: The literal Algorithm 1: the paper's reward fed to RLPF untransformed, one trial at a time.
-LITERAL = {"rlpf": {"transform": "identity"}, "run": {"seed": 1, "batch": 1, "workers": 1}}
-
-
-def experiment_file(speed: str, servo: str) -> Path:
-    from comanwalk.experiments import EXPERIMENTS
-
-    key = speed if servo == "paper" else f"{speed}-{servo}"
-    return PROJECT_DIR / "experiments" / EXPERIMENTS[key]
-
-
-def _run_dir(speed: str, seed: int, servo: str = "paper") -> Path:
-    return OUTS[servo] / f"v{speed}-seed{seed}"
-
-
-def _grid_dir(speed: str, servo: str = "paper") -> Path:
-    return OUTS[servo] / f"grid-v{speed}-{GRID[0]}x{GRID[1]}"
-
-
-def _literal_dir(speed: str) -> Path:
-    return OUTS["paper"] / f"v{speed}-literal"
-
-
-def _resume(out: Path) -> bool:
-    return out.exists() and not is_empty_dir(out)
-
-
-def _start_literal(speed: str) -> subprocess.Popen:
-    """Start the literal Algorithm 1 run of ``speed`` as its own process (one worker)."""
-    cmd = [
-        sys.executable,
-        "-m",
-        "comanwalk.tools.reproduce",
-        "--literal-run",
-        speed,
-    ]
-    return subprocess.Popen(cmd, cwd=PROJECT_DIR)
-
-
-def _literal_run(speed: str) -> None:
-    from comanwalk.runs.learn import learn
-
-    base = cfgmod.load(experiment_file(speed, "paper"))
-    cfg = cfgmod.with_overrides(base, LITERAL)
-    out = _literal_dir(speed)
-    res = learn(cfg, out, resume=_resume(out), quiet=True)
-    print(res.summary.splitlines()[0], flush=True)
-
-
-def run_all(servos=tuple(OUTS), workers: int = 2) -> dict[str, float]:
-    """Run (or complete) every experiment and grid; returns wall times [s] by directory."""
-    from comanwalk.runs.grid import run_grid
-    from comanwalk.runs.learn import learn
-
-    times = {}
-    for servo in servos:
-        if servo == "paper":  # the two literal runs, one worker each, side by side
-            t0 = time.perf_counter()
-            procs = [_start_literal(speed) for speed in SPEEDS]
-            for speed, proc in zip(SPEEDS, procs, strict=True):
-                if proc.wait() != 0:
-                    raise RuntimeError(f"the literal Algorithm 1 run at {speed} m/s failed")
-                times[f"{servo}/{_literal_dir(speed).name}"] = time.perf_counter() - t0
-        for speed in SPEEDS:
-            base = cfgmod.load(experiment_file(speed, servo))
-            for seed in SEEDS:
-                cfg = cfgmod.with_overrides(base, {"run": {"seed": seed, "workers": workers}})
-                out = _run_dir(speed, seed, servo)
-                t0 = time.perf_counter()
-                res = learn(cfg, out, resume=_resume(out), quiet=True)
-                times[f"{servo}/{out.name}"] = time.perf_counter() - t0
-                print(
-                    res.summary.splitlines()[0],
-                    f"({times[f'{servo}/{out.name}']:.0f} s)",
-                    flush=True,
-                )
-            cfg = cfgmod.with_overrides(base, {"run": {"workers": workers}})
-            gdir = _grid_dir(speed, servo)
-            t0 = time.perf_counter()
-            run_grid(cfg, gdir, *GRID, resume=_resume(gdir), progress=None)
-            times[f"{servo}/{gdir.name}"] = time.perf_counter() - t0
-            print(f"grid {servo}/{gdir.name} ({times[f'{servo}/{gdir.name}']:.0f} s)", flush=True)
-    return times
-
-
-# ------------------------------------------------------- what decides the 0.15 m/s result
-#: The 0.15 m/s grid of the paper's servo on each drive × D-term form (issue: the drive
-#: study), each with the gains the written rule of ``python -m comanwalk.tools.bench_servo``
-#: chose for it (README, "The drive"). The default, voltage drive with the D term on the
-#: measured rate, is ``grid-v0.15-20x20`` itself.
-DRIVE_GRIDS: dict[str, dict] = {
-    "voltage-error": {"drive": "voltage", "velocity_feedforward": True,
-                      "kd_nms_per_rad": 400.0, "ki_nm_per_rad_s": 3000.0},
-    "torque-error": {"drive": "torque", "velocity_feedforward": True,
-                     "kd_nms_per_rad": 600.0, "ki_nm_per_rad_s": 3000.0},
-    "torque-measured": {"drive": "torque", "velocity_feedforward": False,
-                        "kd_nms_per_rad": 100.0, "ki_nm_per_rad_s": 0.0},
-}  # fmt: skip
-#: The voltage drive's current limit either side of the chosen 50 A (ρ K_t · 50 A = 205 N·m at
-#: the joint): 12.2 A is the old 50 N·m cap (the URDF's effort), 100 A twice the C simulator's.
-LIMIT_GRIDS: dict[str, dict] = {
-    "current-12.2A": {"current_limit_a": 12.2},
-    "current-100A": {"current_limit_a": 100.0},
-}
+SEEDS = campaigns.REPRODUCE_SEEDS
+SPEEDS = campaigns.REPRODUCE_SPEEDS
 #: The persistence check: the best stable gaits of each reproduction run re-simulated with
 #: this many steps instead of the paper's 4.
 PERSIST_STEPS = 8
@@ -160,24 +42,7 @@ PERSIST_TOP = 10
 
 
 def _study_dir(name: str) -> Path:
-    return OUT / "v0.15-drive" / f"{name}-{GRID[0]}x{GRID[1]}"
-
-
-def run_studies(workers: int = 2) -> dict[str, float]:
-    """The 0.15 m/s grids of :data:`DRIVE_GRIDS` and :data:`LIMIT_GRIDS` (resumable)."""
-    from comanwalk.runs.grid import run_grid
-
-    times = {}
-    base = cfgmod.load(experiment_file("0.15", "paper"))
-    for name, act in {**DRIVE_GRIDS, **LIMIT_GRIDS}.items():
-        cfg = cfgmod.with_overrides(base, {"run": {"workers": workers}, "sim": {"actuators": act}})
-        out = _study_dir(name)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        t0 = time.perf_counter()
-        run_grid(cfg, out, *GRID, resume=_resume(out), progress=None)
-        times[f"paper/v0.15-drive/{out.name}"] = time.perf_counter() - t0
-        print(f"grid {out} ({times[f'paper/v0.15-drive/{out.name}']:.0f} s)", flush=True)
-    return times
+    return PROJECT_DIR / campaigns.drive_grid(name)
 
 
 def persistence(root: Path = OUT, top: int = PERSIST_TOP, n_steps: int = PERSIST_STEPS) -> dict:
@@ -438,49 +303,61 @@ def _cl(c) -> dict:
     }
 
 
-def write_summary(root: Path, times: dict[str, float], servo: str) -> Path:
-    """``<root>/summary.json``: the wall times of the runs (kept from the previous summary
-    when nothing ran) and :func:`summarize`."""
+def wall_times(root: Path) -> dict[str, float]:
+    """The wall time [s] of each search under ``root`` as its ``run.json`` records it (the
+    sum over its sessions; grids record none)."""
+    out = {}
+    for d in _dirs(root):
+        t = json.loads((d / "run.json").read_text()).get("wall_time_s")
+        if t is not None:
+            out[d.name] = float(t)
+    return out
+
+
+def write_summary(root: Path, servo: str) -> Path:
+    """``<root>/summary.json``: the wall times [s] of the runs and :func:`summarize`. A
+    search's time is its ``run.json``'s (:func:`wall_times`); a grid records none, so its
+    time is kept from the previous summary (measured by the campaign tool that made it)."""
     path = root / "summary.json"
-    mine = {k.split("/", 1)[1]: v for k, v in times.items() if k.startswith(f"{servo}/")}
-    if not mine and path.exists():
-        old = json.loads(path.read_text())
-        summary = {"wall_time_s": old.get("wall_time_s", {})}
-    else:
-        summary = {"wall_time_s": mine}
-    summary["servo"] = servo
-    summary["runs"] = summarize(root)
+    old = json.loads(path.read_text()).get("wall_time_s", {}) if path.exists() else {}
+    wall = {**old, **wall_times(root)}
+    summary = {"wall_time_s": wall, "servo": servo, "runs": summarize(root)}
     atomic_write_bytes(path, (json.dumps(summary, indent=1) + "\n").encode())
     return path
 
 
-def main(argv: list[str] | None = None) -> None:
+USAGE = (
+    "usage: python -m comanwalk.tools.reproduce --persistence | --summary "
+    "[--servo paper|compensated] [--no-figures] | --docs   (the runs: comanwalk campaign "
+    "reproduce --resume)"
+)
+
+
+def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    if argv[:1] == ["--literal-run"]:
-        _literal_run(argv[1])
-        return
-    if argv[:1] == ["--docs"]:
+    prog = "comanwalk.tools.reproduce"
+    if argv == ["--docs"]:
         write_docs()
         print(f"wrote the generated section of {DOC}")
-        return
+        return 0
+    if argv == ["--persistence"]:
+        persistence()
+        return 0
+    if argv[:1] != ["--summary"] or not set(argv[1:]) <= {"--servo", "--no-figures", *OUTS}:
+        print(USAGE, file=sys.stderr)
+        return 2
     servos = tuple(OUTS)
     if "--servo" in argv:
-        servos = (argv[argv.index("--servo") + 1],)
-        if servos[0] not in OUTS:
-            sys.exit(f"comanwalk.tools.reproduce: error: --servo must be one of {', '.join(OUTS)}")
-    for servo in servos:
-        OUTS[servo].mkdir(parents=True, exist_ok=True)
-    t0 = time.perf_counter()
-    times = {} if "--no-run" in argv else run_all(servos)
-    if "paper" in servos and "--no-run" not in argv:
-        times.update(run_studies())
-        persistence()
+        i = argv.index("--servo") + 1
+        if i >= len(argv) or argv[i] not in OUTS:
+            print(f"{prog}: error: --servo must be one of {', '.join(OUTS)}", file=sys.stderr)
+            return 2
+        servos = (argv[i],)
     if "--no-figures" not in argv:
         figures(servos)
     for servo in servos:
-        path = write_summary(OUTS[servo], times, servo)
-        print(f"wrote {path}")
-    print(f"{time.perf_counter() - t0:.0f} s in all")
+        print(f"wrote {write_summary(OUTS[servo], servo)}")
+    return 0
 
 
 # ----------------------------------------------------------------------------- the docs' tables
@@ -689,4 +566,4 @@ def write_docs(doc: Path = DOC) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -11,22 +11,16 @@ the range of step sizes". The study compares three servos on the same experiment
 * ``link``: PID on the link positions, the motor driven through the spring (an extension;
   :mod:`comanwalk.physics.actuators`).
 
-Steps, each resumable (a store that exists is completed, a finished one left as it is):
+The campaign ``servos`` (:mod:`comanwalk.runs.campaigns`; ``comanwalk campaign servos``,
+``make servos``) declares the runs: the link servo's 20 × 20 grids at 0.05 and 0.15 m/s and
+its RLPF searches at 0.05 m/s (seeds 1-3; the paper's and the compensated servo's are those
+of the reproduction), and an 8 × 8 grid at 0.05 m/s for the paper's servo and the study's
+winner under each variation of an unsourced value (``VARIANTS``), one at a time. This
+module holds what is computed from those stores:
 
-1. **maps**: a 20 × 20 grid over the gait box at 0.05 and at 0.15 m/s for each servo. The
-   paper's and the compensated servo's grids are those of ``make reproduce``
-   (``results/reproduction/``, ``results/beyond/compensated/``); the link servo's are made
-   here, into ``results/beyond/servos/``.
-2. **searches**: RLPF with each servo at 0.05 m/s, seeds 1-3 (the paper's and the compensated
-   ones are those of ``make reproduce``; the link servo's are made here).
-3. **sensitivity**: for the paper's servo and the study's winner, an 8 × 8 grid at 0.05 m/s
-   under each variation of an unsourced value (:data:`VARIANTS`), one at a time.
-4. **summary**: ``results/beyond/servos/summary.json`` (every number the document quotes) and
-   the figures ``maps_v0.05.png``, ``maps_v0.15.png`` and ``sensitivity.png``.
-
-Options: ``--only maps,searches,sensitivity,summary``; ``--no-run`` (= ``--only summary``);
-``--docs`` rewrites the generated tables of ``docs/beyond_the_paper.md`` from
-``summary.json``.
+* ``--summary``: ``results/beyond/servos/summary.json`` (every number the document quotes)
+  and the figures ``maps_v0.05.png``, ``maps_v0.15.png`` and ``sensitivity.png``;
+* ``--docs``: the generated tables of ``docs/beyond_the_paper.md`` from ``summary.json``.
 """
 
 from __future__ import annotations
@@ -34,7 +28,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import time
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -42,56 +36,19 @@ import pandas as pd
 
 from comanwalk import config as cfgmod
 from comanwalk.outcome import criteria
-from comanwalk.physics.actuators import TORQUE_DRIVE
 from comanwalk.robot.model import PROJECT_DIR
-from comanwalk.runs.store import atomic_write_bytes, is_empty_dir, load_run
+from comanwalk.runs import campaigns
+from comanwalk.runs.store import atomic_write_bytes, load_run
 from comanwalk.tools.campaign import rewrite_generated
 
-OUT = PROJECT_DIR / "results" / "beyond" / "servos"
-SERVOS = ("paper", "compensated", "link")
-SPEEDS = ("0.05", "0.15")
-SEEDS = (1, 2, 3)
-MAP_GRID = (20, 20)
-SENSITIVITY_GRID = (8, 8)
-SENSITIVITY_SPEED = "0.05"
-
-#: The stores of ``make reproduce`` this study reads (servo → root).
-REPRODUCED = {
-    "paper": PROJECT_DIR / "results" / "reproduction",
-    "compensated": PROJECT_DIR / "results" / "beyond" / "compensated",
-}
-
-#: Variations of one value the paper does not print, each as ``--set`` settings; the first
-#: is the study's configuration itself. Sources of the defaults: K_p, K_d from the servo
-#: study of issue 12 (``tools/bench_servo.py``), B_s ≈ 3 % of critical (the reference
-#: data's 0.0015 N·m·s/rad is also tried), the pattern values of ``gait.pattern``.
-VARIANTS: dict[str, tuple[str, ...]] = {
-    "baseline": (),
-    "kp_250": ("sim.actuators.kp_nm_per_rad=250.0",),
-    "kp_500": ("sim.actuators.kp_nm_per_rad=500.0",),
-    "kp_2000": ("sim.actuators.kp_nm_per_rad=2000.0",),
-    # The one COMAN gain in a public source: the leg stiffness of 50 N·m/deg in the Gazebo
-    # configurations of the COMAN model repository (reference data, coman_lower_body.md,
-    # "Surprises" 4): 50 · 180/π = 2864.8 N·m/rad. A simulation gain, not the hardware's.
-    "kp_gazebo_2865": ("sim.actuators.kp_nm_per_rad=2864.79",),
-    "kd_50": ("sim.actuators.kd_nms_per_rad=50.0",),
-    "kd_300": ("sim.actuators.kd_nms_per_rad=300.0",),
-    # K_i of the torque drive's runs (the default voltage drive's rule gives 0)
-    "ki_1000": ("sim.actuators.ki_nm_per_rad_s=1000.0",),
-    "bs_0.0015": ("sim.actuators.spring_damping_nms_per_rad=0.0015",),
-    "bs_0.05": ("sim.actuators.spring_damping_nms_per_rad=0.05",),
-    # the D terms on the rate error, the reference rate fed forward (the default: measured)
-    "velocity_ff": ("sim.actuators.velocity_feedforward=true",),
-    # the ideal torque source with its own gains (an extension: the committed runs' drive)
-    "drive_torque": tuple(
-        f"sim.actuators.{k}={str(v).lower() if isinstance(v, bool) else v}"
-        for k, v in TORQUE_DRIVE.items()
-    ),
-    "apex_0.02": ("gait.pattern.swing_height_m=0.02",),
-    "apex_0.05": ("gait.pattern.swing_height_m=0.05",),
-    "ds_0.2": ("gait.pattern.double_support_fraction=0.2",),
-    "ds_0.5": ("gait.pattern.double_support_fraction=0.5",),
-}
+OUT = PROJECT_DIR / campaigns.SERVOS_OUT
+SERVOS = campaigns.SERVOS
+SPEEDS = campaigns.REPRODUCE_SPEEDS
+SEEDS = campaigns.SERVO_SEEDS
+MAP_GRID = campaigns.GRID
+SENSITIVITY_GRID = campaigns.SENSITIVITY_GRID
+SENSITIVITY_SPEED = campaigns.SENSITIVITY_SPEED
+VARIANTS = campaigns.VARIANTS
 
 
 def experiment(speed: str, servo: str) -> cfgmod.Config:
@@ -103,64 +60,21 @@ def experiment(speed: str, servo: str) -> cfgmod.Config:
 
 
 def map_dir(speed: str, servo: str) -> Path:
-    root = REPRODUCED.get(servo, OUT / servo)
-    return root / f"grid-v{speed}-{MAP_GRID[0]}x{MAP_GRID[1]}"
+    return PROJECT_DIR / campaigns.servo_map(speed, servo)
 
 
 def search_dir(seed: int, servo: str, speed: str = "0.05") -> Path:
-    return REPRODUCED.get(servo, OUT / servo) / f"v{speed}-seed{seed}"
+    return PROJECT_DIR / campaigns.servo_search(seed, servo, speed)
 
 
 def sensitivity_dir(servo: str, variant: str) -> Path:
-    return OUT / "sensitivity" / servo / variant
-
-
-def _resume(out: Path) -> bool:
-    return out.exists() and not is_empty_dir(out)
-
-
-def _grid(cfg: cfgmod.Config, out: Path, shape: tuple[int, int], workers: int) -> None:
-    from comanwalk.runs.grid import run_grid
-
-    cfg = cfgmod.with_overrides(cfg, {"run": {"workers": workers}})
-    t0 = time.perf_counter()
-    run_grid(cfg, out, *shape, resume=_resume(out), progress=None)
-    print(f"grid {out.relative_to(PROJECT_DIR)} ({time.perf_counter() - t0:.0f} s)", flush=True)
-
-
-def run_maps(workers: int = 2) -> None:
-    for servo in SERVOS:
-        for speed in SPEEDS:
-            if servo in REPRODUCED and not (map_dir(speed, servo) / "run.json").exists():
-                raise SystemExit(f"{map_dir(speed, servo)} is missing: run make reproduce first")
-            if servo not in REPRODUCED:
-                _grid(experiment(speed, servo), map_dir(speed, servo), MAP_GRID, workers)
-
-
-def run_searches(workers: int = 2) -> None:
-    from comanwalk.runs.learn import learn
-
-    for servo in SERVOS:
-        if servo in REPRODUCED:
-            continue
-        for seed in SEEDS:
-            cfg = cfgmod.with_overrides(
-                experiment("0.05", servo), {"run": {"seed": seed, "workers": workers}}
-            )
-            out = search_dir(seed, servo)
-            res = learn(cfg, out, resume=_resume(out), quiet=True)
-            print(res.summary.splitlines()[0], flush=True)
+    return PROJECT_DIR / campaigns.sensitivity_dir(servo, variant)
 
 
 def variant_config(servo: str, variant: str) -> cfgmod.Config:
+    """The configuration of one sensitivity grid: the study's experiment at 0.05 m/s with
+    ``servo`` and the settings of ``VARIANTS[variant]``."""
     return cfgmod.with_settings(experiment(SENSITIVITY_SPEED, servo), list(VARIANTS[variant]))
-
-
-def run_sensitivity(servos: tuple[str, ...], workers: int = 2) -> None:
-    for servo in servos:
-        for variant in VARIANTS:
-            cfg = variant_config(servo, variant)
-            _grid(cfg, sensitivity_dir(servo, variant), SENSITIVITY_GRID, workers)
 
 
 # ----------------------------------------------------------------------------- the numbers
@@ -362,36 +276,30 @@ def write_docs(doc: Path = DOC) -> None:
     rewrite_generated(doc, BEGIN, END, doc_tables(record))
 
 
-def main(argv: list[str] | None = None) -> None:
+def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m comanwalk.tools.servos", description=__doc__)
-    parser.add_argument("--only", default="maps,searches,sensitivity,summary")
-    parser.add_argument("--no-run", action="store_true")
-    parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument("--docs", action="store_true", help="rewrite the document's tables")
+    what = parser.add_mutually_exclusive_group(required=True)
+    what.add_argument("--summary", action="store_true", help="the summary and the figures")
+    what.add_argument("--docs", action="store_true", help="rewrite the document's tables")
     args = parser.parse_args(argv)
     if args.docs:
         write_docs()
-        return
-    steps = {"summary"} if args.no_run else set(args.only.split(","))
-    unknown = steps - {"maps", "searches", "sensitivity", "summary"}
-    if unknown:
-        parser.error(f"unknown step {sorted(unknown)[0]}")
-    if "maps" in steps:
-        run_maps(args.workers)
-    if "searches" in steps:
-        run_searches(args.workers)
-    if "sensitivity" in steps:
-        record = summarize()
-        best = record["winner_0.05"]
-        if best is None:
-            raise SystemExit("the sensitivity study needs the six maps: run --only maps first")
-        run_sensitivity(tuple(dict.fromkeys(("paper", best))), args.workers)
-    if "summary" in steps:
-        record = summarize()
-        print(write_summary(record))
-        for path in draw(record):
-            print(path)
+        return 0
+    record = summarize()
+    best = record["winner_0.05"]
+    if best is not None and best not in campaigns.SENSITIVITY_SERVOS:
+        print(
+            f"comanwalk.tools.servos: error: the study's winner is now {best}, but the "
+            f"campaign's sensitivity grids are for {', '.join(campaigns.SENSITIVITY_SERVOS)}: "
+            "change SENSITIVITY_SERVOS in comanwalk/runs/campaigns.py",
+            file=sys.stderr,
+        )
+        return 1
+    print(write_summary(record))
+    for path in draw(record):
+        print(path)
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -1,26 +1,17 @@
-"""``make steady``: do the gaits the search finds keep walking? The committed long walks,
-stride maps and N-step searches (docs/beyond_the_paper.md "Steady gaits"), regenerated
-with the current code (``python -m comanwalk.tools.steady``).
+"""The numbers, figure and document section of the steady-gait study (``comanwalk campaign
+steady``; ``make steady``; docs/beyond_the_paper.md "Steady gaits"): do the gaits the
+search finds keep walking?
 
-Each step is one ``comanwalk`` command, exactly as the document quotes it, and each resumes
-where it stopped (``verify`` and ``stride`` simulate nothing twice, ``learn --resume``), so an
-interrupted ``make steady`` continues when run again and a finished one simulates nothing.
-It reads the reproduction runs (``make reproduce``) and the servo study's searches
-(``make servos``):
+The campaign ``steady`` (:mod:`comanwalk.runs.campaigns`) declares the runs: ``verify RUN
+--all --steps 8,16,32`` for the paper's servo at 0.05 and 0.15 m/s and the compensated and
+link servos at 0.05 m/s (seeds 1–3); ``stride RUN --top 3 --steps 64`` for seed 1 of each,
+and one stride map at the left foot's touchdown (a smooth cycle's multipliers do not depend
+on the section's phase); RLPF scoring 8-step walks (``learn … --steps 8``) at both speeds,
+seeds 1–3, each verified over 32 steps. This module computes from those stores:
 
-1. ``verify RUN --all --steps 8,16,32`` for the paper's servo at 0.05 and 0.15 m/s (seeds
-   1–3) and for the compensated and link servos at 0.05 m/s (seeds 1–3): every stable gait
-   walked again with 8, 16 and 32 steps;
-2. ``stride RUN --top 3 --steps 32`` for seed 1 of each: the stride map of the three best
-   gaits that persist over every length, sampled on a 64-step walk;
-   and, for one steady gait, the same at the left foot's touchdown (the multipliers of a
-   smooth cycle do not depend on the section's phase);
-3. ``learn … --steps 8`` at 0.05 and 0.15 m/s, seeds 1–3 (``results/beyond/steady/``): RLPF
-   scoring 8-step walks, then ``verify … --all --steps 32`` of each;
-4. the summary (``results/beyond/steady/summary.json``) and the document's generated section.
-
-Options: ``--only NAME[,NAME…]`` runs those steps only (names: :func:`steps`); ``--docs``
-rewrites the document's section from the summary alone.
+* ``--summary``: ``results/beyond/steady/summary.json``, ``persistence.png`` and the
+  document's generated section;
+* ``--docs``: the document's section from the summary alone.
 """
 
 from __future__ import annotations
@@ -30,81 +21,16 @@ import sys
 from pathlib import Path
 
 from comanwalk.robot.model import PROJECT_DIR
+from comanwalk.runs import campaigns
+from comanwalk.runs.campaigns import LENGTHS, SEARCH_CHECK, SEARCH_STEPS, STRIDE_STEPS
 from comanwalk.runs.store import atomic_write_json
-from comanwalk.tools.campaign import choose, rewrite_generated, run_commands
+from comanwalk.tools.campaign import rewrite_generated
 
-#: The runs whose gaits are walked longer: (servo, speed, seed) → run directory.
-RUNS: dict[tuple[str, str, int], str] = {
-    **{("paper", v, s): f"results/reproduction/v{v}-seed{s}" for v in ("0.05", "0.15")
-       for s in (1, 2, 3)},
-    **{("compensated", "0.05", s): f"results/beyond/compensated/v0.05-seed{s}" for s in (1, 2, 3)},
-    **{("link", "0.05", s): f"results/beyond/servos/link/v0.05-seed{s}" for s in (1, 2, 3)},
-}  # fmt: skip
-#: Lengths of the long walks [steps].
-LENGTHS = "8,16,32"
-#: The walk the stride map samples [steps]: 32 strides. The paper servo's gaits approach
-#: their cycle slowly (successive strides closer by ~0.8 each on a 32-step walk of
-#: results/reproduction/v0.05-seed1 trial 100, still 3.6 natural units apart at the end).
-STRIDE_STEPS = "64"
-#: The gait whose stride map is also taken at the touchdown section, to compare with the
-#: mid-stance one (a smooth cycle's multipliers do not depend on the phase): the steady
-#: gait the stride step finds in results/reproduction/v0.05-seed1.
-TOUCHDOWN_CHECK = "100"
-#: The N-step searches: steps of every trial's walk, their configurations and seeds.
-SEARCH_STEPS = 8
-SEARCH_CONFIGS = {
-    "0.05": "experiments/coman_0.05mps.toml",
-    "0.15": "experiments/coman_0.15mps.toml",
-}
-SEARCH_SEEDS = (1, 2, 3)
-OUT = "results/beyond/steady"
-#: The long walk the N-step searches' gaits are judged by [steps].
-SEARCH_CHECK = "32"
-
-
-def search_dir(speed: str, seed: int) -> str:
-    return f"{OUT}/v{speed}-{SEARCH_STEPS}steps-seed{seed}"
-
-
-def steps() -> list[tuple[str, tuple[str, ...]]]:
-    """(name, comanwalk arguments), in order: seed 1's walks and stride maps first, then the
-    searches, then the other seeds' walks, cheapest first (so that an interrupted campaign
-    has the answers to every question first, and more seeds of them later)."""
-
-    def verify(key):
-        servo, speed, seed = key
-        return (
-            f"verify-{servo}-{speed}-{seed}",
-            ("verify", RUNS[key], "--all", "--steps", LENGTHS),
-        )
-
-    def search(speed, seed):
-        d = search_dir(speed, seed)
-        learn = ("learn", "--config", SEARCH_CONFIGS[speed], "--seed", str(seed),
-                 "--steps", str(SEARCH_STEPS), "--out", d, "--quiet")  # fmt: skip
-        check = ("verify", d, "--all", "--steps", SEARCH_CHECK)
-        return [(f"learn-{speed}-{seed}", learn), (f"verify-search-{speed}-{seed}", check)]
-
-    first = [k for k in RUNS if k[2] == 1]
-    out = [verify(k) for k in first]
-    out += [
-        (f"stride-{s}-{v}", ("stride", RUNS[(s, v, n)], "--top", "3", "--steps", STRIDE_STEPS))
-        for s, v, n in first
-    ]
-    out.append(("stride-touchdown", ("stride", RUNS[("paper", "0.05", 1)], "--trial",
-                                     TOUCHDOWN_CHECK, "--steps", STRIDE_STEPS,
-                                     "--section", "touchdown")))  # fmt: skip
-    out += [st for speed in SEARCH_CONFIGS for seed in SEARCH_SEEDS for st in search(speed, seed)]
-    later = sorted((k for k in RUNS if k[2] != 1), key=lambda k: (_COST[k[:2]], k[2]))
-    out += [verify(k) for k in later]
-    return out
-
-
-#: The order of the other seeds' long walks: the cheapest first (link, compensated, paper
-#: at 0.05 m/s; the paper's 0.15 m/s runs have 300-odd stable gaits each).
-_COST = {("paper", "0.05"): 0, ("link", "0.05"): 1, ("compensated", "0.05"): 2,
-         ("paper", "0.15"): 3}  # fmt: skip
-
+RUNS = campaigns.STEADY_RUNS
+OUT = campaigns.STEADY_OUT
+SEARCH_SPEEDS = campaigns.SEARCH_SPEEDS
+SEARCH_SEEDS = campaigns.SEARCH_SEEDS
+search_dir = campaigns.steady_search
 
 # ----------------------------------------------------------------------------- the summary
 
@@ -175,7 +101,7 @@ def summary(root: Path = PROJECT_DIR) -> dict:
             **_persistence(v), "stride": _stride(root / run),
             "cost": _search_cost(root / run),
         }  # fmt: skip
-    for speed in SEARCH_CONFIGS:
+    for speed in SEARCH_SPEEDS:
         for seed in SEARCH_SEEDS:
             d = search_dir(speed, seed)
             v = _read(root / d / "verify" / "verify.json")
@@ -320,19 +246,15 @@ def main(argv: list[str] | None = None) -> int:
     if argv == ["--docs"]:
         write_docs()
         return 0
-    todo = steps()
-    chosen = choose("comanwalk.tools.steady", todo, argv, extra=("summary",))
-    if isinstance(chosen, int):
-        return chosen
-    rc = run_commands(todo, chosen)
-    if rc != 0:
-        return rc
-    if not argv or "summary" in chosen:
-        (PROJECT_DIR / OUT).mkdir(parents=True, exist_ok=True)
-        atomic_write_json(PROJECT_DIR / OUT / "summary.json", summary())
-        figure = plot()
-        write_docs()
-        print(f"wrote: {OUT}/summary.json, {figure}, {DOC.relative_to(PROJECT_DIR)}", flush=True)
+    if argv != ["--summary"]:
+        print("usage: python -m comanwalk.tools.steady --summary | --docs   (the runs: "
+              "comanwalk campaign steady --resume)", file=sys.stderr)  # fmt: skip
+        return 2
+    (PROJECT_DIR / OUT).mkdir(parents=True, exist_ok=True)
+    atomic_write_json(PROJECT_DIR / OUT / "summary.json", summary())
+    figure = plot()
+    write_docs()
+    print(f"wrote: {OUT}/summary.json, {figure}, {DOC.relative_to(PROJECT_DIR)}", flush=True)
     return 0
 
 

@@ -116,8 +116,9 @@ def test_out_is_always_a_directory():
             assert re.search(r"\bdirectory\b", help_text, re.I), (name, help_text)
             assert not re.search(r"\bfile\b", help_text, re.I), (name, help_text)
     # Every command that writes anything has --out DIR, except runs (a table on stdout, or one
-    # --out-file) and simulate and config show (they print).
-    assert having == set(COMMANDS) - {"runs", "simulate", "config show"}
+    # --out-file), simulate and config show (they print) and campaign (it writes where its
+    # registry declares the committed results to be).
+    assert having == set(COMMANDS) - {"runs", "simulate", "config show", "campaign"}
 
 
 def test_one_file_outputs_are_out_file():
