@@ -617,7 +617,11 @@ def build_report(
 
 
 def _fmt(v: float, scale: float = 1.0, digits: int = 3) -> str:
-    return "-" if not math.isfinite(v) else f"{v * scale:.{digits}f}"
+    """``v · scale`` to ``digits`` decimals, never ``-0.000`` (``runs.learn.summary_number``);
+    ``-`` when not finite."""
+    from comanwalk.runs.learn import summary_number
+
+    return "-" if not math.isfinite(v) else summary_number(v * scale, f".{digits}f")
 
 
 def format_table(candidates: pd.DataFrame, top: int | None = None) -> str:

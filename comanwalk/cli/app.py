@@ -9,6 +9,23 @@ import typer
 
 from comanwalk.cli import analysis, campaign, export, figures, listing, runs, settings, simulate
 
+
+def _plain_usage_names() -> None:
+    """Name a required argument bare in the usage lines (``comanwalk export [OPTIONS]
+    RUN_DIR``), as POSIX usage and Click write it: this Typer version writes ``{RUN_DIR}``,
+    which in Click's own usage means a choice of values. An optional one stays in brackets."""
+    from typer.core import TyperArgument
+
+    def usage_name(self) -> str:
+        name = self.display_name_raw if self.required else f"[{self.display_name_raw}]"
+        return name + ("..." if self.nargs != 1 else "")
+
+    if hasattr(TyperArgument, "_usage_display_name"):
+        TyperArgument._usage_display_name = usage_name
+
+
+_plain_usage_names()
+
 app = typer.Typer(
     add_completion=False,
     no_args_is_help=True,

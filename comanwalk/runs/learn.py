@@ -336,8 +336,8 @@ def summary(
 
 
 def next_steps(directory: Path | str, trials: pd.DataFrame, cfg: Config) -> str:
-    """The commands to look further at a run: its figures, its report, a gait's snapshots
-    (the walking gait closest to V_d, else the best by reward)."""
+    """The commands to look further at a run, one a line below ``next:``: its figures, its
+    report, a gait's snapshots (the walking gait closest to V_d, else the best by reward)."""
     d = str(directory)
     n = len(trials)
     if n == 0:
@@ -345,10 +345,13 @@ def next_steps(directory: Path | str, trials: pd.DataFrame, cfg: Config) -> str:
     w = criteria.closest_walking(trials, cfg.run.speed_mps)
     row = w if w is not None else int(np.argmax(trials["reward"].to_numpy(dtype=float)))
     trial = int(trials.iloc[row]["trial"])
-    return (
-        f"next: comanwalk plot {d}  |  comanwalk report {d} --html  |  "
-        f"comanwalk snapshots {d} --trial {trial}"
-    )
+    commands = [
+        f"comanwalk plot {d}",
+        f"comanwalk report {d} --html",
+        f"comanwalk snapshots {d} --trial {trial}",
+    ]
+    # One command a line: three on one line pass 80 columns for any run directory's name.
+    return "\n".join(["next:", *(f"  {c}" for c in commands)])
 
 
 # ----------------------------------------------------------------------------- the run

@@ -8,8 +8,9 @@ time, ``snapshots: rendering frame 3/8 … | 12s elapsed``.
 On a terminal it is a live `rich <https://rich.readthedocs.io>`_ bar, redrawn in place (the
 elapsed time ticks between generations); on any other stream (a log file, a pipe, CI) it is a
 plain line every 5 % of the budget, so a log stays short and greppable. ``--quiet`` shows
-nothing. The rate and the ETA count only the trials of this session (a resumed run's stored
-trials cost nothing now). Both displays write durations with :func:`format_duration` and
+nothing. The rate and the ETA count only the trials of this session after its first stored
+generation (a resumed run's stored trials cost nothing now, and the first generation also
+pays the farm's start-up). Both displays write durations with :func:`format_duration` and
 only to their stream (stderr): what a command prints on stdout for scripts is never touched.
 
 "Walking" and "stable" are the outcome rules of :mod:`comanwalk.outcome.criteria`.
@@ -80,14 +81,27 @@ class ProgressStats:
 
 
 def stats(
-    trials: pd.DataFrame, total: int, start: int, elapsed_s: float, speed_mps: float | None
+    trials: pd.DataFrame,
+    total: int,
+    start: int,
+    elapsed_s: float,
+    speed_mps: float | None,
+    since: tuple[float, int] | None = None,
 ) -> ProgressStats:
     """The :class:`ProgressStats` of ``trials`` (the stored rows so far) for a budget of
-    ``total`` trials of which ``start`` were stored before this session."""
+    ``total`` trials of which ``start`` were stored before this session.
+
+    ``since``: (elapsed time [s], trials stored) at this session's first stored generation.
+    With it, the rate and the ETA count only the time and trials after that generation: the
+    first one also pays the farm's start-up (worker processes, the compiled kernels loaded,
+    the first plans), which made the first ETA of a 120-trial run 2.5× the time left
+    (``python -m comanwalk.tools.bench_eta``). Until a second generation is stored there is
+    then no rate and no ETA."""
     n = len(trials)
-    new = n - start
-    rate = 60.0 * new / elapsed_s if elapsed_s > 0 and new > 0 else 0.0
-    eta = (total - n) * elapsed_s / new if new > 0 else None
+    t0, n0 = (0.0, start) if since is None else since
+    new, took = n - n0, elapsed_s - t0
+    rate = 60.0 * new / took if took > 0 and new > 0 else 0.0
+    eta = (total - n) * took / new if new > 0 and took > 0 else None
     walking = int(walking_mask(trials).sum()) if n else 0
     best = None
     w = None if speed_mps is None else closest_walking(trials, speed_mps)
@@ -133,11 +147,22 @@ class Progress:
         self.t0 = time.monotonic()
         self.tty = bool(self.enabled and getattr(stream, "isatty", lambda: False)())
         self._last_line = start
+        self._since: tuple[float, int] | None = None  # (elapsed [s], n) at the first generation
         self._live = None  # the rich display, opened at the first update on a terminal
         self._task = None
 
     def stats(self, trials: pd.DataFrame) -> ProgressStats:
-        return stats(trials, self.total, self.start, time.monotonic() - self.t0, self.speed_mps)
+        """Where the run stands; the rate and ETA from this session's first stored
+        generation on (:func:`stats`, ``since``)."""
+        elapsed = self._mark(trials)
+        return stats(trials, self.total, self.start, elapsed, self.speed_mps, self._since)
+
+    def _mark(self, trials: pd.DataFrame) -> float:
+        """The elapsed time [s]; at this session's first stored generation, remembered."""
+        elapsed = time.monotonic() - self.t0
+        if self._since is None and len(trials) > self.start:
+            self._since = (elapsed, len(trials))
+        return elapsed
 
     def line(self, trials: pd.DataFrame) -> str:
         """The plain progress line (the non-terminal display)."""
@@ -187,6 +212,7 @@ class Progress:
         """Show the run's state after a generation was stored (``trials``: all stored rows)."""
         if not self.enabled:
             return
+        self._mark(trials)
         n = len(trials)
         if self.tty:
             if self._live is None:

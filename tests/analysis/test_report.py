@@ -583,3 +583,19 @@ def test_a_search_with_extra_parameters_reports_and_clusters_them(tmp_path, cli)
     header = next(line for line in res.output.splitlines() if line.startswith("rank"))
     assert header.split()[2:5] == ["step_m", "sway_m", "com_height_m"]
     assert "0.5300" in res.output and "0.4400" in res.output
+
+
+def test_the_table_never_prints_a_negative_zero():
+    """A creeping gait's speed of -0.00004 m/s rounds to 0.0000 and prints so, without a
+    sign (the same rule as the learn summary's numbers)."""
+    import pandas as pd
+
+    from comanwalk.analysis.report import CANDIDATE_COLUMNS, format_table
+
+    row = dict.fromkeys(CANDIDATE_COLUMNS, 0.0)
+    row.update(trial=7, step_size_m=0.02, lateral_sway_m=0.05, speed_mps=-0.00004,
+               speed_error_mps=0.05004, min_cop_margin_m=-0.00001, cluster=-1,
+               pareto=False, outcome="creep")  # fmt: skip
+    line = format_table(pd.DataFrame([row])).splitlines()[1].split()
+    assert line[4] == "0.0000" and line[9] == "0.0"  # V [m/s], cop margin [mm]
+    assert "-0.0" not in " ".join(line)

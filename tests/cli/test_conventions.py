@@ -356,3 +356,23 @@ def test_choice_options_show_their_choices():
     flat = " ".join(invoke("learn", "--help").stdout.split())
     assert "--servo paper|compensated|link" in flat and "--backend loky|dask" in flat
     assert "--servo <str>" not in flat and "--backend <str>" not in flat
+
+
+# --------------------------------------------------------------------------------------------
+# Usage lines
+# --------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("name", sorted(COMMANDS))
+def test_usage_lines_name_arguments_as_posix_does(name):
+    """A required argument bare (``RUN_DIR``), an optional one in brackets (``[DIR]``); never
+    in braces, which in a usage line mean a choice of values."""
+    result = invoke(*name.split(), "-h")
+    assert result.exit_code == 0, result.output
+    usage = next(ln for ln in result.output.splitlines() if ln.startswith("Usage:"))
+    assert "{" not in usage and "}" not in usage, usage
+    for p in COMMANDS[name].params:
+        if p.param_type_name != "argument":
+            continue
+        shown = p.metavar or p.name.upper()
+        assert (shown if p.required else f"[{shown}]") in usage.split(), (usage, shown)

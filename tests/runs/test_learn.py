@@ -23,7 +23,7 @@ import pandas as pd
 import pyarrow.parquet as pq
 import pytest
 import typer
-from support import SHORT_TRIAL_TOML, invoke
+from support import SHORT_TRIAL_TOML, invoke, trial_row
 
 from comanwalk import config as cfgmod
 from comanwalk.cli.runs import rerun_to_continue
@@ -232,11 +232,21 @@ def test_learn_command_ends_with_figures_and_the_next_commands(short_toml, tmp_p
     assert r.exit_code == 0, r.stderr
     names = {"reward_vs_trial.png", "reward_landscape.png", "speed_vs_step.png", "summary.json"}
     assert names <= {p.name for p in out.iterdir()}
-    last = r.stdout.strip().splitlines()[-1]
-    assert last.startswith(f"next: comanwalk plot {out}") and f"comanwalk report {out}" in last
+    lines = r.stdout.rstrip().splitlines()
     trial = json.loads((out / "summary.json").read_text())
     shown = (trial["best_walking"] or trial["best"])["trial"]
-    assert last.endswith(f"comanwalk snapshots {out} --trial {shown}")
+    commands = [f"comanwalk plot {out}", f"comanwalk report {out} --html",
+                f"comanwalk snapshots {out} --trial {shown}"]  # fmt: skip
+    assert lines[-4:] == ["next:", *(f"  {c}" for c in commands)]
+
+
+def test_the_next_commands_go_one_a_line_within_80_columns():
+    trials = pd.DataFrame([trial_row(1, reward=1500.0), trial_row(2, reward=2000.0)])
+    lines = lm.next_steps("results/run-7", trials, cfgmod.Config()).splitlines()
+    assert lines == ["next:", "  comanwalk plot results/run-7",
+                     "  comanwalk report results/run-7 --html",
+                     "  comanwalk snapshots results/run-7 --trial 1"]  # fmt: skip
+    assert max(map(len, lines)) <= 80
 
 
 def test_default_run_directory_names_speed_and_seed(short_cfg, tmp_path):

@@ -44,6 +44,33 @@ def test_stats_before_any_new_trial_have_no_eta_and_no_best():
     assert s.eta_s is None and s.rate_per_min == 0.0 and s.best_speed_error_mps is None
 
 
+def test_the_rate_and_eta_start_after_the_first_generation(trials):
+    """A first generation of 2 trials that took 20 s (start-up included), then 3 trials in
+    6 s: 2 s a trial from then on, not (26 s / 5 trials)."""
+    s = stats(trials, total=20, start=0, elapsed_s=26.0, speed_mps=0.05, since=(20.0, 2))
+    assert s.rate_per_min == pytest.approx(30.0)  # 3 trials in 6 s
+    assert s.eta_s == pytest.approx(15 * 2.0)  # 15 left at 2 s each
+    first = stats(trials.iloc[:2], total=20, start=0, elapsed_s=20.0, speed_mps=0.05,
+                  since=(20.0, 2))  # fmt: skip
+    assert first.eta_s is None and first.rate_per_min == 0.0  # no rate before a second one
+
+
+def test_the_display_remembers_its_first_generation_even_between_lines(trials, monkeypatch):
+    """Off a terminal the line comes every 5 %; the first generation's time is taken when it
+    is stored, not at the first line."""
+    import comanwalk.runs.progress as progress
+
+    clock = iter([0.0, 20.0, 22.0, 24.0, 26.0, 26.0])  # t0, then one tick per update / line
+    monkeypatch.setattr(progress.time, "monotonic", lambda: next(clock))
+    buf = io.StringIO()
+    bar = Progress(100, 0, buf, label="learn", speed_mps=0.05)
+    for k in (2, 3, 4, 5):  # the first generation is 2 trials at 20 s; a line at 5 only
+        bar.update(trials.iloc[:k])
+    (line,) = buf.getvalue().splitlines()
+    # 3 trials in the 6 s after the first generation: 95 left at 2 s each
+    assert "5/100 trials | 26s elapsed, ETA 3m10s | 30.0 trials/min" in line
+
+
 def test_format_duration():
     assert [format_duration(x) for x in (None, 0.4, 59.6, 61, 3599, 3720)] == [
         "-",
