@@ -69,9 +69,11 @@ reference), so integrating the rate gives back the position. A CSV gets a sideca
 holds it in its schema.
 
 Optuna: every stored trial becomes one trial of the study (--study-name, else named
-after the run directory) in the database URL, e.g. sqlite:///optuna.db: params = the gait
-parameters, value = reward, FAIL for infeasible/failed/timeout rows, measures as user
-attributes. Trials already in the study are skipped. View: optuna-dashboard URL."""
+after the run directory) in the database URL, e.g. sqlite:///optuna.db, in comanwalk's order
+(Optuna's trial n is comanwalk's n + 1, user attribute comanwalk_trial): params = the gait
+parameters (θ1_step_size_m, θ2_lateral_sway_m, ...), value = reward, feasible = the gait
+walks (outcome_index and the main measures as user attributes), times = when the trial ran.
+Trials already in the study are skipped. View: optuna-dashboard URL."""
 
 
 def export_command(

@@ -3,35 +3,73 @@
 The run store (``trials.parquet``, :mod:`comanwalk.runs.store`) stays the one source of
 truth; the mirror is a read-only view written beside it. Nothing is optimised by Optuna:
 every stored trial becomes one finished Optuna trial (``optuna.trial.create_trial`` +
-``Study.add_trial``), never an ask/tell.
+``Study.add_trial``), never an ask/tell. The choices below are made for what the dashboard
+shows (optuna-dashboard 0.21; the README's "The search in optuna-dashboard" has pictures).
 
 What a mirrored trial holds:
 
-* **params**: θ, the searched gait parameters (``cfg.gait.parameter_names``: step size and
-  lateral sway [m], then any extra searched parameter), each with a ``FloatDistribution``
-  over its box (``cfg.gait.bounds``; widened to hold a stored value outside it).
-* **value**: the reward (eq. 4) the optimizer was told; the study maximizes.
-* **state**: ``COMPLETE`` for a row with status ``ok`` (it may have fallen: falling is a
-  measured outcome with a reward); ``FAIL`` for ``infeasible``, ``failed`` and ``timeout``
-  rows (:data:`comanwalk.outcome.result.STATUSES`), which keep their params and user
-  attributes but no value (their reward is the attribute ``reward``).
-* **user attributes**: the stored columns of :data:`ATTR_COLUMNS` (``trial``,
-  ``generation``, ``seed``, ``status``, ``outcome``, ``fell``, ``fall_reason``,
-  ``speed_mps``, ``reward``, ``energy_j``, ``cost_of_transport``, ``foothold_error_m``;
-  units in the names, see :mod:`comanwalk.runs.columns`), ``error`` when there is one,
-  ``stable`` (:func:`comanwalk.outcome.criteria.is_stable`), and ``measures``: a dict of
-  every other column of the row (θ excepted), so that the whole row is there. NaN and null
+* **number**: Optuna numbers a study's trials from 0 in the order they are added, and the
+  mirror adds them in comanwalk's order, so the dashboard's trial *n* is comanwalk's trial
+  *n* + 1 (comanwalk counts from 1). The user attribute ``comanwalk_trial`` is comanwalk's
+  number, the one ``comanwalk simulate --run RUN --trial N`` takes. (A row the mirror cannot
+  use, a θ that is not a number, never in a real store, is skipped with a warning and the
+  later trials then sit one further down.)
+* **params**: θ, the searched gait parameters in ``cfg.gait.parameter_names``' order (step
+  size, lateral sway, then any extra searched parameter), named ``θ1_step_size_m``,
+  ``θ2_lateral_sway_m``, ``θ3_…`` (:func:`param_names`). The dashboard sorts parameters by
+  name wherever it lists them and its contour plot puts the first on x and the second on y:
+  with the index in front of the name the step size is on x and the lateral sway on y, as
+  in the paper's Figs. 8 and 10. Each has a ``FloatDistribution`` over its box
+  (``cfg.gait.bounds``; widened to hold a stored value outside it).
+* **value**: the reward (eq. 4) the optimizer was told, for every row (a row that is not
+  ``ok`` counts as fallen with V = 0 and has the reward that earned); the study maximizes
+  and its one metric is named ``reward``. Every trial is ``COMPLETE``: the dashboard's
+  contour plot pairs the parameters of all trials with the values of the complete ones by
+  position, so a ``FAIL`` trial among them would draw every later reward at the wrong θ.
+* **the outcome** (walk, creep, shuffle, stand, fall, infeasible, failed, timeout:
+  :func:`comanwalk.outcome.criteria.outcomes`), three ways. As Optuna's constraint:
+  ``constraints = [0]`` for a walk, ``[1]`` for any other outcome, so the dashboard draws
+  walking gaits in colour and the others grey ("Infeasible Trial") in its history, slice
+  and contour plots and its timeline. The reward already separates the stable gaits (above
+  1000) from the falls, so colour and height together tell walk, stable but not walking,
+  and fall apart. As the number ``outcome_index``, the outcome's place in
+  :data:`~comanwalk.outcome.criteria.OUTCOMES` (0 walk, 1 creep, 2 shuffle, 3 stand, 4 fall,
+  5 infeasible, 6 failed, 7 timeout): the dashboard offers numeric user attributes as the
+  y axis of its history and slice plots, so every outcome has its own row there. And as the
+  text ``outcome``.
+* **times**: ``datetime_start`` and ``datetime_complete`` are when the trial ran, as far as
+  the store tells (:func:`trial_times`): it records each trial's own wall time
+  (``wall_time_s``) and each session's start and workers (``run.json``), not when each
+  trial began. The first generation of a session starts at the session's start; each
+  generation's trials run on the session's workers in trial order, each taking a free worker
+  (on two workers a batch of two runs side by side), and the next generation starts when the
+  last of them ends. A trial's duration is therefore its measured wall time exactly; the
+  loop's own work between generations (ask, tell, store: ~60 ms) and the pool's start are
+  not stored, so the timeline runs slightly ahead of the clock (the §5 run at 0.05 m/s:
+  its last trial ends at 44 s of the 48 s run). A store that records no start at all
+  (grids and verify runs) is laid out from the moment the mirror first sees it.
+* **user attributes** (what the dashboard lists on a trial's page): ``comanwalk_trial``,
+  ``outcome_index``, the stored columns of :data:`ATTR_COLUMNS` (``generation``, ``seed``,
+  ``status``, ``outcome``, ``fell``, ``fall_reason``, ``speed_mps``, ``reward``,
+  ``energy_j``, ``cost_of_transport``, ``foothold_error_m``, ``step_error_m``,
+  ``planted_slide_m``, ``swing_contact_fraction``; units in the names, see
+  :mod:`comanwalk.runs.columns`), ``error`` when there is one, and ``stable`` (the outcome
+  is one of :data:`~comanwalk.outcome.criteria.STABLE_OUTCOMES`). The rest of the row (θ
+  and these excepted) is the trial's system attribute ``comanwalk:measures``
+  (:data:`MEASURES_ATTR`), a dict, so that the whole row is in the study. NaN and null
   become ``None``.
 
 The study (default name: the run directory's name) carries the run's configuration as
 user attributes: a flat summary for the dashboard (speed, seed, budget, servo, parameter
-names and boxes, …) and the whole resolved configuration under ``config``. A study that
+names and boxes, how to read numbers, outcomes and times, …) and the whole resolved
+configuration under ``config``; a new study also gets a note (the dashboard's Markdown
+note, when optuna-dashboard is installed) saying the same in a few lines. A study that
 already exists is reused if it mirrors the same experiment (the same configuration up to
-the execution settings, :func:`comanwalk.config.comparable`); any other study of that name
-is refused.
+the execution settings, :func:`comanwalk.config.comparable`) in this mirror format
+(:data:`FORMAT_VERSION`); any other study of that name is refused.
 
-Idempotent: a trial whose number (the user attribute ``trial``) is already in the study is
-skipped, so mirroring a resumed run, or the same run twice, adds each trial once.
+Idempotent: a trial whose number (the user attribute ``comanwalk_trial``) is already in the
+study is skipped, so mirroring a resumed run, or the same run twice, adds each trial once.
 
 Failures. Bad requests raise at construction: an ``optuna`` (or database driver) that is not
 installed → :class:`~comanwalk.errors.MissingLibraryError`; a storage URL that is not a
@@ -51,6 +89,7 @@ Optuna is imported only when a mirror is made: importing this module is cheap.
 
 from __future__ import annotations
 
+import datetime as _dt
 import math
 import warnings
 from collections.abc import Iterable, Mapping
@@ -66,13 +105,20 @@ if TYPE_CHECKING:  # pragma: no cover
 
 __all__ = [
     "ATTR_COLUMNS",
+    "FORMAT_VERSION",
     "MAX_FAILURES",
+    "MEASURES_ATTR",
+    "METRIC_NAME",
+    "TRIAL_ATTR",
     "MirrorWarning",
     "OptunaMirror",
     "check_storage",
     "default_study_name",
     "mirror_run",
+    "param_names",
+    "study_note",
     "study_summary",
+    "trial_times",
 ]
 
 #: Failed :meth:`OptunaMirror.add` calls in a row after which the mirror disables itself
@@ -80,13 +126,19 @@ __all__ = [
 MAX_FAILURES = 3
 #: Value of the study attribute ``format``.
 FORMAT = "comanwalk-optuna-mirror"
-FORMAT_VERSION = 1
+#: The mirror's format: 2 names θ ``θ1_step_size_m``, …, makes every trial ``COMPLETE``
+#: with the outcome as its constraint and ``outcome_index``, gives trials their times and
+#: ``comanwalk_trial``, and keeps the rest of a row in a system attribute (1 had the store's
+#: column names, ``FAIL`` trials, ``trial`` and a ``measures`` user attribute).
+FORMAT_VERSION = 2
+#: The name of the study's one metric (the dashboard's label of the objective).
+METRIC_NAME = "reward"
 _MAX_MESSAGE = 240
 #: Store columns mirrored as user attributes of their own (every other column of the row,
-#: θ excepted, goes into the one attribute ``measures``: Optuna writes each attribute with
-#: its own statements, ~3 ms each, so a few dozen per trial would slow a run's loop).
+#: θ excepted, goes into the one system attribute :data:`MEASURES_ATTR`: Optuna writes each
+#: attribute with its own statements, ~3 ms each, so a few dozen per trial would slow a
+#: run's loop).
 ATTR_COLUMNS = (
-    "trial",
     "generation",
     "seed",
     "status",
@@ -98,7 +150,17 @@ ATTR_COLUMNS = (
     "energy_j",
     "cost_of_transport",
     "foothold_error_m",
+    "step_error_m",
+    "planted_slide_m",
+    "swing_contact_fraction",
 )
+#: The system attribute of a trial that holds the rest of its row (a system attribute: the
+#: dashboard would print it as one line of a thousand characters, which widens the trial's
+#: page far past the screen).
+MEASURES_ATTR = "comanwalk:measures"
+#: The user attribute that holds comanwalk's trial number (the study's own numbers count
+#: from 0: the module docstring).
+TRIAL_ATTR = "comanwalk_trial"
 
 
 class MirrorWarning(UserWarning):
@@ -271,11 +333,127 @@ def _plain(value):
     return str(value)
 
 
+def param_names(names: Iterable[str]) -> dict[str, str]:
+    """The Optuna parameter name of each searched store column, in the configuration's order:
+    ``θ1_step_size_m``, ``θ2_lateral_sway_m``, ``θ3_…`` (the index zero-padded when there
+    are ten or more), so that sorting by name, as the dashboard does, keeps θ's order."""
+    names = list(names)
+    width = len(str(len(names)))
+    return {name: f"θ{i:0{width}d}_{name}" for i, name in enumerate(names, start=1)}
+
+
+def _instant(value) -> _dt.datetime | None:
+    """An ISO 8601 time as an aware datetime (a time without an offset is UTC, as
+    ``run.json`` writes them with one); None when ``value`` names no time."""
+    if not isinstance(value, str):
+        return None
+    try:
+        t = _dt.datetime.fromisoformat(value.strip())
+    except ValueError:
+        return None
+    return t.replace(tzinfo=_dt.UTC) if t.tzinfo is None else t
+
+
+def _workers(value) -> int:
+    """A recorded number of workers: a positive integer, else 1."""
+    ok = isinstance(value, int) and not isinstance(value, bool) and value >= 1
+    return value if ok else 1
+
+
+def _sessions(meta: Mapping) -> list[tuple[int, _dt.datetime, int]]:
+    """``(trials stored before, start, workers)`` of each session ``run.json`` records, in
+    order; a run stored before sessions were recorded gives its start, if any."""
+    out = []
+    for s in meta.get("sessions") or []:
+        if not isinstance(s, Mapping):
+            continue
+        start, before = _instant(s.get("started")), s.get("trials_before")
+        if start is not None and isinstance(before, int) and not isinstance(before, bool):
+            out.append((before, start, _workers(s.get("workers"))))
+    if not out and (start := _instant(meta.get("started"))) is not None:
+        run = (meta.get("config") or {}).get("run")
+        out.append((0, start, _workers(run.get("workers") if isinstance(run, Mapping) else None)))
+    return sorted(out, key=lambda x: x[0])
+
+
+def _seconds(value) -> float:
+    """A stored wall time [s] as a duration: 0 when missing, not finite or negative."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        return 0.0
+    return v if math.isfinite(v) and v > 0 else 0.0
+
+
+def trial_times(
+    rows: Iterable[Mapping], meta: Mapping, *, start: _dt.datetime | None = None
+) -> dict[int, tuple[_dt.datetime, _dt.datetime]]:
+    """When each trial ran, ``{trial: (start, end)}`` (aware datetimes), from what the store
+    records: each row's ``trial``, ``generation`` and ``wall_time_s`` [s], and the sessions
+    of ``meta`` (``run.json``: each one's start, trials stored before it, workers).
+
+    The first generation of a session starts at the session's start. A generation's trials
+    take, in trial order, the worker that is free first (of the session's workers), each for
+    its wall time; the next generation starts when the generation's last trial ends. So a
+    trial lasts exactly its measured wall time, and the time the loop spends between
+    generations, which the store does not record, is left out (the module docstring). A
+    ``meta`` without any start uses ``start`` for one session on one worker; without that
+    either, the answer is empty. A row without a generation is a generation of its own.
+    """
+    sessions = _sessions(meta)
+    if not sessions and start is not None:
+        sessions = [(0, start if start.tzinfo else start.replace(tzinfo=_dt.UTC), 1)]
+    if not sessions:
+        return {}
+    work: dict[int, dict[int, list[tuple[int, float]]]] = {}
+    for r in rows:
+        n = int(r["trial"])
+        gen = r.get("generation")
+        gen = n if gen is None or (isinstance(gen, float) and math.isnan(gen)) else int(gen)
+        where = 0
+        for i, (before, _, _) in enumerate(sessions):
+            if before < n:
+                where = i
+        work.setdefault(where, {}).setdefault(gen, []).append((n, _seconds(r.get("wall_time_s"))))
+    out = {}
+    for where, generations in work.items():
+        _, clock, workers = sessions[where]
+        for gen in sorted(generations):
+            trials = sorted(generations[gen])
+            free = [clock] * max(1, min(workers, len(trials)))
+            for n, wall in trials:
+                w = free.index(min(free))
+                begin = free[w]
+                free[w] = begin + _dt.timedelta(seconds=wall)
+                out[n] = (begin, free[w])
+            clock = max(free)
+    return out
+
+
+def _optuna_time(t: _dt.datetime) -> _dt.datetime:
+    """An aware time as Optuna keeps its own: naive, in this machine's local time."""
+    return t.astimezone().replace(tzinfo=None)
+
+
+def _outcomes(records: list[dict]) -> list[str]:
+    """The outcome of each stored row or row dict, by the one outcome reader
+    (:func:`comanwalk.outcome.criteria.outcomes`: the stored label, else the rule)."""
+    import pandas as pd
+
+    from comanwalk.outcome.criteria import outcomes
+
+    if not records:
+        return []
+    return [str(o) for o in outcomes(pd.DataFrame.from_records(records))]
+
+
 def study_summary(cfg: Config, directory: str | Path) -> dict:
     """The study's user attributes: a flat summary of the run's configuration for the
-    dashboard, and the whole configuration (``config``)."""
+    dashboard, how to read the trials (numbers, parameters, outcomes, times), and the whole
+    configuration (``config``)."""
     from comanwalk import __version__
     from comanwalk import config as cfgmod
+    from comanwalk.outcome.criteria import OUTCOMES
 
     gait = cfg.gait
     return {
@@ -294,10 +472,39 @@ def study_summary(cfg: Config, directory: str | Path) -> dict:
             n: [float(lo), float(hi)]
             for n, (lo, hi) in zip(gait.parameter_names, gait.bounds, strict=True)
         },
-        "value": "reward (eq. 4), maximized",
-        "failed_trials": "status infeasible, failed or timeout (reward in user attr 'reward')",
+        "params": param_names(gait.parameter_names),
+        "value": f"{METRIC_NAME} (eq. 4), maximized; every trial is COMPLETE",
+        "trial_numbers": f"Optuna's trial n is comanwalk's trial n + 1 (user attr {TRIAL_ATTR})",
+        "feasible": "the gait walks: constraints [0] for outcome walk, [1] for any other",
+        "outcome_index": {str(i): name for i, name in enumerate(OUTCOMES)},
+        "times": "start of the session + the trials' wall times on its workers, generation "
+        "after generation (the loop's time between generations left out)",
         "config": cfgmod.plain(cfgmod.to_dict(cfg)),
     }
+
+
+def study_note(summary: Mapping) -> str:
+    """The study's note for the dashboard (Markdown): the run, and how to read its trials."""
+    params = ", ".join(f"`{v}`" for v in summary["params"].values())
+    legend = ", ".join(f"{i} {name}" for i, name in summary["outcome_index"].items())
+    return (
+        f"**comanwalk run** `{summary['run_directory']}`: V_d = "
+        f"{summary['desired_speed_mps']:g} m/s, seed {summary['seed']}, "
+        f"{summary['trial_budget']} trials, servo {summary['servo']}.\n\n"
+        "* **Trial numbers**: this dashboard counts from 0 in the order the trials were "
+        "added, comanwalk's order, so its trial *n* is comanwalk's trial *n* + 1 (user "
+        f"attribute `{TRIAL_ATTR}`, the number `comanwalk simulate --run RUN --trial N` "
+        "takes).\n"
+        f"* **Objective** `{METRIC_NAME}`: eq. (4), maximized; above 1000 the robot did not "
+        "fall.\n"
+        f"* **Parameters** {params} [m], step size first: the contour plot's x and y.\n"
+        "* **Feasible** means the gait walks; grey (*Infeasible*) trials creep, shuffle, "
+        "stand, fall, were infeasible plans, failed or timed out. The user attribute "
+        f"`outcome_index` ({legend}) can be the y axis of the history and slice plots.\n"
+        "* **Times**: each trial lasts its measured wall time; the store does not record "
+        "when each began, so they are laid out from the session's start on its workers, "
+        "generation after generation.\n"
+    )
 
 
 class OptunaMirror:
@@ -349,6 +556,7 @@ class OptunaMirror:
         self.warnings: list[str] = []
         self._emit = emit_warnings
         self._names = tuple(cfg.gait.parameter_names)
+        self._params = param_names(self._names)
         self._bounds = {
             n: (float(lo), float(hi))
             for n, (lo, hi) in zip(self._names, cfg.gait.bounds, strict=True)
@@ -358,6 +566,8 @@ class OptunaMirror:
         self._known: set[int] = set()
         self._stale = True  # read the trial numbers in the study before the next write
         self._pending: dict[int, dict] = {}
+        self._seen: dict[int, dict] = {}  # trial → what trial_times needs, of every row given
+        self._first_seen: _dt.datetime | None = None  # the layout's start without run.json's
         self._failures = 0
         self._open_error: str | None = None
         self._last_error: str | None = None
@@ -424,6 +634,12 @@ class OptunaMirror:
                 "RUN_DIR --optuna-storage URL --study-name NAME) or another storage"
             )
         attrs = study.user_attrs
+        if attrs.get("format") == FORMAT and attrs.get("format_version") != FORMAT_VERSION:
+            raise UsageError(
+                f"{where} was mirrored in format {attrs.get('format_version')} by another "
+                f"comanwalk (this one writes format {FORMAT_VERSION}): mirror into another "
+                "study (export RUN_DIR --optuna-storage URL --study-name NAME) or another storage"
+            )
         if attrs.get("format") == FORMAT:
             mine = cfgmod.comparable(self._summary["config"])
             try:
@@ -445,26 +661,36 @@ class OptunaMirror:
             )
         for key, value in self._summary.items():
             study.set_user_attr(key, value)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+            study.set_metric_names([METRIC_NAME])
+        try:  # the dashboard's note: only where the dashboard is installed
+            from optuna_dashboard import save_note
+        except ImportError:
+            return
+        save_note(study, study_note(self._summary))
 
     @staticmethod
     def _numbers_in(study) -> set[int]:
         out = set()
         for t in study.get_trials(deepcopy=False):
-            number = t.user_attrs.get("trial")
+            number = t.user_attrs.get(TRIAL_ATTR)
             if isinstance(number, int) and not isinstance(number, bool):
                 out.add(number)
         return out
 
-    def _frozen(self, row: Mapping):
-        """The Optuna trial of one stored row.
+    def _frozen(self, row: Mapping, outcome: str, when):
+        """The Optuna trial of one stored row, its outcome (:func:`_outcomes`) and times
+        (``(start, end)`` from :func:`trial_times`, or None: Optuna's own, now).
 
         Raises:
-            ValueError: a θ that is not a finite number (or a value Optuna refuses).
+            ValueError: a θ or reward that is not a finite number (or a value Optuna
+                refuses).
         """
         import optuna
         from optuna.distributions import FloatDistribution
 
-        from comanwalk.outcome.criteria import is_stable, outcome_of
+        from comanwalk.outcome.criteria import OUTCOMES, STABLE_OUTCOMES
 
         params, dists = {}, {}
         for name in self._names:
@@ -472,27 +698,58 @@ class OptunaMirror:
             if not isinstance(v, int | float) or isinstance(v, bool):
                 raise ValueError(f"{name} is {row[name]!r}, not a finite number")
             lo, hi = self._bounds[name]
-            params[name] = float(v)
-            dists[name] = FloatDistribution(min(lo, float(v)), max(hi, float(v)))
-        attrs = {k: _plain(row[k]) for k in ATTR_COLUMNS if k in row}
-        if not attrs.get("outcome"):  # a row dict not (yet) read back from the store
-            attrs["outcome"] = outcome_of(row)
+            params[self._params[name]] = float(v)
+            dists[self._params[name]] = FloatDistribution(min(lo, float(v)), max(hi, float(v)))
+        reward = _plain(row["reward"])
+        if not isinstance(reward, int | float) or isinstance(reward, bool):
+            raise ValueError(f"reward is {row['reward']!r}, not a finite number")
+        attrs = {TRIAL_ATTR: int(row["trial"]), "outcome_index": OUTCOMES.index(outcome)}
+        attrs.update({k: _plain(row[k]) for k in ATTR_COLUMNS if k in row})
+        attrs["outcome"] = outcome
         if row.get("error"):
             attrs["error"] = _plain(row["error"])
-        attrs["stable"] = bool(is_stable(row))
-        attrs["measures"] = {
-            k: _plain(v) for k, v in row.items() if k not in params and k not in attrs
+        attrs["stable"] = outcome in STABLE_OUTCOMES
+        measures = {
+            k: _plain(v)
+            for k, v in row.items()
+            if k not in self._names and k not in attrs and k != "trial"
         }
-        reward = _plain(row["reward"])
-        ok = row["status"] == "ok" and isinstance(reward, int | float)
-        state = optuna.trial.TrialState.COMPLETE if ok else optuna.trial.TrialState.FAIL
-        return optuna.trial.create_trial(
-            state=state,
-            value=float(reward) if ok else None,
+        trial = optuna.trial.create_trial(
+            state=optuna.trial.TrialState.COMPLETE,
+            value=float(reward),
             params=params,
             distributions=dists,
             user_attrs=attrs,
+            # The list form of the system attribute: optuna-dashboard 0.21 reads only that
+            # one, Optuna 5 reads it as the constraint "0" (its create_trial(constraints=)
+            # writes named keys, which the dashboard does not see).
+            system_attrs={
+                "constraints": [0.0 if outcome == "walk" else 1.0],
+                MEASURES_ATTR: measures,
+            },
         )
+        if when is not None:
+            trial.datetime_start, trial.datetime_complete = (_optuna_time(t) for t in when)
+        return trial
+
+    def _times(self, records: list[dict]) -> dict:
+        """:func:`trial_times` of every row given so far (a generation's rows start where
+        the earlier generations of their session ended), with ``run.json`` as it is now."""
+        from comanwalk.runs.store import read_meta
+
+        for r in records:
+            self._seen[int(r["trial"])] = {
+                "trial": int(r["trial"]),
+                "generation": r.get("generation"),
+                "wall_time_s": r.get("wall_time_s"),
+            }
+        if self._first_seen is None:
+            self._first_seen = _dt.datetime.now(_dt.UTC)
+        try:
+            meta = read_meta(self.directory)
+        except Exception:  # noqa: BLE001 - no readable run.json: no recorded start
+            meta = {}
+        return trial_times(self._seen.values(), meta, start=self._first_seen)
 
     def _records(self, rows) -> list[dict]:
         """Stored rows as dicts (from a table or an iterable of mappings).
@@ -543,16 +800,19 @@ class OptunaMirror:
         todo = dict(self._pending)
         for r in records:
             todo.setdefault(int(r["trial"]), r)
+        times = self._times(records)
+        numbers = sorted(todo)
+        labels = dict(zip(numbers, _outcomes([todo[n] for n in numbers]), strict=True))
         added = 0
         try:
             if self._stale:
                 self._known = self._numbers_in(self._study)
                 self._stale = False
-            for number in sorted(todo):
+            for number in numbers:
                 if number in self._known:
                     continue
                 try:
-                    frozen = self._frozen(todo[number])
+                    frozen = self._frozen(todo[number], labels[number], times.get(number))
                 except (ValueError, TypeError) as exc:  # one unusable row: skip it, go on
                     self._warn(f"Optuna mirror: trial {number} skipped ({exc})")
                     self._known.add(number)  # never retried: the row will not change

@@ -619,7 +619,7 @@ def test_a_trajectory_and_a_mirror_in_one_command(cli, run_dir, tmp_path):
     assert said[0] == "export: re-planning trial 1" and said[-1].startswith("export: done")
     assert read_metadata(out)["rate_hz"] == 500.0
     study = optuna.load_study(study_name="run", storage=f"sqlite:///{db}")
-    assert sorted(t.user_attrs["trial"] for t in study.trials) == [1, 2, 3]
+    assert sorted(t.user_attrs["comanwalk_trial"] for t in study.trials) == [1, 2, 3]
 
 
 def test_help_documents_the_columns_and_units(cli):

@@ -255,7 +255,7 @@ def test_a_locked_database_never_holds_up_the_run_and_catches_up(tmp_path):
     feed.submit(run.trials.iloc[3:])
     feed.close(60.0)
     study = optuna.load_study(study_name="v0.05-lock", storage=f"sqlite:///{db}")
-    assert sorted(t.user_attrs["trial"] for t in study.trials) == [1, 2, 3, 4]
+    assert sorted(t.user_attrs["comanwalk_trial"] for t in study.trials) == [1, 2, 3, 4]
 
 
 @pytest.mark.slow

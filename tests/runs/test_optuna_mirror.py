@@ -1,9 +1,11 @@
 """Tests of comanwalk.runs.optuna_mirror: a run's stored trials as an Optuna study.
 
 Each test mirrors into a fresh SQLite file and reads the study back with Optuna's own
-``optuna.load_study``. The synthetic store has one row of every status (two ``ok`` rows, one
-of which fell, and one each ``infeasible``, ``failed``, ``timeout``); the committed run
-``results/reproduction/v0.05-seed1`` (read only) gives real rows, one of them infeasible.
+``optuna.load_study`` (and, where it matters what the dashboard shows, through
+optuna-dashboard's own server code). The synthetic store has one row of every status (two
+``ok`` rows, one walking and one fallen, and one each ``infeasible``, ``failed``,
+``timeout``); the committed run ``results/reproduction/v0.05-seed1`` (read only) gives real
+rows, one of them infeasible.
 Optuna writes each trial with several statements (~50 ms on this machine), so the tests
 mirror a few rows, not whole runs.
 """
@@ -18,7 +20,6 @@ import sys
 import warnings
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 import pytest
 from support import assert_one_line_error, invoke, trial_row
@@ -30,7 +31,8 @@ from comanwalk.runs.optuna_mirror import MirrorWarning, OptunaMirror, mirror_run
 from comanwalk.runs.store import RunStore, load_run
 
 optuna = pytest.importorskip("optuna")
-COMPLETE, FAIL = optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.FAIL
+COMPLETE = optuna.trial.TrialState.COMPLETE
+STEP, SWAY = "θ1_step_size_m", "θ2_lateral_sway_m"
 COMMITTED = Path(__file__).resolve().parents[2] / "results" / "reproduction" / "v0.05-seed1"
 
 ROWS = [
@@ -92,7 +94,7 @@ def mirrored(tmp_path_factory):
 
 
 def by_trial(study) -> dict:
-    return {t.user_attrs["trial"]: t for t in study.get_trials(deepcopy=False)}
+    return {t.user_attrs["comanwalk_trial"]: t for t in study.get_trials(deepcopy=False)}
 
 
 # --------------------------------------------------------------------------------------------
@@ -111,20 +113,16 @@ def test_every_stored_trial_is_in_the_study(mirrored):
     for row in stored.to_dict("records"):
         t = trials[row["trial"]]
         # θ exactly (float64 through SQLite), over the run's gait box.
-        assert t.params == {
-            "step_size_m": row["step_size_m"],
-            "lateral_sway_m": row["lateral_sway_m"],
-        }
-        assert t.distributions["step_size_m"] == optuna.distributions.FloatDistribution(0.005, 0.15)
-        assert t.distributions["lateral_sway_m"] == optuna.distributions.FloatDistribution(0.0, 0.1)
+        assert t.params == {STEP: row["step_size_m"], SWAY: row["lateral_sway_m"]}
+        assert t.distributions[STEP] == optuna.distributions.FloatDistribution(0.005, 0.15)
+        assert t.distributions[SWAY] == optuna.distributions.FloatDistribution(0.0, 0.1)
         assert t.user_attrs["status"] == row["status"] and t.user_attrs["reward"] == row["reward"]
         assert t.user_attrs["generation"] == row["generation"]
         assert t.user_attrs["seed"] == row["seed"] and t.user_attrs["outcome"] == row["outcome"]
-        assert t.user_attrs["measures"]["distance_m"] == row["distance_m"]
-        if row["status"] == "ok":
-            assert t.state == COMPLETE and t.value == row["reward"]
-        else:
-            assert t.state == FAIL and t.value is None
+        assert t.system_attrs["comanwalk:measures"]["distance_m"] == row["distance_m"]
+        assert "measures" not in t.user_attrs and "trial" not in t.user_attrs
+        # Every row is a COMPLETE trial with the reward the optimizer was told.
+        assert t.state == COMPLETE and t.value == row["reward"]
     assert trials[1].user_attrs["stable"] is True and trials[1].user_attrs["speed_mps"] == 0.0497
     assert trials[2].user_attrs["fell"] is True and trials[2].user_attrs["stable"] is False
     assert trials[2].user_attrs["fall_reason"] == "trunk tilted 0.61 rad"
@@ -137,7 +135,7 @@ def test_every_stored_trial_is_in_the_study(mirrored):
         "failed",
         "timeout",
     ]
-    assert study.best_trial.user_attrs["trial"] == 1 and study.best_value == 1999.4
+    assert study.best_trial.user_attrs["comanwalk_trial"] == 1 and study.best_value == 1999.4
 
 
 def test_the_study_carries_the_runs_configuration(mirrored):
@@ -161,18 +159,27 @@ def test_committed_rows_mirror_with_their_real_types(url):
     study = optuna.load_study(study_name="v0.05-seed1", storage=url)
     trials = by_trial(study)
     assert sorted(trials) == list(range(1, 16))
-    failed = sorted(n for n, t in trials.items() if t.state == FAIL)
-    assert failed == rows.loc[rows["status"] != "ok", "trial"].tolist() == [13]
+    infeasible = sorted(n for n, t in trials.items() if t.user_attrs["outcome"] == "infeasible")
+    assert infeasible == rows.loc[rows["status"] != "ok", "trial"].tolist() == [13]
+    assert (
+        trials[13].state == COMPLETE
+        and trials[13].value == rows.loc[12, "reward"] == 778.8007830714049
+    )
     for row in rows.to_dict("records"):
         t = trials[row["trial"]]
-        assert t.params["step_size_m"] == row["step_size_m"]
-        assert t.params["lateral_sway_m"] == row["lateral_sway_m"]
-        if row["status"] == "ok":
-            assert t.value == row["reward"]
-        parent = t.user_attrs["measures"]["parent"]
+        assert t.params[STEP] == row["step_size_m"] and t.params[SWAY] == row["lateral_sway_m"]
+        assert t.value == row["reward"]
+        parent = t.system_attrs["comanwalk:measures"]["parent"]
         assert parent is None if pd.isna(row["parent"]) else parent == int(row["parent"])
-    best = rows.loc[rows["status"] == "ok", "reward"].idxmax()
-    assert study.best_trial.user_attrs["trial"] == rows.loc[best, "trial"]
+    # None of these rows walks (the paper's servo shuffles): none is feasible, and Optuna's
+    # best trial, the best feasible one, does not exist; the dashboard's card shows the
+    # storage's best value, the largest reward.
+    assert not any(t.user_attrs["outcome"] == "walk" for t in trials.values())
+    with pytest.raises(ValueError, match="feasible"):
+        _ = study.best_trial
+    best = rows["reward"].idxmax()
+    best_id = study._storage.get_best_trial(study._study_id).user_attrs["comanwalk_trial"]
+    assert best_id == rows.loc[best, "trial"]
 
 
 def test_searched_extra_parameters_are_params(tmp_path, url):
@@ -184,19 +191,239 @@ def test_searched_extra_parameters_are_params(tmp_path, url):
     run_dir = make_run(tmp_path / "run3d", rows, cfg)
     name, added = mirror_run(run_dir, url)
     trials = by_trial(optuna.load_study(study_name=name, storage=url))
-    assert added == 2 and trials[1].params["com_height_m"] == 0.47
-    assert set(trials[2].params) == {"step_size_m", "lateral_sway_m", "com_height_m"}
-    dist = trials[2].distributions["com_height_m"]
+    assert added == 2 and trials[1].params["θ3_com_height_m"] == 0.47
+    assert list(trials[2].params) == [STEP, SWAY, "θ3_com_height_m"] == sorted(trials[2].params)
+    dist = trials[2].distributions["θ3_com_height_m"]
     assert (dist.low, dist.high) == (0.44, 0.53)
-    assert trials[1].user_attrs["measures"]["swing_height_m"] == 0.03  # not searched: an attr
+    # not searched: a measure
+    assert trials[1].system_attrs["comanwalk:measures"]["swing_height_m"] == 0.03
 
 
 def test_a_stored_value_outside_the_box_widens_its_distribution(tmp_path, url):
     run_dir = make_run(tmp_path / "r", [trial_row(1, step_size_m=0.2)])
     name, added = mirror_run(run_dir, url)
     (t,) = optuna.load_study(study_name=name, storage=url).trials
-    assert added == 1 and t.params["step_size_m"] == 0.2
-    assert (t.distributions["step_size_m"].low, t.distributions["step_size_m"].high) == (0.005, 0.2)
+    assert added == 1 and t.params[STEP] == 0.2
+    assert (t.distributions[STEP].low, t.distributions[STEP].high) == (0.005, 0.2)
+
+
+# --------------------------------------------------------------------------------------------
+# What the dashboard shows: the metric, the numbers, the times, θ's order, the outcome
+# --------------------------------------------------------------------------------------------
+
+#: One row of each outcome, in the order of criteria.OUTCOMES (walk, creep, shuffle, stand,
+#: fall, infeasible, failed, timeout): trial n has outcome_index n - 1.
+OUTCOME_ROWS = [
+    trial_row(1),  # lifted feet, foothold within 1 cm: walk
+    trial_row(2, foothold_error_m=0.014),  # a step missed by more: creep
+    trial_row(3, swing_contact_fraction=0.4),  # a swing foot down 40 % of mid-swing
+    trial_row(4, max_swing_load_n=math.nan, foothold_error_m=math.nan),  # no steps: stand
+    trial_row(5, fell=True, fall_reason="pelvis below 0.30 m", reward=420.0),
+    trial_row(6, status="infeasible", fell=True, fall_reason="infeasible plan", reward=778.8),
+    trial_row(7, status="failed", fell=True, error="ValueError: boom", reward=778.8),
+    trial_row(8, status="timeout", fell=True, error="over 300 s", reward=778.8),
+]
+
+
+def test_the_metric_is_named_reward(mirrored):
+    run_dir, url, (name, _) = mirrored
+    study = optuna.load_study(study_name=name, storage=url)
+    assert study.metric_names == ["reward"]
+    # what the dashboard's server reads for its objective's label
+    named = pytest.importorskip("optuna_dashboard._named_objectives")
+    system = study._storage.get_study_system_attrs(study._study_id)
+    assert named.get_objective_names(system) == ["reward"]
+
+
+def test_optuna_numbers_are_comanwalks_minus_one(mirrored, url):
+    run_dir, url_mirrored, (name, _) = mirrored
+    study = optuna.load_study(study_name=name, storage=url_mirrored)
+    pairs = [(t.number, t.user_attrs["comanwalk_trial"]) for t in study.trials]
+    assert pairs == [(0, 1), (1, 2), (2, 3), (3, 4), (4, 5)]
+    # a real run, mirrored in two calls as a resumed run is
+    run = load_run(COMMITTED)
+    mirror = OptunaMirror(url, run.config, COMMITTED)
+    assert mirror.add(run.trials.head(6)) == 6 and mirror.add(run.trials.head(11)) == 5
+    study = optuna.load_study(study_name="v0.05-seed1", storage=url)
+    assert [t.number + 1 for t in study.trials] == list(range(1, 12))
+    assert [t.user_attrs["comanwalk_trial"] for t in study.trials] == list(range(1, 12))
+    # the study's note says so, for the dashboard's reader
+    dashboard = pytest.importorskip("optuna_dashboard")
+    note = dashboard.get_note(study)
+    assert "its trial *n* is comanwalk's trial *n* + 1" in note
+    assert "`θ1_step_size_m`, `θ2_lateral_sway_m`" in note
+
+
+@pytest.fixture
+def tokyo(monkeypatch):
+    """This process in UTC+9 (no daylight saving), so that Optuna's local times differ from
+    the store's UTC ones; the zone is restored afterwards."""
+    import time
+
+    monkeypatch.setenv("TZ", "Asia/Tokyo")
+    time.tzset()
+    yield
+    monkeypatch.undo()
+    time.tzset()
+
+
+#: Two sessions: two workers from 22:33:22 UTC, then (resumed after trial 5) one worker from
+#: 00:10 at UTC+1, i.e. 23:10 UTC. Trials [wall time s]: generation 1 = 1 [0.5], 2 [0.25],
+#: 3 [1.0]; generation 2 = 4 [2.0], 5 [0.125]; generation 3 = 6 [0.75], 7 [1.5].
+SESSIONS = [
+    {"started": "2026-12-19T22:33:22+00:00", "trials_before": 0, "workers": 2},
+    {"started": "2026-12-20T00:10:00+01:00", "trials_before": 5, "workers": 1},
+]
+TIMED = [
+    trial_row(1, generation=1, wall_time_s=0.5),
+    trial_row(2, generation=1, wall_time_s=0.25),
+    trial_row(3, generation=1, wall_time_s=1.0),
+    trial_row(4, generation=2, wall_time_s=2.0),
+    trial_row(5, generation=2, wall_time_s=0.125),
+    trial_row(6, generation=3, wall_time_s=0.75),
+    trial_row(7, generation=3, wall_time_s=1.5),
+]
+#: (start, end) of each trial in Tokyo's local time (UTC+9), as Optuna keeps them: trial 3
+#: takes the worker trial 2 freed at 0.25 s; generation 2 starts when trial 3 ends (1.25 s);
+#: the second session's one worker runs 6 and then 7.
+EXPECTED_TIMES = {
+    1: ("2026-12-20 07:33:22", "2026-12-20 07:33:22.500000"),
+    2: ("2026-12-20 07:33:22", "2026-12-20 07:33:22.250000"),
+    3: ("2026-12-20 07:33:22.250000", "2026-12-20 07:33:23.250000"),
+    4: ("2026-12-20 07:33:23.250000", "2026-12-20 07:33:25.250000"),
+    5: ("2026-12-20 07:33:23.250000", "2026-12-20 07:33:23.375000"),
+    6: ("2026-12-20 08:10:00", "2026-12-20 08:10:00.750000"),
+    7: ("2026-12-20 08:10:00.750000", "2026-12-20 08:10:02.250000"),
+}
+
+
+def test_trial_times_come_from_the_store(tmp_path, url, tokyo):
+    import datetime as dt
+
+    cfg = config.Config()
+    store = RunStore.create(
+        tmp_path / "timed", {"config": config.to_dict(cfg), "seed": 0, "sessions": SESSIONS}
+    )
+    for g in (1, 2, 3):
+        store.append([r for r in TIMED if r["generation"] == g])
+    store.unlock()
+    # the live mirror, one generation at a time as learn feeds it, and export agree
+    mirror = OptunaMirror(url, cfg, tmp_path / "timed")
+    for g in (1, 2, 3):
+        assert mirror.add([r for r in TIMED if r["generation"] == g]) == len(
+            [r for r in TIMED if r["generation"] == g]
+        )
+    assert mirror_run(tmp_path / "timed", url, study_name="exported") == ("exported", 7)
+    for name in ("timed", "exported"):
+        trials = by_trial(optuna.load_study(study_name=name, storage=url))
+        got = {n: (str(t.datetime_start), str(t.datetime_complete)) for n, t in trials.items()}
+        assert got == EXPECTED_TIMES
+        for row in TIMED:  # each lasts its wall time, to the microsecond
+            t = trials[row["trial"]]
+            assert t.datetime_complete - t.datetime_start == dt.timedelta(
+                seconds=row["wall_time_s"]
+            )
+    # the same layout in aware times, from the pure function
+    times = optuna_mirror.trial_times(TIMED, {"sessions": SESSIONS})
+    assert times[7] == (
+        dt.datetime(2026, 12, 19, 23, 10, 0, 750000, tzinfo=dt.UTC),
+        dt.datetime(2026, 12, 19, 23, 10, 2, 250000, tzinfo=dt.UTC),
+    )
+
+
+def test_trial_times_of_the_committed_run():
+    """The §5 run at 0.05 m/s (batches of two on two workers): each generation's two trials
+    start together, when the one before ended; the last ends 43.824 s after the start
+    recorded in run.json (which was updated 48 s after it)."""
+    import datetime as dt
+
+    run = load_run(COMMITTED)
+    meta = json.loads((COMMITTED / "run.json").read_text())
+    times = optuna_mirror.trial_times(run.trials.to_dict("records"), meta)
+    start = dt.datetime(2026, 12, 19, 22, 33, 22, tzinfo=dt.UTC)
+    assert sorted(times) == list(range(1, 121)) and times[1][0] == times[2][0] == start
+    previous_end = start
+    for _, rows in run.trials.groupby("generation"):
+        first, second = rows["trial"].tolist()
+        assert times[first][0] == times[second][0] == previous_end
+        for n, wall in zip(rows["trial"], rows["wall_time_s"], strict=True):
+            assert times[n][1] - times[n][0] == dt.timedelta(seconds=wall)
+        previous_end = max(times[first][1], times[second][1])
+    assert round((times[120][1] - start).total_seconds(), 3) == 43.824
+    # without any start recorded (grids, verify runs): from the start given, on one worker
+    assert optuna_mirror.trial_times(TIMED, {}) == {}
+    moved = optuna_mirror.trial_times(TIMED, {}, start=start)
+    assert moved[1][0] == start and moved[7][1] == start + dt.timedelta(seconds=6.125)
+
+
+def test_theta_is_ordered_step_size_first(mirrored):
+    """The dashboard lists parameters sorted by name and its contour plot takes the first two
+    as x and y: the names put θ's order first."""
+    assert optuna_mirror.param_names(["step_size_m", "lateral_sway_m", "com_height_m"]) == {
+        "step_size_m": "θ1_step_size_m",
+        "lateral_sway_m": "θ2_lateral_sway_m",
+        "com_height_m": "θ3_com_height_m",
+    }
+    ten = optuna_mirror.param_names([f"p{k}" for k in range(10)])
+    assert list(ten.values())[::9] == ["θ01_p0", "θ10_p9"]
+    assert sorted(ten.values()) == list(ten.values())
+    # the dashboard's server, on the mirrored study: step size first, lateral sway second
+    cache = pytest.importorskip("optuna_dashboard._inmemory_cache")
+    run_dir, url, (name, _) = mirrored
+    study = optuna.load_study(study_name=name, storage=url)
+    intersection, union, _, _ = cache.get_cached_extra_study_property(
+        cache.InMemoryCache(), study._study_id, study.get_trials(deepcopy=False)
+    )
+    assert [n for n, _ in intersection] == [n for n, _ in union] == [STEP, SWAY]
+
+
+def test_the_outcome_is_the_constraint_and_outcome_index(tmp_path, url):
+    run_dir = make_run(tmp_path / "outcomes", OUTCOME_ROWS)
+    name, added = mirror_run(run_dir, url)
+    study = optuna.load_study(study_name=name, storage=url)
+    trials = study.trials
+    assert added == 8 and all(t.state == COMPLETE for t in trials)
+    assert [t.user_attrs["outcome"] for t in trials] == [
+        "walk",
+        "creep",
+        "shuffle",
+        "stand",
+        "fall",
+        "infeasible",
+        "failed",
+        "timeout",
+    ]
+    assert [t.user_attrs["outcome_index"] for t in trials] == [0, 1, 2, 3, 4, 5, 6, 7]
+    assert [t.user_attrs["stable"] for t in trials] == [True] * 4 + [False] * 4
+    assert [t.system_attrs["constraints"] for t in trials] == [[0.0]] + [[1.0]] * 7
+    assert [t.constraints for t in trials] == [{"0": 0.0}] + [{"0": 1.0}] * 7  # Optuna's view
+    assert [t.value for t in trials] == [2000.0] * 4 + [420.0] + [778.8] * 3
+    assert study.best_trial.number == 0  # Optuna's best: the best feasible, a walking gait
+    # what the dashboard's server sends its plots: one feasible trial, seven infeasible
+    serializer = pytest.importorskip("optuna_dashboard._serializer")
+    sent = [serializer.serialize_frozen_trial(study._study_id, t, {}) for t in trials]
+    assert [s["constraints"] for s in sent] == [[0.0]] + [[1.0]] * 7
+    assert [s["state"] for s in sent] == ["Complete"] * 8
+    # outcome_index is a number in every trial: the dashboard offers it as a plot's y axis
+    cache = pytest.importorskip("optuna_dashboard._inmemory_cache")
+    _, _, attrs, _ = cache.get_cached_extra_study_property(
+        cache.InMemoryCache(), study._study_id, trials
+    )
+    sortable = dict(attrs)
+    assert sortable["outcome_index"] is True and sortable["comanwalk_trial"] is True
+    assert sortable["outcome"] is False  # text: listed, not plotted
+
+
+def test_a_study_of_an_older_mirror_format_is_refused(run_dir, url):
+    study = optuna.create_study(storage=url, study_name="v0.05-demo", direction="maximize")
+    study.set_user_attr("format", "comanwalk-optuna-mirror")
+    study.set_user_attr("format_version", 1)
+    with pytest.raises(UsageError, match=r"mirrored in format 1 .* writes format 2"):
+        mirror_run(run_dir, url)
+    assert_one_line_error(
+        invoke("export", run_dir, "--optuna-storage", url), "format 1", "--study-name"
+    )
+    assert mirror_run(run_dir, url, study_name="v0.05-demo-2") == ("v0.05-demo-2", 5)
 
 
 # --------------------------------------------------------------------------------------------
@@ -221,7 +448,7 @@ def test_a_resumed_run_adds_only_its_new_trials(run_dir, url):
     assert again.n_mirrored == 3
     assert again.add(run.trials) == 2
     study = optuna.load_study(study_name="v0.05-demo", storage=url)
-    assert sorted(t.user_attrs["trial"] for t in study.trials) == [1, 2, 3, 4, 5]
+    assert sorted(t.user_attrs["comanwalk_trial"] for t in study.trials) == [1, 2, 3, 4, 5]
 
 
 def test_row_dicts_as_a_generation_stores_them(run_dir, url):
@@ -233,7 +460,7 @@ def test_row_dicts_as_a_generation_stores_them(run_dir, url):
     trials = by_trial(optuna.load_study(study_name="v0.05-demo", storage=url))
     # These dicts have no outcome column (the store adds it): the mirror classifies them.
     assert "outcome" not in ROWS[1] and trials[2].user_attrs["outcome"] == "fall"
-    assert trials[3].state == FAIL and trials[3].user_attrs["outcome"] == "infeasible"
+    assert trials[3].state == COMPLETE and trials[3].user_attrs["outcome"] == "infeasible"
     # A row whose θ is not a number (never in a real store) is skipped with a warning.
     with pytest.warns(MirrorWarning, match="trial 9 skipped"):
         assert mirror.add([dict(ROWS[0], trial=9, step_size_m=math.nan)]) == 0
@@ -292,7 +519,7 @@ def test_a_locked_database_warns_and_the_rows_are_written_later(run_dir, tmp_pat
     assert mirror.add(run.trials.iloc[4:]) == 3  # the two kept back, then the new one
     assert mirror.n_pending == 0
     study = optuna.load_study(study_name="v0.05-demo", storage=url)
-    assert sorted(t.user_attrs["trial"] for t in study.trials) == [1, 2, 3, 4, 5]
+    assert sorted(t.user_attrs["comanwalk_trial"] for t in study.trials) == [1, 2, 3, 4, 5]
 
 
 def test_repeated_failures_disable_the_mirror(run_dir, tmp_path, no_backoff):
@@ -423,10 +650,8 @@ def test_export_optuna_storage(run_dir, url):
     assert r.stdout.splitlines() == ["optuna study v0.05-demo: 0 trial(s) added"]
     names = sorted(s.study_name for s in optuna.get_all_study_summaries(storage=url))
     assert names == ["mine", "v0.05-demo"]
-    values = sorted(
-        t.value for t in optuna.load_study(study_name="mine", storage=url).trials if t.value
-    )
-    assert np.allclose(values, [601.25, 1999.4], rtol=0, atol=0)
+    values = sorted(t.value for t in optuna.load_study(study_name="mine", storage=url).trials)
+    assert values == [0.0, 0.0, 601.25, 1779.0, 1999.4]
 
 
 def test_export_optuna_storage_errors_are_one_line(run_dir, tmp_path, url):
@@ -462,17 +687,17 @@ def test_learn_mirrors_each_generation_as_it_is_stored(tmp_path):
     assert "mirroring trials to the Optuna study 'run'" in r.stderr
     df = read_trials(out)
     study = optuna.load_study(study_name="run", storage=f"sqlite:///{db}")
-    got = sorted(study.trials, key=lambda t: t.user_attrs["trial"])
-    assert [t.user_attrs["trial"] for t in got] == df["trial"].tolist()
+    got = study.trials
+    assert [t.user_attrs["comanwalk_trial"] for t in got] == df["trial"].tolist() == [1, 2, 3, 4]
+    assert [t.number for t in got] == [0, 1, 2, 3]
+    meta = json.loads((out / "run.json").read_text())
+    times = optuna_mirror.trial_times(df.to_dict("records"), meta)
     for t, (_, row) in zip(got, df.iterrows(), strict=True):
-        assert t.params == {
-            "step_size_m": row["step_size_m"],
-            "lateral_sway_m": row["lateral_sway_m"],
-        }
-        if row["status"] == "ok":
-            assert t.state == COMPLETE and t.value == row["reward"]
-        else:
-            assert t.state == FAIL
+        assert t.params == {STEP: row["step_size_m"], SWAY: row["lateral_sway_m"]}
+        assert t.state == COMPLETE and t.value == row["reward"]
+        # the live mirror lays the trials out as export does, from the store
+        start, end = (x.astimezone().replace(tzinfo=None) for x in times[row["trial"]])
+        assert (t.datetime_start, t.datetime_complete) == (start, end)
     r = invoke("learn", "--config", toml, "--out", out, "--resume")
     assert r.exit_code == 0
 
