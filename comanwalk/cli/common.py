@@ -165,10 +165,14 @@ def fail(message: str, code: int = 2):
 
 def say_flags(message: str, flags: Mapping[str, str]) -> str:
     """``message`` with each configuration key of ``flags`` (``"learn.trials"``) replaced by
-    its command-line flag (``"--trials"``); keys are matched whole, longest first."""
+    its command-line flag (``"--trials"``); keys are matched whole, longest first. What the
+    message quotes (``'…'``, a value the user typed, as ``repr`` writes it) is left as it is:
+    ``--filter 'filter>1'`` is not to become ``'--filter>1'``."""
+    parts = re.split(r"('[^']*')", message)  # odd indices: the quoted spans
     for key in sorted(flags, key=len, reverse=True):
-        message = re.sub(rf"(?<![\w.-]){re.escape(key)}(?![\w])", flags[key], message)
-    return message
+        pattern = rf"(?<![\w.-]){re.escape(key)}(?![\w])"
+        parts = [p if i % 2 else re.sub(pattern, flags[key], p) for i, p in enumerate(parts)]
+    return "".join(parts)
 
 
 def _set_keys(kwargs: Mapping) -> set[str]:

@@ -592,6 +592,9 @@ def test_filtered_and_sorted_listings_on_every_output(tmp_path, cli):
         (["--filter", "finished=maybe"], ["finished is true or false, not 'maybe'"]),
         (["--filter", "date>yesterday"], ["started is a date and time", "not 'yesterday'"]),
         (["--filter", "servo=paper", "--filter", "x=1"], ["--filter 'x=1': unknown column 'x'"]),
+        # what the user typed is quoted as typed, even a word the messages turn into a flag
+        (["--filter", "filter>1"], ["--filter 'filter>1': unknown column 'filter'"]),
+        (["--filter", "fmt=csv"], ["--filter 'fmt=csv': unknown column 'fmt'"]),
     ],
 )
 def test_bad_sort_keys_and_filters_are_one_line_errors(sortable, tmp_path, cli, args, words):
