@@ -7,6 +7,7 @@ The shortened trial (1 step, 0.3 s / 0.2 s holds, 0.5 ms physics step, 0.1 s set
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
@@ -167,3 +168,25 @@ def compensated_on_the_torque_drive(cfg: cfgmod.Config) -> cfgmod.Config:
     return cfgmod.with_overrides(
         cfg, {"sim": {"actuators": {"servo": "compensated", **TORQUE_DRIVE}}}
     )
+
+
+def older_copy(src: Path, dst: Path, groups: tuple[int, ...], version=None) -> Path:
+    """A copy of run ``src`` as an older comanwalk wrote it: the column groups ``groups`` of
+    ``runs.columns.ADDED_GROUPS`` left out of trials.parquet, and ``schema_version`` as given
+    (None: absent)."""
+    import pyarrow.parquet as pq
+
+    from comanwalk.runs import columns as col
+    from comanwalk.runs import store as st
+
+    dst.mkdir()
+    table = pq.read_table(src / st.TRIALS_FILE)
+    drop = [c for i in groups for c in col.ADDED_GROUPS[i] if c in table.column_names]
+    table = table.drop_columns(drop)
+    pq.write_table(table, dst / st.TRIALS_FILE)
+    meta = json.loads((src / st.META_FILE).read_text())
+    meta.pop("schema_version", None)
+    if version is not None:
+        meta["schema_version"] = version
+    (dst / st.META_FILE).write_text(json.dumps(meta))
+    return dst

@@ -47,14 +47,15 @@ import pandas as pd
 
 from comanwalk.errors import UsageError
 from comanwalk.outcome.criteria import (
-    OUTCOMES,
     STABLE_OUTCOMES,
     WALKING_RULE,
     check_criterion,
+    outcome_counts,
     outcomes,
     stable_mask,
     walking_mask,
 )
+from comanwalk.outcome.tally import tally
 from comanwalk.runs.store import load_run
 from comanwalk.search.clusters import cluster_rows
 
@@ -230,13 +231,10 @@ def _pick(df, mask, key, outcome, extra_names, *, largest=True) -> GaitSummary |
     return _gait(df, i, outcome[i], extra_names)
 
 
-def _range(values: np.ndarray, mask: np.ndarray) -> tuple[float, float] | None:
-    v = values[mask & np.isfinite(values)]
-    return (float(v.min()), float(v.max())) if v.size else None
-
-
 def summarize_trials(trials: pd.DataFrame, extra_parameters=()) -> RunSummary:
-    """The headline numbers of a trials table (:class:`RunSummary`), every row counted.
+    """The headline numbers of a trials table (:class:`RunSummary`), every row counted: the
+    counts, the masks and the ranges are the one run summary's
+    (:func:`comanwalk.outcome.tally.tally`).
 
     Args:
         trials: the run's trials (:func:`comanwalk.runs.store.load_run`).
@@ -244,41 +242,37 @@ def summarize_trials(trials: pd.DataFrame, extra_parameters=()) -> RunSummary:
             :class:`GaitSummary`.
     """
     df = trials.reset_index(drop=True)
-    oc = outcomes(df) if len(df) else np.array([], dtype=str)
-    stable = stable_mask(df) if len(df) else np.zeros(0, dtype=bool)
-    walking = oc == "walk"
+    t = tally(df)
+    oc, stable, walking = t.outcome, t.stable, t.walking
     trial = df["trial"].to_numpy(dtype=int)
     speed = df["speed_mps"].to_numpy(dtype=float, na_value=math.nan)
     err = np.abs(speed - df["desired_speed_mps"].to_numpy(dtype=float, na_value=math.nan))
     reward = df["reward"].to_numpy(dtype=float, na_value=math.nan)
-    step = df["step_size_m"].to_numpy(dtype=float, na_value=math.nan)
-    sway = df["lateral_sway_m"].to_numpy(dtype=float, na_value=math.nan)
     fell = oc == "fall"
     extra = tuple(extra_parameters)
-    everything = np.ones(len(df), dtype=bool)
     by_outcome = {}
     for name in STABLE_OUTCOMES:
         g = _pick(df, oc == name, reward, oc, extra)
         if g is not None:
             by_outcome[name] = g
     return RunSummary(
-        n_trials=len(df),
-        outcome_counts={k: int((oc == k).sum()) for k in OUTCOMES},
-        n_stable=int(stable.sum()),
-        n_walking=int(walking.sum()),
-        n_fell=int(fell.sum()),
-        n_infeasible=int((oc == "infeasible").sum()),
-        n_not_run=int(np.isin(oc, ("failed", "timeout")).sum()),
+        n_trials=t.n,
+        outcome_counts=t.counts,
+        n_stable=t.n_stable,
+        n_walking=t.n_walking,
+        n_fell=t.n_fell,
+        n_infeasible=t.n_infeasible,
+        n_not_run=t.n_not_run,
         last_fall_trial=int(trial[fell].max()) if fell.any() else None,
-        best=_pick(df, everything, reward, oc, extra),
+        best=None if t.best is None else _gait(df, t.best, oc[t.best], extra),
         fastest_walking=_pick(df, walking, speed, oc, extra),
         fastest_stable=_pick(df, stable, speed, oc, extra),
         nearest_walking=_pick(df, walking, err, oc, extra, largest=False),
         best_by_outcome=by_outcome,
-        stable_step_range_m=_range(step, stable),
-        walking_step_range_m=_range(step, walking),
-        stable_sway_range_m=_range(sway, stable),
-        walking_sway_range_m=_range(sway, walking),
+        stable_step_range_m=t.stable_step_range_m,
+        walking_step_range_m=t.walking_step_range_m,
+        stable_sway_range_m=t.stable_sway_range_m,
+        walking_sway_range_m=t.walking_sway_range_m,
     )
 
 
@@ -394,17 +388,10 @@ CANDIDATE_COLUMNS = (
 )
 
 
-def _cluster_labels(df: pd.DataFrame, cfg, stable: np.ndarray, eps, min_samples):
-    """The clusters of all stable trials, exactly as the reward landscape draws them, and
-    each row's label (−1: none)."""
-    names, bounds = cfg.gait.parameter_names, cfg.gait.bounds
-    return cluster_rows(df, names, bounds, stable, eps=eps, min_samples=min_samples)
-
-
 def _mix(oc: np.ndarray, mask: np.ndarray) -> str:
     """``45 walk, 3 creep``: the stable outcomes of the rows of ``mask`` (zeros left out)."""
-    parts = [f"{int((oc[mask] == k).sum())} {k}" for k in STABLE_OUTCOMES]
-    return ", ".join(p for p in parts if not p.startswith("0 "))
+    counts = outcome_counts(oc[mask])
+    return ", ".join(f"{counts[k]} {k}" for k in STABLE_OUTCOMES if counts[k])
 
 
 def _filter(stable, walking, oc, err, cot, criterion, max_speed_error_mps):
@@ -476,7 +463,7 @@ def _summaries(clusters, cand: pd.DataFrame, oc: np.ndarray, label: np.ndarray):
     for c in clusters:
         mine = cand[cand["cluster"] == c.label]
         members = oc[label == c.label]
-        counts = {k: int((members == k).sum()) for k in STABLE_OUTCOMES}
+        counts = outcome_counts(members)
         best = mine.iloc[0] if len(mine) else None  # cand is sorted by CoT
         out.append(
             ClusterSummary(
@@ -489,7 +476,7 @@ def _summaries(clusters, cand: pd.DataFrame, oc: np.ndarray, label: np.ndarray):
                 best_cot=math.nan if best is None else float(best["cost_of_transport"]),
                 best_speed_error_mps=math.nan if best is None else float(best["speed_error_mps"]),
                 best_energy_j=math.nan if best is None else float(best["energy_j"]),
-                outcome_counts={k: n for k, n in counts.items() if n},
+                outcome_counts={k: counts[k] for k in STABLE_OUTCOMES if counts[k]},
                 best_reward_trial=None if c.best_trial is None else int(c.best_trial),
                 best_reward=math.nan if c.best_reward is None else float(c.best_reward),
             )
@@ -588,7 +575,9 @@ def build_report(
     oc = outcomes(df) if len(df) else np.array([], dtype=str)
     err = np.abs(df["speed_mps"].to_numpy(dtype=float) - df["desired_speed_mps"].to_numpy(float))
     cot = df["cost_of_transport"].to_numpy(dtype=float)
-    clusters, label = _cluster_labels(df, cfg, stable, eps, min_samples)
+    # the clusters of all stable trials, as the reward landscape draws them; −1: in none
+    names, bounds = cfg.gait.parameter_names, cfg.gait.bounds
+    clusters, label = cluster_rows(df, names, bounds, stable, eps=eps, min_samples=min_samples)
     keep, notes, filters = _filter(stable, walking, oc, err, cot, criterion, max_speed_error_mps)
     cand, front_trials = _candidates(df, cfg, keep, err, label)
     return Report(

@@ -10,8 +10,8 @@ stable gaits first, best cluster first, then the next best stable trials) — un
     its length) of the plan, planted feet not sliding, swing feet off the ground): the gaits
     ``report`` ranks by default;
 ``creeps``
-    stable but not walking: the criteria's ``creep`` or ``shuffle`` (a foothold more than
-    1 cm off, or a swing foot that stays down);
+    stable but not walking: the criteria's ``creep``, ``shuffle`` or ``stand`` (a step off
+    its plan or a planted foot sliding, a swing foot that stays down, no step measured);
 ``falls``
     fell (``infeasible`` and ``failed`` are shown as such),
 
@@ -48,7 +48,8 @@ from comanwalk.analysis.variants import (
     variants_named,
 )
 from comanwalk.errors import UsageError
-from comanwalk.outcome.criteria import outcome_of, stable_mask
+from comanwalk.outcome import criteria
+from comanwalk.outcome.criteria import read_outcome, stable_mask
 from comanwalk.runs.store import json_safe, load_run
 from comanwalk.search.clusters import cluster_rows
 
@@ -71,22 +72,15 @@ __all__ = [
 JSON_FILE = "robustness.json"
 FIGURE_FILE = "robustness.png"
 
+#: The table's coarser grouping of the outcomes of :data:`comanwalk.outcome.criteria.OUTCOMES`:
+#: a stable trial that does not walk counts as a creep, a time-out as a failure.
+_GROUP = {"shuffle": "creep", "stand": "creep", "timeout": "failed"}
+#: The cell of each outcome: the verb of its group (:data:`comanwalk.outcome.criteria.WORDS`).
+_CELL = {o: criteria.WORDS[_GROUP.get(o, o)].verb for o in criteria.OUTCOMES}
 #: Cell values of the table, from best to worst.
-OUTCOMES = ("walks", "creeps", "falls", "infeasible", "failed")
+OUTCOMES = tuple(dict.fromkeys(_CELL.values()))
 #: Outcomes in which the gait survives the variant.
-SURVIVES = ("walks", "creeps")
-#: The cell of each outcome of :data:`comanwalk.outcome.criteria.OUTCOMES`: a stable trial
-#: that does not walk creeps; a time-out is a failure.
-_CELL = {
-    "walk": "walks",
-    "creep": "creeps",
-    "shuffle": "creeps",
-    "stand": "creeps",
-    "fall": "falls",
-    "infeasible": "infeasible",
-    "failed": "failed",
-    "timeout": "failed",
-}
+SURVIVES = (_CELL["walk"], _CELL["creep"])
 
 
 # --------------------------------------------------------------------------------------------
@@ -124,10 +118,10 @@ class Gait:
 
 def classify(rec: Mapping) -> str:
     """The table cell of a record (:data:`OUTCOMES`): its outcome
-    (:func:`comanwalk.outcome.criteria.outcome_of`) in the table's words — ``walks``,
+    (:func:`comanwalk.outcome.criteria.read_outcome`) in the table's words — ``walks``,
     ``creeps`` (stable, not walking), ``falls``, ``infeasible``, ``failed`` (an exception or
     a time-out)."""
-    return _CELL.get(outcome_of(rec), "falls")
+    return _CELL[read_outcome(rec)]
 
 
 def select_gaits(

@@ -34,8 +34,9 @@ How the page is made: this module computes what the page shows — the numbers a
 text (rounded, in the unit of the column) and ``data-value`` (full precision), the figures
 and strips as PNG bytes — and the Jinja2 template :data:`TEMPLATE` (``templates/`` beside this
 module, shipped as package data, with its style sheet ``report.css``) lays them out: the
-sections, headings, column heads, notes and captions are the template's. The environment
-escapes every value the template inserts (``autoescape``); nothing is marked safe. The page
+sections, headings, column heads, notes and captions are the template's (what each outcome
+means is said by :data:`comanwalk.outcome.criteria.WORDS`). The environment escapes every
+value the template inserts (``autoescape``); nothing is marked safe. The page
 is the same, byte for byte, for the same store and options.
 """
 
@@ -61,7 +62,7 @@ from comanwalk.analysis.report import (
 )
 from comanwalk.errors import ComanwalkError, UsageError
 from comanwalk.figures import kit
-from comanwalk.outcome.criteria import STABLE_OUTCOMES, WALKING_RULE
+from comanwalk.outcome.criteria import STABLE_OUTCOMES, WALKING_RULE, WORDS
 from comanwalk.runs.progress import no_steps
 
 __all__ = [
@@ -621,6 +622,7 @@ def render_html_report(
             extra_names=extra_names,
             foothold_unit=FOOTHOLD_UNIT,
             walking_rule=WALKING_RULE,
+            outcome_words={o: w.meaning for o, w in WORDS.items()},
             speed=f"{rep.speed_mps:g}",
             figures=[
                 {"name": name, "title": title, "src": _png(data)} for name, title, data in images

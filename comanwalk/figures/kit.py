@@ -17,6 +17,8 @@ import matplotlib as mpl
 import numpy as np
 from matplotlib.figure import Figure
 
+from comanwalk.outcome.criteria import OUTCOMES, WORDS
+
 #: Output formats :func:`plot_run` writes.
 FORMATS = ("png", "svg", "pdf")
 
@@ -53,17 +55,23 @@ M_BEST = "*"
 M_INFEASIBLE = "D"
 M_NOT_RUN = "+"
 
-#: Marker and legend words of each outcome (:data:`comanwalk.outcome.criteria.OUTCOMES`) in the run
-#: figures. The reward landscape colours the outcomes of a trial that stood by its reward.
+#: The marker of each outcome of :data:`comanwalk.outcome.criteria.OUTCOMES` in the run figures
+#: (one each, all different). The reward landscape colours the outcomes of a trial that stood
+#: by its reward.
+OUTCOME_MARKERS: dict[str, str] = {
+    "walk": "o",
+    "creep": "s",
+    "shuffle": "^",
+    "stand": "p",
+    "fall": M_FALLEN,
+    "infeasible": M_INFEASIBLE,
+    "failed": M_NOT_RUN,
+    "timeout": "1",
+}
+assert tuple(OUTCOME_MARKERS) == OUTCOMES, "one marker per outcome, in the outcomes' order"
+#: Marker and legend words (:data:`comanwalk.outcome.criteria.WORDS`) of each outcome.
 OUTCOME_STYLE: dict[str, tuple[str, str]] = {
-    "walk": ("o", "walk"),
-    "creep": ("s", "creep (foot off its foothold)"),
-    "shuffle": ("^", "shuffle (swing foot dragged)"),
-    "stand": ("p", "stood (no step measures)"),
-    "fall": (M_FALLEN, "fell"),
-    "infeasible": (M_INFEASIBLE, "infeasible plan, not simulated"),
-    "failed": (M_NOT_RUN, "failed (an exception)"),
-    "timeout": ("1", "timed out"),
+    o: (OUTCOME_MARKERS[o], WORDS[o].legend) for o in OUTCOMES
 }
 
 # --------------------------------------------------------------------------------------------
@@ -318,6 +326,7 @@ __all__ = [
     "M_INFEASIBLE",
     "M_NOT_RUN",
     "M_STABLE",
+    "OUTCOME_MARKERS",
     "OUTCOME_STYLE",
     "Panel",
     "STYLE",

@@ -19,9 +19,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 
 from comanwalk.errors import StoreError
-from comanwalk.outcome.criteria import OUTCOMES, outcomes
+from comanwalk.outcome.criteria import STABLE_OUTCOMES, outcome_counts, outcomes
 
 __all__ = ["RunData", "load_run_data"]
 
@@ -48,8 +49,9 @@ class RunData:
             clusters are found in all dimensions (as ``learn`` and ``report`` find them).
         extra_bounds: their search boxes, name → (low, high).
         outcome: the outcome of each trial (:data:`comanwalk.outcome.criteria.OUTCOMES`); when not
-            given, derived from :attr:`status` and :attr:`fallen` alone (a trial that did not
-            fall is then a ``stand``).
+            given, read by the one outcome reader (:func:`comanwalk.outcome.criteria.outcomes`)
+            from :attr:`status` and :attr:`fallen` alone, which is all it then has: the status
+            when not ``ok``, else ``fall`` or ``stand``.
     """
 
     run_dir: Path
@@ -72,7 +74,8 @@ class RunData:
 
     def __post_init__(self) -> None:
         if self.outcome is None:
-            self.outcome = fallback_outcome(np.asarray(self.fallen), np.asarray(self.status))
+            fell = np.asarray(self.fallen, dtype=bool)
+            self.outcome = outcomes(pd.DataFrame({"status": np.asarray(self.status), "fell": fell}))
         self.outcome = np.asarray(self.outcome).astype(str)
 
     @property
@@ -88,7 +91,7 @@ class RunData:
 
     def outcome_counts(self) -> dict[str, int]:
         """Number of plotted trials per outcome, every outcome of :data:`OUTCOMES` in order."""
-        return {k: int((self.outcome == k).sum()) for k in OUTCOMES}
+        return outcome_counts(self.outcome)
 
     @property
     def points(self) -> np.ndarray:
@@ -107,8 +110,9 @@ class RunData:
 
     @property
     def stable(self) -> np.ndarray:
-        """Trials that did not fall and whose status is ``ok``."""
-        return ~self.fallen
+        """Trials of a stable outcome (:data:`~comanwalk.outcome.criteria.STABLE_OUTCOMES`):
+        they did not fall and their status is ``ok``."""
+        return np.isin(self.outcome, STABLE_OUTCOMES)
 
     def title_suffix(self) -> str:
         """``V_d = …, n trials, seed s`` (and the search's dimension) for figure titles."""
@@ -116,16 +120,6 @@ class RunData:
         seed = "?" if self.seed is None else str(self.seed)
         extra = f", {2 + len(self.extra)}-D search" if self.extra else ""
         return f"{speed}, {self.n_rows} trial{'s' if self.n_rows != 1 else ''}, seed {seed}{extra}"
-
-
-def fallback_outcome(fallen: np.ndarray, status: np.ndarray) -> np.ndarray:
-    """Outcomes from the reward bit and the status alone, for a :class:`RunData` built
-    without outcomes (a run read from a store always has them:
-    :func:`comanwalk.outcome.criteria.outcomes`): the status when not ``ok`` (an unknown one
-    as ``failed``), else ``fall`` or ``stand``."""
-    status = status.astype(str)
-    not_ok = np.where(np.isin(status, OUTCOMES), status, "failed")
-    return np.where(status != "ok", not_ok, np.where(fallen, "fall", "stand")).astype(str)
 
 
 def _seed(value) -> int | None:

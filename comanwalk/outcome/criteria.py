@@ -60,8 +60,20 @@ Two criteria a trial can be asked to pass (:data:`CRITERIA`, :func:`passes`): ``
 "stable") and ``walking`` (outcome ``walk``). Each has a row form for one record
 (:func:`is_stable`, :func:`passes`) and a table form for a trials table (:func:`stable_mask`,
 :func:`walking_mask`, :func:`passes_mask`); :func:`describe` says in a few words why a record
-passes or fails. The row forms classify the record's measures (:func:`outcome_of`); the
-table forms read the stored ``outcome`` column when the table has one.
+passes or fails.
+
+**One classification, one reader.** :func:`outcome_of` classifies a record from its measures;
+it is what a trial labels itself with and what fills the column of a store written before it
+existed. Everything else reads outcomes through :func:`read_outcome` (one row) or
+:func:`outcomes` (a table): the stored ``outcome`` when it is one of :data:`OUTCOMES`, else
+:func:`outcome_of` of the row. Both forms of every criterion, the figures, the reports, the
+listings and the summaries go through it, and :func:`outcome_counts` counts what it gives. A
+table that holds only ``status`` and ``fell`` (no measure at all) reads as its status when
+not ``ok``, else ``fall`` or ``stand``: the reward bit and nothing finer.
+
+**One vocabulary.** :data:`WORDS` says each outcome in words (:class:`OutcomeWords`): the
+verb of :func:`describe` and of the robustness table, the figures' legend and a sentence of
+what it means. Other modules take their words from it, keyed by :data:`OUTCOMES`.
 
 Light on purpose: numpy and pandas only.
 """
@@ -69,7 +81,8 @@ Light on purpose: numpy and pandas only.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -90,16 +103,20 @@ __all__ = [
     "PLANTED_SLIDE_M",
     "STEP_TOLERANCE_FLOOR_M",
     "STEP_TOLERANCE_FRACTION",
+    "WORDS",
+    "OutcomeWords",
     "is_walk_step",
     "step_tolerance_m",
     "check_criterion",
     "closest_walking",
     "describe",
     "is_stable",
+    "outcome_counts",
     "outcome_of",
     "outcomes",
     "passes",
     "passes_mask",
+    "read_outcome",
     "stable_mask",
     "walking_mask",
 ]
@@ -108,6 +125,58 @@ __all__ = [
 OUTCOMES = ("walk", "creep", "shuffle", "stand", "fall", "infeasible", "failed", "timeout")
 #: Outcomes of a trial the robot survived.
 STABLE_OUTCOMES = ("walk", "creep", "shuffle", "stand")
+
+
+@dataclass(frozen=True)
+class OutcomeWords:
+    """How one outcome is said.
+
+    Attributes:
+        verb: what the trial did, one word (``walks``, ``falls``); an outcome that is a
+            status and no motion keeps its name (``infeasible``, ``failed``, ``timeout``).
+            :func:`describe` starts with it; the robustness table's cells are verbs.
+        legend: the words of the outcome in the figures' legends.
+        meaning: a sentence of what the outcome means, starting with the verb (the report
+            page's heading of the best gait of each outcome).
+    """
+
+    verb: str
+    legend: str
+    meaning: str
+
+
+#: The one vocabulary of outcome words, keyed by every outcome of :data:`OUTCOMES`.
+WORDS: dict[str, OutcomeWords] = {
+    "walk": OutcomeWords(
+        "walks", "walk", "walks: every foot lands on its planned foothold, the swing feet lift"
+    ),
+    "creep": OutcomeWords(
+        "creeps",
+        "creep (foot off its foothold)",
+        "creeps: stands, but a foot lands off its planned foothold",
+    ),
+    "shuffle": OutcomeWords(
+        "shuffles",
+        "shuffle (swing foot dragged)",
+        "shuffles: stands, but a swing foot stays on the ground",
+    ),
+    "stand": OutcomeWords("stands", "stood (no step measures)", "stands without taking steps"),
+    "fall": OutcomeWords(
+        "falls", "fell", "falls: a fall threshold was crossed, or it was not balanced at the end"
+    ),
+    "infeasible": OutcomeWords(
+        "infeasible",
+        "infeasible plan, not simulated",
+        "infeasible: the planner refused the gait, so it was never simulated",
+    ),
+    "failed": OutcomeWords(
+        "failed", "failed (an exception)", "failed: the trial stopped on an exception"
+    ),
+    "timeout": OutcomeWords(
+        "timeout", "timed out", "timeout: the watchdog stopped the trial before its end"
+    ),
+}
+assert tuple(WORDS) == OUTCOMES
 #: Criteria a trial can be asked to pass: ``stable`` (an outcome of :data:`STABLE_OUTCOMES`)
 #: and ``walking`` (outcome ``walk``).
 CRITERIA = ("stable", "walking")
@@ -163,10 +232,12 @@ def _num(value) -> float:
 
 
 def outcome_of(row: Mapping) -> str:
-    """The outcome (:data:`OUTCOMES`) of one trial record or stored row."""
+    """The outcome (:data:`OUTCOMES`) of one trial record or stored row, classified from its
+    measures (module docstring); a status comanwalk does not write counts as ``failed``.
+    Readers call :func:`read_outcome`, which keeps a stored outcome."""
     status = row.get("status", "ok")
     if status != "ok":
-        return str(status)
+        return str(status) if status in OUTCOMES else "failed"
     if bool(row.get("fell", False)):
         return "fall"
     frac = _num(row.get("swing_contact_fraction"))
@@ -204,10 +275,22 @@ def is_walk_step(
     return step <= step_tolerance_m(size, floor_m, fraction) and slide <= slide_m
 
 
+def read_outcome(row: Mapping) -> str:
+    """The outcome of one record or stored row, as every reader sees it: its ``outcome``
+    when that is one of :data:`OUTCOMES` (a stored label stands, whatever rule made it),
+    else :func:`outcome_of` the row (a record of an older store, or one not labelled yet).
+    The row form of :func:`outcomes`."""
+    stored = row.get("outcome")
+    if isinstance(stored, str) and stored in OUTCOMES:
+        return stored
+    return outcome_of(row)
+
+
 def outcomes(trials: pd.DataFrame) -> np.ndarray:
-    """The outcome of every row of a trials table: the stored column where it holds one of
-    :data:`OUTCOMES`, else :func:`outcome_of` the row (the one outcome reader; what the
-    figures, the reports and the summaries show)."""
+    """The outcome of every row of a trials table (:func:`read_outcome` of each row, with
+    the stored column read at once): the one outcome reader of the figures, the reports,
+    the listings and the summaries. A table needs ``status`` and ``fell`` at least; the
+    measures it lacks read as not measured (module docstring)."""
     n = len(trials)
     if "outcome" in trials.columns:
         stored = trials["outcome"].astype(str).to_numpy()
@@ -219,13 +302,21 @@ def outcomes(trials: pd.DataFrame) -> np.ndarray:
     out = stored.astype(object)
     rows = trials.to_dict("records")
     for i in np.flatnonzero(~known):
-        out[i] = outcome_of(rows[i])
+        out[i] = read_outcome(rows[i])
     return out.astype(str)
 
 
+def outcome_counts(kinds: Iterable[str]) -> dict[str, int]:
+    """How many of ``kinds`` (outcomes, e.g. :func:`outcomes` of a table) are each outcome:
+    every outcome of :data:`OUTCOMES` in that order, zeros included."""
+    kinds = np.asarray(list(kinds), dtype=str)
+    return {k: int((kinds == k).sum()) for k in OUTCOMES}
+
+
 def stable_mask(trials: pd.DataFrame) -> np.ndarray:
-    """Stable trials: did not fall and status ``ok``."""
-    return (~trials["fell"].to_numpy(dtype=bool)) & (trials["status"].to_numpy() == "ok")
+    """Stable trials: an outcome of :data:`STABLE_OUTCOMES` (:func:`outcomes`), which a
+    trial has when it did not fall and its status is ``ok``."""
+    return np.isin(outcomes(trials), STABLE_OUTCOMES)
 
 
 def walking_mask(trials: pd.DataFrame) -> np.ndarray:
@@ -244,9 +335,9 @@ def closest_walking(trials: pd.DataFrame, speed_mps: float) -> int | None:
 
 
 def is_stable(row: Mapping) -> bool:
-    """Whether one record (or stored row) is stable: status ``ok`` and did not fall (the row
-    form of :func:`stable_mask`)."""
-    return outcome_of(row) in STABLE_OUTCOMES
+    """Whether one record (or stored row) is stable: its outcome (:func:`read_outcome`) is
+    one of :data:`STABLE_OUTCOMES` (the row form of :func:`stable_mask`)."""
+    return read_outcome(row) in STABLE_OUTCOMES
 
 
 def check_criterion(criterion: str) -> str:
@@ -269,7 +360,7 @@ def passes(row: Mapping, criterion: str = "stable") -> bool:
         UsageError: an unknown criterion.
     """
     check_criterion(criterion)
-    what = outcome_of(row)
+    what = read_outcome(row)
     return what == "walk" if criterion == "walking" else what in STABLE_OUTCOMES
 
 
@@ -284,38 +375,39 @@ def passes_mask(trials: pd.DataFrame, criterion: str = "stable") -> np.ndarray:
 
 
 def describe(row: Mapping) -> str:
-    """A record's outcome in a few words: ``walks``, ``stands``, ``creeps (foothold 14 mm)``,
-    ``shuffles (swing foot down 40% of mid-swing)``, ``falls (<reason>)``, ``infeasible
-    (<reason>)``, ``failed (<error>)``, ``timeout``."""
-    what = outcome_of(row)
+    """A record's outcome in a few words: the verb of its outcome (:func:`read_outcome`,
+    :data:`WORDS`) and what made it, when known: ``walks``, ``stands``, ``creeps (foothold
+    14 mm)``, ``shuffles (swing foot down 40% of mid-swing)``, ``falls (<reason>)``,
+    ``infeasible (<reason>)``, ``failed (<error>)``, ``timeout``."""
+    what = read_outcome(row)
+    verb = WORDS[what].verb
+    why = _why(what, row)
+    return f"{verb} ({why})" if why else verb
+
+
+def _why(what: str, row: Mapping) -> str:
+    """What made a record's outcome ``what``, in a few words ("" when nothing is known)."""
     if what == "infeasible":
-        why = row.get("error") or row.get("fall_reason") or ""
-        return f"infeasible ({why})" if why else "infeasible"
+        return row.get("error") or row.get("fall_reason") or ""
     if what in ("failed", "timeout"):
-        why = row.get("error") or ""
-        return f"{what} ({why})" if why else what
+        return row.get("error") or ""
     if what == "fall":
-        why = row.get("fall_reason") or ""
-        return f"falls ({why})" if why else "falls"
+        return row.get("fall_reason") or ""
     if what == "shuffle":
         frac = _num(row.get("swing_contact_fraction"))
-        return (
-            f"shuffles (swing foot down {frac:.0%} of mid-swing)"
-            if math.isfinite(frac)
-            else "shuffles"
-        )
+        return f"swing foot down {frac:.0%} of mid-swing" if math.isfinite(frac) else ""
     if what == "creep":
         step = _num(row.get("step_error_m"))
         if math.isfinite(step):
             slide = _num(row.get("planted_slide_m"))
             tol = step_tolerance_m(_num(row.get("step_size_m")))
-            if step > tol or not slide <= PLANTED_SLIDE_M:
-                parts = []
-                if step > tol:
-                    parts.append(f"step off by {step * 1e3:.0f} mm > {tol * 1e3:.0f} mm")
-                if not slide <= PLANTED_SLIDE_M:
-                    parts.append(f"planted foot slid {slide * 1e3:.0f} mm")
-                return f"creeps ({', '.join(parts)})"
+            parts = []
+            if step > tol:
+                parts.append(f"step off by {step * 1e3:.0f} mm > {tol * 1e3:.0f} mm")
+            if not slide <= PLANTED_SLIDE_M:
+                parts.append(f"planted foot slid {slide * 1e3:.0f} mm")
+            if parts:
+                return ", ".join(parts)
         foot = _num(row.get("foothold_error_m"))
-        return f"creeps (foothold {foot * 1e3:.0f} mm)" if math.isfinite(foot) else "creeps"
-    return {"walk": "walks", "stand": "stands"}.get(what, what)
+        return f"foothold {foot * 1e3:.0f} mm" if math.isfinite(foot) else ""
+    return ""

@@ -66,7 +66,7 @@ import pandas as pd
 import pyarrow as pa
 
 from comanwalk.errors import StoreError
-from comanwalk.outcome.criteria import outcome_of
+from comanwalk.outcome.criteria import outcomes, read_outcome
 from comanwalk.outcome.result import STATUSES, TrialResult
 
 __all__ = [
@@ -214,8 +214,10 @@ DTYPES = {name: kind[0] for name, kind in _CONTRACT + _EXTRA}
 #: What a reader puts in a column that an older store lacks: NaN for a number ("not
 #: measured", the convention of every float column) and "" for text. Exception: ``outcome``
 #: (:data:`DERIVED`), a classification and not a measurement, is derived from the row's stored
-#: measures by the rule of their time (:func:`comanwalk.outcome.criteria.outcome_of`: without
-#: ``swing_contact_fraction`` a stood trial shuffles when ``max_swing_load_n`` ≥ 1 N).
+#: measures by the rule of their time (the one outcome reader,
+#: :func:`comanwalk.outcome.criteria.outcomes`, classifies a row without a stored outcome with
+#: :func:`~comanwalk.outcome.criteria.outcome_of`: without ``swing_contact_fraction`` a stood
+#: trial shuffles when ``max_swing_load_n`` ≥ 1 N).
 FILL: dict[str, float | str] = {
     c: math.nan if DTYPES[c] == "float64" else "" for c in ADDED_COLUMNS if c != "outcome"
 }
@@ -281,8 +283,8 @@ def to_frame(rows: Iterable[Mapping]) -> pd.DataFrame:
             raise StoreError(f"row {k}: status must be one of {STATUSES}, got {row['status']!r}")
         for c in COLUMNS:
             default = 0 if c == "sim_steps" else None
-            if c == "outcome" and not row.get(c):
-                data[c].append(outcome_of(row))
+            if c == "outcome":  # the row's own label when it is one, else derived
+                data[c].append(read_outcome(row))
                 continue
             data[c].append(_cell(c, row.get(c, default)))
     return pd.DataFrame({c: pd.array(v, dtype=DTYPES[c]) for c, v in data.items()})
@@ -355,9 +357,8 @@ def fill_older(df: pd.DataFrame, columns: Iterable[str]) -> pd.DataFrame:
     for c in columns:
         if c not in DERIVED:
             out[c] = pd.array([FILL[c]] * len(out), dtype=DTYPES[c])
-    if "outcome" in columns:
-        kinds = [outcome_of(r) for r in out.to_dict("records")] if len(out) else []
-        out["outcome"] = pd.array(kinds, dtype=DTYPES["outcome"])
+    if "outcome" in columns:  # the one outcome reader, which derives what is not stored
+        out["outcome"] = pd.array(outcomes(out).tolist(), dtype=DTYPES["outcome"])
     if set(out.columns) == set(COLUMNS):
         out = out[list(COLUMNS)]
     return out

@@ -15,7 +15,7 @@ import numpy as np
 import pandas as pd
 
 from comanwalk.config import Config
-from comanwalk.outcome.criteria import stable_mask, walking_mask
+from comanwalk.outcome.tally import tally
 
 __all__ = ["TABLE_COLUMNS", "format_table", "run_summary", "table"]
 
@@ -38,37 +38,32 @@ TABLE_COLUMNS = (
 
 
 def run_summary(trials: pd.DataFrame, cfg: Config) -> dict:
-    """The per-search figures of the table (see the module docstring) from its stored rows."""
+    """The per-search figures of the table (see the module docstring) from its stored rows
+    (the counts and the best trial: the one run summary, :func:`comanwalk.outcome.tally.tally`)."""
     from comanwalk.search.clusters import cluster_rows
 
-    names = cfg.gait.parameter_names
-    n = len(trials)
-    stable = stable_mask(trials) if n else np.zeros(0, dtype=bool)
+    names, bounds = cfg.gait.parameter_names, cfg.gait.bounds
+    t = tally(trials)
+    n, stable, walking, b = t.n, t.stable, t.walking, t.best
     rewards = trials["reward"].to_numpy(dtype=float)
     out: dict[str, Any] = {
         "trials": n,
         "first_stable_trial": int(trials["trial"].to_numpy()[stable][0]) if stable.any() else None,
-        "n_stable": int(stable.sum()),
+        "n_stable": t.n_stable,
         "stable_share": float(stable.mean()) if n else None,
-        "best_reward": float(rewards.max()) if n else None,
-        "best_trial": int(trials["trial"].iloc[int(np.argmax(rewards))]) if n else None,
-        "best_stable": bool(stable[int(np.argmax(rewards))]) if n else None,
+        "best_reward": None if b is None else float(rewards[b]),
+        "best_trial": None if b is None else int(trials["trial"].iloc[b]),
+        "best_stable": None if b is None else bool(stable[b]),
     }
-    if n:
-        b = trials.iloc[int(np.argmax(rewards))]
-        out["best_theta"] = [float(b[n]) for n in names]
-
-    def clusters_of(mask):
-        return cluster_rows(trials, names, cfg.gait.bounds, mask)[0]
-
-    clusters = clusters_of(stable)
+    if b is not None:
+        out["best_theta"] = [float(trials.iloc[b][name]) for name in names]
+    clusters = cluster_rows(trials, names, bounds, stable)[0]
     out["clusters"] = len(clusters)
     out["cluster_centres"] = [list(c.centre) for c in clusters]
     # What a researcher picks from: the gaits that really walk, and the cheapest of them.
-    walking = walking_mask(trials) if n else np.zeros(0, dtype=bool)
-    out["n_walking"] = int(walking.sum())
+    out["n_walking"] = t.n_walking
     out["walking_share"] = float(walking.mean()) if n else None
-    out["walking_clusters"] = len(clusters_of(walking))
+    out["walking_clusters"] = len(cluster_rows(trials, names, bounds, walking)[0])
     cot = trials["cost_of_transport"].to_numpy(dtype=float)[walking]
     cot = cot[np.isfinite(cot)]
     out["best_walking_cot"] = float(cot.min()) if cot.size else None

@@ -19,7 +19,8 @@ import pandas as pd
 from comanwalk import config as cfgmod
 from comanwalk.config import Config
 from comanwalk.errors import StoreError, UsageError
-from comanwalk.outcome.criteria import WALKING_THRESHOLDS, stable_mask, walking_mask
+from comanwalk.outcome.criteria import WALKING_THRESHOLDS
+from comanwalk.outcome.tally import tally
 from comanwalk.runs.meta import now_iso
 from comanwalk.runs.store import META_FILE, atomic_write_json, json_safe, load_run
 
@@ -308,20 +309,13 @@ def _pick(df: pd.DataFrame, i: int, stable, walking, bounds) -> GaitPick:
 
 
 def _entry(directory: Path, cfg: Config, df: pd.DataFrame) -> SpeedEntry:
-    n = len(df)
-    stable, walking = stable_mask(df), walking_mask(df)
+    t = tally(df)  # the one run summary: counts, ranges, best by reward
+    n, stable, walking = t.n, t.stable, t.walking
     step = df["step_size_m"].to_numpy(dtype=float)
     cot = df["cost_of_transport"].to_numpy(dtype=float)
     trial = df["trial"].to_numpy(dtype=int)
     bounds = tuple(float(b) for b in cfg.gait.step_size_bounds_m)
-
-    def span(mask):
-        return (float(step[mask].min()), float(step[mask].max())) if mask.any() else None
-
-    best = None
-    if n:
-        b = int(np.argmax(df["reward"].to_numpy(dtype=float)))  # the first on ties
-        best = _pick(df, b, stable, walking, bounds)
+    best = None if t.best is None else _pick(df, t.best, stable, walking, bounds)
     efficient, among = None, None
     for name, mask in (("walking", walking), ("stable", stable)):
         rows = np.flatnonzero(mask & np.isfinite(cot))
@@ -335,10 +329,10 @@ def _entry(directory: Path, cfg: Config, df: pd.DataFrame) -> SpeedEntry:
         n_trials=n,
         budget=int(cfg.run.trials),
         finished=n >= cfg.run.trials,
-        n_stable=int(stable.sum()),
-        n_walking=int(walking.sum()),
-        stable_step_range_m=span(stable),
-        walking_step_range_m=span(walking),
+        n_stable=t.n_stable,
+        n_walking=t.n_walking,
+        stable_step_range_m=t.stable_step_range_m,
+        walking_step_range_m=t.walking_step_range_m,
         stable_steps_m=np.sort(step[stable]),
         walking_steps_m=np.sort(step[walking]),
         best=best,

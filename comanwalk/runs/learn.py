@@ -29,14 +29,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
 
-import numpy as np
 import pandas as pd
 
 from comanwalk import config as cfgmod
 from comanwalk.config import Config
 from comanwalk.errors import ConfigError, FarmError, UsageError
-from comanwalk.outcome import criteria
 from comanwalk.outcome.criteria import stable_mask
+from comanwalk.outcome.tally import as_list, tally
 from comanwalk.runs.checks import (
     SCHEDULER_TIMEOUT_S,
     check_config,
@@ -165,13 +164,6 @@ def _gait(row: pd.Series, names) -> dict:
     return {n: float(row[n]) for n in names}
 
 
-def _step_range(trials: pd.DataFrame, mask: np.ndarray) -> list[float] | None:
-    if not mask.any():
-        return None
-    steps = trials["step_size_m"].to_numpy(dtype=float)[mask]
-    return [float(steps.min()), float(steps.max())]
-
-
 def stable_clusters(trials: pd.DataFrame, cfg: Config) -> list:
     """The clusters of the stable trials in the searched parameters
     (:func:`comanwalk.search.clusters.cluster_rows`, normalised by the gait box)."""
@@ -188,17 +180,15 @@ def summary_record(
     meta: dict | None = None,
     clusters: list | None = None,
 ) -> dict:
-    """What ``summary.json`` holds: the run's settings, counts per outcome
-    (:mod:`comanwalk.outcome.criteria`), the best gait by reward, the walking gait closest to
-    V_d, the step-size ranges [m] of the stable and walking gaits, the clusters of stable
-    gaits and the run's wall time [s] (all sessions; None for a run stored before it was
-    recorded)."""
+    """What ``summary.json`` holds: the run's settings, counts per outcome, the best gait by
+    reward, the walking gait closest to V_d, the step-size ranges [m] of the stable and
+    walking gaits (all from the one run summary, :func:`comanwalk.outcome.tally.tally`), the
+    clusters of stable gaits and the run's wall time [s] (all sessions; None for a run stored
+    before it was recorded)."""
 
     names = list(cfg.gait.parameter_names)
-    n = len(trials)
-    kinds = criteria.outcomes(trials) if n else np.array([], dtype=object)
-    stable = stable_mask(trials) if n else np.zeros(0, dtype=bool)
-    walking = criteria.walking_mask(trials) if n else np.zeros(0, dtype=bool)
+    t = tally(trials, cfg.run.speed_mps)
+    n = t.n
     record: dict[str, Any] = {
         "directory": None if directory is None else str(directory),
         "speed_mps": cfg.run.speed_mps,
@@ -209,29 +199,28 @@ def summary_record(
         "generations": int(trials["generation"].max()) if n else 0,
         "finished": n >= cfg.run.trials,
         "wall_time_s": None if meta is None else meta.get("wall_time_s"),
-        "outcomes": {k: int((kinds == k).sum()) for k in criteria.OUTCOMES},
-        "stable": int(stable.sum()),
-        "walking": int(walking.sum()),
-        "stable_step_range_m": _step_range(trials, stable) if n else None,
-        "walking_step_range_m": _step_range(trials, walking) if n else None,
+        "outcomes": t.counts,
+        "stable": t.n_stable,
+        "walking": t.n_walking,
+        "stable_step_range_m": as_list(t.stable_step_range_m),
+        "walking_step_range_m": as_list(t.walking_step_range_m),
         "best": None,
         "best_walking": None,
         "clusters": [],
     }
     if n == 0:
         return record
-    b = int(np.argmax(trials["reward"].to_numpy(dtype=float)))  # the earliest on ties
-    row = trials.iloc[b]
-    record["best"] = {
-        "trial": int(row["trial"]),
-        **_gait(row, names),
-        "speed_mps": float(row["speed_mps"]),
-        "reward": float(row["reward"]),
-        "outcome": str(kinds[b]),
-    }
-    w = criteria.closest_walking(trials, cfg.run.speed_mps)
-    if w is not None:
-        row = trials.iloc[w]
+    if t.best is not None:
+        row = trials.iloc[t.best]
+        record["best"] = {
+            "trial": int(row["trial"]),
+            **_gait(row, names),
+            "speed_mps": float(row["speed_mps"]),
+            "reward": float(row["reward"]),
+            "outcome": str(t.outcome[t.best]),
+        }
+    if t.closest_walking is not None:
+        row = trials.iloc[t.closest_walking]
         record["best_walking"] = {
             "trial": int(row["trial"]),
             **_gait(row, names),
@@ -285,48 +274,37 @@ def summary(
     if n == 0:
         lines.append("no trial stored yet")
         return _wrapped(lines)
-    rewards = trials["reward"].to_numpy(dtype=float)
-    b = int(np.argmax(rewards))  # first maximum: the earliest trial on ties
-    best = trials.iloc[b]
-    kinds = criteria.outcomes(trials)
-    stable = stable_mask(trials)
-    verdict = (
-        f"stable, {kinds[b]}" if stable[b] else f"fell: {best['fall_reason'] or best['status']}"
-    )
+    t = tally(trials, cfg.run.speed_mps)
     num = summary_number
-    extras = "".join(f", {n} {_parameter(n, best[n])}" for n in cfg.gait.extra_parameters)
-    lines.append(
-        f"best gait: trial {int(best['trial'])}, step size {num(best['step_size_m'])} m, "
-        f"lateral sway {num(best['lateral_sway_m'])} m{extras}, speed "
-        f"{num(best['speed_mps'])} m/s, reward {num(best['reward'], '.1f')} ({verdict})"
-    )
-    w = criteria.closest_walking(trials, cfg.run.speed_mps)
-    if w is None:
+    if t.best is None:
+        lines.append("best gait: no trial has a reward")
+    else:
+        best = trials.iloc[t.best]
+        fell = f"fell: {best['fall_reason'] or best['status']}"
+        verdict = f"stable, {t.outcome[t.best]}" if t.stable[t.best] else fell
+        extras = "".join(f", {n} {_parameter(n, best[n])}" for n in cfg.gait.extra_parameters)
+        lines.append(
+            f"best gait: trial {int(best['trial'])}, step size {num(best['step_size_m'])} m, "
+            f"lateral sway {num(best['lateral_sway_m'])} m{extras}, speed "
+            f"{num(best['speed_mps'])} m/s, reward {num(best['reward'], '.1f')} ({verdict})"
+        )
+    if t.closest_walking is None:
         lines.append("closest walking gait: none of the trials walks")
     else:
-        row = trials.iloc[w]
+        row = trials.iloc[t.closest_walking]
         lines.append(
             f"closest walking gait: trial {int(row['trial'])}, step size "
             f"{num(row['step_size_m'])} m, lateral sway {num(row['lateral_sway_m'])} m, speed "
             f"{num(row['speed_mps'])} m/s (|V - V_d| = "
             f"{num(abs(row['speed_mps'] - cfg.run.speed_mps))} m/s)"
         )
-    counts = trials["status"].value_counts()
-    others = ", ".join(
-        f"{k} {int(counts[k])}" for k in ("infeasible", "failed", "timeout") if k in counts
-    )
-    fell = int((trials["fell"].to_numpy(dtype=bool) & (trials["status"] == "ok").to_numpy()).sum())
-    walking = int(criteria.walking_mask(trials).sum())
+    counts = t.counts
+    others = ", ".join(f"{k} {counts[k]}" for k in ("infeasible", "failed", "timeout") if counts[k])
     lines.append(
-        f"stable trials: {int(stable.sum())} of {n}, {walking} walking "
-        f"(fell {fell}{', ' + others if others else ''})"
+        f"stable trials: {t.n_stable} of {n}, {t.n_walking} walking "
+        f"(fell {t.n_fell}{', ' + others if others else ''})"
     )
-    lines.append(
-        "outcomes: "
-        + ", ".join(
-            f"{int((kinds == k).sum())} {k}" for k in criteria.OUTCOMES if (kinds == k).any()
-        )
-    )
+    lines.append("outcomes: " + ", ".join(f"{v} {k}" for k, v in t.present().items()))
     if clusters is None:
         clusters = stable_clusters(trials, cfg)
     lines.append(f"clusters of stable gaits: {len(clusters)}")
@@ -342,9 +320,9 @@ def next_steps(directory: Path | str, trials: pd.DataFrame, cfg: Config) -> str:
     n = len(trials)
     if n == 0:
         return f"next: comanwalk learn --resume --out {d}"
-    w = criteria.closest_walking(trials, cfg.run.speed_mps)
-    row = w if w is not None else int(np.argmax(trials["reward"].to_numpy(dtype=float)))
-    trial = int(trials.iloc[row]["trial"])
+    t = tally(trials, cfg.run.speed_mps)
+    row = t.closest_walking if t.closest_walking is not None else t.best
+    trial = int(trials.iloc[0 if row is None else row]["trial"])
     return (
         f"next: comanwalk plot {d}  |  comanwalk report {d} --html  |  "
         f"comanwalk snapshots {d} --trial {trial}"

@@ -27,8 +27,8 @@ trials                  Int64     trials stored
 budget                  Int64     trials planned (``run.trials``; a grid: its points; a verify
                                   store: the gaits it walks again)
 finished                boolean   trials ≥ budget
-stable                  Int64     stable trials (:func:`~comanwalk.outcome.criteria.stable_mask`)
-walking                 Int64     walking trials (:func:`~comanwalk.outcome.criteria.walking_mask`)
+stable                  Int64     stable trials (an outcome the robot survived)
+walking                 Int64     walking trials (outcome ``walk``)
 fell                    Int64     trials with outcome ``fall`` (simulated and fell)
 infeasible              Int64     trials with outcome ``infeasible`` (the planner refused θ)
 failed                  Int64     trials with outcome ``failed`` or ``timeout``
@@ -51,7 +51,9 @@ schema_version          Int64     the ``schema_version`` of ``run.json``; null w
 error                   string    why the run could not be read ("" if it could)
 ======================  ========  ==========================================================
 
-"best V" is the speed of the walking gait closest to V_d, not of the best-reward gait: the
+The counts and the best trials are those of the one run summary
+(:func:`comanwalk.outcome.tally.tally`), which ``summary.json`` and ``comanwalk report`` also
+show. "best V" is the speed of the walking gait closest to V_d, not of the best-reward gait: the
 reward (eq. 4) also pays for energy, so its best gait may creep or walk slower than another
 walking gait; both are listed. Rows are sorted by path.
 
@@ -88,7 +90,7 @@ import numpy as np
 import pandas as pd
 
 from comanwalk.errors import StoreError, UsageError
-from comanwalk.outcome import criteria
+from comanwalk.outcome.tally import tally
 from comanwalk.runs.store import META_FILE, atomic_write_bytes, check_replaceable, load_run
 
 __all__ = [
@@ -239,8 +241,8 @@ def _describe(row: dict, run) -> None:
         budget = len(meta["verify"]["source_trials"])  # one walk per gait picked
     else:
         budget = cfg.run.trials
-    n = len(df)
-    kinds = criteria.outcomes(df) if n else np.array([], dtype=str)
+    t = tally(df, cfg.run.speed_mps)
+    n = t.n
     recorded = meta.get("schema_version")
     started = meta.get("started")
     row.update(
@@ -253,26 +255,25 @@ def _describe(row: dict, run) -> None:
         trials=n,
         budget=budget,
         finished=n >= budget,
-        stable=int(criteria.stable_mask(df).sum()) if n else 0,
-        walking=int(criteria.walking_mask(df).sum()) if n else 0,
-        fell=int((kinds == "fall").sum()),
-        infeasible=int((kinds == "infeasible").sum()),
-        failed=int(np.isin(kinds, ("failed", "timeout")).sum()),
+        stable=t.n_stable,
+        walking=t.n_walking,
+        fell=t.n_fell,
+        infeasible=t.n_infeasible,
+        failed=t.n_not_run,
         wall_time_s=_wall_time(meta),
         trial_time_s=float(df["wall_time_s"].sum()),
         started=started if isinstance(started, str) else None,
         schema_version=recorded if isinstance(recorded, int) else None,
     )
-    if n == 0:
-        return
     speed = df["speed_mps"].to_numpy(dtype=float)
-    b = int(np.argmax(df["reward"].to_numpy(dtype=float)))  # the first maximum
-    row.update(
-        best_reward_trial=int(df["trial"].iloc[b]),
-        best_reward_speed_mps=float(speed[b]),
-        best_reward=float(df["reward"].iloc[b]),
-    )
-    w = criteria.closest_walking(df, cfg.run.speed_mps)
+    if t.best is not None:
+        b = t.best
+        row.update(
+            best_reward_trial=int(df["trial"].iloc[b]),
+            best_reward_speed_mps=float(speed[b]),
+            best_reward=float(df["reward"].iloc[b]),
+        )
+    w = t.closest_walking
     if w is not None:
         row.update(best_trial=int(df["trial"].iloc[w]), best_speed_mps=float(speed[w]))
 

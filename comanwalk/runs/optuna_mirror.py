@@ -464,7 +464,7 @@ class OptunaMirror:
         import optuna
         from optuna.distributions import FloatDistribution
 
-        from comanwalk.outcome.criteria import is_stable, outcome_of
+        from comanwalk.outcome.criteria import is_stable, read_outcome
 
         params, dists = {}, {}
         for name in self._names:
@@ -475,8 +475,7 @@ class OptunaMirror:
             params[name] = float(v)
             dists[name] = FloatDistribution(min(lo, float(v)), max(hi, float(v)))
         attrs = {k: _plain(row[k]) for k in ATTR_COLUMNS if k in row}
-        if not attrs.get("outcome"):  # a row dict not (yet) read back from the store
-            attrs["outcome"] = outcome_of(row)
+        attrs["outcome"] = read_outcome(row)  # stored, or derived for a row not yet labelled
         if row.get("error"):
             attrs["error"] = _plain(row["error"])
         attrs["stable"] = bool(is_stable(row))

@@ -28,7 +28,7 @@ import pandas as pd
 from comanwalk import config as cfgmod
 from comanwalk.errors import UsageError
 from comanwalk.limits import MAX_STEPS, check_count
-from comanwalk.outcome.criteria import stable_mask
+from comanwalk.outcome.criteria import read_outcome, stable_mask
 from comanwalk.runs.grid import store_in_chunks
 from comanwalk.runs.jobs import TrialJob
 from comanwalk.runs.progress import Progress
@@ -125,7 +125,7 @@ def verify_run(
             {
                 "trial": int(g["trial"]),
                 **{n: float(g[n]) for n in names},
-                "outcome": str(g["outcome"]),
+                "outcome": read_outcome(g),
                 "speed_mps": float(g["speed_mps"]),
                 "walks": {},
             }
@@ -156,11 +156,12 @@ def verify_run(
         store_in_chunks(store, cfg_n, jobs, chunk, bar)
         walked = store.trials.sort_values("trial").to_dict("records")
         for g, w in zip(doc["gaits"], walked, strict=True):
+            after = read_outcome(w)
             g["walks"][str(n)] = {
-                "outcome": str(w["outcome"]),
+                "outcome": after,
                 "speed_mps": float(w["speed_mps"]),
                 "step_error_m": float(w["step_error_m"]),
-                "verdict": verdict(g["outcome"], str(w["outcome"])),
+                "verdict": verdict(g["outcome"], after),
             }
     doc["counts"] = {
         str(n): {v: sum(1 for g in doc["gaits"] if g["walks"][str(n)]["verdict"] == v)

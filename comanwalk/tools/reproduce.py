@@ -35,7 +35,8 @@ import pandas as pd
 
 from comanwalk import config as cfgmod
 from comanwalk.gait.planner import BASE_PARAMETERS
-from comanwalk.outcome.criteria import OUTCOMES, outcomes, stable_mask, walking_mask
+from comanwalk.outcome.criteria import outcomes, stable_mask, walking_mask
+from comanwalk.outcome.tally import as_list, tally
 from comanwalk.robot.model import PROJECT_DIR
 from comanwalk.runs.store import atomic_write_bytes, is_empty_dir, read_trials
 from comanwalk.search.clusters import cluster_rows
@@ -321,30 +322,24 @@ def _f(v) -> float | None:
     return v if math.isfinite(v) else None
 
 
-def _range(df: pd.DataFrame, mask, col: str = "step_size_m"):
-    v = df.loc[np.asarray(mask, dtype=bool), col]
-    return [float(v.min()), float(v.max())] if len(v) else None
-
-
 def summarize_run(df: pd.DataFrame, bounds, grid_df: pd.DataFrame | None = None) -> dict:
     """The figures of one run (or grid) that ``docs/reproduction.md`` quotes.
 
     Physical falls (outcome ``fall``) and infeasible plans are counted apart; "stable" is
     every outcome the robot survived (walk, creep, shuffle)."""
-    out_of = outcomes(df)
-    stable = stable_mask(df)
-    walking = out_of == "walk"
+    t = tally(df)  # the one run summary
+    out_of, stable, walking = t.outcome, t.stable, t.walking
     falls = out_of == "fall"
     infeasible = out_of == "infeasible"
     n = len(df)
     half = n // 2
     first, second = slice(0, half), slice(half, n)
-    best = df.sort_values(["reward", "trial"], ascending=[False, True]).iloc[0]
+    best = df.iloc[t.best]
     doc = {
         "trials": n,
-        "outcomes": {o: int((out_of == o).sum()) for o in OUTCOMES if (out_of == o).any()},
-        "stable": int(stable.sum()),
-        "walking": int(walking.sum()),
+        "outcomes": t.present(),
+        "stable": t.n_stable,
+        "walking": t.n_walking,
         "physical_falls": int(falls.sum()),
         "infeasible": int(infeasible.sum()),
         "last_physical_fall_trial": _last(df, falls),
@@ -356,8 +351,8 @@ def summarize_run(df: pd.DataFrame, bounds, grid_df: pd.DataFrame | None = None)
         "infeasible_rate_first_half": float(infeasible[first].mean()) if half else math.nan,
         "infeasible_rate_second_half": float(infeasible[second].mean()) if n else math.nan,
         "best": _gait(best),
-        "stable_step_range_m": _range(df, stable),
-        "walking_step_range_m": _range(df, walking),
+        "stable_step_range_m": as_list(t.stable_step_range_m),
+        "walking_step_range_m": as_list(t.walking_step_range_m),
         "median_stable_speed_mps": _f(df.loc[stable, "speed_mps"].median())
         if stable.any()
         else None,

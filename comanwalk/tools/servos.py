@@ -41,7 +41,7 @@ import numpy as np
 import pandas as pd
 
 from comanwalk import config as cfgmod
-from comanwalk.outcome import criteria
+from comanwalk.outcome.tally import as_list, tally
 from comanwalk.physics.actuators import TORQUE_DRIVE
 from comanwalk.robot.model import PROJECT_DIR
 from comanwalk.runs.store import atomic_write_bytes, is_empty_dir, load_run
@@ -166,31 +166,26 @@ def run_sensitivity(servos: tuple[str, ...], workers: int = 2) -> None:
 # ----------------------------------------------------------------------------- the numbers
 
 
-def _range(values: np.ndarray) -> list[float] | None:
-    return [float(values.min()), float(values.max())] if len(values) else None
-
-
 def classify(trials: pd.DataFrame, speed_mps: float) -> dict:
     """The numbers of one map: the count of each outcome, the step-size ranges [m] of the
     stable and walking gaits, the share walking, the median stable step [m], the highest
     stable and walking speeds [m/s], the walking gait closest to V_d and the walking gaits'
     cost of transport over the walking phase (median, min)."""
-    kinds = criteria.outcomes(trials)
-    stable = criteria.stable_mask(trials)
-    walking = criteria.walking_mask(trials)
+    t = tally(trials, speed_mps)
+    stable, walking = t.stable, t.walking
     step = trials["step_size_m"].to_numpy(dtype=float)
     speed = trials["speed_mps"].to_numpy(dtype=float)
     cot = trials["cost_of_transport_walk"].to_numpy(dtype=float)[walking]
     cot = cot[np.isfinite(cot)]
-    closest = criteria.closest_walking(trials, speed_mps)
+    closest = t.closest_walking
     return {
-        "trials": len(trials),
-        "outcomes": {k: int((kinds == k).sum()) for k in criteria.OUTCOMES if (kinds == k).any()},
-        "stable": int(stable.sum()),
-        "walking": int(walking.sum()),
+        "trials": t.n,
+        "outcomes": t.present(),
+        "stable": t.n_stable,
+        "walking": t.n_walking,
         "share_walking": float(walking.mean()) if len(trials) else 0.0,
-        "stable_step_range_m": _range(step[stable]),
-        "walking_step_range_m": _range(step[walking]),
+        "stable_step_range_m": as_list(t.stable_step_range_m),
+        "walking_step_range_m": as_list(t.walking_step_range_m),
         "median_stable_step_m": float(np.median(step[stable])) if stable.any() else None,
         "highest_stable_speed_mps": float(speed[stable].max()) if stable.any() else None,
         "highest_walking_speed_mps": float(speed[walking].max()) if walking.any() else None,
@@ -202,12 +197,11 @@ def classify(trials: pd.DataFrame, speed_mps: float) -> dict:
 
 def _found(search: pd.DataFrame, grid: pd.DataFrame) -> dict:
     """How much of the grid's walking step range a search's walking trials cover."""
-    s = search["step_size_m"].to_numpy(dtype=float)[criteria.walking_mask(search)]
-    g = grid["step_size_m"].to_numpy(dtype=float)[criteria.walking_mask(grid)]
+    s, g = tally(search), tally(grid)
     return {
-        "walking_trials": len(s),
-        "walking_step_range_m": _range(s),
-        "grid_walking_step_range_m": _range(g),
+        "walking_trials": s.n_walking,
+        "walking_step_range_m": as_list(s.walking_step_range_m),
+        "grid_walking_step_range_m": as_list(g.walking_step_range_m),
     }
 
 

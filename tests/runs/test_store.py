@@ -10,6 +10,7 @@ import numpy as np
 import pandas as pd
 import pyarrow.parquet as pq
 import pytest
+from support import older_copy
 
 from comanwalk.errors import StoreError
 from comanwalk.runs import columns as col
@@ -231,22 +232,6 @@ def test_run_json_is_written_first_and_a_missing_parquet_means_no_trials(tmp_pat
 COMMITTED = Path(__file__).resolve().parents[2] / "results" / "reproduction" / "v0.05-seed1"
 
 
-def _older_copy(src: Path, dst: Path, groups: tuple[int, ...], version=None) -> Path:
-    """A copy of run ``src`` as an older comanwalk wrote it: the column groups ``groups`` of
-    ADDED_GROUPS left out of trials.parquet, and ``schema_version`` as given (None: absent)."""
-    dst.mkdir()
-    table = pq.read_table(src / st.TRIALS_FILE)
-    drop = [c for i in groups for c in col.ADDED_GROUPS[i] if c in table.column_names]
-    table = table.drop_columns(drop)
-    pq.write_table(table, dst / st.TRIALS_FILE)
-    meta = json.loads((src / st.META_FILE).read_text())
-    meta.pop("schema_version", None)
-    if version is not None:
-        meta["schema_version"] = version
-    (dst / st.META_FILE).write_text(json.dumps(meta))
-    return dst
-
-
 def test_the_schema_versions_and_their_column_counts():
     assert col.SCHEMA_VERSION == 1 + len(col.ADDED_GROUPS) == 5
     n5 = len(COLUMNS)
@@ -290,7 +275,7 @@ def test_a_committed_store_loads_with_every_current_column_and_is_not_rewritten(
 
 @pytest.mark.parametrize(("groups", "n_file"), [((1, 2, 3), 32), ((0, 1, 2, 3), 29)])
 def test_an_older_store_reads_with_the_documented_fill_values(tmp_path, groups, n_file):
-    old = _older_copy(COMMITTED, tmp_path / "old", groups)
+    old = older_copy(COMMITTED, tmp_path / "old", groups)
     assert len(pq.read_schema(old / st.TRIALS_FILE).names) == n_file
     before = (old / st.TRIALS_FILE).read_bytes()
     run = st.load_run(old)
@@ -322,7 +307,7 @@ def test_an_older_store_reads_with_the_documented_fill_values(tmp_path, groups, 
 def test_runs_of_different_versions_concatenate(tmp_path):
     import pyarrow as pa
 
-    old = _older_copy(COMMITTED, tmp_path / "old", (0, 1, 2, 3))
+    old = older_copy(COMMITTED, tmp_path / "old", (0, 1, 2, 3))
     new = RunStore.create(tmp_path / "new", {"config": {}})
     new.append([row(1, 1), row(2, 1)])
     new.unlock()
@@ -353,14 +338,14 @@ def test_a_store_of_a_newer_or_contradicting_version_is_refused(tmp_path):
     with pytest.raises(StoreError, match="newer comanwalk"):
         RunStore.open(tmp_path / "r")
     # A file without the outcome group although run.json records version 5: damaged, not old.
-    old = _older_copy(tmp_path / "r", tmp_path / "damaged", (1,), version=5)
+    old = older_copy(tmp_path / "r", tmp_path / "damaged", (1,), version=5)
     with pytest.raises(
         StoreError,
         match="lacks the columns outcome, .* schema version 3, which its run.json records \\(5\\)",
     ):
         st.load_run(old)
     # The same file without the later groups too, recording version 2, is an older store.
-    old2 = _older_copy(tmp_path / "r", tmp_path / "v2", (1, 2, 3), version=2)
+    old2 = older_copy(tmp_path / "r", tmp_path / "v2", (1, 2, 3), version=2)
     assert sorted(st.load_run(old2).filled) == sorted(
         col.ADDED_GROUPS[1] + col.ADDED_GROUPS[2] + col.ADDED_GROUPS[3]
     )
@@ -370,7 +355,7 @@ def test_appending_to_an_older_store_keeps_its_rows_and_records_the_version(tmp_
     s = RunStore.create(tmp_path / "r", {"config": {}})
     s.append([row(1, 1, max_swing_load_n=0.5), row(2, 1, max_swing_load_n=3.0)])
     s.unlock()
-    old = _older_copy(tmp_path / "r", tmp_path / "old", (0, 1, 2, 3))
+    old = older_copy(tmp_path / "r", tmp_path / "old", (0, 1, 2, 3))
     raw = pd.read_parquet(old / st.TRIALS_FILE)
     store = RunStore.open(old)
     store.write_meta({**store.meta, "note": 1})  # a new session entry, before any row
@@ -411,7 +396,7 @@ def test_an_older_store_resumes_to_the_run_an_uninterrupted_one_gives(tmp_path):
     full = tmp_path / "full"
     lm.learn(cfg, full, progress=io.StringIO())
     ref = st.load_run(full).trials
-    part = _older_copy(full, tmp_path / "part", (0, 1, 2, 3))
+    part = older_copy(full, tmp_path / "part", (0, 1, 2, 3))
     table = pq.read_table(part / st.TRIALS_FILE)
     pq.write_table(table.slice(0, 2), part / st.TRIALS_FILE)
     lm.learn(cfg, part, resume=True, progress=io.StringIO())

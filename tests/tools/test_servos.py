@@ -9,6 +9,7 @@ import pytest
 from support import trial_row
 
 from comanwalk import config as cfgmod
+from comanwalk.outcome import criteria
 from comanwalk.tools import servos
 
 
@@ -88,7 +89,7 @@ def test_the_committed_summary_recomputes_from_its_stores_and_the_doc_quotes_it(
     assert len(grid) == servos.SENSITIVITY_GRID[0] * servos.SENSITIVITY_GRID[1]
     row = record["searches"]["link"][0]
     search = load_run(servos.search_dir(row["seed"], "link")).trials
-    assert int(servos.criteria.walking_mask(search).sum()) == row["walking_trials"]
+    assert int(criteria.walking_mask(search).sum()) == row["walking_trials"]
     assert record["winner_0.05"] == servos.winner(record["maps"])
     doc = servos.DOC.read_text()
     assert servos.doc_tables(record) in doc
