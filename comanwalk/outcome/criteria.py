@@ -67,7 +67,8 @@ it is what a trial labels itself with and what fills the column of a store writt
 existed. Everything else reads outcomes through :func:`read_outcome` (one row) or
 :func:`outcomes` (a table): the stored ``outcome`` when it is one of :data:`OUTCOMES`, else
 :func:`outcome_of` of the row. Both forms of every criterion, the figures, the reports, the
-listings and the summaries go through it, and :func:`outcome_counts` counts what it gives. A
+listings and the summaries go through it, and :func:`outcome_counts` counts what it gives
+(the whole summary of a table of trials is :func:`comanwalk.outcome.tally.tally`). A
 table that holds only ``status`` and ``fell`` (no measure at all) reads as its status when
 not ``ok``, else ``fall`` or ``stand``: the reward bit and nothing finer.
 
