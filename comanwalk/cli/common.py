@@ -168,7 +168,8 @@ def say_flags(message: str, flags: Mapping[str, str]) -> str:
     its command-line flag (``"--trials"``); keys are matched whole, longest first. What the
     message quotes (``'…'``, a value the user typed, as ``repr`` writes it) is left as it is:
     ``--filter 'filter>1'`` is not to become ``'--filter>1'``."""
-    parts = re.split(r"('[^']*')", message)  # odd indices: the quoted spans
+    # odd indices: the quoted spans (a quote after "=" belongs to a key: criterion='stable')
+    parts = re.split(r"(?<![=\w])('[^']*')", message)
     for key in sorted(flags, key=len, reverse=True):
         pattern = rf"(?<![\w.-]){re.escape(key)}(?![\w])"
         parts = [p if i % 2 else re.sub(pattern, flags[key], p) for i, p in enumerate(parts)]
