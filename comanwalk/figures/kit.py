@@ -46,6 +46,9 @@ C_REF = "#444444"
 C_CLUSTER = "black"
 C_INFEASIBLE = "#a8a8a8"
 C_NOT_RUN = "#555555"
+#: The edge of a walking gait's marker in the run figures: a colour no other outcome uses and
+#: the reward colour map (viridis) does not hold, so the walks stand out among the creeps.
+C_WALK = "#e7298a"
 CMAP = "viridis"
 M_STABLE = "o"
 M_FALLEN = "x"
@@ -82,6 +85,10 @@ class Series:
         marker: matplotlib marker (``None`` for a plain line).
         c: colour values of a colour-mapped scatter (the rewards), else ``None``.
         ids: trial numbers of the points (run figures), else ``None``.
+        zorder: the artist's drawing order (a larger one is drawn over a smaller one).
+        size: the largest marker size of a scatter [pt²] (``None`` for a line).
+        edgecolors: the markers' edge colours of a scatter, as ``#rrggbb`` (one for all
+            the points, or one each; ``()`` when none is drawn or for a line).
     """
 
     x: np.ndarray
@@ -91,6 +98,9 @@ class Series:
     marker: str | None = None
     c: np.ndarray | None = None
     ids: np.ndarray | None = None
+    zorder: float = 0.0
+    size: float | None = None
+    edgecolors: tuple[str, ...] = ()
 
     def __len__(self) -> int:
         return int(np.asarray(self.x).size)
@@ -187,6 +197,8 @@ def scatter_series(ax, panel: Panel, key: str, x, y, *, label: str, marker: str,
     art = ax.scatter(x, y, marker=marker, label=label if x.size else None, **kw)
     off = np.asarray(art.get_offsets(), dtype=float).reshape(-1, 2)
     c = art.get_array()
+    sizes = np.asarray(art.get_sizes(), dtype=float)
+    edges = np.asarray(art.get_edgecolor(), dtype=float).reshape(-1, 4)
     panel.series[key] = Series(
         x=off[:, 0].copy(),
         y=off[:, 1].copy(),
@@ -195,6 +207,9 @@ def scatter_series(ax, panel: Panel, key: str, x, y, *, label: str, marker: str,
         marker=marker,
         c=None if c is None else np.asarray(c, dtype=float).copy(),
         ids=None if ids is None else np.asarray(ids).copy(),
+        zorder=float(art.get_zorder()),
+        size=float(sizes.max()) if sizes.size else None,
+        edgecolors=tuple(mpl.colors.to_hex(e) for e in edges if e[3] > 0),
     )
     return art
 
@@ -211,6 +226,7 @@ def line_series(ax, panel: Panel, key: str, x, y, *, label: str, ids=None, **kw)
         kind="line",
         marker=None if marker in ("None", "none", "", " ", None) else str(marker),
         ids=None if ids is None else np.asarray(ids).copy(),
+        zorder=float(art.get_zorder()),
     )
     return art
 
@@ -311,6 +327,7 @@ __all__ = [
     "C_NOT_RUN",
     "C_REF",
     "C_STABLE",
+    "C_WALK",
     "FORMATS",
     "FigureData",
     "M_BEST",

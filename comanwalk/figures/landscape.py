@@ -5,7 +5,9 @@ vertical), one marker per outcome (:mod:`comanwalk.outcome.criteria`): walk ●,
 shuffle ▲ and stand ⬟ coloured by reward (colour bar from the smallest to the largest reward
 of those trials), falls as red ×, infeasible plans as faint grey open diamonds (never
 simulated: drawn apart, never counted as falls), failures and time-outs grey; the best trial
-as a star.
+as a star. The walking gaits are drawn last, above every other marker and the hulls, larger
+and edged in :data:`~comanwalk.figures.kit.C_WALK` (a colour neither the other outcomes nor
+the colour map use): a run's few walks are otherwise lost among its creeps.
 
 The clusters of the stable trials (:func:`comanwalk.search.clusters.cluster_rows`, found in
 every searched dimension and numbered as ``comanwalk report`` numbers them) of at least
@@ -13,7 +15,11 @@ every searched dimension and numbered as ``comanwalk report`` numbers them) of a
 split where a physical fall lies inside (:mod:`comanwalk.figures.hulls`); the cluster is
 labelled once, on its largest part, and the panel notes name the falls that caused a split.
 Smaller clusters are isolated gaits, ringed. At most :data:`MAX_DRAWN_CLUSTERS` hulls are
-drawn, the largest clusters first.
+drawn, the largest clusters first. A label is put once the axes are final (limits, colour
+bar), at the free place nearest its hull's highest vertex
+(:func:`comanwalk.figures.labels.free_place`): inside the axes, on no marker and on no other
+label, with a thin leader line when it had to move off the vertex; when a full grid of
+trials leaves no room inside, in a band above the axes (the title moves up to clear it).
 """
 
 from __future__ import annotations
@@ -27,11 +33,13 @@ from matplotlib.ticker import ScalarFormatter
 
 from comanwalk.figures import hulls as geo
 from comanwalk.figures import kit
+from comanwalk.figures import labels as lab
 from comanwalk.figures.kit import (
     C_CLUSTER,
     C_FALLEN,
     C_INFEASIBLE,
     C_NOT_RUN,
+    C_WALK,
     CMAP,
     M_BEST,
     OUTCOME_STYLE,
@@ -50,12 +58,29 @@ from comanwalk.outcome.criteria import OUTCOMES, STABLE_OUTCOMES
 from comanwalk.runs.store import Run
 from comanwalk.search.clusters import cluster_rows
 
-__all__ = ["MAX_DRAWN_CLUSTERS", "MIN_HULL_CLUSTER", "cluster_boxes", "plot_reward_landscape"]
+__all__ = [
+    "DRAW_ORDER",
+    "LABEL_BAND_PT",
+    "LABEL_FONTSIZE",
+    "MAX_DRAWN_CLUSTERS",
+    "MIN_HULL_CLUSTER",
+    "cluster_boxes",
+    "plot_reward_landscape",
+]
 
 #: The reward landscape draws the hulls of at most this many clusters (the largest).
 MAX_DRAWN_CLUSTERS = 12
 #: Clusters of fewer stable trials are isolated gaits: ringed, not drawn as labelled hulls.
 MIN_HULL_CLUSTER = 3
+#: The order the outcomes' markers are drawn in: :data:`~comanwalk.outcome.criteria.OUTCOMES`
+#: backwards, so that the walks come last, on top of everything.
+DRAW_ORDER = tuple(reversed(OUTCOMES))
+#: Size of the cluster labels [pt].
+LABEL_FONTSIZE = 8.5
+#: Height of the band above the axes where a label goes when the axes have no room [pt].
+LABEL_BAND_PT = 18.0
+_LABEL_PAD = 0.15  # white box round a label's text [fraction of the font size]
+_LEADER_PT = 4.0  # a label whose box is farther than this from its vertex gets a leader [pt]
 
 
 def cluster_boxes(run: RunData, eps: float, min_samples: int) -> list[Box]:
@@ -135,7 +160,9 @@ def _landscape_legend(panel: Panel) -> list:
         s = panel.series[key]
         if not len(s):
             continue
-        if key in _COLOURED:
+        if key == "walk":
+            kw = {"mfc": grey, "mec": C_WALK, "mew": 1.6, "ms": 8}
+        elif key in _COLOURED:
             kw = {"mfc": grey, "mec": "black", "mew": 0.4}
         elif key == "fall":
             kw = {"mec": C_FALLEN, "mew": 1.3}
@@ -196,50 +223,75 @@ def _landscape_legend(panel: Panel) -> list:
     return handles
 
 
-def _label_hull(ax, run: RunData, box: Box) -> None:
-    """Write the cluster's label centred above its largest part's highest vertex; when the
-    part reaches the top of the gait box, beside it instead, at its top, on the left (on the
-    right when it also reaches the left side)."""
-    hull = box.hulls[0]
-    (x_lo, x_hi), (y_lo, y_hi) = run.step_bounds, run.sway_bounds
-    top = hull[np.lexsort((hull[:, 0], -hull[:, 1]))[0]]  # highest vertex, leftmost on ties
-    x, y = float(top[0]), float(top[1])
-    if y > y_hi - 0.08 * (y_hi - y_lo):
-        y = min(y, y_hi)
-        band = hull[hull[:, 1] >= y - 0.05 * (y_hi - y_lo), 0]  # the part's upper edge
-        if band.min() > x_lo + 0.12 * (x_hi - x_lo):
-            x, ha, dx = float(band.min()), "right", -3
-        else:
-            x, ha, dx = float(band.max()), "left", 3
-        xytext, va = (dx, 0), "top"
-    else:
-        ha, xytext, va = "center", (0, 2), "bottom"
-        if x < x_lo + 0.06 * (x_hi - x_lo):
-            x, ha = max(float(hull[:, 0].min()), x_lo), "left"
-        elif x > x_hi - 0.06 * (x_hi - x_lo):
-            x, ha = min(float(hull[:, 0].max()), x_hi), "right"
-    ax.annotate(
-        box.text,
-        (x, y),
-        xytext=xytext,
-        textcoords="offset points",
-        fontsize=8.5,
-        ha=ha,
-        va=va,
-        zorder=6,
-        annotation_clip=False,
-        bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": "none", "alpha": 0.8},
-    )
+def _label_hulls(ax, panel: Panel) -> None:
+    """Write the label of each drawn cluster (the largest first) at the free place nearest
+    its largest part's highest vertex (module docstring); when the axes have no room, in the
+    band of :data:`LABEL_BAND_PT` above them (the title then moves up to clear it). A label
+    that found no free place is said in the panel notes."""
+    markers = lab.markers_pt(ax)
+    pts_per_px = 72.0 / ax.figure.dpi
+    placed: list[tuple[float, float, float, float]] = []
+    top_pt = ax.bbox.y1 * pts_per_px
+    style = {
+        "fontsize": LABEL_FONTSIZE,
+        "ha": "center",
+        "va": "center",
+        "zorder": 6,
+        "annotation_clip": False,
+        "bbox": {"boxstyle": f"round,pad={_LABEL_PAD}", "fc": "white", "ec": "none", "alpha": 0.8},
+    }
+    for box in sorted(panel.drawn_boxes, key=lambda b: (-b.size, b.label)):
+        hull = box.hulls[0]
+        top = hull[np.lexsort((hull[:, 0], -hull[:, 1]))[0]]  # highest vertex, leftmost on ties
+        xy = (float(top[0]), float(top[1]))
+        anchor = ax.transData.transform(top.reshape(1, 2))[0] * pts_per_px
+        w, h, cx, cy = lab.drawn_extent_pt(ax, xy, box.text, **style)
+        (dx, dy), where, free = lab.free_place(
+            ax, anchor, (w, h), markers, placed, band_pt=LABEL_BAND_PT
+        )
+        placed.append(where)
+        gap = np.hypot(
+            max(0.0, where[0] - anchor[0], anchor[0] - where[2]),
+            max(0.0, where[1] - anchor[1], anchor[1] - where[3]),
+        )
+        leader = {"arrowstyle": "-", "color": C_CLUSTER, "linewidth": 0.6}
+        ax.annotate(
+            box.text,
+            xy,
+            xytext=(dx - cx, dy - cy),
+            textcoords="offset points",
+            arrowprops={**leader, "shrinkA": 0.0, "shrinkB": 0.0} if gap > _LEADER_PT else None,
+            **style,
+        )
+        if not free:
+            panel.notes.append(
+                f"label {box.text} found no place free of markers within "
+                f"{lab.REACH_PT:g} pt of its hull"
+            )
+    if placed and max(b[3] for b in placed) > top_pt:  # a label in the band: clear the title
+        # The pad is to the title's baseline: its descent (a quarter of its size) below that.
+        pad = LABEL_BAND_PT + 0.3 * ax.title.get_fontsize() + 1.0
+        ax.set_title(ax.get_title(), fontsize=ax.title.get_fontsize(), pad=pad)
 
 
 def _outcome_style(key: str, reward: np.ndarray, norm: Normalize) -> dict:
     """Scatter keywords of one outcome's trials: the trials that stood coloured by reward."""
+    if key == "walk":  # on top of every marker and hull, larger, edged in its own colour
+        return {
+            "c": reward,
+            "cmap": CMAP,
+            "norm": norm,
+            "s": 64,
+            "edgecolors": C_WALK,
+            "linewidths": 1.6,
+            "zorder": 5.5,
+        }
     if key in _COLOURED:
         return {
             "c": reward,
             "cmap": CMAP,
             "norm": norm,
-            "s": 34 if key == "walk" else 30,
+            "s": 30,
             "edgecolors": "black",
             "linewidths": 0.4,
             "zorder": 3,
@@ -258,10 +310,10 @@ def _outcome_style(key: str, reward: np.ndarray, norm: Normalize) -> dict:
 
 
 def _draw_trials(ax, panel: Panel, run: RunData, norm: Normalize):
-    """One series per outcome, then the best trial; returns the first non-empty coloured
-    scatter (the colour bar's mappable) or ``None``."""
+    """One series per outcome, in :data:`DRAW_ORDER` (the walks last), then the best trial;
+    returns a non-empty coloured scatter (the colour bar's mappable) or ``None``."""
     mappable = None
-    for key in OUTCOMES:
+    for key in DRAW_ORDER:
         sel = run.outcome == key
         marker, words = OUTCOME_STYLE[key]
         art = scatter_series(
@@ -293,7 +345,7 @@ def _draw_trials(ax, panel: Panel, run: RunData, norm: Normalize):
             facecolors="none",
             edgecolors=C_FALLEN,
             linewidths=1.4,
-            zorder=4,
+            zorder=5.7,  # above the walks (it is open: the marker it rings shows)
             clip_on=False,
         )
     return mappable
@@ -301,7 +353,8 @@ def _draw_trials(ax, panel: Panel, run: RunData, norm: Normalize):
 
 def _draw_clusters(ax, panel: Panel, run: RunData) -> None:
     """The hulls of the :data:`MAX_DRAWN_CLUSTERS` largest clusters of ``panel.boxes``
-    (``panel.drawn_boxes``), labelled, and rings round the members of the isolated gaits."""
+    (``panel.drawn_boxes``) and rings round the members of the isolated gaits (the labels
+    come once the axes are final: :func:`_label_hulls`)."""
     hulled = sorted((b for b in panel.boxes if not b.isolated), key=lambda b: (-b.size, b.label))
     panel.drawn_boxes = sorted(hulled[:MAX_DRAWN_CLUSTERS], key=lambda b: b.label)
     for box in panel.drawn_boxes:
@@ -318,7 +371,6 @@ def _draw_clusters(ax, panel: Panel, run: RunData) -> None:
                     clip_on=False,
                 )
             )
-        _label_hull(ax, run, box)
         if box.falls_inside:
             panel.notes.append(
                 f"C{box.label}: {len(box.falls_inside)} fall(s) inside the hull of its "
@@ -341,7 +393,7 @@ def _draw_clusters(ax, panel: Panel, run: RunData) -> None:
         facecolors="none",
         edgecolors=C_CLUSTER,
         linewidths=0.9,
-        zorder=4,
+        zorder=5.6,
         clip_on=False,
     )
 
@@ -364,13 +416,17 @@ def plot_reward_landscape(
     faint grey open ◇ (plans the planner refused: drawn, so that the refused region shows, but
     apart and never as, nor counted with, the falls), ``failed`` and ``timeout`` grey; then
     ``best`` (the trial of the largest reward, a star) and ``isolated`` (rings around the
-    members of the clusters of fewer than :data:`MIN_HULL_CLUSTER` trials). The legend lists
-    each outcome present with its count.
+    members of the clusters of fewer than :data:`MIN_HULL_CLUSTER` trials). The outcomes are
+    drawn in :data:`DRAW_ORDER`, the walks last and above the hulls, larger and edged in
+    :data:`~comanwalk.figures.kit.C_WALK` (``Series.zorder``, ``size``, ``edgecolors``). The
+    legend lists each outcome present with its count.
 
     ``Panel.boxes`` holds every cluster of the stable trials (:class:`Box`); the clusters of
     at least :data:`MIN_HULL_CLUSTER` trials are drawn (the :data:`MAX_DRAWN_CLUSTERS`
     largest, ``Panel.drawn_boxes``) as the dashed convex hulls of their members, split where
-    a physical fall lies inside (module docstring), and labelled ``Ck (n)``. With extra
+    a physical fall lies inside (module docstring), and labelled ``Ck (n)`` where the label
+    covers no marker (placed when the axes are final: a caller's layout that moves the axes
+    afterwards moves the markers from under the labels' computed places). With extra
     searched parameters the figure is the projection onto step × sway: the clusters are found
     in all dimensions, the hulls and the falls inside them in the projection.
 
@@ -408,6 +464,7 @@ def plot_reward_landscape(
             title += "\n(projected on step \u00d7 sway; clusters found in all dimensions)"
         ax.set_title(title, fontsize=10.5)
         _legend_below(ax, -0.11, _landscape_legend(panel))
+        _label_hulls(ax, panel)
         if not run.stable.any():
             panel.notes.append("no stable trial: no cluster")
         finish_panel(ax, panel)

@@ -5,14 +5,22 @@ file                       paper        what
 =========================  ===========  =====================================================
 ``reward_vs_trial.<fmt>``  Figs. 7, 9   reward R(θ) (eq. 4) against the trial number, the
                                         "did not fall" line R = c₁, the running best; the
-                                        trials that stood as blue dots, physical falls as
-                                        red ×, infeasible plans (never simulated) as small
-                                        grey open diamonds, failures / time-outs as grey +
+                                        trials that stood by outcome (walk, creep, shuffle,
+                                        stand), physical falls as red ×, infeasible plans
+                                        (never simulated) as small grey open diamonds,
+                                        failures / time-outs grey
 ``reward_landscape.<fmt>`` Figs. 8, 10  the trials and their clusters in the gait box
                                         (:mod:`comanwalk.figures.landscape`)
 ``speed_vs_step.<fmt>``    —            achieved speed V against step size for the stable
-                                        trials, desired speed V_d as a horizontal line
+                                        trials by outcome, desired speed V_d as a
+                                        horizontal line
 =========================  ===========  =====================================================
+
+The trials that stood are drawn with the outcome markers of
+:data:`~comanwalk.figures.kit.OUTCOME_STYLE`, filled in the outcome colours of the Pareto
+figure (:data:`comanwalk.figures.report.OUTCOME_COLOURS`); the walks last, on top, larger and
+edged in :data:`~comanwalk.figures.kit.C_WALK` as in the landscape, so that a run's few
+walking gaits are not hidden behind its creeps. The legend gives each outcome's count.
 
 :func:`plot_run` reads the run with :func:`comanwalk.figures.rundata.load_run_data` (no
 re-simulation) and writes the three files. Each figure function draws into a new off-screen
@@ -37,9 +45,8 @@ from comanwalk.figures.kit import (
     C_INFEASIBLE,
     C_NOT_RUN,
     C_REF,
-    C_STABLE,
+    C_WALK,
     FORMATS,
-    M_STABLE,
     OUTCOME_STYLE,
     FigureData,
     Panel,
@@ -52,11 +59,71 @@ from comanwalk.figures.kit import (
     scatter_series,
 )
 from comanwalk.figures.landscape import plot_reward_landscape
+from comanwalk.figures.report import OUTCOME_COLOURS
 from comanwalk.figures.rundata import RunData, as_run_data, load_run_data
+from comanwalk.outcome.criteria import OUTCOMES as OUTCOME_ORDER
 from comanwalk.outcome.criteria import STABLE_OUTCOMES
 from comanwalk.runs.store import Run
 
 __all__ = ["plot_reward_vs_trial", "plot_run", "plot_speed_vs_step"]
+
+#: The outcomes of a trial that stood in the order they are drawn: the walks last, on top.
+STOOD_DRAW_ORDER = tuple(reversed(STABLE_OUTCOMES))
+
+
+def _stood_style(key: str, size: float) -> dict:
+    """Scatter keywords of a stood outcome's trials (``size`` [pt²] that of the others)."""
+    if key == "walk":
+        return {
+            "s": 2.2 * size,
+            "color": OUTCOME_COLOURS[key],
+            "edgecolors": C_WALK,
+            "linewidths": 1.3,
+            "zorder": 4,
+        }
+    return {
+        "s": size,
+        "color": OUTCOME_COLOURS.get(key, C_REF),
+        "edgecolors": "black",
+        "linewidths": 0.3,
+        "zorder": 3,
+    }
+
+
+def _draw_stood(ax, panel: Panel, x, y, ids, outcome, size: float) -> int:
+    """One series per stood outcome (:data:`STOOD_DRAW_ORDER`, each always present, maybe
+    empty), labelled with its count; returns how many trials were drawn."""
+    n = 0
+    for key in STOOD_DRAW_ORDER:
+        sel = outcome == key
+        marker, words = OUTCOME_STYLE[key]
+        scatter_series(
+            ax,
+            panel,
+            key,
+            x[sel],
+            y[sel],
+            label=_count_label(words, int(sel.sum())),
+            marker=marker,
+            ids=ids[sel],
+            **_stood_style(key, size),
+        )
+        n += int(sel.sum())
+    return n
+
+
+def _legend_handles(ax, order) -> list:
+    """The legend's artists with a label, the outcomes' scatters in ``order`` of their
+    labels' outcome first (walk before creep, …), the rest after as drawn."""
+    handles, labels = ax.get_legend_handles_labels()
+    rank = {words: k for k, (_, words) in enumerate(OUTCOME_STYLE[o] for o in order)}
+
+    def key(item):
+        lab = item[1].rsplit(" (", 1)[0]
+        return rank.get(lab, len(rank))
+
+    return [h for h, _ in sorted(zip(handles, labels, strict=True), key=key)]
+
 
 #: Scatter keywords of the trials that did not stand, per outcome, in the reward per trial.
 _NOT_STOOD = {
@@ -78,12 +145,14 @@ def plot_reward_vs_trial(
 ) -> FigureData:
     """Figs. 7/9: reward per trial, the c₁ "did not fall" line and the running best.
 
-    Series (x the trial number, y the reward R(θ) [points], ``ids`` the trials): ``stable``
-    (every outcome of a trial that stood: walk, creep, shuffle, stand), ``fall`` (physical
-    falls), ``infeasible`` (plans the planner refused, never simulated: drawn apart, not as
-    falls, at their stored reward, which eq. 4 scores as a fall at V = 0), ``failed`` and
-    ``timeout`` (trials not simulated to the end), ``running_best`` (a line); ``hlines["c1"]``.
-    Each legend entry gives its count; empty series are not in the legend.
+    Series (x the trial number, y the reward R(θ) [points], ``ids`` the trials), one per
+    outcome of :data:`comanwalk.outcome.criteria.OUTCOMES`, each always present (maybe
+    empty): ``walk``, ``creep``, ``shuffle``, ``stand`` (the trials that stood, by outcome;
+    the walks drawn last, on top), ``fall`` (physical falls), ``infeasible`` (plans the
+    planner refused, never simulated: drawn apart, not as falls, at their stored reward,
+    which eq. 4 scores as a fall at V = 0), ``failed`` and ``timeout`` (trials not simulated
+    to the end); ``running_best`` (a line); ``hlines["c1"]``. Each legend entry gives its
+    count; empty series are not in the legend.
 
     Args:
         run: the loaded run; out: file to write (``None``: do not save); ax: a matplotlib
@@ -95,20 +164,6 @@ def plot_reward_vs_trial(
     with kit.styled():
         order = np.argsort(run.trial, kind="stable")
         t, r, oc = run.trial[order], run.reward[order], run.outcome[order]
-        st = np.isin(oc, STABLE_OUTCOMES)
-        scatter_series(
-            ax,
-            panel,
-            "stable",
-            t[st],
-            r[st],
-            label=_count_label("did not fall", int(st.sum())),
-            marker=M_STABLE,
-            ids=t[st],
-            s=22,
-            color=C_STABLE,
-            zorder=3,
-        )
         for key, kw in _NOT_STOOD.items():
             sel = oc == key
             marker, words = OUTCOME_STYLE[key]
@@ -116,6 +171,7 @@ def plot_reward_vs_trial(
             scatter_series(
                 ax, panel, key, t[sel], r[sel], label=label, marker=marker, ids=t[sel], **kw
             )
+        _draw_stood(ax, panel, t, r, t, oc, 22)  # the trials that stood after, walks last
         line_series(
             ax,
             panel,
@@ -150,7 +206,7 @@ def plot_reward_vs_trial(
         title = f"Reward per trial (Fig. 7/9) \u2014 {run.title_suffix()}"
         ax.set_title(title)
         # Below the axes: inside, the legend would hide the falls of the early trials.
-        _legend_below(ax, -0.15)
+        _legend_below(ax, -0.15, _legend_handles(ax, OUTCOME_ORDER))
         finish_panel(ax, panel)
         path = save_figure(fig, out)
     return FigureData("reward_vs_trial", title, path, {"main": panel}, fig)
@@ -159,8 +215,10 @@ def plot_reward_vs_trial(
 def plot_speed_vs_step(
     run: RunData | Run | str | Path, out: str | Path | None = None, *, ax=None
 ) -> FigureData:
-    """Achieved speed V [m/s] against step size L [m] for the stable trials (series
-    ``stable``), the desired speed as a line (``hlines["desired_speed"]``).
+    """Achieved speed V [m/s] against step size L [m] for the stable trials, one series per
+    stable outcome (``walk``, ``creep``, ``shuffle``, ``stand``, each always present, maybe
+    empty; the walks drawn last, on top; ``ids`` the trials), the desired speed as a line
+    (``hlines["desired_speed"]``); the legend, under the axes, gives each outcome's count.
 
     Args:
         run: the loaded run; out: file to write (``None``: do not save); ax: a matplotlib
@@ -170,20 +228,8 @@ def plot_speed_vs_step(
     fig, ax = kit.new_figure(ax, figsize=(7.5, 4.2))
     panel = Panel()
     with kit.styled():
-        sel = run.stable & np.isfinite(run.speed)
-        scatter_series(
-            ax,
-            panel,
-            "stable",
-            run.step[sel],
-            run.speed[sel],
-            label="stable trials",
-            marker=M_STABLE,
-            ids=run.trial[sel],
-            s=26,
-            color=C_STABLE,
-            zorder=3,
-        )
+        sel = np.isin(run.outcome, STABLE_OUTCOMES) & np.isfinite(run.speed)
+        _draw_stood(ax, panel, run.step[sel], run.speed[sel], run.trial[sel], run.outcome[sel], 26)
         if math.isfinite(run.speed_mps):
             _hline(
                 ax,
@@ -221,7 +267,7 @@ def plot_speed_vs_step(
         title = f"Achieved speed of the stable trials \u2014 {run.title_suffix()}"
         ax.set_title(title)
         if sel.any() or panel.hlines:
-            ax.legend(loc="lower right")
+            _legend_below(ax, -0.15, _legend_handles(ax, OUTCOME_ORDER))
         finish_panel(ax, panel)
         path = save_figure(fig, out)
     return FigureData("speed_vs_step", title, path, {"main": panel}, fig)

@@ -5,8 +5,11 @@ files."""
 from __future__ import annotations
 
 import dataclasses
+import itertools
+import math
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -18,7 +21,7 @@ from comanwalk.config import from_dict
 from comanwalk.errors import StoreError, UsageError
 from comanwalk.figures import kit
 from comanwalk.figures.hulls import HULL_PAD
-from comanwalk.figures.landscape import MAX_DRAWN_CLUSTERS, plot_reward_landscape
+from comanwalk.figures.landscape import LABEL_BAND_PT, MAX_DRAWN_CLUSTERS, plot_reward_landscape
 from comanwalk.figures.pattern import plot_pattern
 from comanwalk.figures.rundata import load_run_data
 from comanwalk.figures.search import plot_reward_vs_trial, plot_run, plot_speed_vs_step
@@ -120,16 +123,18 @@ def test_reward_vs_trial_has_one_point_per_trial_the_c1_line_and_the_running_bes
     s = fd.series
     fallen = df["fell"].to_numpy() | (df["status"] != "ok").to_numpy()
     infeasible = (df["status"] == "infeasible").to_numpy()
-    assert len(s["stable"]) + len(s["fall"]) + len(s["infeasible"]) == len(df)
+    assert sum(len(s[k]) for k in kit.OUTCOME_STYLE) == len(df)  # every trial once
+    assert len(s["walk"]) + len(s["fall"]) + len(s["infeasible"]) == len(df)  # they all walk
     np.testing.assert_array_equal(s["fall"].ids, df["trial"][fallen & ~infeasible])
-    np.testing.assert_array_equal(s["stable"].ids, df["trial"][~fallen])
+    np.testing.assert_array_equal(s["walk"].ids, df["trial"][~fallen])
     np.testing.assert_allclose(s["fall"].y, df["reward"][fallen & ~infeasible])
-    np.testing.assert_allclose(s["stable"].x, df["trial"][~fallen])
-    assert s["fall"].marker == "x" and s["stable"].marker != "x"
+    np.testing.assert_allclose(s["walk"].x, df["trial"][~fallen])
+    np.testing.assert_allclose(s["walk"].y, df["reward"][~fallen])
+    assert s["fall"].marker == "x" and s["walk"].marker == kit.OUTCOME_STYLE["walk"][0]
     # Trial 4 is an infeasible plan: drawn apart at its reward, not as a fall.
     assert s["infeasible"].ids.tolist() == [4] and 4 not in s["fall"].ids
     assert s["infeasible"].y.tolist() == [df["reward"][3]]
-    assert s["infeasible"].marker not in ("x", s["stable"].marker)
+    assert s["infeasible"].marker not in ("x", s["walk"].marker)
     assert fd.panel.hlines["c1"] == 1000.0
     np.testing.assert_allclose(s["running_best"].y, np.maximum.accumulate(df["reward"]))
 
@@ -188,9 +193,11 @@ def test_speed_vs_step_shows_only_stable_ok_trials_and_the_desired_speed(run_dir
     df = synthetic_rows()
     fd = by_name(plot_run(run_dir))["speed_vs_step"]
     ok = (~df["fell"]) & (df["status"] == "ok")
-    np.testing.assert_array_equal(fd.series["stable"].ids, df["trial"][ok])
-    np.testing.assert_allclose(fd.series["stable"].y, df["speed_mps"][ok])
-    np.testing.assert_allclose(fd.series["stable"].x, df["step_size_m"][ok])
+    assert set(fd.series) == {"walk", "creep", "shuffle", "stand"}  # stable outcomes only
+    np.testing.assert_array_equal(fd.series["walk"].ids, df["trial"][ok])  # they all walk
+    np.testing.assert_allclose(fd.series["walk"].y, df["speed_mps"][ok])
+    np.testing.assert_allclose(fd.series["walk"].x, df["step_size_m"][ok])
+    assert [len(fd.series[k]) for k in ("creep", "shuffle", "stand")] == [0, 0, 0]
     assert fd.panel.hlines["desired_speed"] == 0.05
 
 
@@ -211,14 +218,15 @@ def test_a_run_without_stable_trials_still_plots(tmp_path):
     df["reward"] = 1000.0 * np.exp(-100.0 * 0.05**2) - np.arange(len(df)) * 0.1
     d = write_store(tmp_path / "run", df)
     figs = by_name(plot_run(d))
-    assert len(figs["reward_vs_trial"].series["stable"]) == 0
+    stood = ("walk", "creep", "shuffle", "stand")
+    assert sum(len(figs["reward_vs_trial"].series[k]) for k in stood) == 0
     assert len(figs["reward_vs_trial"].series["fall"]) == len(df) - 1  # trial 4: infeasible
     assert len(figs["reward_vs_trial"].series["infeasible"]) == 1
     land = figs["reward_landscape"]
     assert land.panel.boxes == [] and len(land.series["fall"]) == len(df) - 1
     assert land.panel.clim is None  # nothing coloured by reward: no colour bar
     assert "no stable trial: no cluster" in land.panel.notes
-    assert len(figs["speed_vs_step"].series["stable"]) == 0
+    assert sum(len(figs["speed_vs_step"].series[k]) for k in stood) == 0
     assert all(fd.path.is_file() for fd in figs.values())
 
 
@@ -531,13 +539,11 @@ def test_each_outcome_is_its_own_series_with_its_count_and_infeasible_plans_are_
     assert figs["reward_landscape"].panel.clim == pytest.approx(
         (df["reward"][stood].min(), df["reward"][stood].max())
     )
-    # Reward per trial: stood / fell / infeasible / failed, each apart.
-    assert sorted(per_trial["stable"].ids) == sorted(
-        expected["walk"] + expected["creep"] + expected["shuffle"]
-    )
-    for kind in ("fall", "infeasible", "failed"):
+    # Reward per trial: each outcome apart, with the landscape's markers.
+    for kind in ("walk", "creep", "shuffle", "fall", "infeasible", "failed"):
         assert sorted(per_trial[kind].ids) == expected[kind]
         assert per_trial[kind].label.endswith(f"({counts[kind]})")
+        assert per_trial[kind].marker == land[kind].marker == kit.OUTCOME_STYLE[kind][0]
     assert per_trial["infeasible"].marker not in (per_trial["fall"].marker, kit.M_STABLE)
     assert len(per_trial["timeout"]) == 0
 
@@ -705,7 +711,7 @@ def test_figure_functions_draw_into_the_callers_axes_and_write_nothing(run_dir, 
     for fd, ax in zip(drawn, (ax_trial, ax_land, ax_speed), strict=True):
         assert fd.figure is fig and fd.path is None
         assert ax.get_title() == fd.panel.title and ax.collections  # drawn there
-    assert len(drawn[0].series["stable"]) == 20 and len(drawn[1].panel.boxes) == 2
+    assert len(drawn[0].series["walk"]) == 20 and len(drawn[1].panel.boxes) == 2
     assert len(fig.axes) == 4  # the three axes and the landscape's colour bar
     two = Figure().subplots(2, 1)
     fd = plot_pattern(pattern, axes=two)
@@ -736,3 +742,251 @@ def test_importing_the_figures_loads_neither_the_engine_nor_pyplot_nor_sets_a_ba
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.split() == ["[]", "True"], out.stdout
+
+
+# --------------------------------------------------------------------------------------------
+# Walking gaits in sight, cluster labels off the markers
+# --------------------------------------------------------------------------------------------
+
+RESULTS = Path(__file__).resolve().parents[2] / "results"
+STOOD = ("walk", "creep", "shuffle", "stand")
+
+
+def _colour_hexes(coll) -> set[str]:
+    from matplotlib.colors import to_hex
+
+    cols = [*np.asarray(coll.get_facecolor()).reshape(-1, 4)]
+    cols += [*np.asarray(coll.get_edgecolor()).reshape(-1, 4)]
+    return {to_hex(c) for c in cols if c[3] > 0}
+
+
+@pytest.mark.parametrize("figure", ["reward_landscape", "reward_vs_trial", "speed_vs_step"])
+def test_the_walks_are_drawn_last_larger_and_edged_in_a_colour_of_their_own(
+    tmp_path, mixed, figure
+):
+    """In each run figure the walking gaits' scatter is drawn after (and above) every other
+    marker of a trial that stood and every hull, at least 1.8 times their size [pt²], edged
+    in kit.C_WALK, a colour no other series of the figure uses (face or edge)."""
+    figs = by_name(plot_run(write_store(tmp_path / "run", mixed.drop(columns="kind"))))
+    fd = figs[figure]
+    ax = fd.figure.axes[0]
+    s = fd.series
+    walk = s["walk"]
+    assert sorted(walk.ids) == trials_of(mixed, "walk") and len(walk) == 6
+    assert walk.edgecolors == (kit.C_WALK,)
+    others = [k for k in s if k not in ("walk", "best", "isolated", "running_best")]
+    for key in others:
+        assert walk.zorder > s[key].zorder, key
+        assert kit.C_WALK not in s[key].edgecolors, key
+    for key in ("creep", "shuffle"):
+        assert walk.size >= 1.8 * s[key].size, key
+    # The artists: the walks' collection is the last marker collection drawn among the
+    # outcomes, its zorder above every patch (the hulls), its colour nowhere else.
+    colls = {c.get_label(): c for c in ax.collections}
+    mine = colls[walk.label]
+    assert mine.get_zorder() == walk.zorder
+    assert all(p.get_zorder() < walk.zorder for p in ax.patches)
+    outcome_colls = [c for c in ax.collections if c.get_label() in {s[k].label for k in others}]
+    assert ax.collections.index(mine) > max(ax.collections.index(c) for c in outcome_colls)
+    for c in ax.collections:
+        if c is not mine:
+            assert kit.C_WALK not in _colour_hexes(c), c.get_label()
+
+
+def test_the_speed_and_reward_figures_mark_every_outcome_in_a_committed_run():
+    """compensated/v0.05-seed3 (68 walk, 23 creep, 11 shuffle, 11 fall, 7 infeasible): each
+    stable outcome its own series with the project's marker, the trials and numbers of the
+    store, and a legend entry with its count."""
+    from comanwalk.outcome.criteria import outcomes
+    from comanwalk.runs.store import load_run
+
+    d = RESULTS / "beyond" / "compensated" / "v0.05-seed3"
+    df = load_run(d).trials.set_index("trial")
+    oc = pd.Series(outcomes(df.reset_index()), index=df.index)
+    run = load_run_data(d)
+    speed, per_trial = plot_speed_vs_step(run), plot_reward_vs_trial(run)
+    counts = {"walk": 68, "creep": 23, "shuffle": 11, "stand": 0}
+    for key, n in counts.items():
+        ids = sorted(oc.index[oc == key])
+        assert len(ids) == n, key
+        for fd, y in ((speed, "speed_mps"), (per_trial, "reward")):
+            ser = fd.series[key]
+            assert sorted(ser.ids) == ids and ser.marker == kit.OUTCOME_STYLE[key][0], key
+            np.testing.assert_array_equal(ser.y, df.loc[ser.ids, y].to_numpy())
+        np.testing.assert_array_equal(
+            speed.series[key].x, df.loc[speed.series[key].ids, "step_size_m"]
+        )
+        np.testing.assert_array_equal(per_trial.series[key].x, per_trial.series[key].ids)
+    for fd in (speed, per_trial):
+        texts = [t.get_text() for t in fd.figure.axes[0].get_legend().get_texts()]
+        want = [f"{kit.OUTCOME_STYLE[k][1]} ({n})" for k, n in counts.items() if n]
+        assert texts[: len(want)] == want  # the stable outcomes first, walk on top
+    assert "desired speed V_d = 0.05 m/s" in [
+        t.get_text() for t in speed.figure.axes[0].get_legend().get_texts()
+    ]
+
+
+def _drawn_labels(fd):
+    """The cluster labels of a landscape as drawn by Agg: text → (annotation, box [px] of its
+    white background), with the renderer."""
+    import re
+
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.text import Annotation, Text
+    from matplotlib.transforms import Bbox
+
+    fig = fd.figure
+    FigureCanvasAgg(fig)
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    ax = fig.axes[0]
+    out = {}
+    for a in ax.texts:
+        if isinstance(a, Annotation) and re.fullmatch(r"C\d+ \(\d+\)", a.get_text()):
+            text = Text.get_window_extent(a, renderer)  # the text alone, not its leader line
+            patch = a.get_bbox_patch()
+            box = text if patch is None else Bbox.union([text, patch.get_window_extent(renderer)])
+            out[a.get_text()] = (a, box)
+    return ax, out, renderer
+
+
+def _marker_paths(ax):
+    """Every scatter marker of ``ax`` as drawn: its outline in display pixels, and half its
+    line width [px]."""
+    from matplotlib.collections import PathCollection
+    from matplotlib.transforms import Affine2D
+
+    out = []
+    for coll in ax.collections:
+        if not isinstance(coll, PathCollection) or not len(coll.get_offsets()):
+            continue
+        path = coll.get_paths()[0]
+        scales = coll.get_transforms()  # one per marker (its size), in pixels
+        centres = coll.get_offset_transform().transform(coll.get_offsets())
+        lw = float(np.max(coll.get_linewidths())) * ax.figure.dpi / 72 / 2
+        for k, (x, y) in enumerate(centres):
+            m = scales[k % len(scales)]
+            out.append((path.transformed(Affine2D(m).translate(x, y)), lw))
+    return out
+
+
+LABELLED_RUNS = [
+    "reproduction/grid-v0.05-20x20",  # a full grid: no room inside, the band above
+    "beyond/compensated/grid-v0.15-20x20",
+    "reproduction/v0.15-seed2",  # six clusters, one walk
+    "beyond/compensated/v0.05-seed1",  # 85 walks
+    "beyond/compensated/v0.05-seed3",
+    "reproduction/v0.05-seed1",
+]
+
+
+@pytest.mark.parametrize("name", LABELLED_RUNS)
+def test_cluster_labels_cover_no_marker_and_no_other_label(name):
+    """Each drawn hull's label, its white box measured as Agg draws it, keeps off the outline
+    of every marker drawn (the markers' own paths at their sizes, their line widths
+    included), off the other labels and the title, inside the axes or the band above them,
+    and near its hull's top vertex unless a leader line joins them."""
+    from matplotlib.path import Path as MPath
+    from matplotlib.transforms import Bbox
+
+    fd = plot_reward_landscape(RESULTS / name)
+    ax, labels, renderer = _drawn_labels(fd)
+    drawn = fd.panel.drawn_boxes
+    assert sorted(labels) == sorted(b.text for b in drawn) and labels
+    assert not any("found no place" in n for n in fd.panel.notes)
+    markers = _marker_paths(ax)
+    assert len(markers) >= sum(len(s) for s in fd.series.values())
+    for text, (_, box) in labels.items():
+        for path, half in markers:
+            grown = Bbox.from_extents(box.x0 - half, box.y0 - half, box.x1 + half, box.y1 + half)
+            # A closed marker (●, ■, ▲, ◇, …) covers its inside; × and + only their strokes.
+            filled = path.codes is not None and MPath.CLOSEPOLY in path.codes
+            hit = path.intersects_bbox(grown, filled=filled)
+            assert not hit, f"{name}: {text} covers a marker at {path.vertices.mean(axis=0)}"
+    for (t1, (_, b1)), (t2, (_, b2)) in itertools.combinations(labels.items(), 2):
+        assert not b1.overlaps(b2), f"{name}: labels {t1} and {t2} overlap"
+    frame = ax.get_window_extent(renderer)
+    title = ax.title.get_window_extent(renderer)
+    band = LABEL_BAND_PT * fd.figure.dpi / 72
+    for text, (a, box) in labels.items():
+        assert frame.x0 <= box.x0 and box.x1 <= frame.x1, text
+        assert frame.y0 <= box.y0 and box.y1 <= frame.y1 + band + 0.5, text
+        assert not box.overlaps(title), text
+        (b,) = [b for b in drawn if b.text == text]
+        hull = b.hulls[0]
+        top = ax.transData.transform(hull[np.lexsort((hull[:, 0], -hull[:, 1]))[0]])
+        gap = math.hypot(
+            max(box.x0 - top[0], 0, top[0] - box.x1), max(box.y0 - top[1], 0, top[1] - box.y1)
+        )
+        assert a.xy == pytest.approx(tuple(hull[np.lexsort((hull[:, 0], -hull[:, 1]))[0]]))
+        if gap > 6 * fd.figure.dpi / 72:  # moved off its vertex: a leader line back to it
+            assert a.arrow_patch is not None, text
+
+
+def test_a_full_grid_puts_its_labels_above_the_axes_and_moves_the_title_up():
+    """reproduction/grid-v0.05-20x20 fills the gait box with 400 markers 21 × 17 pt apart: no
+    label fits between them, so both go into the band above the axes, the title above it."""
+    fd = plot_reward_landscape(RESULTS / "reproduction" / "grid-v0.05-20x20")
+    ax, labels, renderer = _drawn_labels(fd)
+    assert sorted(labels) == ["C0 (95)", "C1 (7)"]
+    frame = ax.get_window_extent(renderer)
+    title = ax.title.get_window_extent(renderer)
+    for _, box in labels.values():
+        assert box.y0 > frame.y1  # above the axes
+        assert title.y0 >= box.y1  # and the title above the labels
+    # The one walk of the grid is drawn, over the shuffles and the hull.
+    walk = fd.series["walk"]
+    assert walk.ids.tolist() == [273] and (walk.x[0], walk.y[0]) == pytest.approx(
+        (0.1042, 0.0632), abs=1e-4
+    )
+    assert walk.zorder > max(p.get_zorder() for p in ax.patches)
+
+
+def test_free_place_takes_the_nearest_hole_and_says_when_there_is_none():
+    """Markers 10 pt apart on a grid round an anchor (itself on a marker), a 3 × 3 block of
+    them left out to its upper right: no 10 × 6 pt label fits between four markers, so the
+    label goes into the hole, at its corner nearest the anchor; a second label goes into the
+    hole beside the first. With the whole grid filled and no band, no place is free."""
+    from matplotlib.figure import Figure
+
+    from comanwalk.figures import labels as lab
+
+    def axes():
+        ax = Figure(figsize=(4, 4), dpi=72).add_axes((0, 0, 1, 1))  # 1 px = 1 pt
+        ax.set_xlim(0, 288)
+        ax.set_ylim(0, 288)
+        return ax
+
+    grid = np.array([(x, y) for x in range(24, 280, 10) for y in range(24, 280, 10)], float)
+    hole = np.all((grid >= 164) & (grid <= 184), axis=1)
+    assert hole.sum() == 9
+    ax = axes()
+    ax.scatter(*grid[~hole].T, s=16, marker="o", linewidths=0)  # radius 2 pt
+    markers = lab.markers_pt(ax)
+    # The disc holds the marker (radius 2 pt; a little more: the curve's control points).
+    assert len(markers[0]) == (~hole).sum() and np.all((2.0 <= markers[1]) & (markers[1] < 2.1))
+    reach = float(markers[1].max()) + lab.CLEARANCE_PT
+    (dx, dy), box, free = lab.free_place(ax, (144.0, 144.0), (10.0, 6.0), markers, [])
+    assert free
+    # The hole is free from 154 + reach to 194 - reach; on the 1 pt grid of places, the
+    # nearest corner starts at the next whole point.
+    corner = math.ceil(154 + reach)
+    assert box == pytest.approx((corner, corner, corner + 10, corner + 6))
+    assert (dx, dy) == pytest.approx((corner + 5 - 144, corner + 3 - 144))
+    centres, radii = markers
+    ex = np.clip(centres[:, 0], box[0], box[2]) - centres[:, 0]
+    ey = np.clip(centres[:, 1], box[1], box[3]) - centres[:, 1]
+    assert np.all(np.hypot(ex, ey) >= radii + lab.CLEARANCE_PT)
+    (_, _), box2, free2 = lab.free_place(ax, (144.0, 144.0), (10.0, 6.0), markers, [box])
+    assert free2 and 154 < min(box2) and max(box2) < 194  # in the hole too
+    apart = (
+        box2[0] >= box[2] + lab.LABEL_GAP_PT
+        or box[0] >= box2[2] + lab.LABEL_GAP_PT
+        or box2[1] >= box[3] + lab.LABEL_GAP_PT
+        or box[1] >= box2[3] + lab.LABEL_GAP_PT
+    )
+    assert apart
+    full = axes()
+    full.scatter(*grid.T, s=16, marker="o", linewidths=0)
+    (_, _), _, free = lab.free_place(full, (144.0, 144.0), (10.0, 6.0), lab.markers_pt(full), [])
+    assert not free
