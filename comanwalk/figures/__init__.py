@@ -7,9 +7,12 @@
   :func:`comanwalk.runs.store.load_run`);
 - :mod:`~comanwalk.figures.search`: Figs. 7/9 (reward per trial), the achieved speed, and
   :func:`~comanwalk.figures.search.plot_run`, which writes every run figure;
-- :mod:`~comanwalk.figures.landscape` (with :mod:`~comanwalk.figures.hulls`): Figs. 8/10, the
-  reward landscape and the clusters' outlines;
+- :mod:`~comanwalk.figures.landscape` (with :mod:`~comanwalk.figures.hulls` and
+  :mod:`~comanwalk.figures.labels`): Figs. 8/10, the reward landscape, the clusters'
+  outlines and their labels, kept off the markers;
 - :mod:`~comanwalk.figures.pattern`: Fig. 4, the CoM and ZMP of a walking pattern;
+- :mod:`~comanwalk.figures.html_report` (with :mod:`~comanwalk.figures.interactive`, its
+  inline SVG plots): the one-page report of a run;
 - :mod:`~comanwalk.figures.render`, :mod:`~comanwalk.figures.snapshots`: Fig. 6, renders of a
   re-simulated walk; :mod:`~comanwalk.figures.viewer`: the same walk in PyBullet's GUI.
 

@@ -2,9 +2,11 @@
 
 :func:`write_html_report` writes ``report.html`` (:data:`REPORT_FILE`); :func:`render_html_report`
 builds the same page in memory. The page needs nothing but itself: every image is a base64
-PNG inside it, the style sheet is inline, no script, font or address outside the file is
-referred to (it opens offline, can be mailed, attached to an issue or archived beside the
-run). It holds, from the store alone unless said otherwise:
+PNG inside it, the style sheet is inline, the interactive plots are inline SVG, and no
+script, font or address outside the file is referred to (it opens offline, can be mailed,
+attached to an issue or archived beside the run). It runs no code: the one ``<script>`` is
+the trials' data as JSON (``type="application/json"``, never executed). It holds, from the
+store alone unless said otherwise:
 
 1. the run's headline numbers (:func:`comanwalk.analysis.report.summarize_trials`): the
    trials of each outcome, stable, walking, fell (simulated and fell), infeasible (never
@@ -14,14 +16,19 @@ run). It holds, from the store alone unless said otherwise:
 2. the run's figures (reward per trial, reward landscape, speed against step size, as
    ``comanwalk plot`` draws them) and the Pareto front of the ranked gaits
    (:func:`comanwalk.figures.report.plot_pareto`);
-3. the best gait (largest reward) of each stable outcome — walk, creep, shuffle, stand —
+3. the reward landscape and the achieved speed again as interactive plots
+   (:mod:`comanwalk.figures.interactive`: inline SVG, a tooltip on every trial with its
+   number, θ, V, outcome and reward; left out when the page is printed, which has the
+   figures), and the data of every stored trial as JSON (``<script id="trial-data">``,
+   :func:`comanwalk.figures.interactive.trial_data`);
+4. the best gait (largest reward) of each stable outcome — walk, creep, shuffle, stand —
    each with a strip of snapshots: the one part that is *re-simulated*
    (:func:`comanwalk.figures.snapshots.snapshots_for_run`, a few seconds per gait; skip it
    with ``snapshots=False``); a re-simulation that does not give the stored reward is said so
    under its strip;
-4. the ranking by cost of transport (walking gaits unless ``criterion="stable"``), its
+5. the ranking by cost of transport (walking gaits unless ``criterion="stable"``), its
    Pareto front and the clusters of stable gaits (:func:`comanwalk.analysis.report.build_report`);
-5. the resolved configuration as TOML and the run's provenance (``run.json``).
+6. the resolved configuration as TOML and the run's provenance (``run.json``).
 
 Every number a reader may check sits in a cell with a ``data-key`` (and, for a number, a
 ``data-value`` at full precision, in the store's SI unit: the key names it, e.g.
@@ -35,8 +42,10 @@ text (rounded, in the unit of the column) and ``data-value`` (full precision), t
 and strips as PNG bytes — and the Jinja2 template :data:`TEMPLATE` (``templates/`` beside this
 module, shipped as package data, with its style sheet ``report.css``) lays them out: the
 sections, headings, column heads, notes and captions are the template's. The environment
-escapes every value the template inserts (``autoescape``); nothing is marked safe. The page
-is the same, byte for byte, for the same store and options.
+escapes every value the template inserts (``autoescape``); nothing is marked safe but the
+trials' JSON, which Jinja2's ``tojson`` writes with ``<``, ``>``, ``&`` and ``'`` escaped, so
+that it cannot end its ``<script>`` element. The page is the same, byte for byte, for the
+same store and options.
 """
 
 from __future__ import annotations
@@ -101,6 +110,7 @@ class HtmlReport:
         html: the page; path: the file written (``None`` when only rendered).
         report: the :class:`~comanwalk.analysis.report.Report` it shows.
         figures: names of the embedded figures, in page order.
+        plots: names of the interactive plots, in page order.
         snapshots: outcome → trial of each embedded snapshot strip.
         notes: what could not be shown, and re-simulations that did not reproduce the
             stored trial (the page says the same).
@@ -110,6 +120,7 @@ class HtmlReport:
     report: Report
     path: Path | None = None
     figures: list[str] = field(default_factory=list)
+    plots: list[str] = field(default_factory=list)
     snapshots: dict[str, int] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
 
@@ -454,8 +465,8 @@ def _environment():
 
 
 def _run_figures(run, rep: Report, filters, eps, min_samples, notes, say) -> list:
-    """(name, title, PNG bytes) of the run's figures and the Pareto figure (each said to
-    ``say`` before it is drawn)."""
+    """(name, title, PNG bytes, :class:`~comanwalk.figures.kit.FigureData`) of the run's
+    figures and the Pareto figure (each said to ``say`` before it is drawn)."""
     from comanwalk.figures.landscape import plot_reward_landscape
     from comanwalk.figures.report import plot_pareto
     from comanwalk.figures.rundata import run_data
@@ -481,8 +492,32 @@ def _run_figures(run, rep: Report, filters, eps, min_samples, notes, say) -> lis
     for k, make in enumerate(makers, start=1):
         say("drawing figure", k, len(makers))
         fd = make()
-        out.append((fd.name, fd.title, _figure_png(fd.figure)))
+        out.append((fd.name, fd.title, _figure_png(fd.figure), fd))
     return out
+
+
+def _plots(run, drawn) -> list:
+    """The interactive plots (:mod:`comanwalk.figures.interactive`) of the landscape and
+    the speed figures of ``drawn`` (:func:`_run_figures`), with the panels they drew."""
+    from comanwalk.figures.interactive import landscape_plot, speed_plot
+    from comanwalk.figures.rundata import run_data
+
+    panels = {name: fd.panel for name, _, _, fd in drawn}
+    if "reward_landscape" not in panels:
+        return []
+    data = run_data(run)
+    return [
+        landscape_plot(data, panels["reward_landscape"]),
+        speed_plot(data, panels["speed_vs_step"]),
+    ]
+
+
+def _trial_data(run, extra_names) -> dict:
+    from comanwalk.figures.interactive import trial_data
+
+    if run is None:
+        return {"columns": [], "rows": []}
+    return trial_data(run.trials, extra_names)
 
 
 def _strips(rep: Report, frames: int, which, say, notes) -> dict:
@@ -607,6 +642,7 @@ def render_html_report(
     page_notes: list[str] = []
     say = no_steps if progress is None else progress
     images = _run_figures(run, rep, filters, eps, min_samples, page_notes, say)
+    plots = _plots(run, images)
     strips = _strips(rep, frames, which, say, page_notes) if snapshots else {}
     page = (
         _environment()
@@ -623,8 +659,10 @@ def render_html_report(
             walking_rule=WALKING_RULE,
             speed=f"{rep.speed_mps:g}",
             figures=[
-                {"name": name, "title": title, "src": _png(data)} for name, title, data in images
+                {"name": name, "title": title, "src": _png(data)} for name, title, data, _ in images
             ],
+            plots=plots,
+            trial_data=_trial_data(run, extra_names),
             gaits=_gaits(rep, strips, extra_names),
             snapshot_outcomes=which if snapshots else (),
             ranking=_ranking(rep, rep.notes if notes is None else notes, top),
@@ -638,7 +676,8 @@ def render_html_report(
     return HtmlReport(
         html=page,
         report=rep,
-        figures=[name for name, _, _ in images],
+        figures=[name for name, _, _, _ in images],
+        plots=[p.name for p in plots],
         snapshots={o: rep.summary.best_by_outcome[o].trial for o in strips},
         notes=page_notes,
     )

@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from PIL import Image
-from support import assert_one_line_error, invoke, store_run, trial_row
+from support import assert_one_line_error, invoke, merge, store_run, trial_row
 
 from comanwalk import __version__
 from comanwalk import config as cfgmod
@@ -43,6 +43,7 @@ from comanwalk.runs.store import load_run
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 RUN = DATA / "frozen-v0.05-seed1"
+COMMITTED = Path(__file__).resolve().parents[2] / "results" / "reproduction"
 #: What the pages of :data:`EXPECTED_PAGES` show (:func:`page_digest`), as the string-built
 #: html_report of commit 9bb32fb rendered them.
 EXPECTED = DATA / "html_report_page.json"
@@ -55,7 +56,10 @@ EXPECTED_PAGES = {
 
 class Page(HTMLParser):
     """What a test reads back from a page: data-key → (data-value, text), the images, every
-    tag and the attributes that refer to something, and the text of chosen elements."""
+    tag and the attributes that refer to something, the text of chosen elements, the
+    ``<script>`` elements (their attributes and text) and the interactive plots (``plots``:
+    name → the ``<svg>``'s attributes and its markers, each a dict of its attributes, its
+    group's ``data-outcome`` and its ``<title>``)."""
 
     def __init__(self, text: str):
         super().__init__(convert_charrefs=True)
@@ -65,8 +69,13 @@ class Page(HTMLParser):
         self.tags: list[str] = []
         self.refs: list[str] = []
         self.attributes: set[str] = set()
+        self.scripts: list[dict] = []
+        self.plots: dict[str, dict] = {}
         self.h1 = ""
         self._open: list[tuple[str, str | None]] = []
+        self._plot: str | None = None
+        self._group: str | None = None
+        self._mark: dict | None = None
         self.feed(text)
         self.close()
 
@@ -74,27 +83,57 @@ class Page(HTMLParser):
         a = dict(attrs)
         self.tags.append(tag)
         self.attributes |= set(a)
-        for name in ("src", "href", "srcset", "action", "poster", "data"):
+        for name in ("src", "href", "srcset", "action", "poster", "data", "xlink:href"):
             if name in a:
                 self.refs.append(a[name])
         if tag == "img":
             self.images.append(a)
+        if tag == "script":
+            self.scripts.append({"attrs": a, "text": ""})
+        if tag == "figure" and "data-plot" in a:
+            self._plot = a["data-plot"]
+            self.plots[self._plot] = {"svg": {}, "marks": [], "hulls": []}
+        if tag == "svg" and self._plot is not None:
+            self.plots[self._plot]["svg"] = a
+        if tag == "g" and "data-outcome" in a:
+            self._group = a["data-outcome"]
+        if tag == "path" and "data-trial" in a and self._plot is not None:
+            self._mark = {**a, "outcome": self._group, "title": ""}
+            self.plots[self._plot]["marks"].append(self._mark)
+        if tag == "path" and a.get("class") == "hull" and self._plot is not None:
+            self.plots[self._plot]["hulls"].append(a)
         if "data-key" in a:
             self.values[a["data-key"]] = a.get("data-value")
         self._open.append((tag, a.get("data-key")))
 
     def handle_endtag(self, tag):
+        if tag == "figure":
+            self._plot = None
+        if tag == "g":
+            self._group = None
+        if tag == "path":
+            self._mark = None
         while self._open:
             t, _ = self._open.pop()
             if t == tag:
                 break
 
     def handle_data(self, data):
+        if self._open and self._open[-1][0] == "script":
+            self.scripts[-1]["text"] += data
+            return
+        if self._mark is not None and self._open and self._open[-1][0] == "title":
+            self._mark["title"] += data
         for _tag, key in self._open:
             if key is not None:
                 self.texts[key] = self.texts.get(key, "") + data
         if any(t == "h1" for t, _ in self._open):
             self.h1 += data
+
+    def json(self, element_id: str):
+        """The JSON of the ``<script id=element_id>``."""
+        (script,) = [x for x in self.scripts if x["attrs"].get("id") == element_id]
+        return json.loads(script["text"])
 
 
 class Digest(HTMLParser):
@@ -104,12 +143,17 @@ class Digest(HTMLParser):
     cells), every data-key element as [key, data-value, text], the images' attributes (the
     PNG itself as its data: prefix), the links and the rest of the visible text, each text
     node with its runs of white space made one space. The configuration's TOML is left out
-    (``{config_toml}``: it follows the current schema; compared with ``_toml`` instead)."""
+    (``{config_toml}``: it follows the current schema; compared with ``_toml`` instead), and
+    so are the trials' JSON and the inside of the interactive plots, which the tests compare
+    with the store number by number; of each plot the digest keeps (``plots``) its name, its
+    markers per outcome group in drawing order, its hulls' count and its texts (ticks, axis
+    labels, legend)."""
 
     def __init__(self, text: str):
         super().__init__(convert_charrefs=True)
         self.out: dict = {"title": "", "ids": [], "headings": [], "tables": [], "values": []}
-        self.out.update(images=[], links=[], text=[])
+        self.out.update(images=[], links=[], text=[], plots=[])
+        self._svg: dict | None = None
         self._open: list[str] = []
         self._keyed: list[list] = []  # [tag, key, value, text] of the open data-key elements
         self._table: dict | None = None
@@ -123,6 +167,17 @@ class Digest(HTMLParser):
         a = dict(attrs)
         if tag not in ("meta", "img", "br"):  # void elements never close
             self._open.append(tag)
+        if self._svg is not None:
+            if tag == "g" and "data-outcome" in a:
+                self._svg["groups"].append([a["data-outcome"], 0])
+            elif tag == "path" and "data-trial" in a:
+                self._svg["groups"][-1][1] += 1
+            elif tag == "path" and a.get("class") == "hull":
+                self._svg["hulls"] += 1
+            return
+        if tag == "svg":
+            self._svg = {"label": a.get("aria-label"), "groups": [], "hulls": 0, "text": []}
+            return
         if "id" in a:
             self.out["ids"].append(a["id"])
         if tag == "a" and "href" in a:
@@ -145,6 +200,11 @@ class Digest(HTMLParser):
     def handle_endtag(self, tag):
         while self._open and self._open.pop() != tag:
             pass
+        if tag == "svg" and self._svg is not None:
+            self.out["plots"].append(self._svg)
+            self._svg = None
+        if self._svg is not None:
+            return
         if self._keyed and self._keyed[-1][0] == tag:
             _, key, value, text = self._keyed.pop()
             self.out["values"].append([key, value, text])
@@ -166,7 +226,11 @@ class Digest(HTMLParser):
             self._table = None
 
     def handle_data(self, data):
-        if "style" in self._open:
+        if "style" in self._open or "script" in self._open:
+            return
+        if self._svg is not None:
+            if "title" not in self._open and data.strip():  # a tooltip is a marker's
+                self._svg["text"].append(re.sub(r"\s+", " ", data))
             return
         if "pre" in self._open:
             data = "{config_toml}"
@@ -199,7 +263,11 @@ def write_expected() -> None:
         "about": "What the pages of tests/data/frozen-v0.05-seed1 show (tests/figures/"
         "test_html_report.py: page_digest, EXPECTED_PAGES); first written from the "
         "string-built comanwalk/figures/html_report.py of commit 9bb32fb, before the page "
-        "moved to a Jinja2 template.",
+        "moved to a Jinja2 template; written again when the page gained its section "
+        "'Explore the trials' (issue 27: the landscape and the speed figure as inline SVG "
+        "with a tooltip per trial, the trials' JSON, the nav link; the digest keeps a "
+        "summary of each plot in 'plots') and the captions of the reward and speed "
+        "figures named their outcome markers. Nothing else changed.",
         "pages": {
             name: page_digest(render_html_report(RUN, **kw).html)
             for name, kw in EXPECTED_PAGES.items()
@@ -392,14 +460,24 @@ def test_figures_are_embedded_and_decode(committed):
 
 
 def test_nothing_outside_the_file_is_referred_to(committed):
+    """No address outside the page (no http(s) or ftp anywhere, no link, frame or object), no
+    code: the one script is the trials' data as JSON, inline; every url() and anchor points
+    at an element of the page (the colour bar's gradient, the sections)."""
     res, page = committed
     for ref in page.refs:
         assert ref.startswith(("data:image/png;base64,", "#")), ref[:60]
-    assert not {"script", "link", "iframe", "object", "embed", "base"} & set(page.tags)
+    assert not {"link", "iframe", "object", "embed", "base", "frame"} & set(page.tags)
+    assert [x["attrs"] for x in page.scripts] == [
+        {"type": "application/json", "id": "trial-data"}
+    ]  # no src: nothing loaded, nothing run
+    assert page.tags.count("script") == 1 and "src" not in page.scripts[0]["attrs"]
     assert re.search(r"(?i)\b(?:https?|ftp)://", res.html) is None
-    assert "url(" not in res.html and "@import" not in res.html
-    # Anchors point at sections of the page.
+    assert re.search(r"(?i)\bon[a-z]+=", res.html) is None  # no event handler either
+    assert "@import" not in res.html and "javascript:" not in res.html
     ids = set(re.findall(r'\bid="([^"]+)"', res.html))
+    urls = re.findall(r"url\(([^)]*)\)", res.html)
+    assert urls == ["#cbar-reward_landscape"] and urls[0][1:] in ids
+    # Anchors point at sections of the page.
     assert {r[1:] for r in page.refs if r.startswith("#")} <= ids
 
 
@@ -412,6 +490,153 @@ def test_text_is_escaped(tmp_path, short_config):
     assert page.h1 == f"comanwalk report \u2014 {name}"
     assert "onclick" not in page.attributes and "<b onclick" not in res.html
     assert page.texts["run_dir"] == str(d)
+
+
+# --------------------------------------------------------------------------------------------
+# The interactive plots and the trials' data
+# --------------------------------------------------------------------------------------------
+
+
+def test_the_page_embeds_every_stored_trial_as_json(committed):
+    """The JSON of ``<script id="trial-data">``: one row per row of trials.parquet, in the
+    store's order, the trial number, outcome, θ, V and reward exactly as stored."""
+    from comanwalk.outcome.criteria import outcomes
+
+    _, page = committed
+    doc = page.json("trial-data")
+    df = load_run(RUN).trials
+    assert doc["columns"] == [
+        "trial",
+        "outcome",
+        "step_size_m",
+        "lateral_sway_m",
+        "speed_mps",
+        "reward",
+    ]
+    assert len(doc["rows"]) == len(df) == 120
+    got = {c: [r[k] for r in doc["rows"]] for k, c in enumerate(doc["columns"])}
+    assert got["trial"] == df["trial"].tolist()
+    assert got["outcome"] == outcomes(df).tolist()
+    for c in ("step_size_m", "lateral_sway_m", "speed_mps", "reward"):
+        assert got[c] == df[c].tolist(), c  # full precision: the very floats
+    assert got["outcome"].count("walk") == 1 and got["outcome"].count("creep") == 34
+
+
+def test_the_trial_data_of_a_run_with_extra_parameters_and_gaps(tmp_path, short_config):
+    """Extra searched parameters are columns after θ; a value that is not finite is null."""
+    from comanwalk.figures.interactive import trial_data
+
+    extra = {"gait": {"extra_parameters": ["swing_height_m"]}}
+    cfg = cfgmod.from_dict(merge(cfgmod.to_dict(short_config), extra))
+    rows = [trial_row(1, swing_height_m=0.03), trial_row(2, fell=True, swing_height_m=0.04)]
+    rows[1]["speed_mps"] = math.nan
+    d = store_run(tmp_path / "run", cfg, rows)
+    page = Page(render_html_report(d, snapshots=False).html)
+    doc = page.json("trial-data")
+    assert doc["columns"][4] == "swing_height_m"
+    assert [r[4] for r in doc["rows"]] == [0.03, 0.04]
+    assert doc["rows"][1][5] is None  # the NaN speed
+    assert doc == trial_data(load_run(d).trials, ["swing_height_m"])
+
+
+def _translate(mark) -> tuple[float, float]:
+    m = re.fullmatch(r"translate\(([-\d.]+) ([-\d.]+)\)", mark["transform"])
+    return float(m[1]), float(m[2])
+
+
+def _to_data(svg, px, py):
+    """SVG coordinates → data, by the frame and limits the ``<svg>`` carries."""
+    left, top, w, h = floats(svg["data-frame"])
+    x0, x1 = floats(svg["data-xlim"])
+    y0, y1 = floats(svg["data-ylim"])
+    return x0 + (px - left) / w * (x1 - x0), y0 + (1 - (py - top) / h) * (y1 - y0)
+
+
+def test_the_interactive_landscape_and_speed_plots_show_every_trial_where_it_is(committed):
+    """Every plotted trial is one marker of the landscape at its θ, every stable trial one
+    of the speed plot at (L, V), to the SVG's rounding (0.005 units); the tooltip names the
+    trial, its outcome, θ, V and R as the store holds them; the walks come last (on top);
+    the landscape fills the trials that stood by reward (viridis over the colour bar's
+    limits), the speed plot by outcome."""
+    import matplotlib as mpl
+
+    from comanwalk.figures import kit
+    from comanwalk.figures.landscape import plot_reward_landscape
+    from comanwalk.figures.report import OUTCOME_COLOURS
+    from comanwalk.outcome.criteria import outcomes
+
+    res, page = committed
+    assert res.plots == list(page.plots) == ["reward_landscape", "speed_vs_step"]
+    trials = load_run(RUN).trials
+    df = trials.assign(outcome=outcomes(trials)).set_index("trial")
+    land, speed = page.plots["reward_landscape"], page.plots["speed_vs_step"]
+    clim = plot_reward_landscape(RUN).panel.clim
+    for name, plot, ycol in (("landscape", land, "lateral_sway_m"), ("speed", speed, "speed_mps")):
+        svg = plot["svg"]
+        _, _, w, h = floats(svg["data-frame"])
+        x0, x1 = floats(svg["data-xlim"])
+        y0, y1 = floats(svg["data-ylim"])
+        tol_x, tol_y = 0.006 / w * (x1 - x0), 0.006 / h * (y1 - y0)
+        trials = [int(m["data-trial"]) for m in plot["marks"]]
+        assert len(trials) == len(set(trials)), name
+        for m in plot["marks"]:
+            t = int(m["data-trial"])
+            row = df.loc[t]
+            x, y = _to_data(svg, *_translate(m))
+            assert abs(x - row["step_size_m"]) <= tol_x, (name, t)
+            assert abs(y - row[ycol]) <= tol_y, (name, t)
+            assert m["outcome"] == row["outcome"], (name, t)
+            lines = m["title"].split("\n")
+            assert lines[0] == f"trial {t}: {row['outcome']}"
+            assert lines[1] == (
+                f"\u03b8: L = {row['step_size_m']:.4f} m, A = {row['lateral_sway_m']:.4f} m"
+            )
+            assert lines[2] == f"V = {row['speed_mps']:.4f} m/s"
+            assert lines[3] == f"R = {row['reward']:.1f} points"
+        outcomes_drawn = [m["outcome"] for m in plot["marks"]]
+        last = outcomes_drawn.index("walk")
+        assert outcomes_drawn[last:] == ["walk"], name  # the one walk drawn last
+    assert sorted(int(m["data-trial"]) for m in land["marks"]) == sorted(df.index)  # all 120
+    stable = df.index[df["outcome"].isin(["walk", "creep", "shuffle", "stand"])]
+    assert sorted(int(m["data-trial"]) for m in speed["marks"]) == sorted(stable)  # 59
+    cmap = mpl.colormaps[kit.CMAP]
+    norm = mpl.colors.Normalize(*clim)
+    for m in land["marks"]:
+        row = df.loc[int(m["data-trial"])]
+        if row["outcome"] in ("walk", "creep", "shuffle", "stand"):
+            assert m["fill"] == mpl.colors.to_hex(cmap(norm(row["reward"])))
+    for m in speed["marks"]:
+        assert m["fill"] == OUTCOME_COLOURS[m["outcome"]]
+    # Each drawn hull of the landscape is an outline with its cluster as tooltip.
+    assert len(land["hulls"]) == sum(
+        len(b.hulls) for b in plot_reward_landscape(RUN).panel.drawn_boxes
+    )
+
+
+def test_the_interactive_plots_are_left_out_of_print_and_the_figures_kept(committed):
+    """A print stylesheet hides what has class ``screen`` (the section of the interactive
+    plots and its nav link); the PNG figures are outside it, so a printed page has them."""
+    res, page = committed
+    css = re.search(r"@media print\s*\{(.*?)\n\}", res.html, re.S)
+    assert css and re.search(r"\.screen\s*\{\s*display:\s*none", css[1])
+    section = re.search(r'<section id="explore"([^>]*)>(.*?)</section>', res.html, re.S)
+    assert 'class="screen"' in section[1]
+    assert "<img" not in section[2] and section[2].count("<svg") == 2
+    figures = re.search(r'<section id="figures"[^>]*>(.*?)</section>', res.html, re.S)
+    assert figures[1].count("<img") == 4 and "screen" not in figures[1]
+    assert re.search(r'<a class="screen" href="#explore">', res.html)
+
+
+def test_the_interactive_part_costs_a_few_hundred_bytes_a_trial():
+    """The plots and the JSON of a 400-trial run (v0.15-seed2) add under 600 bytes a trial to
+    the page (for comparison: an inlined plotly would add about 4.6 MB)."""
+    run = COMMITTED / "v0.15-seed2"
+    html = render_html_report(run, snapshots=False).html
+    svg = sum(len(x.encode()) for x in re.findall(r"<svg.*?</svg>", html, re.S))
+    data = re.search(r'<script type="application/json" id="trial-data">(.*?)</script>', html, re.S)
+    n = len(load_run(run).trials)
+    assert n == 400
+    assert 100 * n < svg + len(data[1].encode()) < 600 * n
 
 
 # --------------------------------------------------------------------------------------------
@@ -444,8 +669,8 @@ def test_the_embedded_images_are_the_figures_bytes(committed):
     rep, run = build_report(RUN), load_run(RUN)
     drawn = html_report._run_figures(run, rep, None, 0.08, 1, [], no_steps)
     embedded = {a["data-figure"]: a["src"] for a in page.images}
-    assert [n for n, _, _ in drawn] == list(embedded) == res.figures
-    for name, _, png in drawn:
+    assert [n for n, _, _, _ in drawn] == list(embedded) == res.figures
+    for name, _, png, _ in drawn:
         assert embedded[name] == "data:image/png;base64," + base64.b64encode(png).decode()
 
 
