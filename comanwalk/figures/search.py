@@ -61,8 +61,7 @@ from comanwalk.figures.kit import (
 from comanwalk.figures.landscape import plot_reward_landscape
 from comanwalk.figures.report import OUTCOME_COLOURS
 from comanwalk.figures.rundata import RunData, as_run_data, load_run_data
-from comanwalk.outcome.criteria import OUTCOMES as OUTCOME_ORDER
-from comanwalk.outcome.criteria import STABLE_OUTCOMES
+from comanwalk.outcome.criteria import OUTCOMES, STABLE_OUTCOMES
 from comanwalk.runs.store import Run
 
 __all__ = ["plot_reward_vs_trial", "plot_run", "plot_speed_vs_step"]
@@ -90,10 +89,9 @@ def _stood_style(key: str, size: float) -> dict:
     }
 
 
-def _draw_stood(ax, panel: Panel, x, y, ids, outcome, size: float) -> int:
+def _draw_stood(ax, panel: Panel, x, y, ids, outcome, size: float) -> None:
     """One series per stood outcome (:data:`STOOD_DRAW_ORDER`, each always present, maybe
-    empty), labelled with its count; returns how many trials were drawn."""
-    n = 0
+    empty), labelled with its count."""
     for key in STOOD_DRAW_ORDER:
         sel = outcome == key
         marker, words = OUTCOME_STYLE[key]
@@ -108,8 +106,6 @@ def _draw_stood(ax, panel: Panel, x, y, ids, outcome, size: float) -> int:
             ids=ids[sel],
             **_stood_style(key, size),
         )
-        n += int(sel.sum())
-    return n
 
 
 def _legend_handles(ax, order) -> list:
@@ -206,7 +202,7 @@ def plot_reward_vs_trial(
         title = f"Reward per trial (Fig. 7/9) \u2014 {run.title_suffix()}"
         ax.set_title(title)
         # Below the axes: inside, the legend would hide the falls of the early trials.
-        _legend_below(ax, -0.15, _legend_handles(ax, OUTCOME_ORDER))
+        _legend_below(ax, -0.15, _legend_handles(ax, OUTCOMES))
         finish_panel(ax, panel)
         path = save_figure(fig, out)
     return FigureData("reward_vs_trial", title, path, {"main": panel}, fig)
@@ -267,7 +263,7 @@ def plot_speed_vs_step(
         title = f"Achieved speed of the stable trials \u2014 {run.title_suffix()}"
         ax.set_title(title)
         if sel.any() or panel.hlines:
-            _legend_below(ax, -0.15, _legend_handles(ax, OUTCOME_ORDER))
+            _legend_below(ax, -0.15, _legend_handles(ax, OUTCOMES))
         finish_panel(ax, panel)
         path = save_figure(fig, out)
     return FigureData("speed_vs_step", title, path, {"main": panel}, fig)
