@@ -606,9 +606,9 @@ def build_report(
 
 
 def _fmt(v: float, scale: float = 1.0, digits: int = 3) -> str:
-    """``v · scale`` to ``digits`` decimals, never ``-0.000`` (``runs.learn.summary_number``);
+    """``v · scale`` to ``digits`` decimals, never ``-0.000`` (``runs.progress.summary_number``);
     ``-`` when not finite."""
-    from comanwalk.runs.learn import summary_number
+    from comanwalk.runs.progress import summary_number
 
     return "-" if not math.isfinite(v) else summary_number(v * scale, f".{digits}f")
 

@@ -72,7 +72,7 @@ from comanwalk.analysis.report import (
 from comanwalk.errors import ComanwalkError, UsageError
 from comanwalk.figures import kit
 from comanwalk.outcome.criteria import STABLE_OUTCOMES, WALKING_RULE, WORDS
-from comanwalk.runs.progress import no_steps
+from comanwalk.runs.progress import no_steps, summary_number
 
 __all__ = [
     "DEFAULT_FRAMES",
@@ -164,7 +164,7 @@ def _num(v, digits: int = 4, unit: str = "") -> str:
     if isinstance(v, int | bool):
         text = str(int(v))
     else:
-        text = f"{v:.{digits}f}"
+        text = summary_number(v, f".{digits}f")  # never -0.0000
     return f"{text} {unit}".rstrip()
 
 

@@ -45,6 +45,7 @@ from comanwalk.figures.landscape import DRAW_ORDER
 from comanwalk.figures.report import OUTCOME_COLOURS
 from comanwalk.figures.rundata import RunData
 from comanwalk.outcome.criteria import STABLE_OUTCOMES, outcomes
+from comanwalk.runs.progress import summary_number
 
 __all__ = ["DATA_COLUMNS", "Mark", "Plot", "landscape_plot", "speed_plot", "trial_data"]
 
@@ -232,7 +233,7 @@ def _style(key: str, fill: str | None) -> tuple[str, str, str, float]:
 
 
 def _num(v: float, digits: int) -> str:
-    return "\u2013" if not math.isfinite(v) else f"{v:.{digits}f}"
+    return "\u2013" if not math.isfinite(v) else summary_number(v, f".{digits}f")
 
 
 def _tip(run: RunData, i: int, cluster: dict[int, str]) -> str:

@@ -47,7 +47,7 @@ from comanwalk.runs.farm import Farm, connect_dask
 from comanwalk.runs.jobs import TrialFn
 from comanwalk.runs.loop import open_store, replay, run_generations
 from comanwalk.runs.meta import new_meta, timestamped_dir
-from comanwalk.runs.progress import Progress, sayer
+from comanwalk.runs.progress import Progress, sayer, summary_number
 from comanwalk.runs.store import (
     META_FILE,
     being_written,
@@ -116,16 +116,6 @@ def check_same_run(cfg: Config, stored: dict, directory: Path) -> None:
 
 #: Columns of the summary: a longer line is wrapped at a space, never inside a word or a number.
 SUMMARY_WIDTH = 80
-
-
-def summary_number(value: float, spec: str = ".4f") -> str:
-    """How the summary writes a number: ``format(value, spec)`` (default 4 decimals: a
-    distance in metres to 0.1 mm, ``0.0123``; a speed in m/s to 0.1 mm/s), without the sign
-    of a value that rounds to zero (``-0.00001`` is ``0.0000``, never ``-0.0000``)."""
-    text = format(float(value), spec)
-    if text.startswith("-") and float(text) == 0.0:
-        text = text[1:]
-    return text
 
 
 def _parameter(name: str, value: float) -> str:

@@ -37,6 +37,7 @@ __all__ = [
     "no_steps",
     "sayer",
     "stats",
+    "summary_number",
 ]
 
 #: How library code reports a slow step: ``progress(what, done, total)``, e.g.
@@ -60,6 +61,17 @@ def format_duration(seconds: float | None) -> str:
     if s < 3600:
         return f"{s // 60}m{s % 60:02d}s"
     return f"{s // 3600}h{(s % 3600) // 60:02d}m"
+
+
+def summary_number(value: float, spec: str = ".4f") -> str:
+    """How comanwalk writes a number for a person (the learn summary, the report's table and
+    page): ``format(value, spec)`` (default 4 decimals: a distance in metres to 0.1 mm,
+    ``0.0123``; a speed in m/s to 0.1 mm/s), without the sign of a value that rounds to zero
+    (``-0.00001`` is ``0.0000``, never ``-0.0000``)."""
+    text = format(float(value), spec)
+    if text.startswith("-") and float(text) == 0.0:
+        text = text[1:]
+    return text
 
 
 @dataclass(frozen=True)

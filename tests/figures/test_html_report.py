@@ -836,3 +836,13 @@ def test_runs_with_nothing_to_rank_still_get_a_page(tmp_path, short_config):
 
 if __name__ == "__main__":
     write_expected()
+
+
+def test_the_page_never_writes_a_negative_zero():
+    """A creep's V of -0.00004 m/s is 0.0000 on the page and in its tooltips, as in the
+    learn summary (``runs.progress.summary_number``)."""
+    from comanwalk.figures import html_report, interactive
+
+    assert html_report._num(-0.00004) == "0.0000" and html_report._num(-0.04) == "-0.0400"
+    assert html_report._num(-0.0, 1, "mm") == "0.0 mm"
+    assert interactive._num(-0.0004, 3) == "0.000" and interactive._num(-0.4, 3) == "-0.400"
