@@ -236,6 +236,14 @@ def _num(v: float, digits: int) -> str:
     return "\u2013" if not math.isfinite(v) else summary_number(v, f".{digits}f")
 
 
+def _mark(run: RunData, i: int, key: str, y, sx, sy, fill, cluster: dict[int, str]) -> Mark:
+    """The marker of row ``i`` (outcome ``key``): its data x = step size [m] and y = ``y[i]``,
+    its place (``sx[i]``, ``sy[i]``) in the plot, its shape and colours, its tooltip."""
+    d, fill, stroke, width = _style(key, fill)
+    return Mark(int(run.trial[i]), key, float(run.step[i]), float(y[i]), float(sx[i]),
+                float(sy[i]), d, fill, stroke, width, _tip(run, i, cluster))  # fmt: skip
+
+
 def _tip(run: RunData, i: int, cluster: dict[int, str]) -> str:
     """The tooltip of row ``i``: trial and outcome, θ (step size L, sway A [m], then the
     extra searched parameters), V [m/s], reward R [points] (and the cluster)."""
@@ -365,22 +373,7 @@ def landscape_plot(run: RunData, panel: Panel) -> Plot:
             fill = None
             if key in _STOOD and norm is not None:
                 fill = mpl.colors.to_hex(cmap(norm(float(run.reward[i]))))
-            d, fill, stroke, width = _style(key, fill)
-            p.marks.append(
-                Mark(
-                    int(run.trial[i]),
-                    key,
-                    float(run.step[i]),
-                    float(run.sway[i]),
-                    float(sx[i]),
-                    float(sy[i]),
-                    d,
-                    fill,
-                    stroke,
-                    width,
-                    _tip(run, i, cluster),
-                )
-            )
+            p.marks.append(_mark(run, i, key, run.sway, sx, sy, fill, cluster))
     for box in panel.drawn_boxes:
         for part, hull in zip(box.parts, box.hulls, strict=True):
             xs, ys = p.to_x(hull[:, 0]), p.to_y(hull[:, 1])
@@ -447,22 +440,7 @@ def speed_plot(run: RunData, panel: Panel) -> Plot:
     sx, sy = p.to_x(run.step), p.to_y(run.speed)
     for key in order:
         for i in np.flatnonzero(sel & (run.outcome == key)):
-            d, fill, stroke, width = _style(key, None)
-            p.marks.append(
-                Mark(
-                    int(run.trial[i]),
-                    key,
-                    float(run.step[i]),
-                    float(run.speed[i]),
-                    float(sx[i]),
-                    float(sy[i]),
-                    d,
-                    fill,
-                    stroke,
-                    width,
-                    _tip(run, i, {}),
-                )
-            )
+            p.marks.append(_mark(run, i, key, run.speed, sx, sy, None, {}))
     items = []
     for key in present:
         d, fill, stroke, width = _style(key, None)

@@ -103,6 +103,7 @@ __all__ = [
     "check_output",
     "filter_runs",
     "find_run_dirs",
+    "instant",
     "list_runs",
     "listing_csv",
     "listing_format",
@@ -304,7 +305,7 @@ def _number(value, fmt: str) -> str:
     return format(value, fmt)
 
 
-def _instant(value) -> _dt.datetime | None:
+def instant(value) -> _dt.datetime | None:
     """The time an ISO 8601 text names, in UTC (a time without an offset is UTC); None when
     ``value`` is missing or names no time."""
     if not isinstance(value, str):
@@ -318,7 +319,7 @@ def _instant(value) -> _dt.datetime | None:
 
 def _minute(value) -> str:
     """A stored start time as ``2026-12-19 22:33`` (UTC, to the minute); ``-`` if none."""
-    t = _instant(value)
+    t = instant(value)
     return "-" if t is None else t.strftime("%Y-%m-%d %H:%M")
 
 
@@ -468,7 +469,7 @@ def parse_filter(expr: str | RunFilter) -> RunFilter:
             raise UsageError(f"{where}: {column} is true or false, not {raw!r}")
         value = low in _TRUE
     elif kind == "time":
-        value = _instant(raw)
+        value = instant(raw)
         if value is None:
             raise UsageError(
                 f"{where}: {column} is a date and time (ISO 8601, e.g. 2026-12-19 or "
@@ -487,7 +488,7 @@ def _comparable(df: pd.DataFrame, column: str) -> list:
         if v is None or v is pd.NA or (isinstance(v, float) and math.isnan(v)):
             out.append(None)
         elif kind == "time":
-            out.append(_instant(v))
+            out.append(instant(v))
         elif kind == "number":
             out.append(float(v))
         elif kind == "boolean":

@@ -97,6 +97,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from comanwalk.errors import MissingLibraryError, StoreError, UsageError
+from comanwalk.runs.listing import instant
 
 if TYPE_CHECKING:  # pragma: no cover
     import pandas as pd
@@ -342,18 +343,6 @@ def param_names(names: Iterable[str]) -> dict[str, str]:
     return {name: f"θ{i:0{width}d}_{name}" for i, name in enumerate(names, start=1)}
 
 
-def _instant(value) -> _dt.datetime | None:
-    """An ISO 8601 time as an aware datetime (a time without an offset is UTC, as
-    ``run.json`` writes them with one); None when ``value`` names no time."""
-    if not isinstance(value, str):
-        return None
-    try:
-        t = _dt.datetime.fromisoformat(value.strip())
-    except ValueError:
-        return None
-    return t.replace(tzinfo=_dt.UTC) if t.tzinfo is None else t
-
-
 def _workers(value) -> int:
     """A recorded number of workers: a positive integer, else 1."""
     ok = isinstance(value, int) and not isinstance(value, bool) and value >= 1
@@ -367,10 +356,10 @@ def _sessions(meta: Mapping) -> list[tuple[int, _dt.datetime, int]]:
     for s in meta.get("sessions") or []:
         if not isinstance(s, Mapping):
             continue
-        start, before = _instant(s.get("started")), s.get("trials_before")
+        start, before = instant(s.get("started")), s.get("trials_before")
         if start is not None and isinstance(before, int) and not isinstance(before, bool):
             out.append((before, start, _workers(s.get("workers"))))
-    if not out and (start := _instant(meta.get("started"))) is not None:
+    if not out and (start := instant(meta.get("started"))) is not None:
         run = (meta.get("config") or {}).get("run")
         out.append((0, start, _workers(run.get("workers") if isinstance(run, Mapping) else None)))
     return sorted(out, key=lambda x: x[0])
