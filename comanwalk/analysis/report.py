@@ -46,6 +46,7 @@ import numpy as np
 import pandas as pd
 
 from comanwalk.errors import UsageError
+from comanwalk.gait import parameters as gait_parameters
 from comanwalk.outcome.criteria import (
     STABLE_OUTCOMES,
     WALKING_RULE,
@@ -373,8 +374,7 @@ class Report:
 #: The columns of a ranked gait, before the searched extra parameters.
 CANDIDATE_COLUMNS = (
     "trial",
-    "step_size_m",
-    "lateral_sway_m",
+    *gait_parameters.names(gait_parameters.BASE),
     "speed_mps",
     "speed_error_mps",
     "energy_j",

@@ -48,6 +48,7 @@ from comanwalk.analysis.variants import (
     variants_named,
 )
 from comanwalk.errors import UsageError
+from comanwalk.gait import parameters as gait_parameters
 from comanwalk.outcome import criteria
 from comanwalk.outcome.criteria import read_outcome, stable_mask
 from comanwalk.runs.store import json_safe, load_run
@@ -132,7 +133,7 @@ def select_gaits(
     top: int = 5,
     eps: float = 0.08,
     min_samples: int = 1,
-    names: Sequence[str] = ("step_size_m", "lateral_sway_m"),
+    names: Sequence[str] = gait_parameters.names(gait_parameters.BASE),
 ) -> list[Gait]:
     """Trial ``trial``, or the top ``top`` stable trials by reward, distinct clusters first.
 

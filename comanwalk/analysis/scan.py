@@ -16,13 +16,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from comanwalk.errors import UsageError
+from comanwalk.gait import parameters as gait_parameters
 from comanwalk.outcome.criteria import check_criterion, describe, passes
 
 __all__ = ["AXES", "AxisInterval", "Evaluator", "check_steps", "scan_lines", "unit"]
 
 #: The scanned parameters of the paper's 2-D search, in the order of θ (the default; a run
 #: scans its ``gait.parameter_names``, which begin with these two).
-AXES: tuple[str, str] = ("step_size_m", "lateral_sway_m")
+AXES: tuple[str, ...] = gait_parameters.names(gait_parameters.BASE)
 
 #: Evaluates gait parameters: a list of θ = (step size [m], sway [m], *extras) (one
 #: coordinate per scanned parameter, in order) → one record each.
@@ -41,9 +42,9 @@ RECORD_KEYS = (
 
 
 def unit(name: str) -> str:
-    """The unit of a gait parameter: ``m`` for lengths (names ending in ``_m``), else ``-``
-    (``double_support_fraction``: a fraction of the step period)."""
-    return "m" if name.endswith("_m") else "-"
+    """The unit of a gait parameter, ``m`` or ``-``, from the registry
+    (:func:`comanwalk.gait.parameters.unit`; `docs/design.md` "Seams")."""
+    return gait_parameters.unit(name)
 
 
 def check_steps(resolution: float, bisections: int) -> None:
@@ -349,16 +350,7 @@ def scan_lines(
     return scan.results(), scan.log, list(scan.cache.values())
 
 
-#: Labels of the parameters in the text summary and the figure.
-_LABELS = {
-    "step_size_m": "step size",
-    "lateral_sway_m": "sway",
-    "com_height_m": "CoM height",
-    "double_support_fraction": "double support",
-    "swing_height_m": "swing height",
-}
-
-
 def label(name: str) -> str:
-    """The words for a gait parameter in the summary and the figure (``step size``, …)."""
-    return _LABELS.get(name, name)
+    """The words for a gait parameter in the summary and the figure (``step size``, ``sway``,
+    …): its short words in the registry (:data:`comanwalk.gait.parameters.PARAMETERS`)."""
+    return gait_parameters.short(name)

@@ -28,6 +28,7 @@ from comanwalk.cli.common import (
 )
 from comanwalk.config import Config
 from comanwalk.errors import BusyError, FarmError, StoreError, UsageError
+from comanwalk.gait import parameters as gait_parameters
 from comanwalk.runs import compare, grid, learn, sweep
 from comanwalk.runs.gait_map import FIGURE_FILE, gait_map
 from comanwalk.runs.interrupt import interrupt_code, interrupt_word
@@ -63,6 +64,20 @@ RUN_FLAGS = {
     "run.trial_timeout_s": "--trial-timeout",
     "rlpf.n_init": "--init",
 }
+
+
+def search_help() -> str:
+    """The help of ``learn --search``: the extra gait parameters of the registry
+    (:data:`comanwalk.gait.parameters.EXTRA`, `docs/design.md` "Seams"), each with its
+    description and unit."""
+    base = " and ".join(p.words for p in gait_parameters.BASE)
+    choices = ", ".join(
+        f"{p.name} ({p.description}, {p.symbol} [{p.unit}])" for p in gait_parameters.EXTRA
+    )
+    return (
+        f"Extra gait parameters to search besides {base}, comma-separated: {choices}, or none "
+        "(gait.extra_parameters; boxes in the config)."
+    )
 
 
 def _flags(*names: str, **params: str) -> dict[str, str]:
@@ -242,9 +257,7 @@ def learn_command(
     search: str | None = typer.Option(
         None,
         "--search",
-        help="Extra gait parameters to search besides step size and sway, comma-separated: "
-        "com_height_m, double_support_fraction, swing_height_m, or none (gait.extra_parameters; "
-        "boxes in the config).",
+        help=search_help(),
         show_default=config_default("gait.extra_parameters"),
     ),
 ):

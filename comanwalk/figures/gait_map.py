@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from comanwalk.figures import kit
+from comanwalk.gait.parameters import STEP_SIZE
 from comanwalk.outcome.criteria import WALKING_RULE
 from comanwalk.runs.gait_map import DEFAULT_PERIODS_S, GaitMap
 
@@ -218,7 +219,7 @@ def _finish(ax, panel, gm, entries, xmax, lo_b, hi_b, pad) -> str:
     ax.set_xlim(0.0, xmax)
     ax.set_ylim(lo_b - pad, hi_b + pad)
     ax.set_xlabel("desired speed V_d [m/s]")
-    ax.set_ylabel("step size L [m]")
+    ax.set_ylabel(STEP_SIZE.label)
     trials = sorted({e.budget for e in entries})
     each = (
         f"{trials[0]} trials each" if len(trials) == 1 else "trials " + "/".join(map(str, trials))

@@ -44,13 +44,14 @@ from comanwalk.figures.kit import (
 from comanwalk.figures.landscape import DRAW_ORDER
 from comanwalk.figures.report import OUTCOME_COLOURS
 from comanwalk.figures.rundata import RunData
+from comanwalk.gait.parameters import LATERAL_SWAY, STEP_SIZE
 from comanwalk.outcome.criteria import STABLE_OUTCOMES, outcomes
 from comanwalk.runs.progress import summary_number
 
 __all__ = ["DATA_COLUMNS", "Mark", "Plot", "landscape_plot", "speed_plot", "trial_data"]
 
 #: The columns of :func:`trial_data`, before the extra searched parameters.
-DATA_COLUMNS = ("trial", "outcome", "step_size_m", "lateral_sway_m", "speed_mps", "reward")
+DATA_COLUMNS = ("trial", "outcome", STEP_SIZE.name, LATERAL_SWAY.name, "speed_mps", "reward")
 
 # The plot's canvas [SVG user units, drawn 1:1 as CSS px at full width].
 _WIDTH = 640.0
@@ -351,8 +352,8 @@ def landscape_plot(run: RunData, panel: Panel) -> Plot:
         "magenta and drawn on top. Hover a marker for its trial, θ, V, outcome and reward.",
         run.step_bounds,
         run.sway_bounds,
-        "step size L [m]",
-        "lateral sway A [m]",
+        STEP_SIZE.label,
+        LATERAL_SWAY.label,
         colorbar=cbar,
         rows=_legend_rows(len(present)),
     )
@@ -439,7 +440,7 @@ def speed_plot(run: RunData, panel: Panel) -> Plot:
         "θ, V, outcome and reward.",
         panel.xlim,
         panel.ylim,
-        "step size L [m]",
+        STEP_SIZE.label,
         "achieved speed V [m/s]",
         colorbar=False,
         rows=_legend_rows(len(present) + hl),

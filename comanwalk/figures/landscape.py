@@ -54,6 +54,7 @@ from comanwalk.figures.kit import (
     scatter_series,
 )
 from comanwalk.figures.rundata import RunData, as_run_data
+from comanwalk.gait.parameters import LATERAL_SWAY, STEP_SIZE
 from comanwalk.outcome.criteria import OUTCOMES, STABLE_OUTCOMES
 from comanwalk.runs.store import Run
 from comanwalk.search.clusters import cluster_rows
@@ -457,8 +458,8 @@ def plot_reward_landscape(
             cbar.update_ticks()
         ax.set_xlim(*run.step_bounds)
         ax.set_ylim(*run.sway_bounds)
-        ax.set_xlabel("step size L [m]")
-        ax.set_ylabel("lateral sway A [m]")
+        ax.set_xlabel(STEP_SIZE.label)
+        ax.set_ylabel(LATERAL_SWAY.label)
         title = f"Reward in the gait parameter space (Fig. 8/10) \u2014 {run.title_suffix()}"
         if run.extra:
             title += "\n(projected on step \u00d7 sway; clusters found in all dimensions)"

@@ -158,7 +158,7 @@ def run_data(run) -> RunData:
     Raises:
         StoreError: no trial yet, or no trial with finite parameters.
     """
-    from comanwalk.gait.planner import EXTRA_PARAMETERS
+    from comanwalk.gait import parameters as gait_parameters
 
     df, cfg = run.trials, run.config
     if len(df) == 0:
@@ -174,7 +174,7 @@ def run_data(run) -> RunData:
     outcome = outcomes(df)
     extra = {name: num(name) for name in cfg.gait.extra_parameters}
     extra_bounds = {
-        name: tuple(float(v) for v in getattr(cfg.gait, EXTRA_PARAMETERS[name]))
+        name: tuple(float(v) for v in getattr(cfg.gait, gait_parameters.get(name).box))
         for name in cfg.gait.extra_parameters
     }
     keep = np.isfinite(reward) & np.isfinite(step) & np.isfinite(sway)

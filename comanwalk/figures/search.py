@@ -61,6 +61,7 @@ from comanwalk.figures.kit import (
 from comanwalk.figures.landscape import plot_reward_landscape
 from comanwalk.figures.report import OUTCOME_COLOURS
 from comanwalk.figures.rundata import RunData, as_run_data, load_run_data
+from comanwalk.gait.parameters import STEP_SIZE
 from comanwalk.outcome.criteria import OUTCOMES, STABLE_OUTCOMES
 from comanwalk.runs.store import Run
 
@@ -258,7 +259,7 @@ def plot_speed_vs_step(
             ax.set_ylim(lo - 0.05 * (hi - lo), hi + 0.15 * (hi - lo))
         else:
             ax.set_ylim(0.0, 0.1)
-        ax.set_xlabel("step size L [m]")
+        ax.set_xlabel(STEP_SIZE.label)
         ax.set_ylabel("achieved speed V [m/s]")
         title = f"Achieved speed of the stable trials \u2014 {run.title_suffix()}"
         ax.set_title(title)

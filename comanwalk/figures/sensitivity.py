@@ -16,6 +16,7 @@ from matplotlib.ticker import PercentFormatter
 
 from comanwalk.analysis.scan import AXES, label, unit
 from comanwalk.figures import kit
+from comanwalk.gait.parameters import LATERAL_SWAY, STEP_SIZE
 
 if TYPE_CHECKING:
     from comanwalk.analysis.sensitivity import SensitivityResult
@@ -199,8 +200,8 @@ def _landscape(fig, ax, result: SensitivityResult, run) -> kit.Panel:
     cbar.set_label(panel.colorbar_label)
     ax.set_xlim(*result.bounds[0])
     ax.set_ylim(*result.bounds[1])
-    ax.set_xlabel("step size L [m]")
-    ax.set_ylabel("lateral sway A [m]")
+    ax.set_xlabel(STEP_SIZE.label)
+    ax.set_ylabel(LATERAL_SWAY.label)
     ax.set_title(_title(result, run), fontsize=10)
     ax.legend(
         handles=handles,

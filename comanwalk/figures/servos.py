@@ -13,6 +13,7 @@ import numpy as np
 import pandas as pd
 
 from comanwalk.figures import kit
+from comanwalk.gait.parameters import LATERAL_SWAY, STEP_SIZE
 from comanwalk.outcome.criteria import outcomes
 
 __all__ = ["plot_outcome_maps", "plot_sensitivity"]
@@ -63,10 +64,10 @@ def plot_outcome_maps(
                     label=f"{words} ({int(sel.sum())})",
                 )
             ax.set_title(_SERVO_WORDS.get(servo, servo), fontsize=10)
-            ax.set_xlabel("step size L [m]")
+            ax.set_xlabel(STEP_SIZE.label)
             ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=2)
             panels[servo] = panel
-        axes[0].set_ylabel("lateral sway A [m]")
+        axes[0].set_ylabel(LATERAL_SWAY.label)
         title = f"Outcome of each gait by servo — V_d = {speed_mps:g} m/s"
         fig.suptitle(title)
         path = kit.save_figure(fig, out)
@@ -104,7 +105,7 @@ def plot_sensitivity(
         axes[0].invert_yaxis()
         axes[0].set_xlabel("share of the 8 × 8 grid that walks")
         axes[0].legend(fontsize=8)
-        axes[1].set_xlabel("step size L [m]: stable range (thin), walking range (thick)")
+        axes[1].set_xlabel(f"{STEP_SIZE.label}: stable range (thin), walking range (thick)")
         title = "How the stable and walking regions move with the unsourced values (0.05 m/s)"
         fig.suptitle(title)
         path = kit.save_figure(fig, out)

@@ -27,6 +27,7 @@ from comanwalk.figures.kit import (
     scatter_series,
     styled,
 )
+from comanwalk.gait.parameters import LATERAL_SWAY, STEP_SIZE
 
 __all__ = ["plot_persistence"]
 
@@ -78,8 +79,8 @@ def plot_persistence(panels: list[tuple[str, Path]], out: str | Path | None = No
                     facecolors="gold" if steady else "none", ids=[d["spec"]["trial"] for d in pick],
                 )  # fmt: skip
             ax.set_title(title)
-            ax.set_xlabel("step size [cm]")
-            ax.set_ylabel("lateral sway [cm]")
+            ax.set_xlabel(f"{STEP_SIZE.words} [cm]")
+            ax.set_ylabel(f"{LATERAL_SWAY.words} [cm]")
             ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.16), frameon=False,
                       fontsize=7.5, ncols=1, labelcolor=C_REF)  # fmt: skip
             finish_panel(ax, panel)

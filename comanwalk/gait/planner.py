@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from comanwalk.errors import ConfigError, GaitInfeasible, UsageError
+from comanwalk.gait import parameters as _params
 from comanwalk.gait.pattern import Pattern, PatternConfig, PatternError, make_pattern
 from comanwalk.gait.trajectory import JointTrajectory
 from comanwalk.robot import model
@@ -216,18 +217,17 @@ def standing_trajectory(
     )
 
 
-#: The two parameters the paper searches, θ = (step size, lateral sway), as stored (column names).
-BASE_PARAMETERS: tuple[str, str] = ("step_size_m", "lateral_sway_m")
+#: The two parameters the paper searches, θ = (step size, lateral sway), as stored (column
+#: names): the names of :data:`comanwalk.gait.parameters.BASE`, kept under this name.
+BASE_PARAMETERS: tuple[str, ...] = _params.names(_params.BASE)
 
-#: Gait parameters that may be searched besides θ (``gait.extra_parameters``): each is the
-#: :class:`~comanwalk.gait.pattern.PatternConfig` field of the same name, and its search box is the
-#: :class:`GaitConfig` attribute named here. Not in the paper (it fixes them); comanwalk's
-#: extension.
-EXTRA_PARAMETERS: dict[str, str] = {
-    "com_height_m": "com_height_bounds_m",
-    "double_support_fraction": "double_support_fraction_bounds",
-    "swing_height_m": "swing_height_bounds_m",
-}
+#: Gait parameters that may be searched besides θ (``gait.extra_parameters``): name → the
+#: :class:`GaitConfig` attribute holding its search box. Each is the
+#: :class:`~comanwalk.gait.pattern.PatternConfig` field of the same name. Not in the paper (it
+#: fixes them); comanwalk's extension. Made from :data:`comanwalk.gait.parameters.EXTRA` (the
+#: registry, `docs/design.md` "Seams") at import, kept under this name; the checks of
+#: :class:`GaitConfig` read the registry itself.
+EXTRA_PARAMETERS: dict[str, str] = {p.name: p.box for p in _params.EXTRA}
 
 
 @dataclass(frozen=True)
@@ -252,8 +252,8 @@ class GaitConfig:
             the simulated robot's, ``sim.sole_height_m``. Set it to plan for one foot and
             simulate another (a model-mismatch test, ``comanwalk robustness``).
         extra_parameters: pattern settings searched as extra dimensions after θ, in this
-            order (names from :data:`EXTRA_PARAMETERS`); empty (the paper's 2-D search) by
-            default. A searched value replaces the ``pattern`` value for that trial.
+            order (names from :data:`comanwalk.gait.parameters.EXTRA`); empty (the paper's
+            2-D search) by default. A searched value replaces the ``pattern`` value for that trial.
         com_height_bounds_m: search box of the cart-table CoM height z_c [m]. Measured with
             :func:`plan` at 0.05 m/s, sway 5 cm: 0.44 m still plans, above 0.53 m the legs
             cannot reach the initial stance, and 10–12 cm steps become unreachable from
@@ -279,7 +279,7 @@ class GaitConfig:
     def __post_init__(self):
         if int(self.n_steps) != self.n_steps or not 1 <= self.n_steps <= 100:
             raise ConfigError(f"gait.n_steps must be an integer in [1, 100], got {self.n_steps!r}")
-        for name in ("step_size_bounds_m", "sway_bounds_m", *EXTRA_PARAMETERS.values()):
+        for name in (p.box for p in _params.PARAMETERS):
             box = getattr(self, name)
             if len(box) != 2:
                 raise ConfigError(f"gait.{name} must be [low, high], got {box!r}")
@@ -294,11 +294,12 @@ class GaitConfig:
             raise ConfigError(
                 f"gait.double_support_fraction_bounds must lie inside (0, 1), got {(lo, hi)!r}"
             )
+        known = _params.extra_names()
         for name in self.extra_parameters:
-            if name not in EXTRA_PARAMETERS:
+            if name not in known:
                 raise ConfigError(
                     f"gait.extra_parameters: unknown parameter {name!r}; choose from "
-                    f"{', '.join(EXTRA_PARAMETERS)}"
+                    f"{', '.join(known)}"
                 )
         if len(set(self.extra_parameters)) != len(self.extra_parameters):
             raise ConfigError(
@@ -317,19 +318,17 @@ class GaitConfig:
     def parameter_names(self) -> tuple[str, ...]:
         """The searched parameters in order: step size, lateral sway, then the extras (the
         store's column names)."""
-        return BASE_PARAMETERS + tuple(self.extra_parameters)
+        return _params.names(_params.BASE) + tuple(self.extra_parameters)
 
     @property
     def bounds(self) -> tuple[tuple[float, float], ...]:
         """The search box, ``(low, high)`` per parameter of :attr:`parameter_names`
         (θ = (step size [m], lateral sway [m]) unless extras are searched)."""
-        boxes = [tuple(self.step_size_bounds_m), tuple(self.sway_bounds_m)]
-        boxes += [tuple(getattr(self, EXTRA_PARAMETERS[n])) for n in self.extra_parameters]
-        return tuple(boxes)
+        return tuple(tuple(getattr(self, _params.get(n).box)) for n in self.parameter_names)
 
     def pattern_values(self) -> dict[str, float]:
         """The value every extra parameter takes in :attr:`pattern` (searched or not)."""
-        return {n: float(getattr(self.pattern, n)) for n in EXTRA_PARAMETERS}
+        return {p.name: float(getattr(self.pattern, p.pattern_field)) for p in _params.EXTRA}
 
     def with_values(self, extra: Mapping[str, float] | None) -> GaitConfig:
         """This configuration with searched extra parameters set in its pattern.
@@ -351,10 +350,11 @@ class GaitConfig:
                 raise UsageError(f"{name} must be a finite number, got {value!r}")
             if not math.isfinite(value):
                 raise UsageError(f"{name} must be a finite number, got {value!r}")
-            lo, hi = getattr(self, EXTRA_PARAMETERS[name])
+            p = _params.get(name)
+            lo, hi = getattr(self, p.box)
             if not lo <= value <= hi:
                 raise UsageError(f"{name} = {value} is outside the box [{lo}, {hi}]")
-            changes[name] = float(value)
+            changes[p.pattern_field] = float(value)
         return dataclasses.replace(self, pattern=dataclasses.replace(self.pattern, **changes))
 
 

@@ -66,6 +66,7 @@ import pandas as pd
 import pyarrow as pa
 
 from comanwalk.errors import StoreError
+from comanwalk.gait import parameters as _gait_params
 from comanwalk.outcome.criteria import outcomes, read_outcome
 from comanwalk.outcome.result import STATUSES, TrialResult
 
@@ -101,27 +102,22 @@ _KIND = {"float": _F, "int": _I, "bool": _B, "str": _S}
 _RECORD_KINDS = {
     f.name: _KIND[f.type] for f in dataclasses.fields(TrialResult) if f.name != "traces"
 }
+#: The columns of the search point and of the run that are not gait parameters, typed here
+#: (the gait parameters' columns are all float64, one per entry of the registry).
 _RUN_KINDS = {
     "trial": _I,
     "generation": _I,
-    "step_size_m": _F,
-    "lateral_sway_m": _F,
     "desired_speed_mps": _F,
     "reward": _F,
     "parent": ("Int64", pa.int64()),
     "noise": _F,
     "seed": _I,
-    "com_height_m": _F,
-    "double_support_fraction": _F,
-    "swing_height_m": _F,
     "outcome": _S,
 }
-#: The contract's columns (docs/design.md "Run directory"), in column order.
-_CONTRACT_NAMES = (
-    "trial",
-    "generation",
-    "step_size_m",
-    "lateral_sway_m",
+#: The contract's columns (docs/design.md "Run directory") around θ, in column order: θ's
+#: columns (:data:`comanwalk.gait.parameters.BASE`) come after ``_CONTRACT_HEAD``.
+_CONTRACT_HEAD = ("trial", "generation")
+_CONTRACT_TAIL = (
     "desired_speed_mps",
     "speed_mps",
     "distance_m",
@@ -139,7 +135,8 @@ _CONTRACT_NAMES = (
     "noise",
     "seed",
 )
-_EXTRA_NAMES = (
+#: The extra measurements of schema version 1, in column order.
+_FIRST_EXTRA_NAMES = (
     "max_swing_load_n",
     "max_lateral_drift_m",
     "max_yaw_rad",
@@ -149,36 +146,13 @@ _EXTRA_NAMES = (
     "min_cop_margin_m",
     "max_foot_slip_m",
     "sim_steps",
-    "com_height_m",
-    "double_support_fraction",
-    "swing_height_m",
-    "outcome",
-    "energy_walk_j",
-    "distance_walk_m",
-    "cost_of_transport_walk",
-    "swing_contact_fraction",
-    "swing_mean_load_n",
-    "speed_walk_mps",
-    "speed_hold_mps",
-    "end_speed_mps",
-    "step_error_m",
-    "planted_slide_m",
 )
-_KINDS = {**_RECORD_KINDS, **_RUN_KINDS}
-_CONTRACT = [(name, _KINDS[name]) for name in _CONTRACT_NAMES]
-_EXTRA = [(name, _KINDS[name]) for name in _EXTRA_NAMES]
-# Every field of the trial record is stored, and nothing else is a measurement.
-assert set(_CONTRACT_NAMES + _EXTRA_NAMES) == set(_KINDS), set(_KINDS) ^ set(
-    _CONTRACT_NAMES + _EXTRA_NAMES
-)
-#: Groups of columns added after the first stores were written, oldest first; group ``i``
-#: (0-based) came with schema version ``i + 2`` (:data:`SCHEMA_VERSION`). A store without a
-#: group is read with :data:`FILL` there.
-ADDED_GROUPS: tuple[tuple[str, ...], ...] = (
-    # the gait's extra parameters, always recorded with the value the trial used
-    ("com_height_m", "double_support_fraction", "swing_height_m"),
+#: Columns that are not gait parameters, added after the first stores were written, by the
+#: schema version that added them (the extra gait parameters' columns come from the registry,
+#: by their ``column_version``; within a version they come first).
+_ADDED_MEASURES: dict[int, tuple[str, ...]] = {
     # the outcome, the walking-phase energy and the swing contact measures
-    (
+    3: (
         "outcome",
         "energy_walk_j",
         "distance_walk_m",
@@ -187,10 +161,83 @@ ADDED_GROUPS: tuple[tuple[str, ...], ...] = (
         "swing_mean_load_n",
     ),
     # the walking-window speed, the end-hold speed and the CoM speed at the end
-    ("speed_walk_mps", "speed_hold_mps", "end_speed_mps"),
+    4: ("speed_walk_mps", "speed_hold_mps", "end_speed_mps"),
     # the per-step foothold error and the planted feet's sliding (the walk label)
-    ("step_error_m", "planted_slide_m"),
+    5: ("step_error_m", "planted_slide_m"),
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class Layout:
+    """The store's columns as made from a registry of gait parameters (:func:`layout`).
+
+    Attributes:
+        contract: the contract's columns, in order.
+        extra: the columns after the contract's, in order.
+        added_groups: the groups of columns added after schema version 1, oldest first
+            (group ``i`` came with version ``i + 2``).
+        kinds: column → (pandas dtype, Arrow type).
+    """
+
+    contract: tuple[str, ...]
+    extra: tuple[str, ...]
+    added_groups: tuple[tuple[str, ...], ...]
+    kinds: dict
+
+    @property
+    def schema_version(self) -> int:
+        """The version these columns are: 1 plus the number of added groups."""
+        return 1 + len(self.added_groups)
+
+
+def layout(params=None) -> Layout:
+    """The store's columns for the gait parameters ``params`` (default: the registry,
+    :data:`comanwalk.gait.parameters.PARAMETERS`; `docs/design.md` "Seams").
+
+    θ's columns (``column_version`` 1) sit in the contract after ``trial`` and ``generation``;
+    every other parameter's column joins the group of the schema version that added it, ahead
+    of that version's measurements. A version with neither is an error (the versions count up
+    without a gap).
+
+    Raises:
+        ValueError: a gap in the versions, or a parameter of version 1 that is not θ.
+    """
+    params = _gait_params.PARAMETERS if params is None else tuple(params)
+    theta = tuple(p.name for p in params if p.column_version == 1)
+    if theta != tuple(p.name for p in params if not p.is_extra):
+        raise ValueError(f"the contract's parameter columns must be θ's, got {theta}")
+    later = {p.column_version for p in params if p.column_version > 1} | set(_ADDED_MEASURES)
+    groups = []
+    for version in range(2, max(later) + 1):
+        group = tuple(p.name for p in params if p.column_version == version)
+        group += _ADDED_MEASURES.get(version, ())
+        if not group:
+            raise ValueError(f"schema version {version} adds no column")
+        groups.append(group)
+    kinds = {**_RECORD_KINDS, **_RUN_KINDS, **{p.name: _F for p in params}}
+    return Layout(
+        contract=_CONTRACT_HEAD + theta + _CONTRACT_TAIL,
+        extra=_FIRST_EXTRA_NAMES + tuple(c for g in groups for c in g),
+        added_groups=tuple(groups),
+        kinds=kinds,
+    )
+
+
+_LAYOUT = layout()
+_KINDS = _LAYOUT.kinds
+_CONTRACT_NAMES = _LAYOUT.contract
+_EXTRA_NAMES = _LAYOUT.extra
+_CONTRACT = [(name, _KINDS[name]) for name in _CONTRACT_NAMES]
+_EXTRA = [(name, _KINDS[name]) for name in _EXTRA_NAMES]
+# Every field of the trial record is stored, and nothing else is a measurement.
+assert set(_CONTRACT_NAMES + _EXTRA_NAMES) == set(_KINDS), set(_KINDS) ^ set(
+    _CONTRACT_NAMES + _EXTRA_NAMES
 )
+#: Groups of columns added after the first stores were written, oldest first; group ``i``
+#: (0-based) came with schema version ``i + 2`` (:data:`SCHEMA_VERSION`). A store without a
+#: group is read with :data:`FILL` there. Version 2 is the gait's extra parameters
+#: (:data:`comanwalk.gait.parameters.EXTRA`), always recorded with the value the trial used.
+ADDED_GROUPS: tuple[tuple[str, ...], ...] = _LAYOUT.added_groups
 ADDED_COLUMNS: tuple[str, ...] = tuple(c for g in ADDED_GROUPS for c in g)
 #: The version of the trial-row schema this comanwalk writes, recorded in ``run.json`` as
 #: ``"schema_version"``. Version 1 is the contract and the first extra measurements
@@ -200,7 +247,7 @@ ADDED_COLUMNS: tuple[str, ...] = tuple(c for g in ADDED_GROUPS for c in g)
 #: columns; version 5: the step error and the planted feet's sliding, 43 columns =
 #: :data:`COLUMNS`). A ``run.json`` without the key was written
 #: before the version was recorded: its file may lack any whole group, which is then filled.
-SCHEMA_VERSION: int = 1 + len(ADDED_GROUPS)
+SCHEMA_VERSION: int = _LAYOUT.schema_version
 
 #: Column names in order: the contract's, then :data:`EXTRA_COLUMNS`.
 COLUMNS: tuple[str, ...] = tuple(name for name, _ in _CONTRACT + _EXTRA)

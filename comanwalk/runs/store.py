@@ -43,6 +43,7 @@ import pyarrow.parquet as pq
 
 from comanwalk.config import Config
 from comanwalk.errors import BusyError, ConfigError, StoreError, UsageError
+from comanwalk.gait import parameters as gait_parameters
 from comanwalk.outcome.result import STATUSES
 from comanwalk.runs.columns import (  # the schema's names are re-exported here
     ADDED_GROUPS,
@@ -385,7 +386,7 @@ def _check_rows(df: pd.DataFrame, path: Path) -> None:
         raise StoreError(f"{path}: unknown status {bad[0]!r}")
     if not np.all(np.isfinite(df["reward"].to_numpy())):
         raise StoreError(f"{path}: a reward is not finite")
-    for column in ("step_size_m", "lateral_sway_m", "desired_speed_mps"):
+    for column in (*gait_parameters.names(gait_parameters.BASE), "desired_speed_mps"):
         values = df[column].to_numpy(dtype=float)
         bad_rows = np.flatnonzero(~np.isfinite(values))
         if bad_rows.size:

@@ -27,6 +27,7 @@ import pandas as pd
 
 from comanwalk import config as cfgmod
 from comanwalk.errors import UsageError
+from comanwalk.gait import parameters as gait_parameters
 from comanwalk.limits import MAX_STEPS, check_count
 from comanwalk.outcome.criteria import read_outcome, stable_mask
 from comanwalk.runs.grid import store_in_chunks
@@ -180,7 +181,7 @@ def verify_table(doc: dict) -> str:
     head = ["trial", "θ", f"{doc['steps_of_the_run']} steps (run)"] + [f"{n} steps" for n in steps]
     rows = []
     for g in doc["gaits"]:
-        theta = "/".join(f"{100 * g[k]:.1f}" for k in ("step_size_m", "lateral_sway_m"))
+        theta = "/".join(f"{100 * g[p.name]:.1f}" for p in gait_parameters.BASE)
         cells = [str(g["trial"]), f"{theta} cm", f"{g['outcome']} {g['speed_mps']:.3f}"]
         cells += [f"{g['walks'][n]['outcome']} {g['walks'][n]['speed_mps']:.3f}" for n in steps]
         rows.append(cells)

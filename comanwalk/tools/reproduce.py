@@ -125,7 +125,8 @@ def _sensitivity(df: pd.DataFrame, mask) -> dict[str, float]:
     sim = outcomes(df) != "infeasible"
     hit = pd.Series(np.asarray(mask, dtype=float), index=df.index)[sim]
     d = df[sim]
-    for col, lo, hi in (("step_size_m", 0.005, 0.15), ("lateral_sway_m", 0.0, 0.10)):
+    paper_box = ((0.005, 0.15), (0.0, 0.10))  # the paper's θ box [m]
+    for col, (lo, hi) in zip(BASE_PARAMETERS, paper_box, strict=True):
         bins = np.linspace(lo, hi, 6)
         idx = np.clip(np.digitize(d[col], bins) - 1, 0, 4)
         fr = [hit[idx == b].mean() for b in range(5) if (idx == b).sum() >= 3]
@@ -141,9 +142,9 @@ def _grid_coverage(grid_df: pd.DataFrame, run_df: pd.DataFrame, bounds, eps=0.08
     lo = np.array([b[0] for b in bounds])
     span = np.array([b[1] - b[0] for b in bounds])
     grid_cl = [c for c in _clusters(grid_df, mask(grid_df), bounds) if c.size >= 3]
-    pts = grid_df.set_index("trial")[["step_size_m", "lateral_sway_m"]]
+    pts = grid_df.set_index("trial")[list(BASE_PARAMETERS)]
     rs = run_df.loc[np.asarray(mask(run_df), dtype=bool)].sort_values("trial")
-    rpts = (rs[["step_size_m", "lateral_sway_m"]].to_numpy() - lo) / span
+    rpts = (rs[list(BASE_PARAMETERS)].to_numpy() - lo) / span
     out = []
     for c in sorted(grid_cl, key=lambda c: -c.size):
         g = (pts.loc[list(c.members)].to_numpy() - lo) / span
