@@ -172,6 +172,7 @@ TRIAL_PATH = (
     "physics/ground.py",
     "physics/support.py",
     "sim/world.py",
+    "sim/reference.py",
     "sim/schedule.py",
     "sim/measures.py",
     "sim/compiled.py",

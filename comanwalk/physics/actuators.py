@@ -318,12 +318,15 @@ class SeriesElasticActuators:
         # motor already moves with its link, and feeding back the stiff drive's fast link
         # velocity only excites its mode.
         kl = cfg.link_damping_nms_per_rad * np.asarray(series_elastic, dtype=float)
-        self._kl = kl
+        #: (n,) K_l per joint [N·m·s/rad]: the link damping, zero on the stiff joints.
+        self.link_damping = kl
         # Link servo: its joints (the series-elastic ones), the deflection loop's gain
         # G = 1 + K_p/K_s on the PID's demand, and the PID's derivative gain K_d + K_l.
         self.link_joints = np.asarray(series_elastic, dtype=bool) & cfg.link
-        self._gain = np.where(self.link_joints, 1.0 + cfg.kp_nm_per_rad / self.k, 1.0)
-        self._kdl = cfg.kd_nms_per_rad + kl
+        #: (n,) the link servo's deflection-loop gain G = 1 + K_p/K_s (1 off its joints).
+        self.link_gain = np.where(self.link_joints, 1.0 + cfg.kp_nm_per_rad / self.k, 1.0)
+        #: (n,) the link PID's derivative gain K_d + K_l [N·m·s/rad].
+        self.link_kd = cfg.kd_nms_per_rad + kl
         # s⁺ = Φ s + Γ v per joint: Φ = [[1, dt·d], [0, d]], Γ = (dt²/J, dt/J).
         self.decay = decay
         self.phi_c = self.dt * decay
@@ -346,9 +349,13 @@ class SeriesElasticActuators:
         self.s = np.zeros(2 * n)
         self.integral = np.zeros(n)
         self.tau_m = np.zeros(n)
-        self._log_tau: np.ndarray | None = None
-        self._log_dqm: np.ndarray | None = None
-        self._k = 0
+        #: (N, n) per step: τ_m [N·m] and q̇_m after the step [rad/s], for the energy (None:
+        #: no log; :meth:`reset` preallocates it). Written by :meth:`log_step`, or in place
+        #: by the compiled loop.
+        self.log_tau: np.ndarray | None = None
+        self.log_dqm: np.ndarray | None = None
+        #: Steps advanced since the last :meth:`reset` (the log's fill).
+        self.steps_done = 0
         self._copper = (
             model.MOTOR_RESISTANCE_OHM
             / (model.GEAR_RATIO * model.MOTOR_TORQUE_CONSTANT_NM_PER_A) ** 2
@@ -358,7 +365,9 @@ class SeriesElasticActuators:
         """The actuators' law and state as the compiled step loop takes them
         (:func:`comanwalk.sim.kernel.run_steps`): the one place that packs them, so that a
         drive or servo added here and in the kernel touches nothing else. The state arrays
-        (``s``, ``integral``, ``current``) are this object's own: the kernel advances them.
+        (``s``, ``integral``, ``current``) and the energy log (``log_tau``, ``log_dqm``; empty
+        without one) are this object's own: the kernel advances and fills them in place, and
+        :meth:`record_steps` takes up the count afterwards.
 
         ``act_par`` = (K_p, K_d, K_i, dt·d, d, dt²/J, dt/J, τ_limit, link damping on, servo
         code, drive code) with d = 1 − dt B_m / J, the codes the indices in :data:`SERVOS` and
@@ -395,14 +404,16 @@ class SeriesElasticActuators:
         return dict(
             act_par=act_par,
             drive_par=drive_par,
-            kl=np.ascontiguousarray(self._kl, dtype=float),
-            link_par=np.ascontiguousarray(np.vstack([self._gain, self._kdl]), dtype=float),
+            kl=np.ascontiguousarray(self.link_damping, dtype=float),
+            link_par=np.ascontiguousarray(np.vstack([self.link_gain, self.link_kd]), dtype=float),
             link_joints=np.ascontiguousarray(self.link_joints, dtype=np.bool_),
             k_s=np.ascontiguousarray(self.k, dtype=float),
             b_s=np.ascontiguousarray(self.b, dtype=float),
             s=self.s,
             integral=self.integral,
             current=self.current,
+            log_tau=self.log_tau if self.log_tau is not None else np.zeros((0, self.n)),
+            log_dqm=self.log_dqm if self.log_dqm is not None else np.zeros((0, self.n)),
         )
 
     @property
@@ -426,7 +437,7 @@ class SeriesElasticActuators:
         joints is the reference part of the link PID's demand (``tau_ff`` unused)."""
         cfg = self.cfg
         q_ref = np.asarray(q_ref, dtype=float)
-        u = (cfg.kd_nms_per_rad + self._kl) * np.asarray(dq_ref, dtype=float)
+        u = (cfg.kd_nms_per_rad + self.link_damping) * np.asarray(dq_ref, dtype=float)
         if cfg.compensated:
             tau_ff = np.asarray(tau_ff, dtype=float)
             if dtau_ff is not None:
@@ -455,9 +466,9 @@ class SeriesElasticActuators:
         self.integral = np.zeros(self.n)
         self.current = np.zeros(self.n)
         self.tau_m = np.zeros(self.n)
-        self._k = 0
-        self._log_tau = np.zeros((log_steps, self.n)) if log_steps else None
-        self._log_dqm = np.zeros((log_steps, self.n)) if log_steps else None
+        self.steps_done = 0
+        self.log_tau = np.zeros((log_steps, self.n)) if log_steps else None
+        self.log_dqm = np.zeros((log_steps, self.n)) if log_steps else None
 
     def reset_at_rest(
         self,
@@ -527,37 +538,81 @@ class SeriesElasticActuators:
     ) -> np.ndarray:
         """Advance the motors by one ``dt``; returns the spring torques (n,) [N·m] on the links.
 
+        The actuators' stage of the step loop, in its parts: :meth:`servo_torque`,
+        :meth:`drive_torque`, :meth:`spring_torque`, :meth:`advance_motors`,
+        :meth:`log_step` (``comanwalk.sim.kernel.step_link`` has the same parts, term by
+        term; ``docs/design.md`` "Step loop").
+
         Args:
             y: (2n,) link positions [rad] then velocities [rad/s] at the start of the step.
             u: (n,) servo input from :meth:`servo_input`.
             qm_ref: (n,) reference of the integral term from :meth:`motor_reference`; needed
                 only for the integral term (K_i > 0).
         """
+        tau = self.drive_torque(self.servo_torque(y, u, qm_ref))
+        tau_s = self.spring_torque(y)
+        self.advance_motors(tau, tau_s)
+        self.log_step(tau)
+        return tau_s
+
+    def servo_torque(
+        self, y: np.ndarray, u: np.ndarray, qm_ref: np.ndarray | None = None
+    ) -> np.ndarray:
+        """The servo's motor-torque demand (n,) [N·m] before the drive, from the link state
+        ``y`` (2n,), the servo input ``u`` (n,) and the integral's reference ``qm_ref`` (n,)
+        (None: no integral term); advances the integral by one ``dt``."""
         s, n, cfg = self.s, self.n, self.cfg
-        qm, dqm = s[:n], s[n:]
         if cfg.link:
-            tau = self._link_servo(y, u, qm_ref)
-        else:
-            tau = u - (cfg.kp_nm_per_rad * qm + cfg.kd_nms_per_rad * dqm)
-            if cfg.link_damping_nms_per_rad:
-                tau -= self._kl * y[n:]
-            if qm_ref is not None and cfg.ki_nm_per_rad_s:
-                self.integral += (qm_ref - qm) * self.dt
-                tau = tau + cfg.ki_nm_per_rad_s * self.integral
+            return self.link_servo_torque(y, u, qm_ref)
+        qm, dqm = s[:n], s[n:]
+        tau = u - (cfg.kp_nm_per_rad * qm + cfg.kd_nms_per_rad * dqm)
+        if cfg.link_damping_nms_per_rad:
+            tau -= self.link_damping * y[n:]
+        if qm_ref is not None and cfg.ki_nm_per_rad_s:
+            self.integral += (qm_ref - qm) * self.dt
+            tau = tau + cfg.ki_nm_per_rad_s * self.integral
+        return tau
+
+    def drive_torque(self, demand: np.ndarray) -> np.ndarray:
+        """τ_m (n,) [N·m] the drive delivers over the step for the servo's ``demand`` (n,)
+        [N·m]: the voltage drive (:meth:`drive_voltage`, which advances the currents), or
+        the torque drive's saturation at ±``limit`` (in place)."""
         if self.voltage:
-            tau = self.drive_voltage(tau, dqm)
-        else:
-            np.clip(tau, -self.limit, self.limit, out=tau)
-        tau_s = self.k * (qm - y[:n]) + self.b * (dqm - y[n:])
+            return self.drive_voltage(demand, self.s[self.n :])
+        np.clip(demand, -self.limit, self.limit, out=demand)
+        return demand
+
+    def spring_torque(self, y: np.ndarray) -> np.ndarray:
+        """τ_s = K_s (q_m − q) + B_s (q̇_m − q̇) (n,) [N·m], the springs' torque on the links
+        for the link state ``y`` (2n,) and the motors' state before the step."""
+        s, n = self.s, self.n
+        return self.k * (s[:n] - y[:n]) + self.b * (s[n:] - y[n:])
+
+    def advance_motors(self, tau: np.ndarray, tau_s: np.ndarray) -> None:
+        """The motors' state one ``dt`` on under the motor torque ``tau`` and the spring
+        torque ``tau_s`` (n,) [N·m]: s⁺ = Φ s + Γ (τ_m − τ_s) (the class docstring)."""
+        s, n = self.s, self.n
+        qm, dqm = s[:n], s[n:]
         v = tau - tau_s
         self.s = np.concatenate([(qm + self.phi_c * dqm) + self.gamma_q * v,
                                  self.decay * dqm + self.gamma_dq * v])  # fmt: skip
+
+    def log_step(self, tau: np.ndarray) -> None:
+        """Record the step: τ_m ``tau`` [N·m] and the new q̇_m in the energy log, and count
+        it."""
         self.tau_m = tau
-        if self._log_tau is not None and self._k < self._log_tau.shape[0]:
-            self._log_tau[self._k] = tau
-            self._log_dqm[self._k] = self.s[self.n :]
-        self._k += 1
-        return tau_s
+        if self.log_tau is not None and self.steps_done < self.log_tau.shape[0]:
+            self.log_tau[self.steps_done] = tau
+            self.log_dqm[self.steps_done] = self.s[self.n :]
+        self.steps_done += 1
+
+    def record_steps(self, steps: int) -> None:
+        """Take up ``steps`` steps that the compiled loop simulated since the last
+        :meth:`reset`: it advanced :attr:`s`, :attr:`integral`, :attr:`current` and wrote
+        the log in place (:meth:`kernel_arrays`); here the count and τ_m of the last step."""
+        self.steps_done = steps
+        if self.log_tau is not None and 0 < steps <= self.log_tau.shape[0]:
+            self.tau_m = self.log_tau[steps - 1].copy()
 
     def drive_voltage(self, demand: np.ndarray, dqm: np.ndarray) -> np.ndarray:
         """The voltage drive over one step: the demand [N·m] as a saturated voltage, the
@@ -571,7 +626,7 @@ class SeriesElasticActuators:
         self.current = cur
         return self.nm_per_amp * cur
 
-    def _link_servo(self, y, u, qm_ref) -> np.ndarray:
+    def link_servo_torque(self, y, u, qm_ref) -> np.ndarray:
         """τ_m of the link servo before its final saturation (n,) [N·m]: the paper's law on
         the stiff joints, on the series-elastic ones the PID's saturated spring-torque demand
         through the deflection loop (the order of operations is the compiled loop's)."""
@@ -579,13 +634,13 @@ class SeriesElasticActuators:
         kp, kd, ki = cfg.kp_nm_per_rad, cfg.kd_nms_per_rad, cfg.ki_nm_per_rad_s
         q, dq, qm, dqm = y[:n], y[n:], s[:n], s[n:]
         motor = u - (kp * qm + kd * dqm)
-        demand = u - (kp * q + self._kdl * dq)
+        demand = u - (kp * q + self.link_kd * dq)
         if qm_ref is not None and ki:
             self.integral += (qm_ref - np.where(self.link_joints, q, qm)) * self.dt
             motor = motor + ki * self.integral
             demand = demand + ki * self.integral
         np.clip(demand, -self.limit, self.limit, out=demand)
-        link = self._gain * demand - (kp * (qm - q) + kd * (dqm - dq))
+        link = self.link_gain * demand - (kp * (qm - q) + kd * (dqm - dq))
         return np.where(self.link_joints, link, motor)
 
     def step(self, q, dq, q_ref, dq_ref, tau_ff, dtau_ff=None) -> np.ndarray:
@@ -597,12 +652,12 @@ class SeriesElasticActuators:
     def energy(self, start: int = 0, stop: int | None = None) -> dict[str, float]:
         """Energy over the logged steps ``start … stop-1`` (default: all) [J]: positive motor
         mechanical work, copper losses, and the fraction of steps with a saturated motor."""
-        k = 0 if self._log_tau is None else min(self._k, self._log_tau.shape[0])
+        k = 0 if self.log_tau is None else min(self.steps_done, self.log_tau.shape[0])
         if stop is not None:
             k = min(k, stop)
         if k <= start:
             return {"positive_work_j": 0.0, "copper_loss_j": 0.0, "saturation_fraction": 0.0}
-        tau, dqm = self._log_tau[start:k], self._log_dqm[start:k]
+        tau, dqm = self.log_tau[start:k], self.log_dqm[start:k]
         power = tau * dqm
         sat = (np.abs(tau) >= self.limit * (1 - 1e-12)).any(axis=1)
         return {

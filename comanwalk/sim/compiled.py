@@ -18,7 +18,7 @@ from comanwalk.physics.actuators import SeriesElasticActuators
 from comanwalk.robot import model
 from comanwalk.sim._pybullet import pb
 from comanwalk.sim.config import SimConfig
-from comanwalk.sim.measures import LoopEnd, slide_to_end
+from comanwalk.sim.measures import LoopEnd, Tally, slide_to_end
 from comanwalk.sim.schedule import RestCheck, Schedule
 
 
@@ -45,15 +45,11 @@ def find_capi(world) -> None:
     )
 
 
-def _kernel_args(world, cfg, act, traces, sched, log_fz, servo_u, qm_ref, corners, feet, non_foot):
-    """The keyword arrays of :func:`comanwalk.sim.kernel.run_steps` (its state included: the
-    kernel writes into ``acc``, ``iacc``, ``y``, the contact arrays and the logs)."""
-    from comanwalk.sim import kernel
-
-    _, _, q_index, u_index = world._capi
-    n = model.N_JOINTS
-    g = cfg.ground
-    ground = np.array(
+def ground_array(g) -> np.ndarray:
+    """The corner ground's parameters as the kernel takes them (layout ``kernel.G_*``):
+    (K_G [N/m], D_G [N·s/m], K_F [N/m], D_F [N·s/m], μ) of a
+    :class:`comanwalk.physics.ground.GroundConfig`."""
+    return np.array(
         [
             g.normal_stiffness_n_per_m,
             g.normal_damping_ns_per_m,
@@ -62,16 +58,30 @@ def _kernel_args(world, cfg, act, traces, sched, log_fz, servo_u, qm_ref, corner
             g.friction_coefficient,
         ]
     )
+
+
+def _kernel_args(world, cfg, act, traces, sched, log_fz, servo_u, qm_ref, corners, feet, non_foot):
+    """The keyword arrays of :func:`comanwalk.sim.kernel.run_steps` (its state included: the
+    kernel writes into ``acc``, ``iacc``, ``y``, the contact arrays and the logs)."""
+    from comanwalk.sim import kernel
+
+    _, _, q_index, u_index = world._capi
+    n = model.N_JOINTS
+    ground = ground_array(cfg.ground)
     pushes = np.array([p[1:4] for p in cfg.pushes], dtype=float).reshape(-1, 3)
     if pushes.shape[0] == 0:
         pushes = np.zeros((1, 3))
     inv_pos, inv_orn = (np.array(v, dtype=float) for v in pb.invertTransform(*world.base_inertial))
+    tally = Tally.start(sched)
     acc = np.zeros(kernel.N_ACC)
-    acc[kernel.A_MAX_SWING] = 0.0 if sched.windows else math.nan
-    acc[kernel.A_FOOT_ERR] = 0.0 if sched.checks else math.nan
-    acc[kernel.A_STEP_ERR] = 0.0 if sched.checks else math.nan
-    acc[kernel.A_SLIDE] = 0.0 if sched.lifts else math.nan
-    acc[kernel.A_MIN_MARGIN] = math.inf
+    acc[kernel.A_MAX_SWING] = tally.max_swing
+    acc[kernel.A_FOOT_ERR] = tally.foot_err
+    acc[kernel.A_STEP_ERR] = tally.step_err
+    acc[kernel.A_SLIDE] = tally.planted_slide
+    acc[kernel.A_MAX_YAW] = tally.max_yaw
+    acc[kernel.A_MAX_TILT] = tally.max_tilt
+    acc[kernel.A_MAX_DRIFT] = tally.max_drift
+    acc[kernel.A_MIN_MARGIN] = tally.min_margin
     trace_every = cfg.trace_every if traces else 0
     checks = sched.checks
     return dict(
@@ -93,8 +103,6 @@ def _kernel_args(world, cfg, act, traces, sched, log_fz, servo_u, qm_ref, corner
         **act.kernel_arrays(),
         servo_u=np.ascontiguousarray(servo_u, dtype=float),
         qm_ref=np.zeros((0, n)) if qm_ref is None else np.ascontiguousarray(qm_ref, float),
-        log_tau=act._log_tau,
-        log_dqm=act._log_dqm,
         log_fz=log_fz,
         swing_code=sched.swing_code,
         push_at=sched.push_at,
@@ -137,14 +145,14 @@ def run_compiled(
     non_foot: list,
 ) -> LoopEnd:
     """The trial's step loop in compiled code; the same :class:`LoopEnd` as the reference
-    loop of :meth:`comanwalk.sim.world.World.run`, bit for bit."""
+    loop (:func:`comanwalk.sim.reference.run_reference`), bit for bit."""
     from comanwalk.sim import kernel
 
     handle, (ok_state, ok_step), _, _ = world._capi
     args = _kernel_args(
         world, cfg, act, traces, sched, log_fz, servo_u, qm_ref, corners, feet, non_foot
     )
-    acc, iacc = args["acc"], args["iacc"]
+    iacc = args["iacc"]
     com_start = com_td = None
     rest = RestCheck(sched, cfg)
     k = 0
@@ -162,18 +170,16 @@ def run_compiled(
         _raise_on_error(iacc, k, act)
         if iacc[kernel.IA_FALL]:
             break
-    act._k = k + 1
-    act.tau_m = act._log_tau[k].copy() if act._log_tau is not None else act.tau_m
-    fell = int(iacc[kernel.IA_FALL]) != kernel.FALL_NONE
-    slide = float(acc[kernel.A_SLIDE])
-    if not fell and k_walk <= k:  # the feet still planted at the end (as the reference loop)
-        planted = zip(args["foot_anchor"], args["foot_anchored"], strict=True)
-        anchors = [a if on else None for a, on in planted]
-        slide = slide_to_end(slide, anchors, args["foot_last"])
-    return _loop_end(
-        args, k, com_start=com_start, com_td=com_td, rest=rest, slide=slide,
-        rec=_traces(args, sched, traces),
-    )  # fmt: skip
+    act.record_steps(k + 1)
+    end = _loop_end(
+        args, k, com_start=com_start, com_td=com_td, rest=rest, rec=_traces(args, sched, traces)
+    )
+    tally = end.tally
+    if not end.fell and k_walk <= k:  # the feet still planted at the end (as the reference)
+        tally.planted_slide = slide_to_end(
+            tally.planted_slide, tally.foot_anchor, args["foot_last"]
+        )
+    return end
 
 
 def _raise_on_error(iacc, k: int, act) -> None:
@@ -193,7 +199,7 @@ def _raise_on_error(iacc, k: int, act) -> None:
         )
 
 
-def _loop_end(args: dict, k: int, *, com_start, com_td, rest, slide: float, rec) -> LoopEnd:
+def _loop_end(args: dict, k: int, *, com_start, com_td, rest, rec) -> LoopEnd:
     """The :class:`LoopEnd` of the kernel's arrays after step ``k`` (``rest``: the trial's
     :class:`RestCheck`, or None for a probe, which takes no rest samples)."""
     from comanwalk.sim import kernel
@@ -204,7 +210,7 @@ def _loop_end(args: dict, k: int, *, com_start, com_td, rest, slide: float, rec)
     return LoopEnd(
         k=k,
         fell=fell,
-        reason=_fall_reason(code, float(acc[kernel.A_FALL_VALUE]), int(iacc[kernel.IA_FALL_LINK])),
+        reason=fall_reason(code, float(acc[kernel.A_FALL_VALUE]), int(iacc[kernel.IA_FALL_LINK])),
         k_fall=k if fell else -1,
         com_start=com_start,
         com_td=com_td,
@@ -212,20 +218,34 @@ def _loop_end(args: dict, k: int, *, com_start, com_td, rest, slide: float, rec)
         probe_k=-1 if rest is None else rest.probe_k,
         rest_speed_mps=math.nan if rest is None else rest.speed_mps,
         at_rest=False if rest is None else rest.at_rest,
-        max_drift=float(acc[kernel.A_MAX_DRIFT]),
-        max_yaw=float(acc[kernel.A_MAX_YAW]),
-        max_tilt=float(acc[kernel.A_MAX_TILT]),
-        min_margin=float(acc[kernel.A_MIN_MARGIN]),
+        tally=tally_of(args),
         slip=args["slip"].tolist(),
         corner_fz=args["corner_fz"].tolist(),
         corner_xy=[(float(a), float(b)) for a, b in args["corner_xy"]],
         y=args["y"],
+        rec=rec,
+    )
+
+
+def tally_of(args: dict) -> Tally:
+    """The :class:`Tally` the kernel keeps in its arrays (``acc``, ``iacc``, the feet's
+    stance anchors) of :func:`_kernel_args`."""
+    from comanwalk.sim import kernel
+
+    acc, iacc = args["acc"], args["iacc"]
+    planted = zip(args["foot_anchor"], args["foot_anchored"], strict=True)
+    return Tally(
+        max_swing=float(acc[kernel.A_MAX_SWING]),
         foot_err=float(acc[kernel.A_FOOT_ERR]),
         step_err=float(acc[kernel.A_STEP_ERR]),
-        planted_slide=slide,
-        max_swing=float(acc[kernel.A_MAX_SWING]),
-        check_i=int(iacc[kernel.IA_CHECK]),
-        rec=rec,
+        planted_slide=float(acc[kernel.A_SLIDE]),
+        max_yaw=float(acc[kernel.A_MAX_YAW]),
+        max_tilt=float(acc[kernel.A_MAX_TILT]),
+        max_drift=float(acc[kernel.A_MAX_DRIFT]),
+        min_margin=float(acc[kernel.A_MIN_MARGIN]),
+        checks_done=int(iacc[kernel.IA_CHECK]),
+        lifts_done=int(iacc[kernel.IA_LIFT]),
+        foot_anchor=[(float(a[0]), float(a[1])) if on else None for a, on in planted],
     )
 
 
@@ -265,7 +285,7 @@ def run_probe_compiled(
         if c in probe.capture:
             held = [tuple(args["anchors"][i]) if args["anchored"][i] else None for i in range(8)]
             probe.states[c] = world.capture(c, act, held)
-    return _loop_end(args, k, com_start=None, com_td=None, rest=None, slide=math.nan, rec=None)
+    return _loop_end(args, k, com_start=None, com_td=None, rest=None, rec=None)
 
 
 def _segments(sched: Schedule) -> list[tuple[int, int]]:
@@ -277,7 +297,7 @@ def _segments(sched: Schedule) -> list[tuple[int, int]]:
     return list(zip(edges[:-1], edges[1:], strict=True))
 
 
-def _fall_reason(code: int, value: float, link_index: int) -> str:
+def fall_reason(code: int, value: float, link_index: int) -> str:
     """The reference loop's words for a fall the kernel reported as ``code``."""
     from comanwalk.sim import kernel
 

@@ -1,27 +1,39 @@
 """The compiled trial loop: everything between two engine steps in one numba function.
 
-:meth:`comanwalk.sim.world.World.run` simulates a trial as a sequence of physics steps. Per step
-this kernel
+:meth:`comanwalk.sim.world.World.run` simulates a trial as a sequence of physics steps.
+:func:`run_steps` runs them in the stages of the reference loop (:mod:`comanwalk.sim.reference`),
+in the same order and under the same names (``docs/design.md`` "Step loop"):
 
-1. reads the whole state of the robot with **one** actual-state request to PyBullet's
-   server (joint positions and velocities, every link's pose, the feet's velocities),
-2. computes the 8 sole-corner contacts of eqs. (2)–(3) with their stick-slip anchors and
-   sums them into one force and one torque per foot (:mod:`comanwalk.physics.ground`),
-3. advances the motor states of eq. (1) with the decentralized PID of the servo (on the
-   motor positions, or on the link positions with the link servo) and its saturation
-   (:mod:`comanwalk.physics.actuators`) and logs τ_m and q̇_m for the energy,
-4. does the bookkeeping: swing-foot load, foothold errors, and every ``fall_check_every``
-   steps the fall checks and the centre-of-pressure margin,
-5. sends the foot wrenches (and a push), the 15 spring torques as **one** command, and
-   steps the world.
+1. :func:`read_state`: **one** actual-state request to PyBullet's server (joint positions
+   and velocities, the two feet's poses and velocities, and at the fall checks and trace
+   samples every link's pose);
+2. :func:`ground_contacts`: the 8 sole-corner contacts of eqs. (2)–(3) with their
+   stick-slip anchors (:func:`corner_force`), summed into one force and one torque per foot
+   (:mod:`comanwalk.physics.ground`);
+3. :func:`apply_wrenches`: the foot wrenches and a push to the engine;
+4. :func:`step_link`: the actuators of eq. (1) (:mod:`comanwalk.physics.actuators`): the
+   servo's demand, the drive, the spring torques, the motors' state, the energy log;
+5. :func:`apply_joint_torques`: the 15 spring torques as **one** command;
+6. :func:`log_foot_loads`, :func:`planted_slide`, :func:`foothold_checks`: the feet's
+   bookkeeping (swing-foot load, the slide of the planted feet, foothold and step errors);
+7. :func:`record_trace`: a trace sample, every ``trace_every`` steps with traces on;
+8. :func:`check_fall` and :func:`balance_measures`: every ``fall_check_every`` steps, the
+   fall tests and the measures taken with them (yaw, drift, tilt, centre-of-pressure
+   margin);
+9. :func:`step_engine`: one engine step.
+
+The stages are ``inline="always"`` functions: numba compiles them into :func:`run_steps`
+(as one function, which it was before they had names), and each can also be called from
+Python with the same arrays, which is how ``tests/sim/test_stages.py`` checks every stage
+against its reference stage bit for bit.
 
 The engine calls go straight to PyBullet's C API (:mod:`comanwalk.sim.capi`); the Python
 API issues the same commands with the same numbers, so the engine computes the same motion.
 
-**Same arithmetic as the Python loop.** The Python loop of :mod:`comanwalk.sim.world`
-(``loop="reference"``) is the specification; this kernel repeats its floating-point
-operations in the same order, so a trial gives bit-identical results (tested on a gait
-set in ``tests/sim/test_kernel.py``). Three details make that hold:
+**Same arithmetic as the Python loop.** The reference loop is the specification; this
+kernel repeats its floating-point operations in the same order, so a trial gives
+bit-identical results (tested on a gait set in ``tests/sim/test_kernel.py``). Three details
+make that hold:
 
 * the actuator update of :class:`comanwalk.physics.actuators.SeriesElasticActuators` is
   written elementwise there in this kernel's order of operations (no BLAS product, whose
@@ -54,6 +66,10 @@ _numba_cache.install()
 
 _memcpy = types.ExternalFunction("memcpy", types.int64(types.int64, types.int64, types.int64))
 
+#: How the stages are compiled: into :func:`run_steps` (``inline="always"``), and on their
+#: own when a test calls one from Python.
+stage = njit(cache=True, nogil=True, inline="always")
+
 
 # Fall codes returned in ``iacc[IA_FALL]``.
 FALL_NONE, FALL_BLOWUP, FALL_PELVIS, FALL_TILT, FALL_LINK = 0, 1, 2, 3, 4
@@ -67,7 +83,17 @@ DRIVE_TORQUE, DRIVE_VOLTAGE = 0, 1
 KERNEL_SERVOS = ("paper", "compensated", "link")
 KERNEL_DRIVES = ("torque", "voltage")
 
-# Layout of the float accumulator ``acc`` (carried across calls of :func:`run_steps`).
+# Layout of ``act_par`` and ``drive_par``
+# (:meth:`comanwalk.physics.actuators.SeriesElasticActuators.kernel_arrays`).
+(AP_KP, AP_KD, AP_KI, AP_PHI, AP_DECAY, AP_GAMMA_Q, AP_GAMMA_DQ, AP_LIMIT, AP_LINK_DAMPING,
+ AP_SERVO, AP_DRIVE) = range(11)  # fmt: skip
+(DP_VOLT_PER_NM, DP_U_MAX, DP_BACK_EMF, DP_R_OHM, DP_I_DECAY, DP_I_MAX,
+ DP_NM_PER_AMP) = range(7)  # fmt: skip
+# Layout of ``ground``: (K_G, D_G, K_F, D_F, μ) (Table 1).
+G_KG, G_DG, G_KF, G_DF, G_MU = range(5)
+
+# Layout of the float accumulator ``acc`` (carried across calls of :func:`run_steps`; the
+# fields of :class:`comanwalk.sim.measures.Tally`, and the value of the last fall check).
 (A_MAX_SWING, A_FOOT_ERR, A_MAX_YAW, A_MAX_DRIFT, A_MAX_TILT, A_MIN_MARGIN, A_FALL_VALUE,
  A_STEP_ERR, A_SLIDE) = range(9)  # fmt: skip
 N_ACC = 9
@@ -75,7 +101,7 @@ N_ACC = 9
 IA_CHECK, IA_FALL, IA_FALL_LINK, IA_LAST_STEP, IA_ERROR, IA_TRACE, IA_LIFT = range(7)
 N_IACC = 7
 
-# Columns of one trace sample (see :func:`run_steps`).
+# Columns of one trace sample (see :func:`record_trace`).
 TRACE_COLUMNS = {
     "t": (0, 1),
     "base_pos": (1, 4),
@@ -129,10 +155,10 @@ def run_steps(
     integral,
     drive_par,
     current,
-    servo_u,
-    qm_ref,
     log_tau,
     log_dqm,
+    servo_u,
+    qm_ref,
     log_fz,
     # bookkeeping
     swing_code,
@@ -179,7 +205,8 @@ def run_steps(
         corner_fz, corner_xy, fz_feet: last normal force and position of each corner, and
             the normal force of each foot [N, m].
         act_par, drive_par: the actuators' coefficients, servo and drive codes
-            (:meth:`comanwalk.physics.actuators.SeriesElasticActuators.kernel_arrays`).
+            (:meth:`comanwalk.physics.actuators.SeriesElasticActuators.kernel_arrays`;
+            layouts ``AP_*`` and ``DP_*`` above).
         kl, k_s, b_s: (15,) link damping, spring stiffness and spring damping per joint.
         link_par: (2, 15) the link servo's deflection-loop gain G = 1 + K_p/K_s and its
             link PID's derivative gain K_d + K_l [N·m·s/rad] per joint (unused by the other
@@ -188,8 +215,8 @@ def run_steps(
             series-elastic ones; the paper's motor PID on the others).
         s, integral, current: (30,) motor state (q_m, q̇_m), (15,) integral of the motor
             error and (15,) winding currents of the voltage drive [A].
+        log_tau, log_dqm: (N, 15) logs of τ_m and q̇_m for the energy (N may be 0).
         servo_u, qm_ref: (N, 15) servo input and motor reference per step.
-        log_tau, log_dqm: (N, 15) logs of τ_m and q̇_m for the energy.
         log_fz: (N, 2) log of the feet's normal forces (L, R) [N], for the swing measures.
         swing_code, push_at: per step: 0/1/2 (no swing / L / R in its middle) and the index
             of the active push or −1.
@@ -214,41 +241,19 @@ def run_steps(
         The index of the last step simulated (its checks done). ``iacc[IA_FALL]`` says
         whether it fell and ``iacc[IA_ERROR]`` whether the engine failed.
     """
-    n = 15
-    kp = act_par[0]
-    kd = act_par[1]
-    ki = act_par[2]
-    phi_c = act_par[3]
-    decay = act_par[4]
-    gam0 = act_par[5]
-    gam1 = act_par[6]
-    limit = act_par[7]
-    use_kl = act_par[8] != 0.0
-    servo_code = int(act_par[9])
-    drive_code = int(act_par[10])
-    link_servo = servo_code == SERVO_LINK
+    n = q_index.size
+    servo_code = int(act_par[AP_SERVO])
+    drive_code = int(act_par[AP_DRIVE])
     if servo_code not in (SERVO_PAPER, SERVO_COMPENSATED, SERVO_LINK) or drive_code not in (
         DRIVE_TORQUE,
         DRIVE_VOLTAGE,
     ):
         iacc[IA_ERROR] = ERR_LAW
         return k0
-    voltage = drive_code == DRIVE_VOLTAGE
-    volt_per_nm = drive_par[0]
-    u_max = drive_par[1]
-    back_emf = drive_par[2]
-    r_ohm = drive_par[3]
-    i_decay = drive_par[4]
-    i_max = drive_par[5]
-    nm_per_amp = drive_par[6]
-    kg = ground[0]
-    dg = ground[1]
-    kf = ground[2]
-    df = ground[3]
-    mu = ground[4]
 
+    # The stages' buffers, allocated once per call.
     ptrs = np.zeros(4, dtype=np.int64)
-    qbuf = np.empty(7 + n)
+    qbuf = np.empty(7 + n)  # the base's CoM pose (position, quaternion), then the joints
     ubuf = np.empty(6 + n)
     link_buf = np.empty((n, capi.LINK_STATE_DOUBLES))
     foot_buf = np.empty((2, capi.LINK_STATE_DOUBLES))
@@ -266,343 +271,65 @@ def run_steps(
     wrench = np.zeros((2, 6))
     has_wrench = np.zeros(2, dtype=np.bool_)
     cop = np.zeros(3)
-    n_checks = check_step.size
-    n_lift = lift_step.size
 
     k = k0
     while k < k1:
         trace_now = trace_every > 0 and k % trace_every == 0
         check_now = k % fall_check_every == 0
-        # 1. one state request: joints, base, link poses (forward kinematics), velocities.
-        cmd = capi.request_state(client, body)
-        capi.request_link_velocity(cmd, 1)
-        capi.request_forward_kinematics(cmd, 1)
-        st = capi.submit(client, cmd)
-        if capi.status_type(st) != ok_state:
+        # 1. read the state
+        whole_body = check_now or trace_now
+        if not read_state(
+            client, body, ok_state, q_index, u_index, feet, whole_body,
+            ptrs, qbuf, ubuf, y, foot_buf, link_buf,
+        ):  # fmt: skip
             iacc[IA_ERROR] = ERR_STATE
             break
-        capi.status_actual_state(st, 0, 0, 0, 0, ptrs.ctypes.data + 8, ptrs.ctypes.data + 16, 0)
-        _memcpy(qbuf.ctypes.data, ptrs[1], 8 * (7 + n))
-        _memcpy(ubuf.ctypes.data, ptrs[2], 8 * (6 + n))
-        for j in range(n):
-            y[j] = qbuf[q_index[j]]
-            y[n + j] = ubuf[u_index[j]]
-        for fi in range(2):
-            capi.link_state(client, st, feet[fi], foot_buf[fi].ctypes.data)
-        if check_now or trace_now:
-            for li in range(n):
-                capi.link_state(client, st, li, link_buf[li].ctypes.data)
-
-        # 2. the corner contacts, eqs. (2)-(3), summed per foot.
-        cop[0] = 0.0
-        cop[1] = 0.0
-        cop[2] = 0.0
-        for fi in range(2):
-            fb = foot_buf[fi]
-            pcx = fb[0]
-            pcy = fb[1]
-            pcz = fb[2]
-            lpx = fb[capi.LS_LINK_POS]
-            lpy = fb[capi.LS_LINK_POS + 1]
-            lpz = fb[capi.LS_LINK_POS + 2]
-            quat_matrix(fb[capi.LS_LINK_ORN : capi.LS_LINK_ORN + 4], rot)
-            vx = fb[capi.LS_LIN_VEL]
-            vy = fb[capi.LS_LIN_VEL + 1]
-            vz = fb[capi.LS_LIN_VEL + 2]
-            wx = fb[capi.LS_ANG_VEL]
-            wy = fb[capi.LS_ANG_VEL + 1]
-            wz = fb[capi.LS_ANG_VEL + 2]
-            fx_t = 0.0
-            fy_t = 0.0
-            fz_t = 0.0
-            tx = 0.0
-            ty = 0.0
-            tz = 0.0
-            for ci in range(4):
-                cx = corners[ci, 0]
-                cy = corners[ci, 1]
-                cz = corners[ci, 2]
-                px = lpx + rot[0] * cx + rot[1] * cy + rot[2] * cz
-                py = lpy + rot[3] * cx + rot[4] * cy + rot[5] * cz
-                pz = lpz + rot[6] * cx + rot[7] * cy + rot[8] * cz
-                ai = 4 * fi + ci
-                if pz >= 0.0:
-                    anchored[ai] = False
-                    corner_fz[ai] = 0.0
-                    continue
-                rx = px - pcx
-                ry = py - pcy
-                rz = pz - pcz
-                cvx = vx + wy * rz - wz * ry
-                cvy = vy + wz * rx - wx * rz
-                cvz = vz + wx * ry - wy * rx
-                # ground.corner_force
-                fz = kg * (-pz) - dg * cvz
-                if fz < 0.0:
-                    fz = 0.0
-                had = anchored[ai]
-                if had:
-                    ax = anchors[ai, 0]
-                    ay = anchors[ai, 1]
-                else:
-                    ax = px
-                    ay = py
-                fx = -kf * (px - ax) - df * cvx
-                fy = -kf * (py - ay) - df * cvy
-                ft = py_hypot(fx, fy)
-                fmax = mu * fz
-                if ft > fmax:
-                    if ft > 0.0:
-                        sc = fmax / ft
-                        fx *= sc
-                        fy *= sc
-                        nax = px + fx / kf
-                        nay = py + fy / kf
-                    else:
-                        nax = px
-                        nay = py
-                    if had:
-                        slip[ai] += py_hypot(nax - ax, nay - ay)
-                    ax = nax
-                    ay = nay
-                anchors[ai, 0] = ax
-                anchors[ai, 1] = ay
-                anchored[ai] = True
-                corner_fz[ai] = fz
-                corner_xy[ai, 0] = px
-                corner_xy[ai, 1] = py
-                fx_t += fx
-                fy_t += fy
-                fz_t += fz
-                tx += ry * fz - rz * fy
-                ty += rz * fx - rx * fz
-                tz += rx * fy - ry * fx
-                cop[0] += px * fz
-                cop[1] += py * fz
-                cop[2] += fz
-            fz_feet[fi] = fz_t
-            has_wrench[fi] = fz_t > 0.0 or fx_t != 0.0 or fy_t != 0.0
-            wrench[fi, 0] = fx_t
-            wrench[fi, 1] = fy_t
-            wrench[fi, 2] = fz_t
-            wrench[fi, 3] = tx
-            wrench[fi, 4] = ty
-            wrench[fi, 5] = tz
-        # One command per force and per torque, as the Python API sends them: PyBullet's
-        # b3ApplyExternalForce stores the n-th entry of a command at offset n instead of 3n,
-        # so a command holds one entry correctly.
-        for fi in range(2):
-            if has_wrench[fi]:
-                fb = foot_buf[fi]
-                for i in range(3):
-                    force[i] = wrench[fi, i]
-                    torque[i] = wrench[fi, 3 + i]
-                    point[i] = fb[i]
-                send_wrench(client, body, feet[fi], force, point, torque)
-        push = push_at[k]
-        if push >= 0:
-            for i in range(3):
-                force[i] = push_forces[push, i]
-                point[i] = qbuf[i]  # the Waist's CoM, world frame
-            cmd = capi.external_force_command(client)
-            capi.external_force(
-                cmd, body, -1, force.ctypes.data, point.ctypes.data, capi.EF_WORLD_FRAME
-            )
-            capi.submit(client, cmd)
-
-        # 3. actuators, eq. (1): SeriesElasticActuators.step_link, term by term.
-        if link_servo:
-            _link_servo(
-                servo_u[k],
-                y,
-                s,
-                integral,
-                qm_ref,
-                k,
-                kp,
-                kd,
-                ki,
-                limit,
-                dt,
-                link_par,
-                link_joints,
-                tau,
-            )
-        else:
-            for i in range(n):
-                tau[i] = servo_u[k, i] - (kp * s[i] + kd * s[n + i])
-            if use_kl:
-                for i in range(n):
-                    tau[i] -= kl[i] * y[n + i]
-            if ki != 0.0 and qm_ref.shape[0] > 0:
-                for i in range(n):
-                    integral[i] += (qm_ref[k, i] - s[i]) * dt
-                for i in range(n):
-                    tau[i] = tau[i] + ki * integral[i]
-        if voltage:  # SeriesElasticActuators.drive_voltage, term by term
-            for i in range(n):
-                u = tau[i] * volt_per_nm
-                if u < -u_max:
-                    u = -u_max
-                elif u > u_max:
-                    u = u_max
-                i_inf = (u - back_emf * s[n + i]) / r_ohm
-                c = i_inf + (current[i] - i_inf) * i_decay
-                if c < -i_max:
-                    c = -i_max
-                elif c > i_max:
-                    c = i_max
-                current[i] = c
-                tau[i] = nm_per_amp * c
-        else:
-            for i in range(n):
-                t = tau[i]
-                if t < -limit:
-                    t = -limit
-                elif t > limit:
-                    t = limit
-                tau[i] = t
-        for i in range(n):
-            tau_s[i] = k_s[i] * (s[i] - y[i]) + b_s[i] * (s[n + i] - y[n + i])
-        for i in range(n):
-            v = tau[i] - tau_s[i]
-            qm_new = (s[i] + phi_c * s[n + i]) + gam0 * v
-            dqm_new = decay * s[n + i] + gam1 * v
-            s[i] = qm_new
-            s[n + i] = dqm_new
-        if k < log_tau.shape[0]:
-            for i in range(n):
-                log_tau[k, i] = tau[i]
-                log_dqm[k, i] = s[n + i]
-        cmd = capi.joint_control_command(client, body, capi.CONTROL_MODE_TORQUE)
-        for j in range(n):
-            capi.set_joint_torque(cmd, u_index[j], tau_s[j])
-        capi.submit(client, cmd)
-
-        # 4. bookkeeping.
-        log_fz[k, 0] = fz_feet[0]
-        log_fz[k, 1] = fz_feet[1]
-        code = swing_code[k]
-        if code:
-            f = fz_feet[0] if code == 1 else fz_feet[1]
-            if f > acc[A_MAX_SWING]:
-                acc[A_MAX_SWING] = f
-        ic = iacc[IA_CHECK]
-        if k == k_walk and n_lift > 0:
-            for fi in range(2):
-                foot_anchor[fi, 0] = foot_buf[fi, capi.LS_LINK_POS]
-                foot_anchor[fi, 1] = foot_buf[fi, capi.LS_LINK_POS + 1]
-                foot_anchored[fi] = True
-        il = iacc[IA_LIFT]
-        while il < n_lift and lift_step[il] <= k:
-            fi = lift_foot[il]
-            if foot_anchored[fi]:
-                fb = foot_buf[fi]
-                e = py_hypot(
-                    fb[capi.LS_LINK_POS] - foot_anchor[fi, 0],
-                    fb[capi.LS_LINK_POS + 1] - foot_anchor[fi, 1],
-                )
-                if e > acc[A_SLIDE]:
-                    acc[A_SLIDE] = e
-                foot_anchored[fi] = False
-            il += 1
-        iacc[IA_LIFT] = il
-        while ic < n_checks and check_step[ic] <= k:
-            fi = check_foot[ic]
-            fb = foot_buf[fi]
-            ob = foot_buf[1 - fi]
-            e = py_hypot(fb[capi.LS_LINK_POS] - check_x[ic], fb[capi.LS_LINK_POS + 1] - check_y[ic])
-            if e > acc[A_FOOT_ERR]:
-                acc[A_FOOT_ERR] = e
-            ex = (fb[capi.LS_LINK_POS] - ob[capi.LS_LINK_POS]) - (check_x[ic] - check_sx[ic])
-            ey = (fb[capi.LS_LINK_POS + 1] - ob[capi.LS_LINK_POS + 1]) - (
-                check_y[ic] - check_sy[ic]
-            )
-            e = py_hypot(ex, ey)
-            if e > acc[A_STEP_ERR]:
-                acc[A_STEP_ERR] = e
-            foot_anchor[fi, 0] = fb[capi.LS_LINK_POS]
-            foot_anchor[fi, 1] = fb[capi.LS_LINK_POS + 1]
-            foot_anchored[fi] = True
-            ic += 1
-        iacc[IA_CHECK] = ic
+        # 2. ground contacts
+        ground_contacts(
+            foot_buf, corners, ground, anchors, anchored, slip, corner_fz, corner_xy,
+            fz_feet, wrench, has_wrench, cop, rot,
+        )  # fmt: skip
+        # 3. foot wrenches and a push to the engine
+        apply_wrenches(
+            client, body, feet, foot_buf, wrench, has_wrench, push_at[k], push_forces,
+            qbuf, force, torque, point,
+        )  # fmt: skip
+        # 4. actuators, then their torques to the engine
+        step_link(
+            k, y, servo_u, qm_ref, act_par, drive_par, kl, link_par, link_joints, k_s, b_s,
+            dt, s, integral, current, tau, tau_s, log_tau, log_dqm,
+        )  # fmt: skip
+        apply_joint_torques(client, body, u_index, tau_s)
+        # 5. the feet's bookkeeping
+        log_foot_loads(k, fz_feet, swing_code, log_fz, acc)
+        planted_slide(k, k_walk, foot_buf, lift_step, lift_foot, foot_anchor, foot_anchored,
+                      acc, iacc)  # fmt: skip
+        foothold_checks(
+            k, foot_buf, check_step, check_foot, check_x, check_y, check_sx, check_sy,
+            foot_anchor, foot_anchored, acc, iacc,
+        )  # fmt: skip
+        # 6. a trace sample
         if trace_now:
-            r = iacc[IA_TRACE]
-            if r < trace.shape[0]:
-                multiply_base(qbuf, inv_inertial_pos, inv_inertial_orn, lpos, lorn)
-                euler_from_quat(lorn, rpy)
-                trace[r, 0] = k * dt
-                for i in range(3):
-                    trace[r, 1 + i] = lpos[i]
-                    trace[r, 4 + i] = rpy[i]
-                for i in range(4):
-                    trace[r, 7 + i] = lorn[i]
-                msum = 0.0
-                for i in range(masses.size):
-                    msum += masses[i]
-                for c in range(3):
-                    acc_c = masses[0] * qbuf[c]
-                    for li in range(n):
-                        acc_c += masses[li + 1] * link_buf[li, c]
-                    trace[r, 11 + c] = acc_c / msum
-                if cop[2] > 0:
-                    trace[r, 14] = cop[0] / cop[2]
-                    trace[r, 15] = cop[1] / cop[2]
-                else:
-                    trace[r, 14] = math.nan
-                    trace[r, 15] = math.nan
-                for i in range(n):
-                    trace[r, 16 + i] = y[i]
-                    trace[r, 31 + i] = s[i]
-                    trace[r, 62 + i] = tau[i]
-                trace[r, 46] = fz_feet[0]
-                trace[r, 47] = fz_feet[1]
-                for i in range(8):
-                    trace[r, 48 + i] = corner_fz[i]
-                for fi in range(2):
-                    for i in range(3):
-                        trace[r, 56 + 3 * fi + i] = foot_buf[fi, capi.LS_LINK_POS + i]
-                iacc[IA_TRACE] = r + 1
+            record_trace(
+                k, dt, qbuf, inv_inertial_pos, inv_inertial_orn, masses, link_buf, y, s,
+                tau, fz_feet, corner_fz, cop, foot_buf, lpos, lorn, rpy, trace, iacc,
+            )  # fmt: skip
+        # 7. the fall checks and the measures taken with them
         if check_now:
-            code = _fall_check(
-                y,
-                qbuf,
-                link_buf,
-                non_foot,
-                inv_inertial_pos,
-                inv_inertial_orn,
-                falls,
-                lpos,
-                lorn,
-                rpy,
-                acc,
-                iacc,
-            )
+            code = check_fall(
+                y, qbuf, link_buf, non_foot, inv_inertial_pos, inv_inertial_orn, falls,
+                lpos, lorn, rpy, acc, iacc,
+            )  # fmt: skip
             if code != FALL_NONE:
                 iacc[IA_FALL] = code
                 iacc[IA_LAST_STEP] = k
                 return k
-            yaw = abs(rpy[2])
-            if yaw > acc[A_MAX_YAW]:
-                acc[A_MAX_YAW] = yaw
-            drift = abs(lpos[1] - plan_base_y[k])
-            if drift > acc[A_MAX_DRIFT]:
-                acc[A_MAX_DRIFT] = drift
-            if acc[A_FALL_VALUE] > acc[A_MAX_TILT]:
-                acc[A_MAX_TILT] = acc[A_FALL_VALUE]
-            if cop[2] > 0.0:
-                m = 0
-                for i in range(8):
-                    if corner_fz[i] > 0.0:
-                        hull_x[m] = corner_xy[i, 0]
-                        hull_y[m] = corner_xy[i, 1]
-                        m += 1
-                mg = support_margin(cop[0] / cop[2], cop[1] / cop[2], hull_x, hull_y, m)
-                if mg < acc[A_MIN_MARGIN]:
-                    acc[A_MIN_MARGIN] = mg
-        # 5. step the world.
-        st = capi.submit(client, capi.step_command(client))
-        if capi.status_type(st) != ok_step:
+            balance_measures(
+                k, lpos, rpy, acc[A_FALL_VALUE], plan_base_y, cop, corner_fz, corner_xy,
+                hull_x, hull_y, acc,
+            )  # fmt: skip
+        # 8. one engine step
+        if not step_engine(client, ok_step):
             iacc[IA_ERROR] = ERR_STEP
             break
         k += 1
@@ -613,12 +340,251 @@ def run_steps(
     return iacc[IA_LAST_STEP]
 
 
+# -- 1. read the state -------------------------------------------------------------------
+@stage
+def read_state(
+    client, body, ok_state, q_index, u_index, feet, whole_body, ptrs, qbuf, ubuf, y,
+    foot_buf, link_buf,
+):  # fmt: skip
+    """One actual-state request (with link velocities and forward kinematics): the link
+    state ``y`` = (q [rad], q̇ [rad/s]), the base's CoM pose in ``qbuf[0:7]``, the two feet's
+    link states in ``foot_buf`` and, with ``whole_body``, every link's in ``link_buf``
+    (``struct b3LinkState``, offsets ``capi.LS_*``). False: the server did not complete the
+    request."""
+    n = q_index.size
+    cmd = capi.request_state(client, body)
+    capi.request_link_velocity(cmd, 1)
+    capi.request_forward_kinematics(cmd, 1)
+    st = capi.submit(client, cmd)
+    if capi.status_type(st) != ok_state:
+        return False
+    capi.status_actual_state(st, 0, 0, 0, 0, ptrs.ctypes.data + 8, ptrs.ctypes.data + 16, 0)
+    _memcpy(qbuf.ctypes.data, ptrs[1], 8 * (7 + n))
+    _memcpy(ubuf.ctypes.data, ptrs[2], 8 * (6 + n))
+    for j in range(n):
+        y[j] = qbuf[q_index[j]]
+        y[n + j] = ubuf[u_index[j]]
+    for fi in range(2):
+        capi.link_state(client, st, feet[fi], foot_buf[fi].ctypes.data)
+    if whole_body:
+        for li in range(n):
+            capi.link_state(client, st, li, link_buf[li].ctypes.data)
+    return True
+
+
+# -- 2. ground contacts ------------------------------------------------------------------
+@stage
+def ground_contacts(
+    foot_buf, corners, ground, anchors, anchored, slip, corner_fz, corner_xy, fz_feet,
+    wrench, has_wrench, cop, rot,
+):  # fmt: skip
+    """The corner contacts of eqs. (2)–(3) for both feet's link states ``foot_buf``: per
+    corner the force (:func:`corner_force`), its stick point (``anchors``, ``anchored``) and
+    sliding (``slip``), its normal force and position (``corner_fz``, ``corner_xy``); per
+    foot the normal force ``fz_feet`` [N] and the wrench (force [N], torque [N·m] about the
+    foot's CoM, world frame) in ``wrench`` (2, 6), ``has_wrench`` whether it is applied;
+    ``cop`` = (Σ x f_z, Σ y f_z, Σ f_z) over the loaded corners; ``rot``: (9,) scratch."""
+    cop[0] = 0.0
+    cop[1] = 0.0
+    cop[2] = 0.0
+    for fi in range(2):
+        fb = foot_buf[fi]
+        pcx = fb[0]
+        pcy = fb[1]
+        pcz = fb[2]
+        lpx = fb[capi.LS_LINK_POS]
+        lpy = fb[capi.LS_LINK_POS + 1]
+        lpz = fb[capi.LS_LINK_POS + 2]
+        quat_matrix(fb[capi.LS_LINK_ORN : capi.LS_LINK_ORN + 4], rot)
+        vx = fb[capi.LS_LIN_VEL]
+        vy = fb[capi.LS_LIN_VEL + 1]
+        vz = fb[capi.LS_LIN_VEL + 2]
+        wx = fb[capi.LS_ANG_VEL]
+        wy = fb[capi.LS_ANG_VEL + 1]
+        wz = fb[capi.LS_ANG_VEL + 2]
+        fx_t = 0.0
+        fy_t = 0.0
+        fz_t = 0.0
+        tx = 0.0
+        ty = 0.0
+        tz = 0.0
+        for ci in range(4):
+            cx = corners[ci, 0]
+            cy = corners[ci, 1]
+            cz = corners[ci, 2]
+            px = lpx + rot[0] * cx + rot[1] * cy + rot[2] * cz
+            py = lpy + rot[3] * cx + rot[4] * cy + rot[5] * cz
+            pz = lpz + rot[6] * cx + rot[7] * cy + rot[8] * cz
+            ai = 4 * fi + ci
+            if pz >= 0.0:
+                anchored[ai] = False
+                corner_fz[ai] = 0.0
+                continue
+            rx = px - pcx
+            ry = py - pcy
+            rz = pz - pcz
+            cvx = vx + wy * rz - wz * ry
+            cvy = vy + wz * rx - wx * rz
+            cvz = vz + wx * ry - wy * rx
+            had = anchored[ai]
+            ax = anchors[ai, 0]
+            ay = anchors[ai, 1]
+            fx, fy, fz, nax, nay, moved = corner_force(
+                px, py, pz, cvx, cvy, cvz, had, ax, ay, ground
+            )
+            if moved and had:  # the corner slid
+                slip[ai] += py_hypot(nax - ax, nay - ay)
+            anchors[ai, 0] = nax
+            anchors[ai, 1] = nay
+            anchored[ai] = True
+            corner_fz[ai] = fz
+            corner_xy[ai, 0] = px
+            corner_xy[ai, 1] = py
+            fx_t += fx
+            fy_t += fy
+            fz_t += fz
+            tx += ry * fz - rz * fy
+            ty += rz * fx - rx * fz
+            tz += rx * fy - ry * fx
+            cop[0] += px * fz
+            cop[1] += py * fz
+            cop[2] += fz
+        fz_feet[fi] = fz_t
+        has_wrench[fi] = fz_t > 0.0 or fx_t != 0.0 or fy_t != 0.0
+        wrench[fi, 0] = fx_t
+        wrench[fi, 1] = fy_t
+        wrench[fi, 2] = fz_t
+        wrench[fi, 3] = tx
+        wrench[fi, 4] = ty
+        wrench[fi, 5] = tz
+
+
+@stage
+def corner_force(px, py, pz, vx, vy, vz, anchored, ax, ay, ground):
+    """:func:`comanwalk.physics.ground.corner_force` for a corner in contact (``pz`` < 0) at
+    (px, py, pz) [m] moving at (vx, vy, vz) [m/s], world frame, with the stick point
+    (``ax``, ``ay``) [m] if ``anchored``: (f_x, f_y, f_z) [N], the new stick point, and
+    whether the corner re-anchored (it slid, or it had no stick point)."""
+    kg = ground[G_KG]
+    dg = ground[G_DG]
+    kf = ground[G_KF]
+    df = ground[G_DF]
+    mu = ground[G_MU]
+    fz = kg * (-pz) - dg * vz
+    if fz < 0.0:
+        fz = 0.0
+    if not anchored:
+        ax = px
+        ay = py
+    fx = -kf * (px - ax) - df * vx
+    fy = -kf * (py - ay) - df * vy
+    ft = py_hypot(fx, fy)
+    fmax = mu * fz
+    if ft > fmax:
+        if ft > 0.0:
+            sc = fmax / ft
+            fx *= sc
+            fy *= sc
+            return fx, fy, fz, px + fx / kf, py + fy / kf, True
+        return fx, fy, fz, px, py, True
+    return fx, fy, fz, ax, ay, not anchored
+
+
+# -- 3. foot wrenches and a push to the engine -------------------------------------------
+@stage
+def apply_wrenches(
+    client, body, feet, foot_buf, wrench, has_wrench, push, push_forces, qbuf, force,
+    torque, point,
+):  # fmt: skip
+    """Send each foot's wrench (``has_wrench``) at the foot's CoM, and push ``push`` (an
+    index into ``push_forces`` [N], or −1) at the Waist's CoM ``qbuf[0:3]``, world frame.
+
+    One command per force and per torque, as the Python API sends them: PyBullet's
+    ``b3ApplyExternalForce`` stores the n-th entry of a command at offset n instead of 3n,
+    so a command holds one entry correctly."""
+    for fi in range(2):
+        if has_wrench[fi]:
+            fb = foot_buf[fi]
+            for i in range(3):
+                force[i] = wrench[fi, i]
+                torque[i] = wrench[fi, 3 + i]
+                point[i] = fb[i]
+            send_wrench(client, body, feet[fi], force, point, torque)
+    if push >= 0:
+        for i in range(3):
+            force[i] = push_forces[push, i]
+            point[i] = qbuf[i]  # the Waist's CoM, world frame
+        cmd = capi.external_force_command(client)
+        capi.external_force(
+            cmd, body, -1, force.ctypes.data, point.ctypes.data, capi.EF_WORLD_FRAME
+        )
+        capi.submit(client, cmd)
+
+
 @njit(cache=True, nogil=True)
-def _link_servo(u, y, s, integral, qm_ref, k, kp, kd, ki, limit, dt, link_par, link_joints, tau):
-    """``SeriesElasticActuators._link_servo`` term by term: τ_m before its saturation into
-    ``tau`` (the paper's law on the stiff joints, the saturated link-PID demand through the
-    deflection loop on the others); advances ``integral``."""
+def send_wrench(client, body, link, force, point, torque):
+    """Apply ``force`` [N] at ``point`` [m] and ``torque`` [N·m] (world frame) to ``link`` for
+    the next step: two commands, as ``pybullet.applyExternalForce`` and
+    ``applyExternalTorque`` send them."""
+    cmd = capi.external_force_command(client)
+    capi.external_force(cmd, body, link, force.ctypes.data, point.ctypes.data, capi.EF_WORLD_FRAME)
+    capi.submit(client, cmd)
+    cmd = capi.external_force_command(client)
+    capi.external_torque(cmd, body, link, torque.ctypes.data, capi.EF_WORLD_FRAME)
+    capi.submit(client, cmd)
+
+
+# -- 4. actuators ------------------------------------------------------------------------
+@stage
+def step_link(
+    k, y, servo_u, qm_ref, act_par, drive_par, kl, link_par, link_joints, k_s, b_s, dt, s,
+    integral, current, tau, tau_s, log_tau, log_dqm,
+):  # fmt: skip
+    """:meth:`comanwalk.physics.actuators.SeriesElasticActuators.step_link` for step ``k``,
+    in its parts: the motor torque τ_m into ``tau`` and the spring torques τ_s into
+    ``tau_s`` [N·m]; advances ``s``, ``integral`` and ``current`` and logs the step."""
+    servo_torque(y, servo_u[k], qm_ref, k, act_par, kl, link_par, link_joints, dt, s,
+                 integral, tau)  # fmt: skip
+    drive_torque(act_par, drive_par, s, current, tau)
+    spring_torque(y, s, k_s, b_s, tau_s)
+    advance_motors(act_par, tau, tau_s, s)
+    log_step(k, tau, s, log_tau, log_dqm)
+
+
+@stage
+def servo_torque(y, u, qm_ref, k, act_par, kl, link_par, link_joints, dt, s, integral, tau):
+    """``SeriesElasticActuators.servo_torque``: the servo's demand [N·m] before the drive
+    into ``tau`` for the servo input ``u`` (15,) (and the integral's reference ``qm_ref[k]``
+    if ``qm_ref`` has rows); advances ``integral``."""
+    if int(act_par[AP_SERVO]) == SERVO_LINK:
+        link_servo_torque(y, u, qm_ref, k, act_par, link_par, link_joints, dt, s, integral, tau)
+        return
     n = tau.size
+    kp = act_par[AP_KP]
+    kd = act_par[AP_KD]
+    ki = act_par[AP_KI]
+    for i in range(n):
+        tau[i] = u[i] - (kp * s[i] + kd * s[n + i])
+    if act_par[AP_LINK_DAMPING] != 0.0:
+        for i in range(n):
+            tau[i] -= kl[i] * y[n + i]
+    if ki != 0.0 and qm_ref.shape[0] > 0:
+        for i in range(n):
+            integral[i] += (qm_ref[k, i] - s[i]) * dt
+        for i in range(n):
+            tau[i] = tau[i] + ki * integral[i]
+
+
+@stage
+def link_servo_torque(y, u, qm_ref, k, act_par, link_par, link_joints, dt, s, integral, tau):
+    """``SeriesElasticActuators.link_servo_torque`` term by term: τ_m before its saturation
+    into ``tau`` (the paper's law on the stiff joints, the saturated link-PID demand through
+    the deflection loop on the others); advances ``integral``."""
+    n = tau.size
+    kp = act_par[AP_KP]
+    kd = act_par[AP_KD]
+    ki = act_par[AP_KI]
+    limit = act_par[AP_LIMIT]
     integrate = ki != 0.0 and qm_ref.shape[0] > 0
     if integrate:
         for i in range(n):
@@ -641,17 +607,210 @@ def _link_servo(u, y, s, integral, qm_ref, k, kp, kd, ki, limit, dt, link_par, l
             tau[i] = t
 
 
-@njit(cache=True, nogil=True)
-def send_wrench(client, body, link, force, point, torque):
-    """Apply ``force`` [N] at ``point`` [m] and ``torque`` [N·m] (world frame) to ``link`` for
-    the next step: two commands, as ``pybullet.applyExternalForce`` and
-    ``applyExternalTorque`` send them."""
-    cmd = capi.external_force_command(client)
-    capi.external_force(cmd, body, link, force.ctypes.data, point.ctypes.data, capi.EF_WORLD_FRAME)
+@stage
+def drive_torque(act_par, drive_par, s, current, tau):
+    """``SeriesElasticActuators.drive_torque``: the demand in ``tau`` becomes the motor
+    torque the drive delivers [N·m], in place: the voltage drive (``drive_voltage``, which
+    advances ``current`` [A]), or the torque drive's saturation at ±τ_limit."""
+    n = tau.size
+    if int(act_par[AP_DRIVE]) == DRIVE_VOLTAGE:
+        volt_per_nm = drive_par[DP_VOLT_PER_NM]
+        u_max = drive_par[DP_U_MAX]
+        back_emf = drive_par[DP_BACK_EMF]
+        r_ohm = drive_par[DP_R_OHM]
+        i_decay = drive_par[DP_I_DECAY]
+        i_max = drive_par[DP_I_MAX]
+        nm_per_amp = drive_par[DP_NM_PER_AMP]
+        for i in range(n):
+            u = tau[i] * volt_per_nm
+            if u < -u_max:
+                u = -u_max
+            elif u > u_max:
+                u = u_max
+            i_inf = (u - back_emf * s[n + i]) / r_ohm
+            c = i_inf + (current[i] - i_inf) * i_decay
+            if c < -i_max:
+                c = -i_max
+            elif c > i_max:
+                c = i_max
+            current[i] = c
+            tau[i] = nm_per_amp * c
+    else:
+        limit = act_par[AP_LIMIT]
+        for i in range(n):
+            t = tau[i]
+            if t < -limit:
+                t = -limit
+            elif t > limit:
+                t = limit
+            tau[i] = t
+
+
+@stage
+def spring_torque(y, s, k_s, b_s, tau_s):
+    """``SeriesElasticActuators.spring_torque``: τ_s = K_s (q_m − q) + B_s (q̇_m − q̇) [N·m]
+    into ``tau_s``, for the link state ``y`` and the motors' state ``s`` before the step."""
+    n = tau_s.size
+    for i in range(n):
+        tau_s[i] = k_s[i] * (s[i] - y[i]) + b_s[i] * (s[n + i] - y[n + i])
+
+
+@stage
+def advance_motors(act_par, tau, tau_s, s):
+    """``SeriesElasticActuators.advance_motors``: the motors' state ``s`` one step on under
+    the motor torques ``tau`` and the spring torques ``tau_s`` [N·m], in place."""
+    n = tau.size
+    phi_c = act_par[AP_PHI]
+    decay = act_par[AP_DECAY]
+    gam0 = act_par[AP_GAMMA_Q]
+    gam1 = act_par[AP_GAMMA_DQ]
+    for i in range(n):
+        v = tau[i] - tau_s[i]
+        qm_new = (s[i] + phi_c * s[n + i]) + gam0 * v
+        dqm_new = decay * s[n + i] + gam1 * v
+        s[i] = qm_new
+        s[n + i] = dqm_new
+
+
+@stage
+def log_step(k, tau, s, log_tau, log_dqm):
+    """``SeriesElasticActuators.log_step``: τ_m [N·m] and the new q̇_m [rad/s] into row ``k``
+    of the energy log (if it has one)."""
+    n = tau.size
+    if k < log_tau.shape[0]:
+        for i in range(n):
+            log_tau[k, i] = tau[i]
+            log_dqm[k, i] = s[n + i]
+
+
+@stage
+def apply_joint_torques(client, body, u_index, tau_s):
+    """Send the spring torques ``tau_s`` [N·m] to the joints as one torque command."""
+    cmd = capi.joint_control_command(client, body, capi.CONTROL_MODE_TORQUE)
+    for j in range(tau_s.size):
+        capi.set_joint_torque(cmd, u_index[j], tau_s[j])
     capi.submit(client, cmd)
-    cmd = capi.external_force_command(client)
-    capi.external_torque(cmd, body, link, torque.ctypes.data, capi.EF_WORLD_FRAME)
-    capi.submit(client, cmd)
+
+
+# -- 5. the feet's bookkeeping -----------------------------------------------------------
+@stage
+def log_foot_loads(k, fz_feet, swing_code, log_fz, acc):
+    """Log the feet's normal forces ``fz_feet`` [N] at step ``k`` and, in the middle of a
+    swing (``swing_code[k]`` 1: L, 2: R), raise the swing foot's largest load."""
+    log_fz[k, 0] = fz_feet[0]
+    log_fz[k, 1] = fz_feet[1]
+    code = swing_code[k]
+    if code:
+        f = fz_feet[0] if code == 1 else fz_feet[1]
+        if f > acc[A_MAX_SWING]:
+            acc[A_MAX_SWING] = f
+
+
+@stage
+def planted_slide(k, k_walk, foot_buf, lift_step, lift_foot, foot_anchor, foot_anchored,
+                  acc, iacc):  # fmt: skip
+    """The slide of the planted feet: at the walk start ``k_walk`` both feet's stances
+    begin where they stand; at each lift-off up to step ``k`` the lifted foot's distance
+    [m] from where its stance began raises ``acc[A_SLIDE]``, and it is no longer planted."""
+    n_lift = lift_step.size
+    if k == k_walk and n_lift > 0:
+        for fi in range(2):
+            foot_anchor[fi, 0] = foot_buf[fi, capi.LS_LINK_POS]
+            foot_anchor[fi, 1] = foot_buf[fi, capi.LS_LINK_POS + 1]
+            foot_anchored[fi] = True
+    il = iacc[IA_LIFT]
+    while il < n_lift and lift_step[il] <= k:
+        fi = lift_foot[il]
+        if foot_anchored[fi]:
+            fb = foot_buf[fi]
+            e = py_hypot(
+                fb[capi.LS_LINK_POS] - foot_anchor[fi, 0],
+                fb[capi.LS_LINK_POS + 1] - foot_anchor[fi, 1],
+            )
+            if e > acc[A_SLIDE]:
+                acc[A_SLIDE] = e
+            foot_anchored[fi] = False
+        il += 1
+    iacc[IA_LIFT] = il
+
+
+@stage
+def foothold_checks(
+    k, foot_buf, check_step, check_foot, check_x, check_y, check_sx, check_sy, foot_anchor,
+    foot_anchored, acc, iacc,
+):  # fmt: skip
+    """The foothold checks due by step ``k``: the landed foot's distance [m] from its planned
+    foothold raises ``acc[A_FOOT_ERR]``, its position relative to the stance foot's against
+    the plan's raises ``acc[A_STEP_ERR]``, and its stance begins there."""
+    n_checks = check_step.size
+    ic = iacc[IA_CHECK]
+    while ic < n_checks and check_step[ic] <= k:
+        fi = check_foot[ic]
+        fb = foot_buf[fi]
+        ob = foot_buf[1 - fi]
+        e = py_hypot(fb[capi.LS_LINK_POS] - check_x[ic], fb[capi.LS_LINK_POS + 1] - check_y[ic])
+        if e > acc[A_FOOT_ERR]:
+            acc[A_FOOT_ERR] = e
+        ex = (fb[capi.LS_LINK_POS] - ob[capi.LS_LINK_POS]) - (check_x[ic] - check_sx[ic])
+        ey = (fb[capi.LS_LINK_POS + 1] - ob[capi.LS_LINK_POS + 1]) - (check_y[ic] - check_sy[ic])
+        e = py_hypot(ex, ey)
+        if e > acc[A_STEP_ERR]:
+            acc[A_STEP_ERR] = e
+        foot_anchor[fi, 0] = fb[capi.LS_LINK_POS]
+        foot_anchor[fi, 1] = fb[capi.LS_LINK_POS + 1]
+        foot_anchored[fi] = True
+        ic += 1
+    iacc[IA_CHECK] = ic
+
+
+# -- 6. a trace sample -------------------------------------------------------------------
+@stage
+def record_trace(
+    k, dt, qbuf, inv_pos, inv_orn, masses, link_buf, y, s, tau, fz_feet, corner_fz, cop,
+    foot_buf, lpos, lorn, rpy, trace, iacc,
+):  # fmt: skip
+    """Row ``iacc[IA_TRACE]`` of ``trace`` (columns :data:`TRACE_COLUMNS`) for step ``k``:
+    time [s], the Waist's link-frame pose, the whole-body CoM (from the link CoMs in
+    ``link_buf``), the CoP, q, q_m, the feet's and corners' normal forces, the feet's
+    positions and τ_m; nothing once the buffer is full."""
+    n = y.size // 2
+    r = iacc[IA_TRACE]
+    if r >= trace.shape[0]:
+        return
+    multiply_base(qbuf, inv_pos, inv_orn, lpos, lorn)
+    euler_from_quat(lorn, rpy)
+    trace[r, 0] = k * dt
+    for i in range(3):
+        trace[r, 1 + i] = lpos[i]
+        trace[r, 4 + i] = rpy[i]
+    for i in range(4):
+        trace[r, 7 + i] = lorn[i]
+    msum = 0.0
+    for i in range(masses.size):
+        msum += masses[i]
+    for c in range(3):
+        acc_c = masses[0] * qbuf[c]
+        for li in range(n):
+            acc_c += masses[li + 1] * link_buf[li, c]
+        trace[r, 11 + c] = acc_c / msum
+    if cop[2] > 0:
+        trace[r, 14] = cop[0] / cop[2]
+        trace[r, 15] = cop[1] / cop[2]
+    else:
+        trace[r, 14] = math.nan
+        trace[r, 15] = math.nan
+    for i in range(n):
+        trace[r, 16 + i] = y[i]
+        trace[r, 31 + i] = s[i]
+        trace[r, 62 + i] = tau[i]
+    trace[r, 46] = fz_feet[0]
+    trace[r, 47] = fz_feet[1]
+    for i in range(8):
+        trace[r, 48 + i] = corner_fz[i]
+    for fi in range(2):
+        for i in range(3):
+            trace[r, 56 + 3 * fi + i] = foot_buf[fi, capi.LS_LINK_POS + i]
+    iacc[IA_TRACE] = r + 1
 
 
 @njit(cache=True)
@@ -668,10 +827,13 @@ def multiply_base(qbuf, inv_pos, inv_orn, out_pos, out_orn):
     )
 
 
-@njit(cache=True)
-def _fall_check(y, qbuf, link_buf, non_foot, inv_pos, inv_orn, falls, lpos, lorn, rpy, acc, iacc):
-    """``World._check``: the fall code; fills the Waist pose ``lpos``/``lorn``, ``rpy`` and
-    puts the tilt (or the pelvis height of a too-low pelvis) in ``acc[A_FALL_VALUE]``."""
+# -- 7. the fall checks and the measures taken with them ---------------------------------
+@stage
+def check_fall(y, qbuf, link_buf, non_foot, inv_pos, inv_orn, falls, lpos, lorn, rpy, acc,
+               iacc):  # fmt: skip
+    """The fall tests: the fall code (``FALL_*``); fills the Waist pose ``lpos``/``lorn``
+    and ``rpy`` and puts the tilt [rad] (or the height [m] of a too-low pelvis) in
+    ``acc[A_FALL_VALUE]`` and a link below the ground in ``iacc[IA_FALL_LINK]``."""
     n = y.size
     big = 0.0
     for i in range(n):
@@ -702,3 +864,38 @@ def _fall_check(y, qbuf, link_buf, non_foot, inv_pos, inv_orn, falls, lpos, lorn
             iacc[IA_FALL_LINK] = j
             return FALL_LINK
     return FALL_NONE
+
+
+@stage
+def balance_measures(k, lpos, rpy, tilt, plan_base_y, cop, corner_fz, corner_xy, hull_x,
+                     hull_y, acc):  # fmt: skip
+    """The measures taken with the fall checks at step ``k``: the largest |yaw| and tilt
+    [rad], the largest lateral drift of the Waist from its plan [m], and the smallest CoP
+    margin to the support polygon of the loaded corners [m] (``hull_x``, ``hull_y``: (8,)
+    scratch)."""
+    yaw = abs(rpy[2])
+    if yaw > acc[A_MAX_YAW]:
+        acc[A_MAX_YAW] = yaw
+    drift = abs(lpos[1] - plan_base_y[k])
+    if drift > acc[A_MAX_DRIFT]:
+        acc[A_MAX_DRIFT] = drift
+    if tilt > acc[A_MAX_TILT]:
+        acc[A_MAX_TILT] = tilt
+    if cop[2] > 0.0:
+        m = 0
+        for i in range(8):
+            if corner_fz[i] > 0.0:
+                hull_x[m] = corner_xy[i, 0]
+                hull_y[m] = corner_xy[i, 1]
+                m += 1
+        mg = support_margin(cop[0] / cop[2], cop[1] / cop[2], hull_x, hull_y, m)
+        if mg < acc[A_MIN_MARGIN]:
+            acc[A_MIN_MARGIN] = mg
+
+
+# -- 8. one engine step ------------------------------------------------------------------
+@stage
+def step_engine(client, ok_step):
+    """One engine step; False: the server did not complete it."""
+    st = capi.submit(client, capi.step_command(client))
+    return capi.status_type(st) == ok_step

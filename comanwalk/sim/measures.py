@@ -10,7 +10,7 @@ imported here.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -24,8 +24,62 @@ from comanwalk.sim.schedule import Schedule
 
 
 @dataclass
+class Tally:
+    """What a step loop accumulates over a trial's steps, and how far it is through the
+    schedule's lists of events (world frame, SI units).
+
+    The reference loop (:mod:`comanwalk.sim.reference`) keeps one and its stages update it;
+    the compiled loop keeps the same numbers in its accumulator arrays (``A_*`` and ``IA_*``
+    of :mod:`comanwalk.sim.kernel`) and :mod:`comanwalk.sim.compiled` reads them back into
+    one. :meth:`start` is the one rule for the values before the first step.
+
+    Attributes:
+        max_swing: largest normal force on a swing foot in the middle of its swing [N]
+            (NaN without swings).
+        foot_err: largest foothold error [m] of the checks passed (NaN without checks).
+        step_err: largest error of a step [m]: the landed foot's position relative to the
+            stance foot's at the check, against the plan's (NaN without checks).
+        planted_slide: largest distance [m] a planted foot moved between the start of its
+            stance (walk start, or its landing's check) and its lift-off (NaN without
+            lift-offs); after the loop :func:`slide_to_end` adds the feet still planted.
+        max_yaw, max_tilt: largest |yaw| and trunk tilt [rad] at the fall checks.
+        max_drift: largest |Waist y − planned y| [m] at the fall checks.
+        min_margin: smallest CoP margin to the support polygon [m] at the fall checks (inf
+            if never loaded).
+        checks_done: foothold checks passed.
+        lifts_done: lift-offs passed.
+        foot_anchor: (2,) where each planted foot's stance began, (x, y) [m], or None for a
+            foot not planted (L, R).
+    """
+
+    max_swing: float
+    foot_err: float
+    step_err: float
+    planted_slide: float
+    max_yaw: float = 0.0
+    max_tilt: float = 0.0
+    max_drift: float = 0.0
+    min_margin: float = math.inf
+    checks_done: int = 0
+    lifts_done: int = 0
+    foot_anchor: list = field(default_factory=lambda: [None, None])
+
+    @classmethod
+    def start(cls, sched: Schedule) -> Tally:
+        """Before the first step of ``sched``: maxima 0, or NaN for a measure the schedule
+        has no event for (no swing, foothold check or lift-off)."""
+        return cls(
+            max_swing=0.0 if sched.windows else math.nan,
+            foot_err=0.0 if sched.checks else math.nan,
+            step_err=0.0 if sched.checks else math.nan,
+            planted_slide=0.0 if sched.lifts else math.nan,
+        )
+
+
+@dataclass
 class LoopEnd:
-    """The state a step loop ends in and what it accumulated (world frame, SI units).
+    """The state a step loop ends in and what it accumulated (world frame, SI units): the
+    one result of both loops.
 
     Attributes:
         k: the last step simulated (the fall step if the robot fell).
@@ -36,21 +90,12 @@ class LoopEnd:
             (None, −1 without one).
         rest_speed_mps: the CoM's speed over the last rest window [m/s] (NaN without one).
         at_rest: whether the trial ended because the robot came to rest.
-        max_drift: largest |Waist y − planned y| [m] at the fall checks.
-        max_yaw, max_tilt: largest |yaw| and trunk tilt [rad] at the fall checks.
-        min_margin: smallest CoP margin to the support polygon [m] (inf if never loaded).
+        tally: the measures accumulated over the steps (:class:`Tally`), its
+            ``planted_slide`` including the feet still planted at the end.
         slip: (8,) total sliding distance of each sole corner [m].
         corner_fz: (8,) the last step's normal force of each sole corner [N].
         corner_xy: the last step's (x, y) of each sole corner [m].
-        y: the last link state (q, q̇).
-        foot_err: largest foothold error [m] of the checks passed (NaN without checks).
-        step_err: largest error of a step [m]: the landed foot's position relative to the
-            stance foot's at the check, against the plan's (NaN without checks).
-        planted_slide: largest distance [m] a planted foot moved between the start of its
-            stance (walk start, or its landing's check) and its lift-off or the trial's end
-            (NaN without swings).
-        max_swing: largest normal force on a swing foot [N] (NaN without swings).
-        check_i: foothold checks passed.
+        y: the last link state (q [rad], q̇ [rad/s]).
         rec: the traces (dict of arrays or lists), or None.
     """
 
@@ -64,19 +109,11 @@ class LoopEnd:
     probe_k: int
     rest_speed_mps: float
     at_rest: bool
-    max_drift: float
-    max_yaw: float
-    max_tilt: float
-    min_margin: float
+    tally: Tally
     slip: list
     corner_fz: list
     corner_xy: list
     y: np.ndarray
-    foot_err: float
-    step_err: float
-    planted_slide: float
-    max_swing: float
-    check_i: int
     rec: dict | None
 
 
@@ -147,23 +184,24 @@ def measure(
     steps_done = k + 1
     result.sim_steps = steps_done
     result.sim_time_s = steps_done * dt
-    result.max_lateral_drift_m = float(end.max_drift)
-    result.max_yaw_rad = end.max_yaw
-    result.max_trunk_tilt_rad = end.max_tilt
-    result.min_cop_margin_m = end.min_margin if math.isfinite(end.min_margin) else math.nan
+    tally = end.tally
+    result.max_lateral_drift_m = float(tally.max_drift)
+    result.max_yaw_rad = tally.max_yaw
+    result.max_trunk_tilt_rad = tally.max_tilt
+    result.min_cop_margin_m = tally.min_margin if math.isfinite(tally.min_margin) else math.nan
     result.max_foot_slip_m = max(end.slip)
     en = act.energy()
     result.saturation_fraction = en["saturation_fraction"]
     result.energy_j = en["positive_work_j"] + en["copper_loss_j"]
     walk_en = act.energy(sched.k_walk, sched.k_td)
     result.energy_walk_j = walk_en["positive_work_j"] + walk_en["copper_loss_j"]
-    result.max_swing_load_n = end.max_swing
+    result.max_swing_load_n = tally.max_swing
     frac, mean_load = swing_contact(log_fz, sched.windows, steps_done)
     result.swing_contact_fraction = frac
     result.swing_mean_load_n = mean_load
-    result.foothold_error_m = end.foot_err
-    result.step_error_m = end.step_err
-    result.planted_slide_m = end.planted_slide
+    result.foothold_error_m = tally.foot_err
+    result.step_error_m = tally.step_err
+    result.planted_slide_m = tally.planted_slide
     com_start = end.com_start
     if com_start is None:
         com_start = com_end if com_end is not None else np.zeros(3)
@@ -177,7 +215,7 @@ def measure(
         result.fell = True
         result.fall_reason = reason
         result.fall_time_s = k_fall * dt
-        if end.check_i < len(sched.checks):
+        if tally.checks_done < len(sched.checks):
             result.foothold_error_m = float("nan")
             result.step_error_m = float("nan")
         result.planted_slide_m = float("nan")

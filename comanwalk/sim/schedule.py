@@ -4,7 +4,7 @@
 the plan's clock) into arrays indexed by physics step (settle phase first): the joint
 references and the feed-forward resampled at the physics rate, and the step numbers of
 every event the loop measures at (walk start, last touchdown, swing windows, pushes,
-foothold checks). Both step loops (the reference loop of :mod:`comanwalk.sim.world` and the
+foothold checks). Both step loops (the reference loop of :mod:`comanwalk.sim.reference` and the
 compiled one of :mod:`comanwalk.sim.compiled`) read the same schedule, so they cannot
 disagree about when something happens. No engine is imported here.
 """

@@ -6,13 +6,13 @@ One :class:`World` holds one PyBullet DIRECT client, created in the process that
 trials. Before every trial the world is rebuilt (``resetSimulation`` + reload), so a
 trial's result never depends on what the client simulated before.
 
-Per simulation step the loop
-1. reads the joint states and the two feet (one batched call each),
-2. computes the corner contact forces of eqs. (2)–(3) (:mod:`comanwalk.physics.ground`) and applies
-   them as one force and one torque per foot at the foot's CoM,
-3. advances the motor states of eq. (1) (:mod:`comanwalk.physics.actuators`) and applies the spring
-   torques to the joints,
-4. steps PyBullet.
+A trial's steps run in one of two step loops with the same stages (``docs/design.md``
+"Step loop"): the compiled loop (:mod:`comanwalk.sim.compiled`, :mod:`comanwalk.sim.kernel`)
+or the reference loop in Python (:mod:`comanwalk.sim.reference`). Per step they read the
+state, compute the corner contact forces of eqs. (2)–(3) (:mod:`comanwalk.physics.ground`)
+and apply them as one force and one torque per foot at the foot's CoM, advance the motor
+states of eq. (1) (:mod:`comanwalk.physics.actuators`) and apply the spring torques to the
+joints, do the bookkeeping and the fall checks, and step PyBullet.
 PyBullet's own contact is disabled for every link (no ground body is loaded and collision
 filtering is off), its default link damping and joint damping are zeroed and its velocity
 motors are switched off, so they add nothing to eq. (1).
@@ -40,7 +40,6 @@ Energy: ``energy_j`` = positive mechanical motor work + copper losses of the win
 
 from __future__ import annotations
 
-import math
 import os
 import time
 
@@ -50,14 +49,14 @@ from comanwalk.exact import matrix_quaternion, weighted_mean_rows
 from comanwalk.gait.trajectory import JointTrajectory
 from comanwalk.outcome.result import TrialResult
 from comanwalk.physics.actuators import SeriesElasticActuators
-from comanwalk.physics.ground import GroundConfig, corner_force
-from comanwalk.physics.support import support_margin
+from comanwalk.physics.ground import GroundConfig
 from comanwalk.robot import model
 from comanwalk.sim._pybullet import pb
 from comanwalk.sim.compiled import find_capi, run_compiled, run_probe_compiled
 from comanwalk.sim.config import SimConfig
-from comanwalk.sim.measures import LoopEnd, measure, slide_to_end
-from comanwalk.sim.schedule import RestCheck, make_schedule, trial_steps
+from comanwalk.sim.measures import LoopEnd, measure
+from comanwalk.sim.reference import run_reference
+from comanwalk.sim.schedule import make_schedule, trial_steps
 from comanwalk.sim.start import rest_state
 from comanwalk.sim.stride import FullState, Probe
 
@@ -195,7 +194,8 @@ class World:
 
         ``loop`` picks the implementation of the step loop: ``"kernel"`` (the compiled loop
         of :mod:`comanwalk.sim.kernel`, the default for the corner ground) or ``"reference"``
-        (:meth:`_loop_reference`, which the kernel reproduces bit for bit; also used for the
+        (:func:`comanwalk.sim.reference.run_reference`, which the kernel reproduces bit for
+        bit; also used for the
         ``pybullet`` ground model and when the C API is unavailable). ``None``: the
         ``COMANWALK_LOOP`` environment variable, else ``"kernel"``."""
         t_wall = time.perf_counter()
@@ -219,8 +219,8 @@ class World:
                 self, cfg, act, traces, sched, log_fz, servo_u, qm_ref, corners, feet, non_foot
             )
         else:
-            end = self._loop_reference(
-                cfg, act, traces, sched, log_fz, servo_u, qm_ref, corners, feet, non_foot
+            end = run_reference(
+                self, cfg, act, traces, sched, log_fz, servo_u, qm_ref, corners, feet, non_foot
             )
         com_end = self.com() if np.isfinite(end.y).all() else None
         measure(
@@ -306,8 +306,8 @@ class World:
             return run_probe_compiled(
                 self, cfg, act, sched, log_fz, servo_u, qm_ref, corners, feet, non_foot, probe
             )
-        return self._loop_reference(
-            cfg, act, False, sched, log_fz, servo_u, qm_ref, corners, feet, non_foot, probe
+        return run_reference(
+            self, cfg, act, False, sched, log_fz, servo_u, qm_ref, corners, feet, non_foot, probe
         )
 
     def capture(self, k: int, act: SeriesElasticActuators, anchors) -> FullState:
@@ -348,289 +348,6 @@ class World:
 
     def _use_kernel(self, loop: str, engine_ground: bool) -> bool:
         return loop == "kernel" and not engine_ground and self._capi is not None
-
-    def _loop_reference(
-        self, cfg, act, traces, sched, log_fz, servo_u, qm_ref, corners, feet, non_foot, probe=None
-    ) -> LoopEnd:
-        """The step loop in Python: the specification the compiled loop reproduces bit for
-        bit (per step: read the state, the corner contacts of eqs. (2)–(3), a push, the
-        actuators of eq. (1), the bookkeeping, the fall checks, one engine step). Its hot
-        loop is written out inline on purpose (a call per corner costs ~10 % of a trial)."""
-        c, b = self.cid, self.body
-        dt = cfg.timestep_s
-        gcfg = cfg.ground
-        engine_ground = self.plane >= 0
-        n_total, k_walk, k_td = sched.n_total, sched.k_walk, sched.k_td
-        q_ref, swing_code, push_at = sched.q_ref, sched.swing_code, sched.push_at
-        push_forces, checks, plan_base_y = sched.push_forces, sched.checks, sched.plan_base_y
-        check_i = 0
-        foot_err = 0.0 if checks else float("nan")
-        step_err = 0.0 if checks else float("nan")
-        lifts, lift_i = sched.lifts, 0
-        slide = 0.0 if lifts else float("nan")
-        foot_anchor: list = [None, None]  # where each planted foot's stance began (x, y)
-        max_swing = 0.0 if sched.windows else float("nan")
-        anchors: list = [None] * 8
-        torques = pb.TORQUE_CONTROL
-        get_js = pb.getJointStates
-        get_ls = pb.getLinkStates
-        apply_f = pb.applyExternalForce
-        apply_t = pb.applyExternalTorque
-        set_motors = pb.setJointMotorControlArray
-        step_sim = pb.stepSimulation
-        quat_mat = pb.getMatrixFromQuaternion
-        world = pb.WORLD_FRAME
-        joint_ids = self.joint_ids
-        inv_inertial = _inv_tf(*self.base_inertial)
-        rec: dict[str, list] = {} if traces else None
-        if traces:
-            for key in (
-                "t",
-                "base_pos",
-                "base_rpy",
-                "base_quat",
-                "com",
-                "cop",
-                "q",
-                "qm",
-                "q_ref",
-                "foot_fz",
-                "corner_fz",
-                "foot_pos",
-                "tau_m",
-            ):
-                rec[key] = []
-
-        com_start = com_td = None
-        rest = RestCheck(sched, cfg)
-        fell, reason, k_fall = False, "", -1
-        max_drift = max_yaw = max_tilt = 0.0
-        fz_feet = [0.0, 0.0]
-        corner_fz = [0.0] * 8
-        corner_xy = [(0.0, 0.0)] * 8
-        slip = [0.0] * 8
-        min_margin = math.inf
-        cop_acc = [0.0, 0.0, 0.0]
-        k = k_begin = 0
-        k_stop, capture = n_total, frozenset()
-        if probe is not None:  # run_probe: start from a captured state, capture, stop early
-            capture = frozenset(probe.capture)
-            if probe.stop is not None:
-                k_stop = min(n_total, probe.stop + 1)
-            if probe.start is not None:
-                k_begin = probe.start.k
-                self.restore(probe.start, act, anchors)
-        for k in range(k_begin, k_stop):
-            if capture and k in capture:
-                probe.states[k] = self.capture(k, act, anchors)
-            if probe is not None and k == probe.stop:
-                break
-            if k == k_walk:
-                com_start = self.com()
-            if k == k_td:
-                com_td = self.com()
-            if rest.due(k) and rest.sample(k, self.com()):
-                k -= 1  # at rest: step k is not simulated
-                break
-            js = get_js(b, joint_ids, physicsClientId=c)
-            yl = [s[0] for s in js]
-            yl += [s[1] for s in js]
-            y = np.array(yl)
-            ls = get_ls(
-                b, feet, computeLinkVelocity=1, computeForwardKinematics=1, physicsClientId=c
-            )
-            cop_acc[0] = cop_acc[1] = cop_acc[2] = 0.0
-            if engine_ground:
-                self._engine_contacts(feet, fz_feet, corner_fz, cop_acc, ls if traces else None)
-            for fi in (0, 1) if not engine_ground else ():
-                st = ls[fi]
-                pcx, pcy, pcz = st[0]
-                lpx, lpy, lpz = st[4]
-                r = quat_mat(st[5])
-                vx, vy, vz = st[6]
-                wx, wy, wz = st[7]
-                fx_t = fy_t = fz_t = tx = ty = tz = 0.0
-                for ci in range(4):
-                    cx, cy, cz = corners[ci]
-                    px = lpx + r[0] * cx + r[1] * cy + r[2] * cz
-                    py = lpy + r[3] * cx + r[4] * cy + r[5] * cz
-                    pz = lpz + r[6] * cx + r[7] * cy + r[8] * cz
-                    ai = 4 * fi + ci
-                    if pz >= 0.0:
-                        anchors[ai] = None
-                        corner_fz[ai] = 0.0
-                        continue
-                    rx, ry, rz = px - pcx, py - pcy, pz - pcz
-                    cvx = vx + wy * rz - wz * ry
-                    cvy = vy + wz * rx - wx * rz
-                    cvz = vz + wx * ry - wy * rx
-                    old = anchors[ai]
-                    fx, fy, fz, new = corner_force(px, py, pz, cvx, cvy, cvz, old, gcfg)
-                    anchors[ai] = new
-                    if new is not old and old is not None:  # the corner slid
-                        slip[ai] += math.hypot(new[0] - old[0], new[1] - old[1])
-                    corner_fz[ai] = fz
-                    corner_xy[ai] = (px, py)
-                    fx_t += fx
-                    fy_t += fy
-                    fz_t += fz
-                    tx += ry * fz - rz * fy
-                    ty += rz * fx - rx * fz
-                    tz += rx * fy - ry * fx
-                    cop_acc[0] += px * fz
-                    cop_acc[1] += py * fz
-                    cop_acc[2] += fz
-                fz_feet[fi] = fz_t
-                if fz_t > 0.0 or fx_t != 0.0 or fy_t != 0.0:
-                    apply_f(
-                        b,
-                        feet[fi],
-                        (fx_t, fy_t, fz_t),
-                        (pcx, pcy, pcz),
-                        world,
-                        physicsClientId=c,
-                    )
-                    apply_t(b, feet[fi], (tx, ty, tz), world, physicsClientId=c)
-            if cfg.pushes and push_at[k] >= 0:
-                bcom = pb.getBasePositionAndOrientation(b, physicsClientId=c)[0]
-                apply_f(b, -1, push_forces[push_at[k]], bcom, world, physicsClientId=c)
-            tau = act.step_link(y, servo_u[k], None if qm_ref is None else qm_ref[k])
-            set_motors(b, joint_ids, torques, forces=tau.tolist(), physicsClientId=c)
-            log_fz[k, 0] = fz_feet[0]
-            log_fz[k, 1] = fz_feet[1]
-            code = swing_code[k]
-            if code:
-                f = fz_feet[0] if code == 1 else fz_feet[1]
-                if f > max_swing:
-                    max_swing = f
-            if k == k_walk and lifts:
-                foot_anchor = [ls[0][4][:2], ls[1][4][:2]]
-            while lift_i < len(lifts) and lifts[lift_i][0] <= k:
-                fi = lifts[lift_i][1]
-                a = foot_anchor[fi]
-                if a is not None:
-                    lp = ls[fi][4]
-                    slide = max(slide, math.hypot(lp[0] - a[0], lp[1] - a[1]))
-                    foot_anchor[fi] = None
-                lift_i += 1
-            while check_i < len(checks) and checks[check_i][0] <= k:
-                _, side, x_plan, y_plan, sx_plan, sy_plan = checks[check_i]
-                fi = 0 if side == "L" else 1
-                lp, op = ls[fi][4], ls[1 - fi][4]
-                foot_err = max(foot_err, math.hypot(lp[0] - x_plan, lp[1] - y_plan))
-                ex = (lp[0] - op[0]) - (x_plan - sx_plan)
-                ey = (lp[1] - op[1]) - (y_plan - sy_plan)
-                step_err = max(step_err, math.hypot(ex, ey))
-                foot_anchor[fi] = lp[:2]
-                check_i += 1
-            if traces and k % cfg.trace_every == 0:
-                bp, bo = pb.getBasePositionAndOrientation(b, physicsClientId=c)
-                lpos, lorn = pb.multiplyTransforms(bp, bo, *inv_inertial)
-                rec["t"].append(k * dt)
-                rec["base_pos"].append(lpos)
-                rec["base_rpy"].append(pb.getEulerFromQuaternion(lorn))
-                rec["base_quat"].append(lorn)
-                rec["com"].append(self.com())
-                fzs = cop_acc[2]
-                rec["cop"].append(
-                    (cop_acc[0] / fzs, cop_acc[1] / fzs) if fzs > 0 else (math.nan, math.nan)
-                )
-                rec["q"].append(y[:15])
-                rec["qm"].append(act.qm.copy())
-                rec["q_ref"].append(q_ref[k])
-                rec["foot_fz"].append(tuple(fz_feet))
-                rec["corner_fz"].append(tuple(corner_fz))
-                rec["foot_pos"].append((ls[0][4], ls[1][4]))
-                rec["tau_m"].append(act.tau_m.copy())
-            if k % cfg.fall_check_every == 0:
-                reason, lpos, rpy, tilt = self._check(y, non_foot, inv_inertial, cfg)
-                if reason:
-                    fell, k_fall = True, k
-                    break
-                max_yaw = max(max_yaw, abs(rpy[2]))
-                max_drift = max(max_drift, abs(lpos[1] - plan_base_y[k]))
-                max_tilt = max(max_tilt, tilt)
-                if not engine_ground and cop_acc[2] > 0.0:
-                    pts = [corner_xy[i] for i in range(8) if corner_fz[i] > 0.0]
-                    m = support_margin(cop_acc[0] / cop_acc[2], cop_acc[1] / cop_acc[2], pts)
-                    if m < min_margin:
-                        min_margin = m
-            step_sim(physicsClientId=c)
-        if not fell and k_walk <= k:
-            slide = slide_to_end(slide, foot_anchor, (ls[0][4], ls[1][4]))  # still planted
-        return LoopEnd(
-            k=k,
-            fell=fell,
-            reason=reason,
-            k_fall=k_fall,
-            com_start=com_start,
-            com_td=com_td,
-            probe_com=rest.probe_com,
-            probe_k=rest.probe_k,
-            rest_speed_mps=rest.speed_mps,
-            at_rest=rest.at_rest,
-            max_drift=max_drift,
-            max_yaw=max_yaw,
-            max_tilt=max_tilt,
-            min_margin=min_margin,
-            slip=slip,
-            corner_fz=corner_fz,
-            corner_xy=corner_xy,
-            y=y,
-            foot_err=foot_err,
-            step_err=step_err,
-            planted_slide=slide,
-            max_swing=max_swing,
-            check_i=check_i,
-            rec=rec,
-        )
-
-    def _engine_contacts(self, feet, fz_feet, corner_fz, cop_acc, link_states) -> None:
-        """Per-foot normal forces (and CoP sums) of PyBullet's own contact, from the last
-        step's contact points; with ``link_states`` (traces on) each point is also credited
-        to the sole corner of its quadrant."""
-        fz_feet[0] = fz_feet[1] = 0.0
-        for i in range(8):
-            corner_fz[i] = 0.0
-        for cp in pb.getContactPoints(self.body, self.plane, physicsClientId=self.cid):
-            link, pos, fn = cp[3], cp[5], cp[9]
-            fi = 0 if link == feet[0] else 1
-            fz_feet[fi] += fn
-            cop_acc[0] += pos[0] * fn
-            cop_acc[1] += pos[1] * fn
-            cop_acc[2] += fn
-            if link_states is None:
-                continue
-            st = link_states[fi]
-            local = pb.multiplyTransforms(*pb.invertTransform(st[4], st[5]), pos, (0, 0, 0, 1))[0]
-            ci = (0 if local[0] > 0.03 else 3) if local[1] > 0 else (1 if local[0] > 0.03 else 2)
-            corner_fz[4 * fi + ci] += fn
-
-    def _check(self, y, non_foot, inv_inertial, cfg: SimConfig):
-        """Fall test: (reason or "", Waist position, Waist roll-pitch-yaw, Waist tilt)."""
-        c, b = self.cid, self.body
-        nan3 = (math.nan,) * 3
-        if not np.isfinite(y).all() or np.abs(y).max() > 1e3:
-            return "numerical blow-up", nan3, nan3, math.nan
-        bp, bo = pb.getBasePositionAndOrientation(b, physicsClientId=c)
-        if not all(math.isfinite(x) for x in bp + bo):
-            return "numerical blow-up", nan3, nan3, math.nan
-        lpos, lorn = pb.multiplyTransforms(bp, bo, *inv_inertial)
-        rpy = pb.getEulerFromQuaternion(lorn)
-        rz = pb.getMatrixFromQuaternion(lorn)[8]
-        tilt = math.acos(max(-1.0, min(1.0, rz)))
-        if lpos[2] < cfg.min_pelvis_height_m:
-            return f"pelvis too low ({lpos[2]:.3f} m)", lpos, rpy, tilt
-        if tilt > cfg.max_trunk_tilt_rad:
-            return f"trunk tilted {tilt:.2f} rad", lpos, rpy, tilt
-        for j, st in zip(
-            non_foot,
-            pb.getLinkStates(b, non_foot, computeForwardKinematics=1, physicsClientId=c),
-            strict=True,
-        ):
-            if st[4][2] < cfg.min_link_height_m:
-                return f"{model.LINK_NAMES[j + 1]} below ground", lpos, rpy, tilt
-        return "", lpos, rpy, tilt
 
 
 _WORLDS: dict[bool, World] = {}

@@ -1,7 +1,8 @@
 """The compiled step loop against the Python reference loop, on a fixed gait set.
 
 :mod:`comanwalk.sim.kernel` must simulate exactly what the Python loop of
-:meth:`comanwalk.sim.world.World.run` (``loop="reference"``) simulates. This module holds the
+:mod:`comanwalk.sim.reference` (``loop="reference"`` of
+:meth:`comanwalk.sim.world.World.run`) simulates. This module holds the
 fixed set of gaits that shows it — both speeds of the paper, walks, creeps, shuffles,
 falls and infeasible plans, plus the options that take other branches of the loop (a push,
 integral action, link damping, the camera staff, the compensated and link servos) — and

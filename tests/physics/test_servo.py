@@ -28,7 +28,9 @@ def test_the_paper_servo_tracks_q_ref_on_the_motors_exactly():
     u = act.servo_input(q_ref, dq_ref, tau_ff, 100.0 * tau_ff)
     assert np.array_equal(u, act.servo_input(q_ref, dq_ref, np.zeros_like(tau_ff)))
     cfg = act.cfg
-    assert np.array_equal(u, (cfg.kd_nms_per_rad + act._kl) * dq_ref + cfg.kp_nm_per_rad * q_ref)
+    assert np.array_equal(
+        u, (cfg.kd_nms_per_rad + act.link_damping) * dq_ref + cfg.kp_nm_per_rad * q_ref
+    )
     act.reset(q_ref[0], tau_ff[0])
     assert np.array_equal(act.qm, q_ref[0])  # the motors start on the links, no pre-deflection
 
