@@ -18,7 +18,7 @@ from comanwalk.physics.actuators import SeriesElasticActuators
 from comanwalk.robot import model
 from comanwalk.sim._pybullet import pb
 from comanwalk.sim.config import SimConfig
-from comanwalk.sim.measures import LoopEnd, Tally, slide_to_end
+from comanwalk.sim.measures import LoopEnd, StepTotals, slide_to_end
 from comanwalk.sim.schedule import RestCheck, Schedule
 
 
@@ -72,16 +72,16 @@ def _kernel_args(world, cfg, act, traces, sched, log_fz, servo_u, qm_ref, corner
     if pushes.shape[0] == 0:
         pushes = np.zeros((1, 3))
     inv_pos, inv_orn = (np.array(v, dtype=float) for v in pb.invertTransform(*world.base_inertial))
-    tally = Tally.start(sched)
+    totals = StepTotals.start(sched)
     acc = np.zeros(kernel.N_ACC)
-    acc[kernel.A_MAX_SWING] = tally.max_swing
-    acc[kernel.A_FOOT_ERR] = tally.foot_err
-    acc[kernel.A_STEP_ERR] = tally.step_err
-    acc[kernel.A_SLIDE] = tally.planted_slide
-    acc[kernel.A_MAX_YAW] = tally.max_yaw
-    acc[kernel.A_MAX_TILT] = tally.max_tilt
-    acc[kernel.A_MAX_DRIFT] = tally.max_drift
-    acc[kernel.A_MIN_MARGIN] = tally.min_margin
+    acc[kernel.A_MAX_SWING] = totals.max_swing
+    acc[kernel.A_FOOT_ERR] = totals.foot_err
+    acc[kernel.A_STEP_ERR] = totals.step_err
+    acc[kernel.A_SLIDE] = totals.planted_slide
+    acc[kernel.A_MAX_YAW] = totals.max_yaw
+    acc[kernel.A_MAX_TILT] = totals.max_tilt
+    acc[kernel.A_MAX_DRIFT] = totals.max_drift
+    acc[kernel.A_MIN_MARGIN] = totals.min_margin
     trace_every = cfg.trace_every if traces else 0
     checks = sched.checks
     return dict(
@@ -174,10 +174,10 @@ def run_compiled(
     end = _loop_end(
         args, k, com_start=com_start, com_td=com_td, rest=rest, rec=_traces(args, sched, traces)
     )
-    tally = end.tally
+    totals = end.totals
     if not end.fell and k_walk <= k:  # the feet still planted at the end (as the reference)
-        tally.planted_slide = slide_to_end(
-            tally.planted_slide, tally.foot_anchor, args["foot_last"]
+        totals.planted_slide = slide_to_end(
+            totals.planted_slide, totals.foot_anchor, args["foot_last"]
         )
     return end
 
@@ -218,7 +218,7 @@ def _loop_end(args: dict, k: int, *, com_start, com_td, rest, rec) -> LoopEnd:
         probe_k=-1 if rest is None else rest.probe_k,
         rest_speed_mps=math.nan if rest is None else rest.speed_mps,
         at_rest=False if rest is None else rest.at_rest,
-        tally=tally_of(args),
+        totals=totals_of(args),
         slip=args["slip"].tolist(),
         corner_fz=args["corner_fz"].tolist(),
         corner_xy=[(float(a), float(b)) for a, b in args["corner_xy"]],
@@ -227,14 +227,14 @@ def _loop_end(args: dict, k: int, *, com_start, com_td, rest, rec) -> LoopEnd:
     )
 
 
-def tally_of(args: dict) -> Tally:
-    """The :class:`Tally` the kernel keeps in its arrays (``acc``, ``iacc``, the feet's
+def totals_of(args: dict) -> StepTotals:
+    """The :class:`StepTotals` the kernel keeps in its arrays (``acc``, ``iacc``, the feet's
     stance anchors) of :func:`_kernel_args`."""
     from comanwalk.sim import kernel
 
     acc, iacc = args["acc"], args["iacc"]
     planted = zip(args["foot_anchor"], args["foot_anchored"], strict=True)
-    return Tally(
+    return StepTotals(
         max_swing=float(acc[kernel.A_MAX_SWING]),
         foot_err=float(acc[kernel.A_FOOT_ERR]),
         step_err=float(acc[kernel.A_STEP_ERR]),

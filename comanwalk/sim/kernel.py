@@ -93,7 +93,7 @@ KERNEL_DRIVES = ("torque", "voltage")
 G_KG, G_DG, G_KF, G_DF, G_MU = range(5)
 
 # Layout of the float accumulator ``acc`` (carried across calls of :func:`run_steps`; the
-# fields of :class:`comanwalk.sim.measures.Tally`, and the value of the last fall check).
+# fields of :class:`comanwalk.sim.measures.StepTotals`, and the value of the last fall check).
 (A_MAX_SWING, A_FOOT_ERR, A_MAX_YAW, A_MAX_DRIFT, A_MAX_TILT, A_MIN_MARGIN, A_FALL_VALUE,
  A_STEP_ERR, A_SLIDE) = range(9)  # fmt: skip
 N_ACC = 9

@@ -24,7 +24,7 @@ from comanwalk.sim.schedule import Schedule
 
 
 @dataclass
-class Tally:
+class StepTotals:
     """What a step loop accumulates over a trial's steps, and how far it is through the
     schedule's lists of events (world frame, SI units).
 
@@ -65,7 +65,7 @@ class Tally:
     foot_anchor: list = field(default_factory=lambda: [None, None])
 
     @classmethod
-    def start(cls, sched: Schedule) -> Tally:
+    def start(cls, sched: Schedule) -> StepTotals:
         """Before the first step of ``sched``: maxima 0, or NaN for a measure the schedule
         has no event for (no swing, foothold check or lift-off)."""
         return cls(
@@ -90,7 +90,7 @@ class LoopEnd:
             (None, −1 without one).
         rest_speed_mps: the CoM's speed over the last rest window [m/s] (NaN without one).
         at_rest: whether the trial ended because the robot came to rest.
-        tally: the measures accumulated over the steps (:class:`Tally`), its
+        totals: the measures accumulated over the steps (:class:`StepTotals`), its
             ``planted_slide`` including the feet still planted at the end.
         slip: (8,) total sliding distance of each sole corner [m].
         corner_fz: (8,) the last step's normal force of each sole corner [N].
@@ -109,7 +109,7 @@ class LoopEnd:
     probe_k: int
     rest_speed_mps: float
     at_rest: bool
-    tally: Tally
+    totals: StepTotals
     slip: list
     corner_fz: list
     corner_xy: list
@@ -184,24 +184,24 @@ def measure(
     steps_done = k + 1
     result.sim_steps = steps_done
     result.sim_time_s = steps_done * dt
-    tally = end.tally
-    result.max_lateral_drift_m = float(tally.max_drift)
-    result.max_yaw_rad = tally.max_yaw
-    result.max_trunk_tilt_rad = tally.max_tilt
-    result.min_cop_margin_m = tally.min_margin if math.isfinite(tally.min_margin) else math.nan
+    totals = end.totals
+    result.max_lateral_drift_m = float(totals.max_drift)
+    result.max_yaw_rad = totals.max_yaw
+    result.max_trunk_tilt_rad = totals.max_tilt
+    result.min_cop_margin_m = totals.min_margin if math.isfinite(totals.min_margin) else math.nan
     result.max_foot_slip_m = max(end.slip)
     en = act.energy()
     result.saturation_fraction = en["saturation_fraction"]
     result.energy_j = en["positive_work_j"] + en["copper_loss_j"]
     walk_en = act.energy(sched.k_walk, sched.k_td)
     result.energy_walk_j = walk_en["positive_work_j"] + walk_en["copper_loss_j"]
-    result.max_swing_load_n = tally.max_swing
+    result.max_swing_load_n = totals.max_swing
     frac, mean_load = swing_contact(log_fz, sched.windows, steps_done)
     result.swing_contact_fraction = frac
     result.swing_mean_load_n = mean_load
-    result.foothold_error_m = tally.foot_err
-    result.step_error_m = tally.step_err
-    result.planted_slide_m = tally.planted_slide
+    result.foothold_error_m = totals.foot_err
+    result.step_error_m = totals.step_err
+    result.planted_slide_m = totals.planted_slide
     com_start = end.com_start
     if com_start is None:
         com_start = com_end if com_end is not None else np.zeros(3)
@@ -215,7 +215,7 @@ def measure(
         result.fell = True
         result.fall_reason = reason
         result.fall_time_s = k_fall * dt
-        if tally.checks_done < len(sched.checks):
+        if totals.checks_done < len(sched.checks):
             result.foothold_error_m = float("nan")
             result.step_error_m = float("nan")
         result.planted_slide_m = float("nan")

@@ -25,7 +25,7 @@ Between steps :func:`run_reference` also does what :func:`comanwalk.sim.compiled
 does between the kernel's calls: the whole-body CoM at the walk start and the last touchdown,
 the end hold's rest samples, and a probe's captures and stop.
 
-The accumulated measures live in a :class:`comanwalk.sim.measures.Tally` and the corner
+The accumulated measures live in a :class:`comanwalk.sim.measures.StepTotals` and the corner
 ground's state in a :class:`CornerContacts`; the kernel keeps the same numbers in arrays.
 PyBullet's own contact is disabled for every link (:meth:`comanwalk.sim.world.World.rebuild`),
 so the corner ground is the only ground of the corner model.
@@ -43,7 +43,7 @@ from comanwalk.physics.support import support_margin
 from comanwalk.robot import model
 from comanwalk.sim._pybullet import pb
 from comanwalk.sim.config import SimConfig
-from comanwalk.sim.measures import LoopEnd, Tally, slide_to_end
+from comanwalk.sim.measures import LoopEnd, StepTotals, slide_to_end
 from comanwalk.sim.schedule import RestCheck
 
 #: The keys of a trace sample (the kernel's ``TRACE_COLUMNS`` and the reference ``q_ref``).
@@ -105,7 +105,7 @@ def run_reference(
     joint_ids = world.joint_ids
     inv_inertial = pb.invertTransform(*world.base_inertial)
     rec: dict[str, list] | None = {key: [] for key in TRACE_KEYS} if traces else None
-    tally = Tally.start(sched)
+    totals = StepTotals.start(sched)
     contacts = CornerContacts()
 
     com_start = com_td = None
@@ -148,9 +148,9 @@ def run_reference(
         tau_s = act.step_link(y, servo_u[k], None if qm_ref is None else qm_ref[k])
         apply_joint_torques(c, b, joint_ids, tau_s)
         # 5. the feet's bookkeeping
-        log_foot_loads(k, contacts.fz_feet, swing_code, log_fz, tally)
-        planted_slide(k, k_walk, ls, lifts, tally)
-        foothold_checks(k, ls, checks, tally)
+        log_foot_loads(k, contacts.fz_feet, swing_code, log_fz, totals)
+        planted_slide(k, k_walk, ls, lifts, totals)
+        foothold_checks(k, ls, checks, totals)
         # 6. a trace sample
         if trace_now:
             record_trace(rec, k, dt, base, world.com(), inv_inertial, y, act, contacts,
@@ -161,12 +161,12 @@ def run_reference(
             if reason:
                 fell, k_fall = True, k
                 break
-            balance_measures(k, lpos, rpy, tilt, plan_base_y, contacts, tally, not engine_ground)
+            balance_measures(k, lpos, rpy, tilt, plan_base_y, contacts, totals, not engine_ground)
         # 8. one engine step
         step_engine(c)
     if not fell and k_walk <= k:  # the feet still planted at the end
         last = (ls[0][4], ls[1][4])
-        tally.planted_slide = slide_to_end(tally.planted_slide, tally.foot_anchor, last)
+        totals.planted_slide = slide_to_end(totals.planted_slide, totals.foot_anchor, last)
     return LoopEnd(
         k=k,
         fell=fell,
@@ -178,7 +178,7 @@ def run_reference(
         probe_k=rest.probe_k,
         rest_speed_mps=rest.speed_mps,
         at_rest=rest.at_rest,
-        tally=tally,
+        totals=totals,
         slip=contacts.slip,
         corner_fz=contacts.corner_fz,
         corner_xy=contacts.corner_xy,
@@ -315,7 +315,7 @@ def apply_joint_torques(c: int, b: int, joint_ids, tau_s: np.ndarray) -> None:
 
 
 # -- 5. the feet's bookkeeping -----------------------------------------------------------
-def log_foot_loads(k: int, fz_feet, swing_code, log_fz: np.ndarray, tally: Tally) -> None:
+def log_foot_loads(k: int, fz_feet, swing_code, log_fz: np.ndarray, totals: StepTotals) -> None:
     """Log the feet's normal forces ``fz_feet`` [N] at step ``k`` and, in the middle of a
     swing (``swing_code[k]`` 1: L, 2: R), raise the swing foot's largest load."""
     log_fz[k, 0] = fz_feet[0]
@@ -323,43 +323,43 @@ def log_foot_loads(k: int, fz_feet, swing_code, log_fz: np.ndarray, tally: Tally
     code = swing_code[k]
     if code:
         f = fz_feet[0] if code == 1 else fz_feet[1]
-        if f > tally.max_swing:
-            tally.max_swing = f
+        if f > totals.max_swing:
+            totals.max_swing = f
 
 
-def planted_slide(k: int, k_walk: int, ls, lifts, tally: Tally) -> None:
+def planted_slide(k: int, k_walk: int, ls, lifts, totals: StepTotals) -> None:
     """The slide of the planted feet: at the walk start ``k_walk`` both feet's stances
     begin where they stand; at each lift-off (``lifts``: (step, foot)) up to step ``k`` the
-    lifted foot's distance [m] from where its stance began raises ``tally.planted_slide``,
+    lifted foot's distance [m] from where its stance began raises ``totals.planted_slide``,
     and it is no longer planted."""
-    anchor = tally.foot_anchor
+    anchor = totals.foot_anchor
     if k == k_walk and lifts:
         anchor[0], anchor[1] = ls[0][4][:2], ls[1][4][:2]
-    while tally.lifts_done < len(lifts) and lifts[tally.lifts_done][0] <= k:
-        fi = lifts[tally.lifts_done][1]
+    while totals.lifts_done < len(lifts) and lifts[totals.lifts_done][0] <= k:
+        fi = lifts[totals.lifts_done][1]
         a = anchor[fi]
         if a is not None:
             lp = ls[fi][4]
-            tally.planted_slide = max(tally.planted_slide, math.hypot(lp[0] - a[0], lp[1] - a[1]))
+            totals.planted_slide = max(totals.planted_slide, math.hypot(lp[0] - a[0], lp[1] - a[1]))
             anchor[fi] = None
-        tally.lifts_done += 1
+        totals.lifts_done += 1
 
 
-def foothold_checks(k: int, ls, checks, tally: Tally) -> None:
+def foothold_checks(k: int, ls, checks, totals: StepTotals) -> None:
     """The foothold checks (``checks``: (step, side, x, y, x_stance, y_stance) [m]) due by
     step ``k``: the landed foot's distance from its planned foothold raises
-    ``tally.foot_err``, its position relative to the stance foot's against the plan's raises
-    ``tally.step_err``, and its stance begins there."""
-    while tally.checks_done < len(checks) and checks[tally.checks_done][0] <= k:
-        _, side, x_plan, y_plan, sx_plan, sy_plan = checks[tally.checks_done]
+    ``totals.foot_err``, its position relative to the stance foot's against the plan's raises
+    ``totals.step_err``, and its stance begins there."""
+    while totals.checks_done < len(checks) and checks[totals.checks_done][0] <= k:
+        _, side, x_plan, y_plan, sx_plan, sy_plan = checks[totals.checks_done]
         fi = 0 if side == "L" else 1
         lp, op = ls[fi][4], ls[1 - fi][4]
-        tally.foot_err = max(tally.foot_err, math.hypot(lp[0] - x_plan, lp[1] - y_plan))
+        totals.foot_err = max(totals.foot_err, math.hypot(lp[0] - x_plan, lp[1] - y_plan))
         ex = (lp[0] - op[0]) - (x_plan - sx_plan)
         ey = (lp[1] - op[1]) - (y_plan - sy_plan)
-        tally.step_err = max(tally.step_err, math.hypot(ex, ey))
-        tally.foot_anchor[fi] = lp[:2]
-        tally.checks_done += 1
+        totals.step_err = max(totals.step_err, math.hypot(ex, ey))
+        totals.foot_anchor[fi] = lp[:2]
+        totals.checks_done += 1
 
 
 # -- 6. a trace sample -------------------------------------------------------------------
@@ -415,21 +415,21 @@ def check_fall(y, base, links, non_foot, inv_inertial, cfg: SimConfig):
 
 
 def balance_measures(
-    k: int, lpos, rpy, tilt: float, plan_base_y, contacts: CornerContacts, tally: Tally,
+    k: int, lpos, rpy, tilt: float, plan_base_y, contacts: CornerContacts, totals: StepTotals,
     corner_ground: bool,
 ) -> None:  # fmt: skip
     """The measures taken with the fall checks at step ``k``: the largest |yaw| and tilt
     [rad], the largest lateral drift of the Waist from its plan [m] and, on the corner
     ground, the smallest CoP margin to the support polygon of the loaded corners [m]."""
-    tally.max_yaw = max(tally.max_yaw, abs(rpy[2]))
-    tally.max_drift = max(tally.max_drift, abs(lpos[1] - plan_base_y[k]))
-    tally.max_tilt = max(tally.max_tilt, tilt)
+    totals.max_yaw = max(totals.max_yaw, abs(rpy[2]))
+    totals.max_drift = max(totals.max_drift, abs(lpos[1] - plan_base_y[k]))
+    totals.max_tilt = max(totals.max_tilt, tilt)
     cop = contacts.cop
     if corner_ground and cop[2] > 0.0:
         pts = [contacts.corner_xy[i] for i in range(8) if contacts.corner_fz[i] > 0.0]
         m = support_margin(cop[0] / cop[2], cop[1] / cop[2], pts)
-        if m < tally.min_margin:
-            tally.min_margin = m
+        if m < totals.min_margin:
+            totals.min_margin = m
 
 
 # -- 8. one engine step ------------------------------------------------------------------

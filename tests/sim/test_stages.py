@@ -22,7 +22,7 @@ from comanwalk.sim import capi, compiled, kernel, reference
 from comanwalk.sim import world as sim
 from comanwalk.sim._pybullet import pb
 from comanwalk.sim.config import SimConfig
-from comanwalk.sim.measures import Tally
+from comanwalk.sim.measures import StepTotals
 from comanwalk.sim.stride import Probe
 
 N = model.N_JOINTS
@@ -353,7 +353,7 @@ def test_step_link(law):
 # -- the feet's bookkeeping --------------------------------------------------------------
 def test_feet_bookkeeping():
     """log_foot_loads, planted_slide and foothold_checks over a drawn walk of 600 steps:
-    the same Tally as the kernel's accumulators after every step."""
+    the same StepTotals as the kernel's accumulators after every step."""
     rng = np.random.default_rng(21)
     steps, k_walk = 600, 40
     swing_code = rng.choice([0, 1, 2], size=steps).astype(np.int32)
@@ -364,7 +364,7 @@ def test_feet_bookkeeping():
         x, y, sx, sy = rng.normal(scale=0.1, size=4).tolist()
         checks.append((int(s), "L" if rng.random() < 0.5 else "R", x, y, sx, sy))
     sched = SimpleNamespace(windows=[(0, 0, 1)], checks=checks, lifts=lifts)
-    tally = Tally.start(sched)
+    totals = StepTotals.start(sched)
     args = {
         "acc": np.zeros(kernel.N_ACC),
         "iacc": np.zeros(kernel.N_IACC, dtype=np.int64),
@@ -372,11 +372,11 @@ def test_feet_bookkeeping():
         "foot_anchored": np.zeros(2, dtype=np.bool_),
     }
     acc, iacc = args["acc"], args["iacc"]
-    acc[kernel.A_MAX_SWING] = tally.max_swing
-    acc[kernel.A_FOOT_ERR] = tally.foot_err
-    acc[kernel.A_STEP_ERR] = tally.step_err
-    acc[kernel.A_SLIDE] = tally.planted_slide
-    acc[kernel.A_MIN_MARGIN] = tally.min_margin
+    acc[kernel.A_MAX_SWING] = totals.max_swing
+    acc[kernel.A_FOOT_ERR] = totals.foot_err
+    acc[kernel.A_STEP_ERR] = totals.step_err
+    acc[kernel.A_SLIDE] = totals.planted_slide
+    acc[kernel.A_MIN_MARGIN] = totals.min_margin
     log_ref, log_ker = np.zeros((steps, 2)), np.zeros((steps, 2))
     cs = np.array([c[0] for c in checks], dtype=np.int64)
     cf = np.array([0 if c[1] == "L" else 1 for c in checks], dtype=np.int64)
@@ -389,9 +389,9 @@ def test_feet_bookkeeping():
         ]
         fz_feet = [max(0.0, float(v)) for v in rng.normal(scale=100.0, size=2)]
         foot_buf = _link_buf(ls)
-        reference.log_foot_loads(k, fz_feet, swing_code, log_ref, tally)
-        reference.planted_slide(k, k_walk, ls, lifts, tally)
-        reference.foothold_checks(k, ls, checks, tally)
+        reference.log_foot_loads(k, fz_feet, swing_code, log_ref, totals)
+        reference.planted_slide(k, k_walk, ls, lifts, totals)
+        reference.foothold_checks(k, ls, checks, totals)
         kernel.log_foot_loads(k, np.array(fz_feet), swing_code, log_ker, acc)
         kernel.planted_slide(
             k, k_walk, foot_buf, ls_, lf, args["foot_anchor"], args["foot_anchored"], acc, iacc
@@ -400,11 +400,11 @@ def test_feet_bookkeeping():
             k, foot_buf, cs, cf, cx, cy, csx, csy, args["foot_anchor"], args["foot_anchored"],
             acc, iacc,
         )  # fmt: skip
-        assert compiled.tally_of(args) == tally, k
+        assert compiled.totals_of(args) == totals, k
     assert np.array_equal(log_ref, log_ker)
-    assert tally.checks_done == len(checks) and tally.lifts_done == len(lifts)
-    assert tally.max_swing > 0 and tally.foot_err > 0 and tally.step_err > 0
-    assert tally.planted_slide > 0
+    assert totals.checks_done == len(checks) and totals.lifts_done == len(lifts)
+    assert totals.max_swing > 0 and totals.foot_err > 0 and totals.step_err > 0
+    assert totals.planted_slide > 0
 
 
 # -- a trace sample ----------------------------------------------------------------------
@@ -498,9 +498,9 @@ def test_check_fall():
 def test_balance_measures():
     rng = np.random.default_rng(12)
     sched = SimpleNamespace(windows=[], checks=[], lifts=[])
-    tally = Tally.start(sched)
+    totals = StepTotals.start(sched)
     acc = np.zeros(kernel.N_ACC)
-    acc[kernel.A_MIN_MARGIN] = tally.min_margin
+    acc[kernel.A_MIN_MARGIN] = totals.min_margin
     plan_base_y = rng.normal(scale=0.05, size=100)
     margins = 0
     for k in range(100):
@@ -516,17 +516,17 @@ def test_balance_measures():
         lpos = tuple(rng.normal(scale=0.1, size=3).tolist())
         rpy = tuple(rng.normal(scale=0.2, size=3).tolist())
         tilt = float(abs(rng.normal(scale=0.2)))
-        reference.balance_measures(k, lpos, rpy, tilt, plan_base_y, contacts, tally, True)
+        reference.balance_measures(k, lpos, rpy, tilt, plan_base_y, contacts, totals, True)
         kernel.balance_measures(
             k, np.array(lpos), np.array(rpy), tilt, plan_base_y, np.array(cop), corner_fz,
             corner_xy, np.empty(8), np.empty(8), acc,
         )  # fmt: skip
         margins += cop[2] > 0
         assert (acc[kernel.A_MAX_YAW], acc[kernel.A_MAX_DRIFT], acc[kernel.A_MAX_TILT]) == (
-            tally.max_yaw, tally.max_drift, tally.max_tilt
+            totals.max_yaw, totals.max_drift, totals.max_tilt
         )  # fmt: skip
-        assert acc[kernel.A_MIN_MARGIN] == tally.min_margin
-    assert 0 < margins < 100 and math.isfinite(tally.min_margin)
+        assert acc[kernel.A_MIN_MARGIN] == totals.min_margin
+    assert 0 < margins < 100 and math.isfinite(totals.min_margin)
 
 
 def test_a_trial_takes_the_actuators_arrays_from_their_public_api():
