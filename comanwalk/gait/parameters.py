@@ -32,6 +32,7 @@ __all__ = [
     "LATERAL_SWAY",
     "STEP_SIZE",
     "GaitParameter",
+    "box_fields",
     "extra_names",
     "get",
     "label",
@@ -61,6 +62,10 @@ class GaitParameter:
         column_version: the store's schema version (:data:`comanwalk.runs.columns.SCHEMA_VERSION`)
             that added its column: 1 for θ, 2 for the first extras. A new parameter's column is
             a new schema group, so it takes the next version.
+        default_box: an extra's default search box ``(low, high)`` in its unit: the
+            ``GaitConfig`` field ``box`` is made from it (:func:`box_fields`), so an extra
+            needs no field written by hand. ``None`` for θ, whose boxes are the paper's and
+            written in ``GaitConfig`` itself.
     """
 
     name: str
@@ -72,6 +77,7 @@ class GaitParameter:
     pattern_field: str | None
     description: str
     column_version: int
+    default_box: tuple[float, float] | None = None
 
     @property
     def label(self) -> str:
@@ -118,6 +124,10 @@ PARAMETERS: tuple[GaitParameter, ...] = (
         pattern_field="com_height_m",
         description="the cart-table model's CoM height",
         column_version=2,
+        # Measured with planner.plan at 0.05 m/s, sway 5 cm: 0.44 m still plans, above
+        # 0.53 m the legs cannot reach the initial stance, and 10-12 cm steps become
+        # unreachable from 0.52 m (those trials are infeasible, not refused).
+        default_box=(0.44, 0.53),
     ),
     GaitParameter(
         name="double_support_fraction",
@@ -129,6 +139,7 @@ PARAMETERS: tuple[GaitParameter, ...] = (
         pattern_field="double_support_fraction",
         description="share of the step period with both feet on the ground",
         column_version=2,
+        default_box=(0.10, 0.60),
     ),
     GaitParameter(
         name="swing_height_m",
@@ -140,6 +151,7 @@ PARAMETERS: tuple[GaitParameter, ...] = (
         pattern_field="swing_height_m",
         description="apex of the swing foot's path above the ground",
         column_version=2,
+        default_box=(0.01, 0.06),
     ),
 )
 
@@ -150,6 +162,19 @@ BASE: tuple[GaitParameter, ...] = tuple(p for p in PARAMETERS if not p.is_extra)
 STEP_SIZE, LATERAL_SWAY = BASE
 #: The pattern settings that may be searched besides θ (``gait.extra_parameters``).
 EXTRA: tuple[GaitParameter, ...] = tuple(p for p in PARAMETERS if p.is_extra)
+
+
+def box_fields(cls: type) -> type:
+    """Give the class ``cls`` (``GaitConfig``, before ``@dataclass`` makes it one) a field
+    per extra parameter: named its ``box``, typed ``tuple[float, float]``, its default the
+    entry's ``default_box``, in registry order after the fields written in the class (so the
+    configuration's TOML keys and their order come out of this registry)."""
+    for p in EXTRA:
+        if p.default_box is None:
+            raise ValueError(f"gait parameter {p.name} is searched but has no default_box")
+        cls.__annotations__[p.box] = "tuple[float, float]"
+        setattr(cls, p.box, tuple(float(v) for v in p.default_box))
+    return cls
 
 
 def names(params: tuple[GaitParameter, ...] | None = None) -> tuple[str, ...]:

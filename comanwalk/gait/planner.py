@@ -231,6 +231,7 @@ EXTRA_PARAMETERS: dict[str, str] = {p.name: p.box for p in _params.EXTRA}
 
 
 @dataclass(frozen=True)
+@_params.box_fields
 class GaitConfig:
     """Gait generation settings (paper §3).
 
@@ -254,13 +255,12 @@ class GaitConfig:
         extra_parameters: pattern settings searched as extra dimensions after θ, in this
             order (names from :data:`comanwalk.gait.parameters.EXTRA`); empty (the paper's
             2-D search) by default. A searched value replaces the ``pattern`` value for that trial.
-        com_height_bounds_m: search box of the cart-table CoM height z_c [m]. Measured with
-            :func:`plan` at 0.05 m/s, sway 5 cm: 0.44 m still plans, above 0.53 m the legs
-            cannot reach the initial stance, and 10–12 cm steps become unreachable from
-            0.52 m (those trials are ``infeasible``, not refused).
-        double_support_fraction_bounds: search box of the double-support fraction of the
-            step period [-].
-        swing_height_bounds_m: search box of the swing-foot apex height above the ground [m].
+        com_height_bounds_m, double_support_fraction_bounds, swing_height_bounds_m: the search
+            box of each extra parameter (of the CoM height z_c [m], the double-support
+            fraction of the step period [-], the swing-foot apex height [m]), ``(low, high)``:
+            fields made from the registry (:func:`comanwalk.gait.parameters.box_fields`, one
+            per entry of :data:`~comanwalk.gait.parameters.EXTRA`, its ``default_box`` the
+            default and the measurements behind it).
     """
 
     pattern: PatternConfig = field(default_factory=PatternConfig)
@@ -272,9 +272,7 @@ class GaitConfig:
     joint_limit_margin_rad: float = 0.0
     sole_height_m: float | None = None
     extra_parameters: tuple[str, ...] = ()
-    com_height_bounds_m: tuple[float, float] = (0.44, 0.53)
-    double_support_fraction_bounds: tuple[float, float] = (0.10, 0.60)
-    swing_height_bounds_m: tuple[float, float] = (0.01, 0.06)
+    # then a search-box field per extra parameter, from the registry (box_fields)
 
     def __post_init__(self):
         if int(self.n_steps) != self.n_steps or not 1 <= self.n_steps <= 100:

@@ -225,14 +225,16 @@ FAKE = gp.GaitParameter(
     pattern_field="zmp_offset_x_m",
     description="the ZMP reference's distance ahead of the ankle",
     column_version=6,
+    default_box=(0.0, 0.06),
 )
 
 
 @pytest.fixture
 def with_fake(monkeypatch):
     """The registry with one more extra parameter, over the existing pattern field
-    ``zmp_offset_x_m`` [m]; its box is a class attribute here, where a real addition gives
-    ``GaitConfig`` a field (a ``[gait]`` TOML key)."""
+    ``zmp_offset_x_m`` [m]. ``GaitConfig`` is already built in this process, so its box is
+    set here as a class attribute; in a fresh interpreter the registry entry alone makes the
+    field (``test_a_registry_entry_alone_makes_a_searchable_stored_parameter``)."""
     monkeypatch.setattr(gp, "PARAMETERS", gp.PARAMETERS + (FAKE,))
     monkeypatch.setattr(gp, "EXTRA", gp.EXTRA + (FAKE,))
     monkeypatch.setattr(GaitConfig, "zmp_offset_x_bounds_m", (0.0, 0.06), raising=False)
@@ -269,3 +271,60 @@ def test_a_new_registry_entry_reaches_the_columns_help_and_labels(with_fake):
     # import-time constants keep the registry they were made from
     assert columns.SCHEMA_VERSION == 5 and "zmp_offset_x_m" not in columns.COLUMNS
     assert "zmp_offset_x_m" not in EXTRA_PARAMETERS
+
+
+#: Run in a fresh interpreter: the fake entry is added to the registry before anything else
+#: of comanwalk is imported, as an edit of gait/parameters.py would be, and nothing else.
+FRESH = """
+import dataclasses, json
+import comanwalk.gait.parameters as gp
+FAKE = gp.{fake!r}
+gp.PARAMETERS += (FAKE,)
+gp.EXTRA += (FAKE,)
+from comanwalk import config as cfgmod
+from comanwalk.cli.runs import search_help
+from comanwalk.gait.planner import EXTRA_PARAMETERS, GaitConfig
+from comanwalk.runs import columns
+from comanwalk.runs.trial import run_trial
+cfg = cfgmod.with_overrides(cfgmod.Config(), {{"gait": {{"extra_parameters": ["zmp_offset_x_m"]}}}})
+rec = run_trial(0.05, 0.06, 0.05, cfg, extra={{"zmp_offset_x_m": 0.04}})
+# the row a run stores: the optimizer's columns (trial, generation, noise …) beside the record
+row = {{**{{c: columns.FILL.get(c, float("nan")) for c in columns.COLUMNS}}, **rec}}
+frame = columns.to_frame([{{**row, "trial": 1, "generation": 1, "parent": None, "seed": 1}}])
+print(json.dumps({{
+    "fields": [f.name for f in dataclasses.fields(GaitConfig)],
+    "default_box": list(GaitConfig().zmp_offset_x_bounds_m),
+    "toml": "zmp_offset_x_bounds_m" in cfgmod.config_toml(cfg),
+    "bounds": [list(b) for b in cfg.gait.bounds],
+    "extra_parameters": EXTRA_PARAMETERS,
+    "columns_tail": list(columns.COLUMNS[-2:]),
+    "schema_version": columns.SCHEMA_VERSION,
+    "help": "zmp_offset_x_m" in search_help(),
+    "row": {{k: rec.get(k) for k in ("zmp_offset_x_m", "status", "sim_steps")}},
+    "stored": sorted(set(frame.columns) ^ set(columns.COLUMNS)),
+    "in_frame": float(frame["zmp_offset_x_m"].iloc[0]),
+}}))
+"""
+
+
+@pytest.mark.slow
+def test_a_registry_entry_alone_makes_a_searchable_stored_parameter():
+    """Adding a parameter touches the registry (and the pattern, whose field exists here):
+    in a fresh interpreter the entry gives ``GaitConfig`` its box field and TOML key, the
+    store its column (schema 6), ``--search`` its help, and a real trial searched over it
+    plans with the value, simulates and records it in its row."""
+    import json
+    import subprocess
+    import sys
+
+    code = FRESH.format(fake=FAKE)  # the entry as its repr: GaitParameter(name=…, …)
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    got = json.loads(done.stdout.strip().splitlines()[-1])
+    assert got["fields"][-1] == "zmp_offset_x_bounds_m" and got["default_box"] == [0.0, 0.06]
+    assert got["toml"] and got["help"]
+    assert got["bounds"] == [[0.005, 0.15], [0.0, 0.10], [0.0, 0.06]]
+    assert got["extra_parameters"]["zmp_offset_x_m"] == "zmp_offset_x_bounds_m"
+    assert got["columns_tail"][-1] == "zmp_offset_x_m" and got["schema_version"] == 6
+    assert got["row"]["zmp_offset_x_m"] == 0.04 and got["row"]["status"] == "ok"
+    assert got["row"]["sim_steps"] > 0 and got["stored"] == [] and got["in_frame"] == 0.04
