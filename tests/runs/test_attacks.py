@@ -267,28 +267,45 @@ def test_two_first_uses_of_one_new_sqlite_file_both_open_it(tmp_path):
     import time
 
     pytest.importorskip("optuna")
+    # Each process imports everything, says it is ready and waits for the word go: both then
+    # open the file within a millisecond of each other, however long the imports took.
     code = (
         "import sys, time\n"
         "from comanwalk import config\n"
         "from comanwalk.runs.optuna_mirror import OptunaMirror\n"
         "from pathlib import Path\n"
-        "while time.time() < float(sys.argv[3]): time.sleep(0.001)\n"
+        "Path(sys.argv[3]).touch()\n"
+        "while not Path(sys.argv[4]).exists(): time.sleep(0.001)\n"
         "m = OptunaMirror(sys.argv[1], config.Config(), Path(sys.argv[2]), emit_warnings=False)\n"
         "print('ok' if m.enabled else 'disabled: ' + str(m.open_error))\n"
     )
     for round_ in range(3):
         url = f"sqlite:///{tmp_path / f'race{round_}.db'}"
-        start = time.time() + 4.0
+        ready = [tmp_path / f"ready{round_}-{i}" for i in range(2)]
+        go = tmp_path / f"go{round_}"
         procs = [
             subprocess.Popen(
-                [sys.executable, "-c", code, url, str(tmp_path / f"run{i}"), str(start)],
+                [
+                    sys.executable,
+                    "-c",
+                    code,
+                    url,
+                    str(tmp_path / f"run{i}"),
+                    str(ready[i]),
+                    str(go),
+                ],
                 stdout=subprocess.PIPE,
                 stderr=subprocess.PIPE,
                 text=True,
             )  # fmt: skip
             for i in range(2)
         ]
+        deadline = time.monotonic() + 120
+        while not all(r.exists() for r in ready) and time.monotonic() < deadline:
+            time.sleep(0.001)
+        go.touch()
         outs = [p.communicate(timeout=120) for p in procs]
+        assert all(r.exists() for r in ready), outs
         assert all(o.strip() == "ok" for o, _ in outs), outs
 
 
