@@ -26,7 +26,7 @@ from typing import TextIO
 
 import pandas as pd
 
-from comanwalk.outcome.criteria import closest_walking, stable_mask, walking_mask
+from comanwalk.outcome.tally import tally
 
 __all__ = [
     "Activity",
@@ -114,13 +114,11 @@ def stats(
     new, took = n - n0, elapsed_s - t0
     rate = 60.0 * new / took if took > 0 and new > 0 else 0.0
     eta = (total - n) * took / new if new > 0 and took > 0 else None
-    walking = int(walking_mask(trials).sum()) if n else 0
+    t = tally(trials, speed_mps)  # the one reading of the rows' outcomes
     best = None
-    w = None if speed_mps is None else closest_walking(trials, speed_mps)
-    if w is not None:
-        best = abs(float(trials["speed_mps"].iloc[w]) - float(speed_mps))
-    stable = int(stable_mask(trials).sum()) if n else 0
-    return ProgressStats(n, total, elapsed_s, rate, eta, stable, walking, best)
+    if t.closest_walking is not None:
+        best = abs(float(trials["speed_mps"].iloc[t.closest_walking]) - float(speed_mps))
+    return ProgressStats(n, total, elapsed_s, rate, eta, t.n_stable, t.n_walking, best)
 
 
 def _counts(s: ProgressStats) -> str:
