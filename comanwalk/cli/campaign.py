@@ -41,6 +41,8 @@ def campaign_command(
     c = campaigns.campaign(name)
     if show:
         typer.echo(f"campaign {c.name}: {c.about}")
+        if c.reads:
+            typer.echo(f"  reads the stores of: {', '.join(c.reads)}")
         for step, state in campaigns.status(c):
             kind = " (derived)" if step.derived else ""
             typer.echo(f"  {state:9s} {step.name}{kind}: {step.shown()}")

@@ -33,7 +33,6 @@ side by side (the two one-worker literal Algorithm 1 runs).
 from __future__ import annotations
 
 import itertools
-import json
 import subprocess
 import sys
 import time
@@ -42,11 +41,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TextIO
 
-from comanwalk.errors import UsageError
+from comanwalk.errors import StoreError, UsageError
 from comanwalk.experiments import EXPERIMENTS
 from comanwalk.physics.actuators import TORQUE_DRIVE
 from comanwalk.robot.model import PROJECT_DIR
 from comanwalk.runs.progress import format_duration
+from comanwalk.runs.store import read_meta
 
 __all__ = [
     "CAMPAIGNS",
@@ -119,14 +119,10 @@ class Campaign:
     name: str
     about: str
     steps: tuple[Step, ...]
-    reads: tuple[str, ...] = field(default=())  # campaigns whose stores it reads
+    reads: tuple[str, ...] = field(default=())  # campaigns whose stores it reads (--list)
 
     def outputs(self) -> list[str]:
         return [o.path for s in self.steps for o in s.makes]
-
-    def figures(self) -> list[str]:
-        """The figures it draws (outputs that are PNG files)."""
-        return [p for p in self.outputs() if p.endswith(".png")]
 
     def marker(self, root: Path = PROJECT_DIR) -> Path:
         """The file that says its derived steps are owed (never committed: it exists only
@@ -147,8 +143,8 @@ def _rows(store: Path) -> int:
 def store_complete(store: Path) -> bool:
     """Whether the run store ``store`` holds all its trials (module docstring)."""
     try:
-        meta = json.loads((store / "run.json").read_text())
-    except (OSError, json.JSONDecodeError):
+        meta = read_meta(store)
+    except StoreError:  # none yet, or not a comanwalk run: not complete
         return False
     if "progress" in meta:
         return bool(meta["progress"].get("finished"))
@@ -366,20 +362,41 @@ def _toml(v) -> str:
     return str(v).lower() if isinstance(v, bool) else str(v)
 
 
+def run_name(speed: str, seed: int) -> str:
+    """A search's directory name under its servo's directory: ``v0.05-seed1``."""
+    return f"v{speed}-seed{seed}"
+
+
+def grid_name(speed: str) -> str:
+    """A ground-truth grid's directory name: ``grid-v0.05-20x20``."""
+    return f"grid-v{speed}-{GRID[0]}x{GRID[1]}"
+
+
+def literal_name(speed: str) -> str:
+    """The literal Algorithm 1 run's directory name: ``v0.05-literal``."""
+    return f"v{speed}-literal"
+
+
+def drive_name(name: str) -> str:
+    """A drive-study grid's path under the paper servo's directory:
+    ``v0.15-drive/torque-error-20x20``."""
+    return f"v0.15-drive/{name}-{GRID[0]}x{GRID[1]}"
+
+
 def reproduce_run(speed: str, seed: int, servo: str = "paper") -> str:
-    return f"{REPRODUCE_OUTS[servo]}/v{speed}-seed{seed}"
+    return f"{REPRODUCE_OUTS[servo]}/{run_name(speed, seed)}"
 
 
 def reproduce_grid(speed: str, servo: str = "paper") -> str:
-    return f"{REPRODUCE_OUTS[servo]}/grid-v{speed}-{GRID[0]}x{GRID[1]}"
+    return f"{REPRODUCE_OUTS[servo]}/{grid_name(speed)}"
 
 
 def literal_run(speed: str) -> str:
-    return f"{REPRODUCE_OUTS['paper']}/v{speed}-literal"
+    return f"{REPRODUCE_OUTS['paper']}/{literal_name(speed)}"
 
 
 def drive_grid(name: str) -> str:
-    return f"{REPRODUCE_OUTS['paper']}/v0.15-drive/{name}-{GRID[0]}x{GRID[1]}"
+    return f"{REPRODUCE_OUTS['paper']}/{drive_name(name)}"
 
 
 def _grid(speed: str, config: str, out: str, shape=GRID, *extra: str) -> tuple[str, ...]:

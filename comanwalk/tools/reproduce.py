@@ -27,7 +27,7 @@ from comanwalk.outcome.criteria import outcomes, stable_mask, walking_mask
 from comanwalk.outcome.tally import as_list, tally
 from comanwalk.robot.model import PROJECT_DIR
 from comanwalk.runs import campaigns
-from comanwalk.runs.campaigns import DRIVE_GRIDS, GRID, LIMIT_GRIDS
+from comanwalk.runs.campaigns import DRIVE_GRIDS, LIMIT_GRIDS
 from comanwalk.runs.store import atomic_write_bytes, read_trials
 from comanwalk.search.clusters import cluster_rows
 
@@ -272,7 +272,7 @@ def grid_tables(root: Path) -> dict:
     """The committed 20 × 20 grid of each speed under ``root`` (None where absent)."""
     out = {}
     for speed in SPEEDS:
-        g = root / f"grid-v{speed}-{GRID[0]}x{GRID[1]}"
+        g = root / campaigns.grid_name(speed)
         out[speed] = read_trials(g) if (g / "trials.parquet").exists() else None
     return out
 
@@ -460,9 +460,8 @@ def _v(v) -> str:
 
 def drive_table(runs: dict) -> str:
     """The 0.15 m/s grids of the drive study side by side (what decides the result)."""
-    names = [f"grid-v0.15-{GRID[0]}x{GRID[1]}"] + [
-        f"v0.15-drive/{n}-{GRID[0]}x{GRID[1]}" for n in (*DRIVE_GRIDS, *LIMIT_GRIDS)
-    ]
+    names = [campaigns.grid_name("0.15")]
+    names += [campaigns.drive_name(n) for n in (*DRIVE_GRIDS, *LIMIT_GRIDS)]
     names = [n for n in names if n in runs]
     head = ("| grid (0.15 m/s, paper's servo) | drive | D term on | K_d [N·m·s/rad] | "
             "K_i [N·m/(rad·s)] | current limit [A] | outcomes | stable with V ≥ V_d | "
@@ -500,7 +499,7 @@ def threshold_table(root: Path) -> str:
     (:mod:`comanwalk.tools.walk_thresholds`)."""
     from comanwalk.tools.walk_thresholds import table
 
-    stores = [root / f"grid-v{s}-{GRID[0]}x{GRID[1]}" for s in SPEEDS]
+    stores = [root / campaigns.grid_name(s) for s in SPEEDS]
     stores += [_study_dir(n) for n in DRIVE_GRIDS]
     stores = [s for s in stores if (s / "trials.parquet").exists()]
     if not stores:
@@ -515,14 +514,15 @@ def generated_section(
     """The generated part of docs/reproduction.md, from the two summaries' ``runs``."""
     out = [BEGIN, ""]
     for speed in SPEEDS:
-        names = [f"v{speed}-seed{s}" for s in SEEDS] + [f"v{speed}-literal", f"grid-v{speed}-20x20"]
+        seeds = [campaigns.run_name(speed, s) for s in SEEDS]
+        names = [*seeds, campaigns.literal_name(speed), campaigns.grid_name(speed)]
         out += [f"### {speed} m/s, the paper's servo (`results/reproduction/`)", ""]
         out += [claim_table(paper, names), ""]
         cov = grid_coverage_table(paper, names)
         if cov:
             out += [cov, ""]
         if compensated:
-            cnames = [f"v{speed}-seed{s}" for s in SEEDS] + [f"grid-v{speed}-20x20"]
+            cnames = [*seeds, campaigns.grid_name(speed)]
             out += [
                 f"### {speed} m/s, the compensated servo — an extension, not the paper's "
                 "(`results/beyond/compensated/`)",

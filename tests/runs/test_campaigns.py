@@ -240,10 +240,14 @@ def test_steps_of_one_group_run_side_by_side(root):
 def test_store_completeness_follows_the_store_kind(tmp_path):
     import pandas as pd
 
-    def store(meta: dict, rows: int) -> Path:
+    from comanwalk.runs.store import META_FORMAT, META_VERSION
+
+    def store(meta: dict, rows: int, document: bool = True) -> Path:
         d = tmp_path / f"s{len(list(tmp_path.iterdir()))}"
         d.mkdir()
-        (d / "run.json").write_text(json.dumps(meta))
+        head = {"format": META_FORMAT, "format_version": META_VERSION, "config": {}}
+        head = head if document else {}
+        (d / "run.json").write_text(json.dumps({**head, **meta}))
         pd.DataFrame({"trial": range(rows)}).to_parquet(d / "trials.parquet")
         return d
 
@@ -256,6 +260,8 @@ def test_store_completeness_follows_the_store_kind(tmp_path):
     assert campaigns.store_complete(store(verify, 2))
     assert not campaigns.store_complete(store(verify, 1))
     assert not campaigns.store_complete(tmp_path / "missing")
+    # a run.json that is not a comanwalk run document (read by runs.store.read_meta)
+    assert not campaigns.store_complete(store({"progress": {"finished": True}}, 3, False))
 
 
 def test_a_learn_into_an_existing_store_resumes(tmp_path):
@@ -282,7 +288,8 @@ def test_cli_lists_the_campaigns_and_a_campaigns_steps():
     assert result.exit_code == 0
     assert [ln.split()[0] for ln in result.stdout.splitlines()] == list(CAMPAIGNS)
     result = invoke("campaign", "steady", "--list")
-    lines = result.stdout.splitlines()[1:]
+    head, lines = result.stdout.splitlines()[:2], result.stdout.splitlines()[2:]
+    assert head[1] == "  reads the stores of: reproduce, servos"
     assert len(lines) == len(CAMPAIGNS["steady"].steps)
     assert all(ln.split()[0] == "complete" for ln in lines)
     assert "comanwalk verify results/reproduction/v0.05-seed1 --all --steps 8,16,32" in lines[0]
